@@ -1,0 +1,802 @@
+"""Scenario configuration: load a scenario, apply ``--set`` overrides, validate, freeze.
+
+Usage::
+
+    from coop_manip.scenario import ScenarioError, load_scenario
+
+    sc = load_scenario("p-ants", ["robots.count=8", "object.shape=disc"], seed=3)
+    sc.robots.count        # 8
+    sc.object.size         # (0.4,): the per-shape default
+    sc.flat()["seed"]      # '3'
+    text = sc.to_toml()    # fully resolved TOML; load_scenario() reads it back
+
+A source is a built-in name (see ``builtin_scenarios()``) or a path to a TOML file (anything
+ending in ``.toml`` or an existing file). A file may start from a built-in with a top-level
+``base = "p-ants"``. Precedence, lowest first: ``SCHEMA`` defaults < base built-in < file <
+``--set key=value`` overrides < the ``seed`` argument. Every user-facing problem raises
+``ScenarioError`` with a one-line message that names the key.
+
+``SCHEMA`` is the single source of truth for keys, types, defaults, units and constraints;
+``docs/scenario-keys.md`` is ``schema_markdown()`` (regenerate it with
+``python -m coop_manip.scenario > docs/scenario-keys.md``; a test checks it has not drifted).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import difflib
+import math
+import numbers
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from types import MappingProxyType
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = [
+    "SCHEMA",
+    "FollowersConfig",
+    "Key",
+    "LeaderConfig",
+    "LogConfig",
+    "ObjectConfig",
+    "RobotsConfig",
+    "Scenario",
+    "ScenarioError",
+    "SimConfig",
+    "builtin_scenarios",
+    "load_scenario",
+    "schema_markdown",
+]
+
+
+class ScenarioError(ValueError):
+    """A problem with a scenario, its file or an override; the message is a single line."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(" ".join(str(message).split()))
+
+
+# --------------------------------------------------------------------------------------------
+# Formatting
+# --------------------------------------------------------------------------------------------
+
+
+def _bound(b: float) -> str:
+    return str(b) if isinstance(b, int) else repr(float(b))
+
+
+def _show(value: Any, limit: int = 80) -> str:
+    """A value as it appears in an error message (strings quoted, booleans as TOML)."""
+    if isinstance(value, str):
+        text = repr(value)
+    elif isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, (list, tuple)):
+        text = "[" + ", ".join(_show(v, limit) for v in value) + "]"
+    elif isinstance(value, Mapping):
+        text = "{" + ", ".join(f"{k} = {_show(v, limit)}" for k, v in value.items()) + "}"
+    elif isinstance(value, (_dt.date, _dt.time)):
+        text = value.isoformat()
+    else:
+        text = repr(value) if isinstance(value, float) else str(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _flat_str(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    return _toml(value)
+
+
+def _toml(value: Any) -> str:
+    """A resolved value as a TOML literal."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return _toml_str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")  # pragma: no cover
+
+
+_TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n"}
+_TOML_ESCAPES.update({"\f": "\\f", "\r": "\\r"})
+
+
+def _toml_str(s: str) -> str:
+    out = []
+    for ch in s:
+        if ch in _TOML_ESCAPES:
+            out.append(_TOML_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+# --------------------------------------------------------------------------------------------
+# Schema
+# --------------------------------------------------------------------------------------------
+
+INT, FLOAT, STR, BOOL, FLOATS, POINTS = "int", "float", "str", "bool", "list[float]", "list[[x, y]]"
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scenario key: type, default, unit, meaning and constraint.
+
+    ``type`` is one of ``int``, ``float``, ``str``, ``bool``, ``list[float]`` (each element
+    range-checked) or ``list[[x, y]]``. ``choices`` applies to strings; ``min``/``max`` to
+    numbers, exclusive when ``min_open``/``max_open``. ``note`` describes a cross-field check.
+    """
+
+    type: str
+    default: Any
+    doc: str
+    unit: str = ""
+    choices: tuple[str, ...] = ()
+    min: float | None = None
+    max: float | None = None
+    min_open: bool = False
+    max_open: bool = False
+    note: str = ""
+
+    def allowed(self) -> str:
+        """Human-readable constraint, as shown in the docs."""
+        parts: list[str] = []
+        if self.choices:
+            parts.append(", ".join(f"`{c}`" for c in self.choices))
+        if self.type == BOOL:
+            parts.append("`true`, `false`")
+        bounds = []
+        if self.min is not None:
+            bounds.append(f"{'>' if self.min_open else '>='} {_bound(self.min)}")
+        if self.max is not None:
+            bounds.append(f"{'<' if self.max_open else '<='} {_bound(self.max)}")
+        if bounds:
+            parts.append(("each " if self.type == FLOATS else "") + ", ".join(bounds))
+        if self.type == POINTS:
+            parts.append("at least 1 pair of finite numbers")
+        if self.note:
+            parts.append(self.note)
+        return "; ".join(parts)
+
+
+def _key(
+    type_: str,
+    default: Any,
+    doc: str,
+    unit: str = "",
+    *,
+    choices: tuple[str, ...] = (),
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    note: str = "",
+) -> Key:
+    return Key(
+        type=type_,
+        default=default,
+        doc=doc,
+        unit=unit,
+        choices=choices,
+        min=gt if gt is not None else ge,
+        max=lt if lt is not None else le,
+        min_open=gt is not None,
+        max_open=lt is not None,
+        note=note,
+    )
+
+
+# shape -> (default size, what the values mean)
+_SHAPE_SIZES: Mapping[str, tuple[tuple[float, ...], str]] = MappingProxyType(
+    {
+        "rectangle": ((1.0, 0.6), "[length, width]"),
+        "disc": ((0.4,), "[radius]"),
+        "piano": ((1.5, 1.4), "[length, width]"),
+    }
+)
+
+SCHEMA: Mapping[str, Key] = MappingProxyType(
+    {
+        "description": _key(STR, "", "One-line description of the scenario.", note="one line"),
+        "seed": _key(INT, 0, "Random seed.", ge=0),
+        "robots.count": _key(
+            INT,
+            4,
+            "N, number of robots including the leader (Assumption 1: every robot knows N).",
+            ge=2,
+            le=10000,
+        ),
+        "robots.placement": _key(
+            STR,
+            "centrosymmetric",
+            "Attachment points: centrosymmetric pairs (Assumption 3: sum r_i = 0) or uniform "
+            "along the perimeter.",
+            choices=("centrosymmetric", "uniform"),
+        ),
+        "robots.mass": _key(FLOAT, 3.0, "Mass of each robot base.", "kg", gt=0),
+        "robots.radius": _key(FLOAT, 0.1, "Robot base radius.", "m", gt=0, le=5),
+        "robots.max_force": _key(FLOAT, 100.0, "Actuator force limit per axis.", "N", gt=0),
+        "robots.max_torque": _key(FLOAT, 20.0, "Yaw actuator torque limit.", "N m", gt=0),
+        "object.shape": _key(STR, "rectangle", "Object shape.", choices=tuple(_SHAPE_SIZES)),
+        "object.size": _key(
+            FLOATS,
+            (),
+            "Object dimensions: "
+            + ", ".join(f"{labels} for {shape}" for shape, (_, labels) in _SHAPE_SIZES.items())
+            + "; [] means the per-shape default ("
+            + ", ".join(f"{shape} {_toml(size)}" for shape, (size, _) in _SHAPE_SIZES.items())
+            + ").",
+            "m",
+            gt=0,
+            note="length fits `object.shape`",
+        ),
+        "object.thickness": _key(FLOAT, 0.04, "Object thickness.", "m", gt=0),
+        "object.mass": _key(FLOAT, 2.0, "M, object mass.", "kg", gt=0, le=100000),
+        "object.mu_k": _key(
+            FLOAT,
+            0.59,
+            "Kinetic friction coefficient with the floor (support = floor).",
+            ge=0,
+            le=5,
+        ),
+        "object.mu_v": _key(
+            FLOAT,
+            20.0,
+            "Viscous resistance of the rolling platform (support = platform).",
+            "N s/m",
+            ge=0,
+            le=1000000,
+        ),
+        "object.support": _key(
+            STR,
+            "floor",
+            "Dragged on the floor (CB-ANTS) or carried on a rolling platform (P-ANTS).",
+            choices=("floor", "platform"),
+        ),
+        "object.yaw": _key(FLOAT, 0.0, "Initial yaw of the object.", "deg", ge=-360, le=360),
+        "leader.trajectory": _key(
+            STR, "line", "Desired path of the leader.", choices=("line", "circle", "waypoints")
+        ),
+        "leader.speed": _key(FLOAT, 0.2, "Desired speed |v_d|.", "m/s", gt=0, le=10),
+        "leader.heading": _key(
+            FLOAT, 0.0, "Direction of the `line` trajectory.", "deg", ge=-360, le=360
+        ),
+        "leader.radius": _key(FLOAT, 1.0, "Radius of the `circle` trajectory.", "m", gt=0, le=1000),
+        "leader.waypoints": _key(
+            POINTS,
+            ((1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0)),
+            "[x, y] points of the `waypoints` trajectory.",
+            "m",
+        ),
+        "leader.law": _key(
+            STR,
+            "pi",
+            "Leader force law: eq. 10 exactly (`paper`) or eq. 10 with integral action (`pi`).",
+            choices=("paper", "pi"),
+        ),
+        "leader.gain": _key(FLOAT, 6.0, "K_p of eq. 10.", "N s/m", gt=0),
+        "leader.integral_gain": _key(FLOAT, 20.0, "Integral gain (law = pi).", "N/m", ge=0),
+        "leader.position_gain": _key(
+            FLOAT, 1.0, "Path correction added to the desired velocity.", "1/s", ge=0
+        ),
+        "leader.yaw_gain": _key(
+            FLOAT, 20.0, "Yaw hold stiffness for the torque T_1.", "N m/rad", ge=0
+        ),
+        "leader.omega_gain": _key(
+            FLOAT,
+            5.0,
+            "Angular-velocity damping for T_1 (Assumption 2).",
+            "N m s/rad",
+            ge=0,
+        ),
+        "followers.law": _key(
+            STR,
+            "cb-ants",
+            "Follower law: eq. 16 (`cb-ants`, local contact-point velocity), eq. 9 "
+            "(`cb-ants-com`, centre-of-mass velocity, an oracle) or P-ANTS (`p-ants`, "
+            "force = K v_local).",
+            choices=("cb-ants", "cb-ants-com", "p-ants"),
+        ),
+        "followers.gain": _key(FLOAT, 4.0, "K of P-ANTS (law = p-ants).", "N s/m", ge=0),
+        "followers.speed_epsilon": _key(
+            FLOAT,
+            0.01,
+            "Below this speed the boost ramps linearly to zero (the direction is undefined "
+            "at v = 0).",
+            "m/s",
+            gt=0,
+            le=1,
+        ),
+        "sim.duration": _key(
+            FLOAT, 20.0, "Simulated time.", "s", gt=0, le=1000000, note=">= `sim.timestep`"
+        ),
+        "sim.timestep": _key(FLOAT, 0.002, "Physics timestep.", "s", gt=0, le=0.1),
+        "sim.gravity": _key(FLOAT, 9.81, "g, gravitational acceleration.", "m/s^2", gt=0, le=100),
+        "log.rate": _key(FLOAT, 50.0, "Logging rate.", "Hz", gt=0, note="<= 1/`sim.timestep`"),
+        "log.foxglove": _key(BOOL, True, "Write the Foxglove 3D channels."),
+    }
+)
+
+
+# --------------------------------------------------------------------------------------------
+# Resolved scenario
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotsConfig:
+    """``[robots]``: the team; robot 1 is the leader. See ``SCHEMA`` for units and meaning."""
+
+    count: int
+    placement: str
+    mass: float
+    radius: float
+    max_force: float
+    max_torque: float
+
+
+@dataclass(frozen=True)
+class ObjectConfig:
+    """``[object]``: the carried object; ``size`` is always resolved (never empty)."""
+
+    shape: str
+    size: tuple[float, ...]
+    thickness: float
+    mass: float
+    mu_k: float
+    mu_v: float
+    support: str
+    yaw: float
+
+
+@dataclass(frozen=True)
+class LeaderConfig:
+    """``[leader]``: the path and force law of robot 1."""
+
+    trajectory: str
+    speed: float
+    heading: float
+    radius: float
+    waypoints: tuple[tuple[float, float], ...]
+    law: str
+    gain: float
+    integral_gain: float
+    position_gain: float
+    yaw_gain: float
+    omega_gain: float
+
+
+@dataclass(frozen=True)
+class FollowersConfig:
+    """``[followers]``: the force law of robots 2..N."""
+
+    law: str
+    gain: float
+    speed_epsilon: float
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """``[sim]``: physics settings."""
+
+    duration: float
+    timestep: float
+    gravity: float
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    """``[log]``: recording settings."""
+
+    rate: float
+    foxglove: bool
+
+
+_SECTIONS: Mapping[str, type] = MappingProxyType(
+    {
+        "robots": RobotsConfig,
+        "object": ObjectConfig,
+        "leader": LeaderConfig,
+        "followers": FollowersConfig,
+        "sim": SimConfig,
+        "log": LogConfig,
+    }
+)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully resolved, validated scenario. Build it with ``load_scenario()``."""
+
+    description: str
+    seed: int
+    robots: RobotsConfig
+    object: ObjectConfig
+    leader: LeaderConfig
+    followers: FollowersConfig
+    sim: SimConfig
+    log: LogConfig
+
+    def _values(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key in SCHEMA:
+            section, _, name = key.rpartition(".")
+            out[key] = getattr(getattr(self, section), name) if section else getattr(self, key)
+        return out
+
+    def flat(self) -> dict[str, str]:
+        """Every key as ``dotted.key -> string`` (floats by repr, lists like ``[1.0, 0.6]``)."""
+        return {key: _flat_str(value) for key, value in self._values().items()}
+
+    def to_toml(self) -> str:
+        """A resolved TOML document that ``load_scenario()`` reads back to an equal Scenario."""
+        values = self._values()
+        lines = ["# Resolved coop_manip scenario: every key explicit, no base."]
+        current = ""
+        for key, value in values.items():
+            section, _, name = key.rpartition(".")
+            if section != current:
+                lines += ["", f"[{section}]"]
+                current = section
+            unit = SCHEMA[key].unit
+            lines.append(f"{name} = {_toml(value)}" + (f"  # {unit}" if unit else ""))
+        return "\n".join(lines) + "\n"
+
+    def with_overrides(self, overrides: Mapping[str, object]) -> Scenario:
+        """A copy with ``{dotted.key: value}`` applied and everything re-validated.
+
+        Values are Python values (not strings to parse). If ``object.shape`` changes while
+        ``object.size`` is still the old shape's default, the size follows the new shape.
+        """
+        values = self._values()
+        layer = _flatten(overrides)
+        if (
+            "object.shape" in layer
+            and "object.size" not in layer
+            and values["object.size"] == _SHAPE_SIZES[values["object.shape"]][0]
+        ):
+            values["object.size"] = ()
+        values.update(layer)
+        return _build(values)
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------
+
+
+def builtin_scenarios() -> dict[str, str]:
+    """Built-in scenario name -> its one-line description, sorted by name."""
+    return {name: _load_source(name).description for name in _builtin_names()}
+
+
+def load_scenario(
+    source: str | os.PathLike[str] = "cb-ants",
+    overrides: Sequence[str] = (),
+    *,
+    seed: int | None = None,
+) -> Scenario:
+    """Load ``source`` (built-in name or TOML path), apply ``key=value`` overrides and ``seed``.
+
+    Raises ``ScenarioError`` (one-line message) for any problem.
+    """
+    if isinstance(overrides, str):
+        overrides = (overrides,)
+    merged: dict[str, Any] = {}
+    for layer in _source_layers(source, ()):
+        merged.update(layer)
+    for text in overrides:
+        merged.update(_override_layer(text))
+    if seed is not None:
+        merged["seed"] = seed
+    return _build(merged)
+
+
+def _load_source(source: str) -> Scenario:
+    merged: dict[str, Any] = {}
+    for layer in _source_layers(source, ()):
+        merged.update(layer)
+    return _build(merged)
+
+
+def _builtin_dir() -> Any:
+    return resources.files("coop_manip") / "scenarios"
+
+
+def _builtin_names() -> list[str]:
+    return sorted(
+        p.name[: -len(".toml")]
+        for p in _builtin_dir().iterdir()
+        if p.name.endswith(".toml") and p.is_file()
+    )
+
+
+def _no_scenario(name: str) -> str:
+    return f"no scenario '{name}' (built-ins: {', '.join(_builtin_names())})"
+
+
+def _source_layers(source: str | os.PathLike[str], chain: tuple[str, ...]) -> list[dict[str, Any]]:
+    """Flat layers, lowest precedence first: the base chain, then ``source`` itself."""
+    text = os.fspath(source)
+    if text.lower().endswith(".toml") or os.path.isfile(text):
+        label, data = text, _read_path(text)
+    else:
+        if text not in _builtin_names():
+            raise ScenarioError(_no_scenario(text))
+        label = f"built-in scenario '{text}'"
+        data = _parse_toml(label, (_builtin_dir() / f"{text}.toml").read_bytes())
+    layers: list[dict[str, Any]] = []
+    base = data.pop("base", None)
+    if base is not None:
+        if not isinstance(base, str):
+            raise ScenarioError(f"{label}: base: expected a built-in name, got {_show(base)}")
+        if base not in _builtin_names():
+            raise ScenarioError(f"{label}: base: {_no_scenario(base)}")
+        if base in chain or base == text:
+            raise ScenarioError(f"{label}: base: cycle through '{base}'")
+        layers = _source_layers(base, (*chain, text))
+    layers.append(_flatten(data))
+    return layers
+
+
+def _read_path(path: str) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        reason = e.strerror or str(e)
+        stem = os.path.basename(path)[: -len(".toml")]
+        if isinstance(e, FileNotFoundError) and stem in _builtin_names():
+            reason += f" (for the built-in, use '{stem}')"
+        raise ScenarioError(f"cannot read '{path}': {reason}") from e
+    return _parse_toml(path, raw)
+
+
+def _parse_toml(label: str, raw: bytes) -> dict[str, Any]:
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{label}: invalid TOML: not UTF-8 (byte {e.start})") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{label}: invalid TOML: {e}") from e
+
+
+def _override_layer(text: str) -> dict[str, Any]:
+    """``key=value`` -> flat layer; value is TOML, else a bare string."""
+    if not isinstance(text, str) or "=" not in text:
+        raise ScenarioError(f"--set expects key=value, got {_show(text)}")
+    key, _, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not key:
+        raise ScenarioError(f"--set expects key=value, got {_show(text)}")
+    value: Any = raw
+    try:
+        doc = tomllib.loads(f"v = {raw}")
+    except tomllib.TOMLDecodeError:
+        pass
+    else:
+        # A single value only; TOML dates/times are no key's type, so keep them as text, and
+        # a string key keeps the literal text (description=42 means "42").
+        parsed = doc.get("v")
+        spec = SCHEMA.get(key)
+        if not (
+            set(doc) != {"v"}
+            or isinstance(parsed, (_dt.date, _dt.time))
+            or (spec is not None and spec.type == STR and not isinstance(parsed, str))
+        ):
+            value = parsed
+    return _flatten({key: value})
+
+
+def _flatten(data: Mapping[Any, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested tables and/or dotted keys -> ``{dotted.key: value}``; unknown keys raise."""
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"overrides: expected a mapping of keys, got {_show(data)}")
+    out: dict[str, Any] = {}
+    for name, value in data.items():
+        key = f"{prefix}{name}"
+        if key in SCHEMA:
+            out[key] = value
+        elif isinstance(value, Mapping) and value:
+            out.update(_flatten(value, key + "."))
+        elif key in _SECTIONS:
+            if not isinstance(value, Mapping):
+                raise ScenarioError(f"{key}: expected a table of keys, got {_show(value)}")
+        else:
+            raise ScenarioError(f"unknown key '{key}'{_suggest(key)}")
+    return out
+
+
+def _suggest(key: str) -> str:
+    """`` (did you mean 'x'?)`` for the closest known key(s), or ``""``."""
+    leaves: dict[str, list[str]] = {}
+    for known in SCHEMA:
+        leaves.setdefault(known.rpartition(".")[2], []).append(known)
+    by_leaf = difflib.get_close_matches(key.rpartition(".")[2], list(leaves), n=1, cutoff=0.75)
+    by_key = difflib.get_close_matches(key, list(SCHEMA), n=1, cutoff=0.6)
+    # A bare name ('radius') is matched on the last component, listing every section that has it.
+    match = (leaves[by_leaf[0]] if by_leaf else by_key) if "." not in key else by_key
+    if not match and by_leaf:
+        match = leaves[by_leaf[0]]
+    if not match:
+        return ""
+    return " (did you mean " + " or ".join(f"'{m}'" for m in match) + "?)"
+
+
+# --------------------------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------------------------
+
+
+def _build(merged: Mapping[str, Any]) -> Scenario:
+    """Validate every key of ``merged`` (missing ones take defaults) and freeze the result."""
+    raw = {key: merged.get(key, spec.default) for key, spec in SCHEMA.items()}
+    values = {key: _check(key, SCHEMA[key], value) for key, value in raw.items()}
+
+    shape, size = values["object.shape"], values["object.size"]
+    want, labels = _SHAPE_SIZES[shape]
+    if not size:
+        values["object.size"] = want
+    elif len(size) != len(want):
+        n = len(want)
+        raise ScenarioError(
+            f"object.size: shape '{shape}' takes {n} value{'s' if n > 1 else ''} {labels}, "
+            f"got {_show(raw['object.size'])}"
+        )
+    dt = values["sim.timestep"]
+    if values["sim.duration"] < dt:
+        raise ScenarioError(
+            f"sim.duration: must be >= sim.timestep = {dt:g}, got {_show(raw['sim.duration'])}"
+        )
+    if values["log.rate"] * dt > 1.0 + 1e-9:
+        raise ScenarioError(
+            f"log.rate: must be <= 1/sim.timestep = {1.0 / dt:g} Hz, got {_show(raw['log.rate'])}"
+        )
+
+    sections = {
+        section: cls(
+            **{k.partition(".")[2]: v for k, v in values.items() if k.startswith(section + ".")}
+        )
+        for section, cls in _SECTIONS.items()
+    }
+    return Scenario(description=values["description"], seed=values["seed"], **sections)
+
+
+def _check(key: str, spec: Key, value: Any) -> Any:
+    """Type- and range-check one value; return it normalised (floats, tuples)."""
+    if spec.type == INT:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ScenarioError(f"{key}: expected an integer, got {_show(value)}")
+        value = int(value)
+        _check_range(key, spec, value)
+        return value
+    if spec.type == FLOAT:
+        x = _number(key, value)
+        _check_range(key, spec, x, value)
+        return x
+    if spec.type == STR:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{key}: expected a string, got {_show(value)}")
+        if spec.choices and value not in spec.choices:
+            close = difflib.get_close_matches(value, spec.choices, n=1, cutoff=0.6)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise ScenarioError(
+                f"{key}: must be one of {', '.join(spec.choices)}, got {_show(value)}{hint}"
+            )
+        if "\n" in value or "\r" in value:
+            raise ScenarioError(f"{key}: must be a single line, got {_show(value)}")
+        return value
+    if spec.type == BOOL:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{key}: expected true or false, got {_show(value)}")
+        return value
+    if spec.type == FLOATS:
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(f"{key}: expected a list of numbers, got {_show(value)}")
+        out = []
+        for i, item in enumerate(value):
+            x = _number(f"{key}[{i}]", item)
+            _check_range(f"{key}[{i}]", spec, x, item)
+            out.append(x)
+        return tuple(out)
+    if spec.type == POINTS:
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(f"{key}: expected a list of [x, y] pairs, got {_show(value)}")
+        if not value:
+            raise ScenarioError(f"{key}: needs at least 1 [x, y] pair, got []")
+        points = []
+        for i, item in enumerate(value):
+            if not isinstance(item, (list, tuple)) or len(item) != 2:
+                raise ScenarioError(f"{key}[{i}]: expected an [x, y] pair, got {_show(item)}")
+            points.append((_number(f"{key}[{i}]", item[0]), _number(f"{key}[{i}]", item[1])))
+        return tuple(points)
+    raise AssertionError(f"{key}: unknown schema type {spec.type!r}")  # pragma: no cover
+
+
+def _number(label: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ScenarioError(f"{label}: expected a number, got {_show(value)}")
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise ScenarioError(f"{label}: must be finite, got {_show(value)}")
+    return x
+
+
+def _check_range(label: str, spec: Key, x: float, shown: Any = None) -> None:
+    """Raise unless ``x`` is within the key's bounds; the message shows ``shown`` (as given)."""
+    lo, hi = spec.min, spec.max
+    shown = x if shown is None else shown
+    if lo is not None and (x <= lo if spec.min_open else x < lo):
+        raise ScenarioError(
+            f"{label}: must be {'>' if spec.min_open else '>='} {_bound(lo)}, got {_show(shown)}"
+        )
+    if hi is not None and (x >= hi if spec.max_open else x > hi):
+        raise ScenarioError(
+            f"{label}: must be {'<' if spec.max_open else '<='} {_bound(hi)}, got {_show(shown)}"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Docs
+# --------------------------------------------------------------------------------------------
+
+
+def schema_markdown() -> str:
+    """The reference table of every key; ``docs/scenario-keys.md`` is exactly this text."""
+
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    lines = [
+        "# Scenario keys",
+        "",
+        "<!-- Generated from coop_manip.scenario.SCHEMA by"
+        " `python -m coop_manip.scenario > docs/scenario-keys.md`; do not edit by hand. -->",
+        "",
+        "A scenario is a built-in name or a TOML file (nested tables such as `[robots]` or dotted",
+        "keys such as `robots.count = 8`). A file may start from a built-in with a top-level",
+        '`base = "p-ants"`. Precedence, lowest first: defaults < base built-in < file <',
+        "`--set key=value` (value parsed as TOML, else taken as a bare string) < the seed",
+        "argument.",
+        "Unknown keys, wrong types, non-finite numbers and out-of-range values are errors.",
+        "",
+        "## Built-in scenarios",
+        "",
+        "| name | description |",
+        "|---|---|",
+    ]
+    lines += [f"| `{name}` | {cell(desc)} |" for name, desc in builtin_scenarios().items()]
+    lines += [
+        "",
+        "## Keys",
+        "",
+        "| key | type | default | unit | allowed | meaning |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, spec in SCHEMA.items():
+        row = [f"`{key}`", spec.type, f"`{_toml(spec.default)}`", spec.unit, spec.allowed()]
+        lines.append("| " + " | ".join(cell(c) for c in [*row, spec.doc]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.stdout.write(schema_markdown())

@@ -1,0 +1,249 @@
+"""Scene builder: scenario -> compiled MuJoCo model with named indices.
+
+    scene = build_scene(scenario)          # Scenario from coop_manip.scenario
+    data = mujoco.MjData(scene.model)
+    scene.reset(data)                      # the initial state (keyframe "start")
+
+The builder starts from the MJCF files in `models/` (the support scene and the robot model),
+reshapes the object from the scenario, attaches N robots with MjSpec, and welds each robot's
+wrist site to a site on the object's perimeter (weld site1/site2: the weld holds at the contact
+point, not at the object's centre). Robot 1 is the leader.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from coop_manip import shapes
+from coop_manip.scenario import Scenario
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+SCENE_FILES = {"floor": MODELS / "cb_ants" / "scene.xml", "platform": MODELS / "p_ants" / "scene.xml"}
+ROBOT_FILE = MODELS / "robot" / "holonomic_robot.xml"
+
+WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the default 2 ms
+SKID_SPACING = 0.15  # m, grid spacing of the floor skids under a dragged slab
+GAP = 0.02  # m, clearance between a robot's chassis and the object's edge
+
+
+@dataclass(frozen=True)
+class SceneIndices:
+    """Addresses into MjData arrays, one row per robot (robot 1 first)."""
+
+    object_qpos: np.ndarray  # (4,) x, y, z, yaw
+    object_qvel: np.ndarray  # (4,)
+    robot_qpos: np.ndarray  # (N, 3) x, y, yaw
+    actuator: np.ndarray  # (N, 3) x, y, yaw motors
+    force: np.ndarray  # (N, 3) sensordata rows of the wrist force sensor (site frame)
+    torque: np.ndarray  # (N, 3)
+    contact_velocity: np.ndarray  # (N, 3) world frame
+    angular_velocity: np.ndarray  # (N, 3) world frame
+    position: np.ndarray  # (N, 3) world frame
+    yaw: np.ndarray  # (N,)
+    weld: np.ndarray  # (N,) equality ids
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A compiled scene and everything the loop needs to know about it."""
+
+    model: mujoco.MjModel
+    xml: str
+    indices: SceneIndices
+    outline: np.ndarray  # (K, 2) object outline, object frame (origin at the centre of mass)
+    contact_points: np.ndarray  # (N, 2) r_i, object frame
+    robot_radius: float
+    thickness: float
+    height: float  # z of the object's centre at rest
+    mass: float  # M
+    inertia: float  # J about the vertical axis
+    initial_qpos: np.ndarray
+
+    @property
+    def robot_count(self) -> int:
+        return len(self.contact_points)
+
+    def reset(self, data: mujoco.MjData) -> None:
+        """Put `data` in the initial state and compute the derived quantities."""
+        mujoco.mj_resetData(self.model, data)
+        data.qpos[:] = self.initial_qpos
+        mujoco.mj_forward(self.model, data)
+
+
+def build_scene(scenario: Scenario) -> Scene:
+    """Compose the scene described by `scenario`."""
+    obj, robots = scenario.object, scenario.robots
+    outline = shapes.shape_outline(obj.shape, tuple(obj.size))
+    props = shapes.mass_properties(outline, obj.mass)
+    centrosymmetric = robots.placement == "centrosymmetric"
+    contact_points, normals = shapes.perimeter_points(
+        outline, robots.count, centrosymmetric=centrosymmetric
+    )
+
+    spec = mujoco.MjSpec.from_file(str(SCENE_FILES[obj.support]))
+    spec.option.timestep = scenario.sim.timestep
+    spec.option.gravity = [0.0, 0.0, -scenario.sim.gravity]
+    body = spec.body("object")
+    _shape_object(spec, body, obj.shape, outline, obj.thickness)
+    height = _add_supports(spec, body, obj, outline, props, scenario.sim.gravity)
+    body.pos = [0.0, 0.0, height]
+    body.mass = obj.mass
+    body.inertia = [
+        obj.mass * (props.second_moment[1] + obj.thickness**2 / 12.0),
+        obj.mass * (props.second_moment[0] + obj.thickness**2 / 12.0),
+        props.inertia,
+    ]
+    body.ipos = [0.0, 0.0, 0.0]
+    body.explicitinertial = True
+
+    robot_spec = mujoco.MjSpec.from_file(str(ROBOT_FILE))
+    _configure_robot(robot_spec, robots)
+    spec.copy_during_attach = True
+    bases = contact_points + normals * (robots.radius + GAP)
+    for i, (r, base) in enumerate(zip(contact_points, bases, strict=True), start=1):
+        prefix = f"robot{i}/"
+        frame = spec.worldbody.add_frame(pos=[base[0], base[1], height])
+        spec.attach(robot_spec, prefix=prefix, frame=frame)
+        spec.body(prefix + "wrist").pos = [r[0] - base[0], r[1] - base[1], 0.0]
+        body.add_site(name=f"contact{i}", pos=[r[0], r[1], 0.0], size=[0.01, 0, 0])
+        spec.add_equality(
+            name=f"weld{i}",
+            type=mujoco.mjtEq.mjEQ_WELD,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            name1=prefix + "attachment",
+            name2=f"contact{i}",
+            solref=list(WELD_SOLREF),
+        )
+        if i == 1:
+            spec.geom(prefix + "chassis").rgba = [0.85, 0.2, 0.2, 1.0]
+
+    model = spec.compile()
+    xml = spec.to_xml()
+    indices = _indices(model, robots.count)
+    initial_qpos = _initial_qpos(model, indices, bases, math.radians(obj.yaw))
+    return Scene(
+        model=model,
+        xml=xml,
+        indices=indices,
+        outline=outline,
+        contact_points=contact_points,
+        robot_radius=robots.radius,
+        thickness=obj.thickness,
+        height=height,
+        mass=obj.mass,
+        inertia=props.inertia,
+        initial_qpos=initial_qpos,
+    )
+
+
+def _shape_object(spec: mujoco.MjSpec, body, shape: str, outline: np.ndarray, thickness: float):
+    """Replace the default slab geom by one of the scenario's shape (visual, massless)."""
+    slab = spec.geom("slab")
+    half = thickness / 2.0
+    if shape == "rectangle":
+        extent = outline.max(axis=0)
+        slab.type = mujoco.mjtGeom.mjGEOM_BOX
+        slab.size = [extent[0], extent[1], half]
+    elif shape == "disc":
+        slab.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        slab.size = [float(np.max(np.linalg.norm(outline, axis=1))), half, 0.0]
+    else:
+        triangles = shapes.triangulate(outline)
+        k = len(outline)
+        vertices = np.vstack(
+            [np.column_stack([outline, -half * np.ones(k)]), np.column_stack([outline, half * np.ones(k)])]
+        )
+        faces = [(a + k, b + k, c + k) for a, b, c in triangles]  # top
+        faces += [(a, c, b) for a, b, c in triangles]  # bottom
+        for j in range(k):  # sides
+            n = (j + 1) % k
+            faces += [(j, n, n + k), (j, n + k, j + k)]
+        spec.add_mesh(name="object_outline", uservert=vertices.ravel().tolist(), userface=np.ravel(faces).tolist())
+        slab.type = mujoco.mjtGeom.mjGEOM_MESH
+        slab.meshname = "object_outline"
+
+
+def _add_supports(spec, body, obj, outline, props, gravity: float) -> float:
+    """Skids (floor) or damped ball casters (platform) under the slab; returns the rest height."""
+    if obj.support == "floor":
+        skid = spec.find_default("object/skid")
+        radius = float(skid.geom.size[0])
+        inset = max(radius, 0.02)
+        points = shapes.interior_grid(outline, min(SKID_SPACING, _span(outline) / 2.0), inset)
+        if len(points) < 3:
+            points = np.array([[0.0, 0.0]])
+        z = -obj.thickness / 2.0
+        for k, p in enumerate(points):
+            body.add_geom(
+                default=skid, name=f"skid{k}", pos=[p[0], p[1], z], friction=[obj.mu_k, 0.0, 0.0]
+            )
+        return obj.thickness / 2.0 + radius
+    caster = spec.find_default("object/caster")
+    radius = float(caster.geom.size[0])
+    a, b = np.sqrt(props.second_moment)  # mean |p|^2 of the casters = J/M (Proposition 1)
+    positions = [(a, b), (-a, b), (-a, -b), (a, -b)]
+    damping = obj.mu_v * radius**2 / len(positions)
+    z = -obj.thickness / 2.0 - radius
+    for k, (x, y) in enumerate(positions):
+        wheel = body.add_body(name=f"caster{k}", pos=[x, y, z])
+        wheel.add_joint(default=caster, name=f"caster{k}", damping=[damping])
+        wheel.add_geom(default=caster, name=f"caster{k}")
+    del gravity
+    return obj.thickness / 2.0 + 2.0 * radius
+
+
+def _span(outline: np.ndarray) -> float:
+    return float(np.min(outline.max(axis=0) - outline.min(axis=0)))
+
+
+def _configure_robot(robot_spec: mujoco.MjSpec, robots) -> None:
+    chassis = robot_spec.geom("chassis")
+    chassis.size = [robots.radius, chassis.size[1], 0.0]
+    chassis.mass = robots.mass
+    for name in ("x", "y"):
+        robot_spec.actuator(name).ctrlrange = [-robots.max_force, robots.max_force]
+    robot_spec.actuator("yaw").ctrlrange = [-robots.max_torque, robots.max_torque]
+
+
+def _indices(model: mujoco.MjModel, count: int) -> SceneIndices:
+    def joint_qpos(name: str) -> int:
+        return int(model.jnt_qposadr[model.joint(name).id])
+
+    def joint_dof(name: str) -> int:
+        return int(model.jnt_dofadr[model.joint(name).id])
+
+    def sensor(name: str, width: int) -> np.ndarray:
+        adr = int(model.sensor_adr[model.sensor(name).id])
+        return np.arange(adr, adr + width)
+
+    robots = [f"robot{i}/" for i in range(1, count + 1)]
+    return SceneIndices(
+        object_qpos=np.array([joint_qpos(n) for n in ("x", "y", "z", "yaw")]),
+        object_qvel=np.array([joint_dof(n) for n in ("x", "y", "z", "yaw")]),
+        robot_qpos=np.array([[joint_qpos(p + n) for n in ("x", "y", "yaw")] for p in robots]),
+        actuator=np.array([[model.actuator(p + n).id for n in ("x", "y", "yaw")] for p in robots]),
+        force=np.array([sensor(p + "force", 3) for p in robots]),
+        torque=np.array([sensor(p + "torque", 3) for p in robots]),
+        contact_velocity=np.array([sensor(p + "contact_velocity", 3) for p in robots]),
+        angular_velocity=np.array([sensor(p + "angular_velocity", 3) for p in robots]),
+        position=np.array([sensor(p + "position", 3) for p in robots]),
+        yaw=np.array([sensor(p + "yaw", 1)[0] for p in robots]),
+        weld=np.array([model.equality(f"weld{i}").id for i in range(1, count + 1)]),
+    )
+
+
+def _initial_qpos(model, indices: SceneIndices, bases: np.ndarray, yaw: float) -> np.ndarray:
+    """qpos0 with the whole assembly turned by `yaw` about the object's centre."""
+    qpos = model.qpos0.copy()
+    qpos[indices.object_qpos[3]] = yaw
+    c, s = math.cos(yaw), math.sin(yaw)
+    turned = bases @ np.array([[c, s], [-s, c]])
+    qpos[indices.robot_qpos[:, 0]] = turned[:, 0] - bases[:, 0]
+    qpos[indices.robot_qpos[:, 1]] = turned[:, 1] - bases[:, 1]
+    qpos[indices.robot_qpos[:, 2]] = yaw
+    return qpos

@@ -1,0 +1,207 @@
+"""Planar object shapes: outlines, mass properties and attachment points.
+
+    outline = shape_outline("rectangle", (1.0, 0.6))      # (K, 2) counter-clockwise, metres
+    props = mass_properties(outline, mass=2.0)            # area, centroid, J about the centroid
+    r = perimeter_points(outline, 4, centrosymmetric=True)  # attachment points r_i
+
+Everything is in the object frame with the origin at the centroid (the centre of mass of a
+uniform slab), so that Assumption 3 reads sum(r_i) = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SHAPES = ("rectangle", "disc", "piano")
+
+# A grand piano's outline seen from above, in units of (length, width): the straight spine on
+# the left (y = -0.5), the keyboard at the front (x = -0.5) and the curved bentside.
+_PIANO_UNIT = np.array(
+    [
+        [-0.50, -0.50],
+        [0.50, -0.50],
+        [0.50, -0.38],
+        [0.42, -0.26],
+        [0.28, -0.12],
+        [0.12, 0.02],
+        [-0.02, 0.16],
+        [-0.14, 0.34],
+        [-0.26, 0.46],
+        [-0.38, 0.50],
+        [-0.50, 0.50],
+    ]
+)
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Mass properties of a uniform planar slab about its centroid."""
+
+    area: float  # m^2
+    centroid: np.ndarray  # (2,) in the frame the outline was given in
+    second_moment: np.ndarray  # (2,) mean x^2 and mean y^2 about the centroid, m^2
+    mass: float  # kg
+    inertia: float  # J, kg m^2, about the vertical axis through the centroid
+
+
+def shape_outline(shape: str, size: tuple[float, ...], *, disc_segments: int = 48) -> np.ndarray:
+    """The counter-clockwise outline (K, 2) of a named shape, centred on its centroid."""
+    if shape == "rectangle":
+        length, width = size
+        outline = 0.5 * np.array(
+            [[-length, -width], [length, -width], [length, width], [-length, width]]
+        )
+    elif shape == "disc":
+        (radius,) = size
+        angle = np.linspace(0.0, 2.0 * np.pi, disc_segments, endpoint=False)
+        outline = radius * np.column_stack([np.cos(angle), np.sin(angle)])
+    elif shape == "piano":
+        length, width = size
+        outline = _PIANO_UNIT * np.array([length, width])
+    else:
+        raise ValueError(f"unknown shape {shape!r} (known: {', '.join(SHAPES)})")
+    return outline - polygon_centroid(outline)
+
+
+def polygon_area(outline: np.ndarray) -> float:
+    """Signed area (positive when counter-clockwise)."""
+    x, y = outline[:, 0], outline[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def polygon_centroid(outline: np.ndarray) -> np.ndarray:
+    """Centroid of a simple polygon."""
+    x, y = outline[:, 0], outline[:, 1]
+    cross = x * np.roll(y, -1) - np.roll(x, -1) * y
+    area = 0.5 * np.sum(cross)
+    if abs(area) < 1e-12:
+        raise ValueError("the outline has zero area")
+    cx = np.sum((x + np.roll(x, -1)) * cross) / (6.0 * area)
+    cy = np.sum((y + np.roll(y, -1)) * cross) / (6.0 * area)
+    return np.array([cx, cy])
+
+
+def mass_properties(outline: np.ndarray, mass: float) -> MassProperties:
+    """Area, centroid and polar moment of inertia of a uniform slab with this outline."""
+    area = polygon_area(outline)
+    if area <= 0:
+        raise ValueError("the outline must be counter-clockwise with positive area")
+    centroid = polygon_centroid(outline)
+    p = outline - centroid
+    x, y = p[:, 0], p[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    # Second moments of area about the centroid (standard polygon formulas).
+    ixx = np.sum((y**2 + y * yn + yn**2) * cross) / 12.0  # integral of y^2
+    iyy = np.sum((x**2 + x * xn + xn**2) * cross) / 12.0  # integral of x^2
+    second_moment = np.array([iyy, ixx]) / area
+    return MassProperties(
+        area=area,
+        centroid=centroid,
+        second_moment=second_moment,
+        mass=mass,
+        inertia=mass * float(np.sum(second_moment)),
+    )
+
+
+def point_in_polygon(points: np.ndarray, outline: np.ndarray) -> np.ndarray:
+    """Boolean mask of the points (M, 2) strictly inside the outline (ray casting)."""
+    x, y = points[:, 0][:, None], points[:, 1][:, None]
+    x0, y0 = outline[:, 0][None, :], outline[:, 1][None, :]
+    x1, y1 = np.roll(outline[:, 0], -1)[None, :], np.roll(outline[:, 1], -1)[None, :]
+    crosses = (y0 > y) != (y1 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+    return np.sum(crosses & (x < x_at), axis=1) % 2 == 1
+
+
+def perimeter_points(
+    outline: np.ndarray, count: int, *, centrosymmetric: bool, start: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """`count` points equally spaced by arc length along the outline, and outward normals.
+
+    `start` is the arc-length fraction of the first point, measured from the point of the
+    outline straight ahead (+x) of the centroid. With `centrosymmetric=True` the points come
+    in opposite pairs (point k and point k + count/2 are half the perimeter apart), which on a
+    centrosymmetric outline satisfies Assumption 3, sum(r_i) = 0, exactly; a ValueError says
+    when that cannot hold (odd count on a non-disc, or an outline that is not centrosymmetric).
+    """
+    if count < 1:
+        raise ValueError("count must be >= 1")
+    edges = np.roll(outline, -1, axis=0) - outline
+    lengths = np.linalg.norm(edges, axis=1)
+    cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
+    perimeter = cumulative[-1]
+    origin = _arc_length_ahead(outline, edges, cumulative)
+    fractions = (origin / perimeter + start + np.arange(count) / count) % 1.0
+    s = fractions * perimeter
+    edge = np.clip(np.searchsorted(cumulative, s, side="right") - 1, 0, len(outline) - 1)
+    local = (s - cumulative[edge]) / lengths[edge]
+    points = outline[edge] + local[:, None] * edges[edge]
+    tangent = edges[edge] / lengths[edge][:, None]
+    normals = np.column_stack([tangent[:, 1], -tangent[:, 0]])  # outward for CCW outlines
+    if centrosymmetric:
+        imbalance = np.linalg.norm(points.sum(axis=0))
+        scale = np.max(np.linalg.norm(outline, axis=1))
+        if imbalance > 1e-9 * scale * count:
+            raise ValueError(
+                f"centrosymmetric placement is impossible here: sum r_i = {imbalance:.3g} m "
+                "(use an even robot count on a centrosymmetric shape, or placement 'uniform')"
+            )
+    return points, normals
+
+
+def _arc_length_ahead(outline: np.ndarray, edges: np.ndarray, cumulative: np.ndarray) -> float:
+    """Arc length at which the ray from the centroid along +x leaves the outline."""
+    for k, (p, e) in enumerate(zip(outline, edges, strict=True)):
+        if (p[1] <= 0.0 < p[1] + e[1]) or (p[1] + e[1] <= 0.0 < p[1]):
+            t = -p[1] / e[1]
+            if p[0] + t * e[0] > 0.0:
+                return float(cumulative[k] + t * np.linalg.norm(e))
+    return 0.0
+
+
+def interior_grid(outline: np.ndarray, spacing: float, inset: float) -> np.ndarray:
+    """Points of a square grid inside the outline, at least `inset` from its boundary."""
+    lo, hi = outline.min(axis=0) + inset, outline.max(axis=0) - inset
+    nx = max(int(np.floor((hi[0] - lo[0]) / spacing)) + 1, 1)
+    ny = max(int(np.floor((hi[1] - lo[1]) / spacing)) + 1, 1)
+    xs = np.linspace(lo[0], hi[0], nx) if nx > 1 else np.array([0.5 * (lo[0] + hi[0])])
+    ys = np.linspace(lo[1], hi[1], ny) if ny > 1 else np.array([0.5 * (lo[1] + hi[1])])
+    grid = np.array([[x, y] for x in xs for y in ys])
+    inside = point_in_polygon(grid, outline) & (_distance_to_boundary(grid, outline) >= inset)
+    return grid[inside]
+
+
+def _distance_to_boundary(points: np.ndarray, outline: np.ndarray) -> np.ndarray:
+    a = outline[None, :, :]
+    b = np.roll(outline, -1, axis=0)[None, :, :]
+    p = points[:, None, :]
+    ab = b - a
+    t = np.clip(np.sum((p - a) * ab, axis=2) / np.sum(ab * ab, axis=2), 0.0, 1.0)
+    closest = a + t[..., None] * ab
+    return np.min(np.linalg.norm(p - closest, axis=2), axis=1)
+
+
+def triangulate(outline: np.ndarray) -> np.ndarray:
+    """Ear-clipping triangulation of a simple CCW polygon: (K-2, 3) vertex indices."""
+    remaining = list(range(len(outline)))
+    triangles = []
+    guard = 0
+    while len(remaining) > 3 and guard < 10 * len(outline) ** 2:
+        guard += 1
+        for k in range(len(remaining)):
+            i, j, m = remaining[k - 1], remaining[k], remaining[(k + 1) % len(remaining)]
+            a, b, c = outline[i], outline[j], outline[m]
+            if (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) <= 0:
+                continue  # reflex corner
+            others = [outline[q] for q in remaining if q not in (i, j, m)]
+            if others and point_in_polygon(np.array(others), np.array([a, b, c])).any():
+                continue
+            triangles.append((i, j, m))
+            remaining.pop(k)
+            break
+    triangles.append(tuple(remaining))
+    return np.array(triangles, dtype=int)

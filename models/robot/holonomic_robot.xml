@@ -1,0 +1,60 @@
+<!-- Holonomic mobile robot with a force/torque-sensing wrist.
+
+  base   : planar base on slide x, slide y and hinge yaw (motors on all three), plus a passive
+           slide z so that the robot never carries the object's weight through the weld.
+           Gravity-compensated and collision-free: an ideal omnidirectional base whose wheels
+           neither slip nor resist (the paper's robots are pure force sources).
+  wrist  : jointless body at the attachment point, carrying the site `attachment` with the
+           force/torque sensors. The composer places the wrist at the object's perimeter and
+           welds the site to a site on the object (weld site1/site2, see README).
+
+  Sensors (all at the attachment site, the robot's own measurements):
+    force, torque     the wrench the robot exerts on the object (site frame)
+    contact_velocity  linear velocity of the attachment point (world frame)
+    angular_velocity  angular velocity of the wrist (world frame)
+    position          position of the attachment point (world frame)
+    yaw               the base's heading (joint encoder)
+-->
+<mujoco model="holonomic_robot">
+  <compiler angle="radian" autolimits="true"/>
+
+  <default>
+    <default class="robot">
+      <joint damping="0" armature="0"/>
+      <geom contype="0" conaffinity="0" group="1"/>
+      <motor ctrlrange="-100 100"/>
+      <default class="robot/yaw">
+        <motor ctrlrange="-20 20"/>
+      </default>
+    </default>
+  </default>
+
+  <worldbody>
+    <body name="base" childclass="robot" gravcomp="1">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="y" type="slide" axis="0 1 0"/>
+      <joint name="z" type="slide" axis="0 0 1"/>
+      <joint name="yaw" type="hinge" axis="0 0 1"/>
+      <geom name="chassis" type="cylinder" size="0.1 0.04" mass="3" rgba="0.2 0.45 0.8 1"/>
+      <body name="wrist" gravcomp="1">
+        <geom name="wrist" type="sphere" size="0.015" mass="0.01" rgba="0.9 0.9 0.9 1"/>
+        <site name="attachment" size="0.01"/>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <motor name="x" class="robot" joint="x"/>
+    <motor name="y" class="robot" joint="y"/>
+    <motor name="yaw" class="robot/yaw" joint="yaw"/>
+  </actuator>
+
+  <sensor>
+    <force name="force" site="attachment"/>
+    <torque name="torque" site="attachment"/>
+    <framelinvel name="contact_velocity" objtype="site" objname="attachment"/>
+    <frameangvel name="angular_velocity" objtype="site" objname="attachment"/>
+    <framepos name="position" objtype="site" objname="attachment"/>
+    <jointpos name="yaw" joint="yaw"/>
+  </sensor>
+</mujoco>

@@ -1,0 +1,669 @@
+"""Tests of the MCAP log (coop_manip.log): format, Foxglove compatibility, robustness."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import jsonschema
+import mujoco
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+import coop_manip
+from coop_manip import log as logmod
+from coop_manip.log import (
+    STATE_TOPICS,
+    TOPIC_OBJECT,
+    TOPIC_REFERENCE,
+    TOPIC_ROBOTS,
+    TOPIC_SCENE,
+    TOPIC_TF,
+    LogError,
+    LogSample,
+    LogWriter,
+    SceneGeometry,
+    log_summary,
+    read_log,
+)
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "log-format.md"
+
+MODEL_XML = """<mujoco model="log_test">
+  <worldbody>
+    <geom name="floor" type="plane" size="1 1 0.1"/>
+    <body name="object" pos="0 0 0.03">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <geom type="box" size="0.5 0.3 0.02" mass="2"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+SCENARIO = {"controller.kind": "cb-ants", "object.mass": "2.0", "robots.n": "3"}
+
+# Required fields of Foxglove's well-known message definitions (foxglove/schemas,
+# schemas/jsonschema/*.json), keyed by the path to the (sub)schema in our registered schemas.
+FOXGLOVE_SCENE_REQUIRED = {
+    (): ["deletions", "entities"],
+    ("deletions",): ["timestamp", "type", "id"],
+    ("entities",): [
+        "timestamp",
+        "frame_id",
+        "id",
+        "lifetime",
+        "frame_locked",
+        "metadata",
+        "arrows",
+        "cubes",
+        "spheres",
+        "cylinders",
+        "lines",
+        "triangles",
+        "texts",
+        "models",
+    ],
+    ("entities", "timestamp"): ["sec", "nsec"],
+    ("entities", "arrows"): [
+        "pose",
+        "shaft_length",
+        "shaft_diameter",
+        "head_length",
+        "head_diameter",
+        "color",
+    ],
+    ("entities", "arrows", "pose"): ["position", "orientation"],
+    ("entities", "arrows", "pose", "position"): ["x", "y", "z"],
+    ("entities", "arrows", "pose", "orientation"): ["x", "y", "z", "w"],
+    ("entities", "arrows", "color"): ["r", "g", "b", "a"],
+    ("entities", "cubes"): ["pose", "size", "color"],
+    ("entities", "spheres"): ["pose", "size", "color"],
+    ("entities", "cylinders"): ["pose", "size", "bottom_scale", "top_scale", "color"],
+    ("entities", "lines"): [
+        "type",
+        "pose",
+        "thickness",
+        "scale_invariant",
+        "points",
+        "color",
+        "colors",
+        "indices",
+    ],
+    ("entities", "triangles"): ["pose", "points", "color", "colors", "indices"],
+    ("entities", "texts"): ["pose", "billboard", "font_size", "scale_invariant", "color", "text"],
+    ("entities", "models"): [
+        "pose",
+        "scale",
+        "color",
+        "override_color",
+        "url",
+        "media_type",
+        "data",
+    ],
+}
+FOXGLOVE_TF_REQUIRED = {
+    (): ["transforms"],
+    ("transforms",): ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
+    ("transforms", "translation"): ["x", "y", "z"],
+    ("transforms", "rotation"): ["x", "y", "z", "w"],
+}
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+
+
+def make_geometry(n: int) -> SceneGeometry:
+    angles = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    return SceneGeometry(
+        outline=np.array([[-0.5, -0.3], [0.5, -0.3], [0.5, 0.3], [-0.5, 0.3]]),
+        thickness=0.04,
+        height=0.03,
+        contact_points=np.column_stack([0.5 * np.cos(angles), 0.3 * np.sin(angles)]),
+        robot_radius=0.1,
+        robot_ids=tuple(range(1, n + 1)),
+    )
+
+
+def make_samples(n: int, count: int = 100, seed: int = 0, dt: float = 0.02) -> list[LogSample]:
+    rng = np.random.default_rng(seed)
+    samples = []
+    for k in range(count):
+        torque = np.zeros(n)
+        torque[0] = rng.normal()
+        samples.append(
+            LogSample(
+                t=k * dt,
+                object_position=rng.normal(size=2),
+                object_yaw=float(rng.normal()),
+                object_velocity=rng.normal(size=2),
+                object_omega=float(rng.normal()),
+                reference_position=rng.normal(size=2),
+                reference_velocity=rng.normal(size=2),
+                roles=["leader"] + ["follower"] * (n - 1),
+                force_command=rng.normal(size=(n, 2)) * 5,
+                force_measured=rng.normal(size=(n, 2)) * 5,
+                contact_velocity=rng.normal(size=(n, 2)),
+                torque_command=torque,
+                robot_position=rng.normal(size=(n, 2)),
+                robot_yaw=rng.normal(size=n),
+            )
+        )
+    return samples
+
+
+def write_log(path: Path, samples: list[LogSample], n: int, **kwargs) -> Path:
+    with LogWriter(
+        path, scenario=SCENARIO, model_xml=MODEL_XML, geometry=make_geometry(n), **kwargs
+    ) as writer:
+        for sample in samples:
+            writer.write(sample)
+        writer.add_metadata("summary", {"success": "true", "ticks": str(len(samples))})
+    return path
+
+
+def stack(samples: list[LogSample], name: str) -> np.ndarray:
+    return np.array([getattr(s, name) for s in samples], dtype=float)
+
+
+def subschema(schema: dict, path: tuple[str, ...]) -> dict:
+    for key in path:
+        schema = schema["properties"][key]
+        if schema.get("type") == "array":
+            schema = schema["items"]
+    return schema
+
+
+def foxglove_parse(schema: dict, where: str = "") -> None:
+    """The JSON-schema rules of Foxglove's parser (packages/mcap-support parseJsonSchema.ts)."""
+    assert schema.get("type") == "object", where
+    for name, field in schema["properties"].items():
+        here = f"{where}.{name}"
+        if "oneOf" in field:
+            assert all(isinstance(alt.get("const"), int) for alt in field["oneOf"]), here
+            continue
+        kind = field.get("type")
+        assert kind in ("boolean", "string", "number", "integer", "object", "array"), here
+        if kind == "string":
+            assert field.get("contentEncoding") in (None, "base64"), here
+        elif kind == "object":
+            foxglove_parse(field, here)
+        elif kind == "array":
+            item = field["items"].get("type")
+            assert item in ("boolean", "string", "number", "integer", "object"), (
+                f"{here}: Foxglove rejects arrays of {item!r}"
+            )
+            if item == "object":
+                foxglove_parse(field["items"], here)
+
+
+# Foxglove message-path elements: `.name` with at most one `[index]` (no 2-D arrays).
+_PATH_ELEMENT = re.compile(r"\.([A-Za-z0-9_-]+)(?:\[(\d+)\])?")
+
+
+def resolve_message_path(message: dict, path: str) -> object:
+    """Evaluate a Foxglove message path (the part after the topic) on a decoded message."""
+    pos, elements = 0, []
+    while pos < len(path):
+        m = _PATH_ELEMENT.match(path, pos)
+        if m is None:
+            raise ValueError(f"not a Foxglove message path: {path!r} at {path[pos:]!r}")
+        elements.append(m.groups())
+        pos = m.end()
+    value = message
+    for name, index in elements:
+        value = value[name]
+        if index is not None:
+            value = value[int(index)]
+    return value
+
+
+def validators(path: Path) -> dict[str, jsonschema.protocols.Validator]:
+    with open(path, "rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    out = {}
+    for ch in summary.channels.values():
+        schema = json.loads(summary.schemas[ch.schema_id].data)
+        cls = jsonschema.validators.validator_for(schema)
+        cls.check_schema(schema)
+        out[ch.topic] = cls(schema)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# format
+
+
+@pytest.mark.parametrize("n", [3, 50])
+def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
+    samples = make_samples(n)
+    path = write_log(tmp_path / "run.mcap", samples, n)
+
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        expected = {
+            TOPIC_OBJECT: "coop_manip.ObjectState",
+            TOPIC_ROBOTS: "coop_manip.RobotsState",
+            TOPIC_REFERENCE: "coop_manip.LeaderReference",
+            TOPIC_SCENE: "foxglove.SceneUpdate",
+            TOPIC_TF: "foxglove.FrameTransforms",
+        }
+        channels = {ch.topic: ch for ch in summary.channels.values()}
+        assert set(channels) == set(expected)
+        for topic, name in expected.items():
+            ch = channels[topic]
+            assert ch.message_encoding == "json"
+            assert summary.schemas[ch.schema_id].name == name
+            assert summary.schemas[ch.schema_id].encoding == "jsonschema"
+            assert summary.statistics.channel_message_counts[ch.id] == len(samples)
+        check = validators(path)
+        seen = dict.fromkeys(expected, 0)
+        for schema, channel, message in reader.iter_messages():
+            decoded = json.loads(message.data)
+            check[channel.topic].validate(decoded)
+            if channel.topic in STATE_TOPICS:  # no undocumented fields
+                assert list(decoded) == list(json.loads(schema.data)["properties"])
+                assert message.log_time == message.publish_time == round(decoded["t"] * 1e9)
+            seen[channel.topic] += 1
+        assert seen == dict.fromkeys(expected, len(samples))
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        attachments = list(reader.iter_attachments())
+
+    assert metadata["scenario"] == SCENARIO
+    assert metadata["coop_manip"] == {
+        "format_version": "1",
+        "coop_manip": coop_manip.__version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+    }
+    assert [(a.name, a.media_type) for a in attachments] == [("model.xml", "application/xml")]
+    mujoco.MjModel.from_xml_string(attachments[0].data.decode())
+
+    log = read_log(path)
+    assert log.complete
+    assert log.scenario == SCENARIO
+    assert log.versions["format_version"] == "1"
+    assert log.metadata["summary"] == {"success": "true", "ticks": str(len(samples))}
+    mujoco.MjModel.from_xml_string(log.model_xml)
+    assert log.message_counts == dict.fromkeys(expected, len(samples))
+    assert log.extra == {}
+
+    t = stack(samples, "t")
+    for key, name in [
+        ("position", "object_position"),
+        ("yaw", "object_yaw"),
+        ("velocity", "object_velocity"),
+        ("omega", "object_omega"),
+    ]:
+        np.testing.assert_array_equal(log.object[key], stack(samples, name))
+    np.testing.assert_array_equal(log.object["t"], t)
+    np.testing.assert_array_equal(log.reference["t"], t)
+    np.testing.assert_array_equal(log.reference["position"], stack(samples, "reference_position"))
+    np.testing.assert_array_equal(log.reference["velocity"], stack(samples, "reference_velocity"))
+    r = log.robots
+    np.testing.assert_array_equal(r["t"], t)
+    np.testing.assert_array_equal(r["id"], np.arange(1, n + 1))
+    assert r["role"].shape == (len(samples), n)
+    assert (r["role"][:, 0] == "leader").all() and (r["role"][:, 1:] == "follower").all()
+    for key, name in [
+        ("force_command", "force_command"),
+        ("force_measured", "force_measured"),
+        ("contact_velocity", "contact_velocity"),
+        ("torque_command", "torque_command"),
+        ("position", "robot_position"),
+        ("yaw", "robot_yaw"),
+    ]:
+        expected_values = stack(samples, name)
+        assert r[key].shape == expected_values.shape, key
+        np.testing.assert_array_equal(r[key], expected_values, err_msg=key)
+
+
+def test_schemas_parse_with_foxglove_rules() -> None:
+    for topic, (name, schema) in logmod.schemas().items():
+        assert schema["title"] == name, topic
+        foxglove_parse(schema, topic)
+    nested = {"type": "object", "properties": {"f": {"type": "array", "items": {"type": "array"}}}}
+    with pytest.raises(AssertionError):  # the rule that rules out [[fx, fy], ...]
+        foxglove_parse(nested)
+
+
+def test_foxglove_schemas_match_foxglove_definitions(tmp_path: Path) -> None:
+    path = write_log(tmp_path / "run.mcap", make_samples(3, 5), 3)
+    with open(path, "rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    registered = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
+    assert registered[TOPIC_SCENE].name == "foxglove.SceneUpdate"
+    assert registered[TOPIC_TF].name == "foxglove.FrameTransforms"
+    for topic, required in [
+        (TOPIC_SCENE, FOXGLOVE_SCENE_REQUIRED),
+        (TOPIC_TF, FOXGLOVE_TF_REQUIRED),
+    ]:
+        assert registered[topic].encoding == "jsonschema"
+        schema = json.loads(registered[topic].data)
+        for where, fields in required.items():
+            sub = subschema(schema, where)
+            assert set(fields) <= set(sub["properties"]), (topic, where)
+            assert set(fields) <= set(sub.get("required", [])), (topic, where)
+    entity = subschema(json.loads(registered[TOPIC_SCENE].data), ("entities",))
+    assert entity["title"] == "foxglove.SceneEntity"
+    assert entity["properties"]["cylinders"]["items"]["title"] == "foxglove.CylinderPrimitive"
+    assert entity["properties"]["arrows"]["items"]["title"] == "foxglove.ArrowPrimitive"
+    lines = entity["properties"]["lines"]["items"]["properties"]["type"]
+    assert [(alt["title"], alt["const"]) for alt in lines["oneOf"]] == [
+        ("LINE_STRIP", 0),
+        ("LINE_LOOP", 1),
+        ("LINE_LIST", 2),
+    ]
+
+
+def test_scene_and_tf_content(tmp_path: Path) -> None:
+    n = 4
+    samples = make_samples(n, 10)
+    geometry = make_geometry(n)
+    path = write_log(tmp_path / "run.mcap", samples, n, force_arrow_scale=0.1)
+    log = read_log(path, topics=[TOPIC_SCENE, TOPIC_TF])
+    assert set(log.extra) == {TOPIC_SCENE, TOPIC_TF}
+    assert len(log.object["t"]) == 0  # only the asked topics are decoded
+    for sample, scene, tf in zip(samples, log.extra[TOPIC_SCENE], log.extra[TOPIC_TF], strict=True):
+        ns = round(sample.t * 1e9)
+        stamp = {"sec": ns // 10**9, "nsec": ns % 10**9}
+        frames = {"world"} | {x["child_frame_id"] for x in tf["transforms"]}
+        assert [x["child_frame_id"] for x in tf["transforms"]] == ["object"] + [
+            f"robot_{i}" for i in range(1, n + 1)
+        ]
+        assert all(
+            x["parent_frame_id"] == "world" and x["timestamp"] == stamp for x in tf["transforms"]
+        )
+        obj_tf = tf["transforms"][0]
+        assert obj_tf["translation"]["x"] == pytest.approx(sample.object_position[0], abs=1e-5)
+        assert obj_tf["rotation"]["z"] == pytest.approx(math.sin(sample.object_yaw / 2), abs=1e-5)
+
+        entities = scene["entities"]
+        assert [e["id"] for e in entities] == ["object"] + [f"robot_{i}" for i in range(1, n + 1)]
+        assert all(e["frame_id"] in frames and e["timestamp"] == stamp for e in entities)
+        slab = entities[0]
+        assert slab["triangles"] and slab["lines"] and len(slab["triangles"][0]["points"]) % 3 == 0
+        c, s = math.cos(sample.object_yaw), math.sin(sample.object_yaw)
+        colors = set()
+        for i, e in enumerate(entities[1:]):
+            (cyl,) = e["cylinders"]
+            (arrow,) = e["arrows"]
+            assert cyl["pose"]["position"]["x"] == pytest.approx(
+                sample.robot_position[i, 0], abs=1e-5
+            )
+            assert cyl["size"]["x"] == pytest.approx(2 * geometry.robot_radius)
+            rx, ry = geometry.contact_points[i]
+            tail = arrow["pose"]["position"]
+            assert tail["x"] == pytest.approx(sample.object_position[0] + c * rx - s * ry, abs=1e-5)
+            assert tail["y"] == pytest.approx(sample.object_position[1] + s * rx + c * ry, abs=1e-5)
+            length = arrow["shaft_length"] + arrow["head_length"]
+            force = np.hypot(*sample.force_measured[i])
+            assert length == pytest.approx(0.1 * force, abs=1e-4)
+            q = arrow["pose"]["orientation"]
+            heading = 2 * math.atan2(q["z"], q["w"])
+            fx, fy = sample.force_measured[i]
+            along = math.cos(heading) * fx + math.sin(heading) * fy
+            across = math.cos(heading) * fy - math.sin(heading) * fx
+            assert along == pytest.approx(force, rel=1e-3) and abs(across) < 1e-3 * force
+            colors.add((i == 0, tuple(cyl["color"].values())))
+        assert len({color for _, color in colors}) == 2  # leader has its own colour
+
+
+def test_triangulation_of_concave_outline() -> None:
+    l_shape = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)
+    tris = logmod._triangulate(l_shape)
+    assert len(tris) == 4
+
+    def area(a: int, b: int, c: int) -> float:
+        (x1, y1), (x2, y2) = l_shape[b] - l_shape[a], l_shape[c] - l_shape[a]
+        return 0.5 * (x1 * y2 - x2 * y1)
+
+    assert all(area(*tri) > 0 for tri in tris)
+    assert sum(area(*tri) for tri in tris) == pytest.approx(3.0)
+    clockwise = logmod._ccw(l_shape[::-1])
+    np.testing.assert_array_equal(clockwise, l_shape[::-1][::-1])
+
+
+def test_documented_message_paths_resolve(tmp_path: Path) -> None:
+    n = 3
+    samples = make_samples(n, 2)
+    path = write_log(tmp_path / "run.mcap", samples, n)
+    with open(path, "rb") as f:
+        first = {}
+        for _, channel, message in make_reader(f).iter_messages():
+            first.setdefault(channel.topic, json.loads(message.data))
+    s = samples[0]
+    assert (
+        resolve_message_path(first[TOPIC_ROBOTS], ".force_measured.x[0]") == s.force_measured[0, 0]
+    )
+    assert (
+        resolve_message_path(first[TOPIC_ROBOTS], ".force_measured.y[2]") == s.force_measured[2, 1]
+    )
+    assert resolve_message_path(first[TOPIC_OBJECT], ".position.x") == s.object_position[0]
+    with pytest.raises(ValueError):  # Foxglove paths take one index per field
+        resolve_message_path(first[TOPIC_ROBOTS], ".force_measured[0][0]")
+    doc_paths = re.findall(
+        r"(/(?:object|robots|leader)/[a-z]+)((?:\.[A-Za-z_]+(?:\[\d+\])?)+)", DOCS.read_text()
+    )
+    assert len(doc_paths) >= 5
+    for topic, message_path in doc_paths:
+        value = resolve_message_path(first[topic], message_path)
+        assert isinstance(value, (int, float, str)), (topic, message_path)
+
+
+def test_foxglove_false_writes_state_channels_only(tmp_path: Path) -> None:
+    path = write_log(tmp_path / "run.mcap", make_samples(3, 5), 3, foxglove=False)
+    summary = log_summary(path)
+    assert list(summary["topics"]) == list(STATE_TOPICS)
+
+
+def test_non_finite_values_become_null(tmp_path: Path) -> None:
+    samples = make_samples(3, 3)
+    samples[1].force_measured[2, 0] = np.nan
+    samples[1].object_omega = math.inf
+    path = write_log(tmp_path / "run.mcap", samples, 3)
+
+    def no_constants(name: str) -> None:
+        raise AssertionError(f"invalid JSON constant {name}")
+
+    with open(path, "rb") as f:
+        for _, _, message in make_reader(f).iter_messages():
+            json.loads(message.data, parse_constant=no_constants)
+    log = read_log(path)
+    assert np.isnan(log.robots["force_measured"][1, 2, 0])
+    assert np.isnan(log.object["omega"][1])
+    assert np.isfinite(log.robots["force_measured"][[0, 2]]).all()
+
+
+def test_write_rejects_bad_samples_without_writing(tmp_path: Path) -> None:
+    samples = make_samples(3, 3)
+    with LogWriter(
+        tmp_path / "run.mcap", scenario={}, model_xml=MODEL_XML, geometry=make_geometry(3)
+    ) as writer:
+        writer.write(samples[1])
+        bad = make_samples(3, 1)[0]
+        bad.t = 1.0
+        bad.force_command = np.zeros((2, 2))
+        with pytest.raises(ValueError, match="force_command"):
+            writer.write(bad)
+        with pytest.raises(ValueError, match="backwards"):
+            writer.write(samples[0])
+        with pytest.raises(TypeError):
+            writer.add_metadata("bad", {"n": 3})  # type: ignore[dict-item]
+    with pytest.raises(ValueError, match="closed"):
+        writer.write(samples[2])
+    writer.close()  # idempotent
+    assert read_log(tmp_path / "run.mcap").message_counts[TOPIC_ROBOTS] == 1
+
+
+# --------------------------------------------------------------------------------------------
+# robustness
+
+
+@pytest.mark.parametrize("error", [RuntimeError("boom"), KeyboardInterrupt()])
+def test_writer_closes_on_exception(tmp_path: Path, error: BaseException) -> None:
+    path = tmp_path / "run.mcap"
+    samples = make_samples(3, 20)
+    geometry = make_geometry(3)
+    with (
+        pytest.raises(type(error)),
+        LogWriter(path, scenario=SCENARIO, model_xml=MODEL_XML, geometry=geometry) as w,
+    ):
+        for sample in samples[:7]:
+            w.write(sample)
+        raise error
+    assert w.closed
+    with open(path, "rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    assert summary is not None
+    assert summary.statistics.message_count == 7 * 5
+    log = read_log(path)
+    assert log.complete and len(log.robots["t"]) == 7
+
+
+def test_cut_file_reads_complete_chunks(tmp_path: Path) -> None:
+    samples = make_samples(3, 100)
+    path = write_log(tmp_path / "run.mcap", samples, 3, chunk_size=4096)
+    data = path.read_bytes()
+    chunks = log_summary(path)["chunk_count"]
+    assert chunks > 10
+    times = stack(samples, "t")
+    offsets = [int(len(data) * f) for f in (0.3, 0.5, 0.77, 0.9)] + [len(data) - 1, len(data) - 40]
+    for offset in offsets:
+        cut = tmp_path / f"cut_{offset}.mcap"
+        cut.write_bytes(data[:offset])
+        log = read_log(cut)
+        assert not log.complete
+        assert log.scenario == SCENARIO and log.model_xml == MODEL_XML
+        for group in (log.object, log.robots, log.reference):
+            k = len(group["t"])
+            np.testing.assert_array_equal(group["t"], times[:k])
+        k = len(log.robots["t"])
+        assert 0 < k <= 100
+        if offset >= len(data) - 40:
+            assert k == 100  # a cut in the summary section loses no data
+        elif offset <= len(data) // 2:
+            assert k < 100
+        assert abs(len(log.object["t"]) - k) <= 1  # a tick may straddle the last chunk boundary
+        forces = stack(samples, "force_measured")[:k]
+        np.testing.assert_array_equal(log.robots["force_measured"], forces)
+        k_object = len(log.object["t"])
+        positions = stack(samples, "object_position")[:k_object]
+        np.testing.assert_array_equal(log.object["position"], positions)
+        assert log.message_counts[TOPIC_ROBOTS] == k
+        summary = log_summary(cut)
+        assert summary["complete"] is False and summary["metadata"]["scenario"] == SCENARIO
+        assert summary["attachments"] == ["model.xml"]
+    assert len(read_log(tmp_path / f"cut_{offsets[0]}.mcap").robots["t"]) < len(
+        read_log(tmp_path / f"cut_{offsets[3]}.mcap").robots["t"]
+    )
+
+
+def test_cut_before_first_chunk_and_garbage_raise_log_error(tmp_path: Path) -> None:
+    path = write_log(tmp_path / "run.mcap", make_samples(3, 100), 3, chunk_size=4096)
+    data = path.read_bytes()
+    cases = {
+        "empty.mcap": b"",
+        "random.mcap": np.random.default_rng(1).bytes(5000),
+        "magic_only.mcap": data[:8],
+        "header_only.mcap": data[:200],
+        "text.mcap": b"hello, not a log\n" * 10,
+    }
+    for name, content in cases.items():
+        bad = tmp_path / name
+        bad.write_bytes(content)
+        with pytest.raises(LogError) as info:
+            read_log(bad)
+        message = str(info.value)
+        assert "\n" not in message and name in message, message
+        if name in ("empty.mcap", "random.mcap", "text.mcap"):
+            with pytest.raises(LogError):
+                log_summary(bad)
+
+
+def test_unsupported_format_version(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(logmod, "FORMAT_VERSION", "2")
+    path = write_log(tmp_path / "run.mcap", make_samples(3, 2), 3)
+    monkeypatch.undo()
+    with pytest.raises(LogError, match="version '2'"):
+        read_log(path)
+
+
+def test_log_summary_matches_counts(tmp_path: Path) -> None:
+    samples = make_samples(5, 40)
+    path = write_log(tmp_path / "run.mcap", samples, 5)
+    summary = log_summary(path)
+    assert summary["complete"] is True
+    assert summary["format_version"] == "1"
+    assert summary["topics"] == {
+        TOPIC_OBJECT: {
+            "schema": "coop_manip.ObjectState",
+            "message_encoding": "json",
+            "message_count": 40,
+        },
+        TOPIC_ROBOTS: {
+            "schema": "coop_manip.RobotsState",
+            "message_encoding": "json",
+            "message_count": 40,
+        },
+        TOPIC_REFERENCE: {
+            "schema": "coop_manip.LeaderReference",
+            "message_encoding": "json",
+            "message_count": 40,
+        },
+        TOPIC_TF: {
+            "schema": "foxglove.FrameTransforms",
+            "message_encoding": "json",
+            "message_count": 40,
+        },
+        TOPIC_SCENE: {
+            "schema": "foxglove.SceneUpdate",
+            "message_encoding": "json",
+            "message_count": 40,
+        },
+    }
+    assert summary["message_count"] == 200
+    assert summary["start_time"] == 0.0
+    assert summary["end_time"] == pytest.approx(samples[-1].t)
+    assert summary["duration"] == pytest.approx(samples[-1].t)
+    assert set(summary["metadata"]) == {"scenario", "coop_manip", "summary"}
+    assert summary["attachments"] == ["model.xml"]
+    assert read_log(path).message_counts == {
+        topic: info["message_count"] for topic, info in summary["topics"].items()
+    }
+
+
+def test_empty_log_is_complete(tmp_path: Path) -> None:
+    path = write_log(tmp_path / "run.mcap", [], 3)
+    log = read_log(path)
+    assert log.complete and log.message_counts == dict.fromkeys(log.message_counts, 0)
+    assert log.robots["force_measured"].shape == (0, 0, 2)
+    assert log.object["position"].shape == (0, 2)
+    assert log_summary(path)["start_time"] is None
+
+
+def test_same_samples_give_identical_bytes(tmp_path: Path) -> None:
+    samples = make_samples(4, 60)
+    a = write_log(tmp_path / "a.mcap", samples, 4, chunk_size=8192)
+    b = write_log(tmp_path / "b.mcap", samples, 4, chunk_size=8192)
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_corrupt_chunk_reads_the_chunks_before_it(tmp_path: Path) -> None:
+    samples = make_samples(3, 100)
+    path = write_log(tmp_path / "run.mcap", samples, 3, chunk_size=4096)
+    data = bytearray(path.read_bytes())
+    for fraction in (0.2, 0.4, 0.6):
+        corrupt = bytearray(data)
+        corrupt[int(len(data) * fraction)] ^= 0xFF
+        bad = tmp_path / f"corrupt_{fraction}.mcap"
+        bad.write_bytes(bytes(corrupt))
+        log = read_log(bad)
+        k = len(log.robots["t"])
+        assert not log.complete and 0 < k < 100
+        np.testing.assert_array_equal(log.robots["t"], stack(samples, "t")[:k])
