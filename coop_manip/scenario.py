@@ -290,7 +290,13 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "Leader force law: eq. 10 exactly (`paper`) or eq. 10 with integral action (`pi`).",
             choices=("paper", "pi"),
         ),
-        "leader.gain": _key(FLOAT, 6.0, "K_p of eq. 10.", "N s/m", gt=0),
+        "leader.gain": _key(
+            FLOAT,
+            30.0,
+            "K_p of eq. 10 (the paper's scripts use 6 for massless robots).",
+            "N s/m",
+            gt=0,
+        ),
         "leader.integral_gain": _key(FLOAT, 20.0, "Integral gain (law = pi).", "N/m", ge=0),
         "leader.position_gain": _key(
             FLOAT, 1.0, "Path correction added to the desired velocity.", "1/s", ge=0

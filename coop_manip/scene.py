@@ -13,6 +13,8 @@ point, not at the object's centre). Robot 1 is the leader.
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
+from copy import deepcopy
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,7 +25,10 @@ from coop_manip import shapes
 from coop_manip.scenario import Scenario
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
-SCENE_FILES = {"floor": MODELS / "cb_ants" / "scene.xml", "platform": MODELS / "p_ants" / "scene.xml"}
+SCENE_FILES = {
+    "floor": MODELS / "cb_ants" / "scene.xml",
+    "platform": MODELS / "p_ants" / "scene.xml",
+}
 ROBOT_FILE = MODELS / "robot" / "holonomic_robot.xml"
 
 WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the default 2 ms
@@ -38,6 +43,7 @@ class SceneIndices:
     object_qpos: np.ndarray  # (4,) x, y, z, yaw
     object_qvel: np.ndarray  # (4,)
     robot_qpos: np.ndarray  # (N, 3) x, y, yaw
+    robot_body: np.ndarray  # (N,) body ids of the robot bases
     actuator: np.ndarray  # (N, 3) x, y, yaw motors
     force: np.ndarray  # (N, 3) sensordata rows of the wrist force sensor (site frame)
     torque: np.ndarray  # (N, 3)
@@ -101,29 +107,11 @@ def build_scene(scenario: Scenario) -> Scene:
     body.ipos = [0.0, 0.0, 0.0]
     body.explicitinertial = True
 
-    robot_spec = mujoco.MjSpec.from_file(str(ROBOT_FILE))
-    _configure_robot(robot_spec, robots)
-    spec.copy_during_attach = True
     bases = contact_points + normals * (robots.radius + GAP)
-    for i, (r, base) in enumerate(zip(contact_points, bases, strict=True), start=1):
-        prefix = f"robot{i}/"
-        frame = spec.worldbody.add_frame(pos=[base[0], base[1], height])
-        spec.attach(robot_spec, prefix=prefix, frame=frame)
-        spec.body(prefix + "wrist").pos = [r[0] - base[0], r[1] - base[1], 0.0]
-        body.add_site(name=f"contact{i}", pos=[r[0], r[1], 0.0], size=[0.01, 0, 0])
-        spec.add_equality(
-            name=f"weld{i}",
-            type=mujoco.mjtEq.mjEQ_WELD,
-            objtype=mujoco.mjtObj.mjOBJ_SITE,
-            name1=prefix + "attachment",
-            name2=f"contact{i}",
-            solref=list(WELD_SOLREF),
-        )
-        if i == 1:
-            spec.geom(prefix + "chassis").rgba = [0.85, 0.2, 0.2, 1.0]
-
-    model = spec.compile()
-    xml = spec.to_xml()
+    for i, r in enumerate(contact_points, start=1):
+        body.add_site(name=f"contact{i}", pos=[r[0], r[1], 0.0], size=[0.01, 0.0, 0.0])
+    xml = _attach_robots(spec.to_xml(), robots, contact_points, bases, height)
+    model = mujoco.MjModel.from_xml_string(xml)
     indices = _indices(model, robots.count)
     initial_qpos = _initial_qpos(model, indices, bases, math.radians(obj.yaw))
     return Scene(
@@ -156,14 +144,21 @@ def _shape_object(spec: mujoco.MjSpec, body, shape: str, outline: np.ndarray, th
         triangles = shapes.triangulate(outline)
         k = len(outline)
         vertices = np.vstack(
-            [np.column_stack([outline, -half * np.ones(k)]), np.column_stack([outline, half * np.ones(k)])]
+            [
+                np.column_stack([outline, -half * np.ones(k)]),
+                np.column_stack([outline, half * np.ones(k)]),
+            ]
         )
         faces = [(a + k, b + k, c + k) for a, b, c in triangles]  # top
         faces += [(a, c, b) for a, b, c in triangles]  # bottom
         for j in range(k):  # sides
             n = (j + 1) % k
             faces += [(j, n, n + k), (j, n + k, j + k)]
-        spec.add_mesh(name="object_outline", uservert=vertices.ravel().tolist(), userface=np.ravel(faces).tolist())
+        spec.add_mesh(
+            name="object_outline",
+            uservert=vertices.ravel().tolist(),
+            userface=np.ravel(faces).tolist(),
+        )
         slab.type = mujoco.mjtGeom.mjGEOM_MESH
         slab.meshname = "object_outline"
 
@@ -201,13 +196,74 @@ def _span(outline: np.ndarray) -> float:
     return float(np.min(outline.max(axis=0) - outline.min(axis=0)))
 
 
-def _configure_robot(robot_spec: mujoco.MjSpec, robots) -> None:
-    chassis = robot_spec.geom("chassis")
-    chassis.size = [robots.radius, chassis.size[1], 0.0]
-    chassis.mass = robots.mass
-    for name in ("x", "y"):
-        robot_spec.actuator(name).ctrlrange = [-robots.max_force, robots.max_force]
-    robot_spec.actuator("yaw").ctrlrange = [-robots.max_torque, robots.max_torque]
+# Attributes of the robot model that name an element of the robot (prefixed per copy).
+_NAME_ATTRIBUTES = {"name", "joint", "site", "objname", "body", "target"}
+
+
+def _attach_robots(
+    scene_xml: str, robots, contact_points: np.ndarray, bases: np.ndarray, height: float
+) -> str:
+    """Insert N copies of the robot model into the scene and weld each wrist to its contact.
+
+    This works on the MJCF text (ElementTree): attaching 1000 robots with MjSpec.attach and
+    writing the result back with MjSpec.to_xml grows quadratically (minutes at N=1000), while
+    the text route builds and compiles a 1000-robot scene in about a second.
+    """
+    root = ET.fromstring(scene_xml)
+    robot = ET.parse(ROBOT_FILE).getroot()
+    defaults = root.find("default")
+    if defaults is None:
+        defaults = ET.SubElement(root, "default")
+    for element in robot.find("default"):
+        defaults.append(element)
+    worldbody = root.find("worldbody")
+    actuators = _section(root, "actuator")
+    sensors = _section(root, "sensor")
+    equalities = _section(root, "equality")
+
+    template = robot.find("worldbody/body")
+    template.find("geom[@name='chassis']").set("size", f"{robots.radius:.9g} 0.04")
+    template.find("geom[@name='chassis']").set("mass", f"{robots.mass:.9g}")
+    for motor in robot.find("actuator"):
+        limit = robots.max_torque if motor.get("joint") == "yaw" else robots.max_force
+        motor.set("ctrlrange", f"{-limit:.9g} {limit:.9g}")
+    weld_solref = f"{WELD_SOLREF[0]:.9g} {WELD_SOLREF[1]:.9g}"
+    for i, (r, base) in enumerate(zip(contact_points, bases, strict=True), start=1):
+        prefix = f"robot{i}/"
+        body = _prefixed(template, prefix)
+        body.set("pos", f"{base[0]:.9g} {base[1]:.9g} {height:.9g}")
+        wrist = body.find("body")
+        wrist.set("pos", f"{r[0] - base[0]:.9g} {r[1] - base[1]:.9g} 0")
+        if i == 1:
+            body.find("geom").set("rgba", "0.85 0.2 0.2 1")
+        worldbody.append(body)
+        for element in robot.find("actuator"):
+            actuators.append(_prefixed(element, prefix))
+        for element in robot.find("sensor"):
+            sensors.append(_prefixed(element, prefix))
+        ET.SubElement(
+            equalities,
+            "weld",
+            name=f"weld{i}",
+            site1=prefix + "attachment",
+            site2=f"contact{i}",
+            solref=weld_solref,
+        )
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode")
+
+
+def _section(root: ET.Element, tag: str) -> ET.Element:
+    found = root.find(tag)
+    return found if found is not None else ET.SubElement(root, tag)
+
+
+def _prefixed(element: ET.Element, prefix: str) -> ET.Element:
+    copy = deepcopy(element)
+    for node in copy.iter():
+        for attribute in _NAME_ATTRIBUTES.intersection(node.keys()):
+            node.set(attribute, prefix + node.get(attribute))
+    return copy
 
 
 def _indices(model: mujoco.MjModel, count: int) -> SceneIndices:
@@ -226,6 +282,7 @@ def _indices(model: mujoco.MjModel, count: int) -> SceneIndices:
         object_qpos=np.array([joint_qpos(n) for n in ("x", "y", "z", "yaw")]),
         object_qvel=np.array([joint_dof(n) for n in ("x", "y", "z", "yaw")]),
         robot_qpos=np.array([[joint_qpos(p + n) for n in ("x", "y", "yaw")] for p in robots]),
+        robot_body=np.array([model.body(p + "base").id for p in robots]),
         actuator=np.array([[model.actuator(p + n).id for n in ("x", "y", "yaw")] for p in robots]),
         force=np.array([sensor(p + "force", 3) for p in robots]),
         torque=np.array([sensor(p + "torque", 3) for p in robots]),

@@ -13,7 +13,7 @@
       <geom contype="0" conaffinity="0" group="0" rgba="0.85 0.6 0.3 1"/>
       <default class="object/skid">
         <geom type="sphere" size="0.01" contype="1" conaffinity="1" condim="3" priority="1"
-              friction="0.59 0 0" mass="0" group="3" rgba="0.3 0.3 0.3 1"/>
+              friction="0.59 0 0" solimp="0 0.95 0.01" mass="0" group="3" rgba="0.3 0.3 0.3 1"/>
       </default>
     </default>
   </default>

@@ -1,0 +1,190 @@
+"""Force-ANTS controllers: the followers' local laws and the leader's tracking law.
+
+    constants = SharedConstants(mass=2.0, mu_k=0.59, mu_v=0.0, gravity=9.81, robot_count=4)
+    forces = cb_ants_local(contact_velocity, constants, speed_epsilon=0.01)   # (F, 2)
+    leader = Leader(scenario.leader, constants, trajectory, attachment=r_1, ...)
+    force, torque = leader.command(t, leader_measurement)
+
+Locality: a follower law is a pure function from *that follower's own* measurements (one row
+per follower, rows never mixed) and the constants of Assumption 1 to its force command. The
+laws are vectorized over followers for speed, but row i of the output depends on row i of the
+input alone (tests/test_controllers.py proves it by perturbing other rows). `cb_ants_com` is the
+exception by design: an oracle that is handed the object's centre-of-mass velocity (eq. 9),
+kept for comparison with the local law (eq. 16).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from coop_manip.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class SharedConstants:
+    """Assumption 1: every robot knows M, mu_k, mu_v, g and N (and nothing else shared)."""
+
+    mass: float  # M, kg
+    mu_k: float  # kinetic friction coefficient
+    mu_v: float  # viscous resistance, N s/m
+    gravity: float  # g, m/s^2
+    robot_count: int  # N, leader included
+
+    @property
+    def boost(self) -> float:
+        """Each follower's constant boost mu_k*M*g/N (eq. 9 and 16), N."""
+        return self.mu_k * self.mass * self.gravity / self.robot_count
+
+    @property
+    def phi(self) -> float:
+        """The boost consensus (N-1)*mu_k*M*g/N of Theorem 1 (eq. 14), N."""
+        return (self.robot_count - 1) * self.boost
+
+
+def motion_direction(velocity: np.ndarray, speed_epsilon: float) -> np.ndarray:
+    """v/|v| row by row, ramping linearly to zero below `speed_epsilon`.
+
+    At v = 0 the direction of motion is undefined; the ramp makes the command continuous and
+    finite there (zero at rest) and leaves it exactly v/|v| above `speed_epsilon`. Rows that
+    are not finite (a broken sensor) give zero.
+    """
+    velocity = np.asarray(velocity, dtype=float)
+    speed = np.sqrt(np.sum(velocity * velocity, axis=-1, keepdims=True))
+    finite = np.isfinite(speed)
+    scale = np.where(finite, np.maximum(np.where(finite, speed, 1.0), speed_epsilon), 1.0)
+    return np.where(finite, velocity / scale, 0.0)
+
+
+def cb_ants_local(
+    contact_velocity: np.ndarray, constants: SharedConstants, *, speed_epsilon: float
+) -> np.ndarray:
+    """CB-ANTS with local measurements (eq. 16): F_i = (mu_k*M*g/N) v_i/|v_i|.
+
+    `contact_velocity` is (F, 2): each follower's measured velocity at its own contact point.
+    """
+    return constants.boost * motion_direction(contact_velocity, speed_epsilon)
+
+
+def cb_ants_com(
+    object_velocity: np.ndarray,
+    follower_count: int,
+    constants: SharedConstants,
+    *,
+    speed_epsilon: float,
+) -> np.ndarray:
+    """CB-ANTS with the centre-of-mass velocity (eq. 9): an oracle, not a local law."""
+    direction = motion_direction(np.asarray(object_velocity, dtype=float)[None, :], speed_epsilon)
+    return np.repeat(constants.boost * direction, follower_count, axis=0)
+
+
+def p_ants(contact_velocity: np.ndarray, *, gain: float) -> np.ndarray:
+    """P-ANTS: each follower pushes with K times its own measured contact velocity."""
+    velocity = np.asarray(contact_velocity, dtype=float)
+    return np.where(np.isfinite(velocity), gain * velocity, 0.0)
+
+
+# Local follower laws by scenario name: measurements of the followers -> (F, 2) commands.
+FollowerLaw = Callable[[np.ndarray], np.ndarray]
+
+
+def follower_law(
+    name: str, constants: SharedConstants, *, gain: float, speed_epsilon: float
+) -> FollowerLaw:
+    """The local law `name` bound to its constants: contact velocities (F, 2) -> forces."""
+    if name == "cb-ants":
+        return lambda v: cb_ants_local(v, constants, speed_epsilon=speed_epsilon)
+    if name == "p-ants":
+        return lambda v: p_ants(v, gain=gain)
+    raise ValueError(f"{name!r} is not a local follower law")
+
+
+@dataclass
+class LeaderCommand:
+    force: np.ndarray  # (2,) N, world frame
+    torque: float  # N m
+    desired_velocity: np.ndarray  # (2,) v_d, m/s
+
+
+class Leader:
+    """Robot 1: tracks the trajectory with the paper's speed law and holds the object's yaw.
+
+    The leader knows the path, its own attachment point r_1 in the object frame, and (by
+    Assumption 2) the object's angular velocity, measured by its own gyro since it is welded
+    to the object. From its own measurements it estimates the object's centre,
+    p_c = p_1 - R(yaw) r_1 and v_c = v_1 - omega x R(yaw) r_1, and commands:
+
+    - desired velocity v_d = v_ref(t) + k_pos (p_ref(t) - p_c)  (path correction);
+    - `law = "paper"`: eq. 10, F_1 = K_p max(|v_d| - |v_1|, 0) v_d/|v_d|;
+    - `law = "pi"`: F_1 = K_p (v_d - v_c) + K_i * integral(v_d - v_c), with conditional
+      integration while saturated (the integral supplies the leader's share of the friction,
+      so the steady speed is the desired one);
+    - torque T_1 = K_yaw (yaw_ref - yaw) - K_omega omega (Assumption 2).
+    """
+
+    def __init__(
+        self,
+        *,
+        law: str,
+        gain: float,
+        integral_gain: float,
+        position_gain: float,
+        yaw_gain: float,
+        omega_gain: float,
+        trajectory: Trajectory,
+        attachment: np.ndarray,
+        yaw_reference: float,
+        max_force: float,
+        max_torque: float,
+        timestep: float,
+    ) -> None:
+        if law not in ("paper", "pi"):
+            raise ValueError(f"unknown leader law {law!r}")
+        self.law = law
+        self.gain = gain
+        self.integral_gain = integral_gain
+        self.position_gain = position_gain
+        self.yaw_gain = yaw_gain
+        self.omega_gain = omega_gain
+        self.trajectory = trajectory
+        self.attachment = np.asarray(attachment, dtype=float)
+        self.yaw_reference = yaw_reference
+        self.max_force = max_force
+        self.max_torque = max_torque
+        self.timestep = timestep
+        self.integral = np.zeros(2)
+
+    def command(
+        self,
+        t: float,
+        *,
+        contact_velocity: np.ndarray,
+        position: np.ndarray,
+        yaw: float,
+        angular_velocity: float,
+    ) -> LeaderCommand:
+        """The leader's force and torque from its own measurements at time t."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        r = np.array([c * self.attachment[0] - s * self.attachment[1],
+                      s * self.attachment[0] + c * self.attachment[1]])  # fmt: skip
+        centre = position - r
+        centre_velocity = contact_velocity - angular_velocity * np.array([-r[1], r[0]])
+        reference_position, reference_velocity = self.trajectory.reference(t)
+        desired = reference_velocity + self.position_gain * (reference_position - centre)
+        if self.law == "paper":
+            desired_speed = float(np.hypot(*desired))
+            magnitude = self.gain * max(desired_speed - float(np.hypot(*contact_velocity)), 0.0)
+            force = magnitude * desired / desired_speed if desired_speed > 0 else np.zeros(2)
+        else:
+            error = desired - centre_velocity
+            force = self.gain * error + self.integral_gain * self.integral
+            if np.all(np.abs(force) < self.max_force):
+                self.integral = self.integral + error * self.timestep
+        force = np.clip(force, -self.max_force, self.max_force)
+        yaw_error = math.remainder(self.yaw_reference - yaw, 2.0 * math.pi)
+        torque = self.yaw_gain * yaw_error - self.omega_gain * angular_velocity
+        torque = min(max(torque, -self.max_torque), self.max_torque)
+        return LeaderCommand(force=force, torque=torque, desired_velocity=desired)

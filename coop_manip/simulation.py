@@ -1,0 +1,227 @@
+"""The simulation loop: scenario -> scene -> (sense -> control -> actuate -> log) -> result.
+
+    scenario = load_scenario("cb-ants", ["robots.count=8"])
+    result = simulate(scenario, out="runs/cb-ants.mcap")
+    result.metrics["follower_force_error"]       # see coop_manip.analysis
+
+Each physics step the loop reads every robot's own sensors (`sensing.sense`), computes the
+leader's command from its measurements and the followers' commands from theirs
+(`controllers`), writes the commands to the motors and steps MuJoCo; every 1/log.rate seconds
+it writes one sample to the MCAP log (`log.LogWriter`). The log is always finished, also on an
+error or Ctrl-C, and the result's metrics are computed from the log (`analysis`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from coop_manip import analysis
+from coop_manip.controllers import Leader, SharedConstants, cb_ants_com, follower_law
+from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
+from coop_manip.scenario import Scenario
+from coop_manip.scene import Scene, build_scene
+from coop_manip.sensing import Measurements, object_state, robot_pose, sense
+from coop_manip.trajectory import make_trajectory
+
+LEADER = 0  # row of the leader (robot 1) in every per-robot array
+
+
+@dataclass
+class RunResult:
+    """What a run produced: where the log is, how long it took, and the measured figures."""
+
+    path: Path | None
+    steps: int
+    sim_time: float
+    wall_time: float
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+def shared_constants(scenario: Scenario) -> SharedConstants:
+    """The constants of Assumption 1 for this scenario."""
+    return SharedConstants(
+        mass=scenario.object.mass,
+        mu_k=scenario.object.mu_k,
+        mu_v=scenario.object.mu_v,
+        gravity=scenario.sim.gravity,
+        robot_count=scenario.robots.count,
+    )
+
+
+class Controllers:
+    """The team's controllers: the leader's and one local law shared by every follower."""
+
+    def __init__(self, scenario: Scenario, scene: Scene) -> None:
+        lead, followers = scenario.leader, scenario.followers
+        self.constants = shared_constants(scenario)
+        self.leader = Leader(
+            law=lead.law,
+            gain=lead.gain,
+            integral_gain=lead.integral_gain,
+            position_gain=lead.position_gain,
+            yaw_gain=lead.yaw_gain,
+            omega_gain=lead.omega_gain,
+            trajectory=make_trajectory(
+                lead.trajectory,
+                speed=lead.speed,
+                heading=math.radians(lead.heading),
+                radius=lead.radius,
+                waypoints=lead.waypoints,
+            ),
+            attachment=scene.contact_points[LEADER],
+            yaw_reference=math.radians(scenario.object.yaw),
+            max_force=scenario.robots.max_force,
+            max_torque=scenario.robots.max_torque,
+            timestep=scenario.sim.timestep,
+        )
+        self.oracle = followers.law == "cb-ants-com"
+        self.speed_epsilon = followers.speed_epsilon
+        self.follower_law = (
+            None
+            if self.oracle
+            else follower_law(
+                followers.law,
+                self.constants,
+                gain=followers.gain,
+                speed_epsilon=followers.speed_epsilon,
+            )
+        )
+        count = scene.robot_count
+        self.force = np.zeros((count, 2))
+        self.torque = np.zeros(count)
+        self.roles = ["leader"] + ["follower"] * (count - 1)
+
+    def control(
+        self, t: float, measured: Measurements, object_velocity: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Commands (N, 2) forces and (N,) torques from the measurements at time t."""
+        command = self.leader.command(
+            t,
+            contact_velocity=measured.contact_velocity[LEADER],
+            position=measured.position[LEADER],
+            yaw=float(measured.yaw[LEADER]),
+            angular_velocity=float(measured.angular_velocity[LEADER]),
+        )
+        self.force[LEADER] = command.force
+        self.torque[LEADER] = command.torque
+        if self.oracle:
+            self.force[1:] = cb_ants_com(
+                object_velocity,
+                len(self.force) - 1,
+                self.constants,
+                speed_epsilon=self.speed_epsilon,
+            )
+        else:
+            # Each follower sees its own row of measurements, nothing else.
+            self.force[1:] = self.follower_law(measured.contact_velocity[1:])
+        return self.force, self.torque
+
+
+def actuate(scene: Scene, data: mujoco.MjData, force: np.ndarray, torque: np.ndarray) -> None:
+    """Write the force and torque commands to the robots' motors (clamped to their range)."""
+    actuator = scene.indices.actuator
+    data.ctrl[actuator[:, 0]] = force[:, 0]
+    data.ctrl[actuator[:, 1]] = force[:, 1]
+    data.ctrl[actuator[:, 2]] = torque
+
+
+def scene_geometry(scene: Scene) -> SceneGeometry:
+    """The static geometry the log needs for Foxglove's 3D panel."""
+    return SceneGeometry(
+        outline=scene.outline,
+        thickness=scene.thickness,
+        height=scene.height,
+        contact_points=scene.contact_points,
+        robot_radius=scene.robot_radius,
+        robot_ids=tuple(range(1, scene.robot_count + 1)),
+    )
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    out: str | Path | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    scene: Scene | None = None,
+) -> RunResult:
+    """Run `scenario` and log it to `out` (MCAP); returns the run's figures.
+
+    `progress(t, duration)` is called about once per simulated second. Without `out`
+    nothing is written and the metrics are empty.
+    """
+    scene = scene or build_scene(scenario)
+    model = scene.model
+    data = mujoco.MjData(model)
+    scene.reset(data)
+    controllers = Controllers(scenario, scene)
+    dt = model.opt.timestep
+    steps = int(round(scenario.sim.duration / dt))
+    log_every = max(int(round(1.0 / (scenario.log.rate * dt))), 1)
+    progress_every = max(int(round(1.0 / dt)), 1)
+    writer = (
+        LogWriter(
+            out,
+            scenario=scenario.flat(),
+            model_xml=scene.xml,
+            geometry=scene_geometry(scene),
+            foxglove=scenario.log.foxglove,
+        )
+        if out is not None
+        else None
+    )
+    started = time.perf_counter()
+    step = 0
+    try:
+        for step in range(steps + 1):
+            t = data.time
+            measured = sense(scene, data)
+            truth = object_state(scene, data)
+            force, torque = controllers.control(t, measured, truth.velocity)
+            if writer is not None and step % log_every == 0:
+                writer.write(_sample(scene, data, controllers, measured, truth, t))
+            if progress is not None and step % progress_every == 0:
+                progress(t, scenario.sim.duration)
+            if step == steps:
+                break
+            actuate(scene, data, force, torque)
+            mujoco.mj_step(model, data)
+    finally:
+        if writer is not None:
+            writer.close()
+    result = RunResult(
+        path=Path(out) if out is not None else None,
+        steps=step,
+        sim_time=float(data.time),
+        wall_time=time.perf_counter() - started,
+    )
+    if out is not None:
+        result.metrics = analysis.metrics(read_log(out))
+    return result
+
+
+def _sample(scene, data, controllers, measured, truth, t: float) -> LogSample:
+    reference_position, reference_velocity = controllers.leader.trajectory.reference(t)
+    base, yaw = robot_pose(scene, data)
+    return LogSample(
+        t=t,
+        object_position=truth.position,
+        object_yaw=truth.yaw,
+        object_velocity=truth.velocity,
+        object_omega=truth.omega,
+        reference_position=reference_position,
+        reference_velocity=reference_velocity,
+        roles=controllers.roles,
+        force_command=controllers.force.copy(),
+        force_measured=measured.force,
+        contact_velocity=measured.contact_velocity,
+        torque_command=controllers.torque.copy(),
+        robot_position=base,
+        robot_yaw=yaw,
+    )
