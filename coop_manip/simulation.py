@@ -162,9 +162,9 @@ def simulate(
     scene.reset(data)
     controllers = Controllers(scenario, scene)
     dt = model.opt.timestep
-    steps = int(round(scenario.sim.duration / dt))
-    log_every = max(int(round(1.0 / (scenario.log.rate * dt))), 1)
-    progress_every = max(int(round(1.0 / dt)), 1)
+    steps = round(scenario.sim.duration / dt)
+    log_every = max(round(1.0 / (scenario.log.rate * dt)), 1)
+    progress_every = max(round(1.0 / dt), 1)
     writer = (
         LogWriter(
             out,
