@@ -50,7 +50,7 @@ def motion_direction(velocity: np.ndarray, speed_epsilon: float) -> np.ndarray:
 
     At v = 0 the direction of motion is undefined; the ramp makes the command continuous and
     finite there (zero at rest) and leaves it exactly v/|v| above `speed_epsilon`. Rows that
-    are not finite (a broken sensor) give zero.
+    with a non-finite component (a broken sensor) give zero.
     """
     velocity = np.asarray(velocity, dtype=float)
     speed = np.sqrt(np.sum(velocity * velocity, axis=-1, keepdims=True))
@@ -84,7 +84,8 @@ def cb_ants_com(
 def p_ants(contact_velocity: np.ndarray, *, gain: float) -> np.ndarray:
     """P-ANTS: each follower pushes with K times its own measured contact velocity."""
     velocity = np.asarray(contact_velocity, dtype=float)
-    return np.where(np.isfinite(velocity), gain * velocity, 0.0)
+    finite = np.all(np.isfinite(velocity), axis=-1, keepdims=True)
+    return np.where(finite, gain * velocity, 0.0)
 
 
 # Local follower laws by scenario name: measurements of the followers -> (F, 2) commands.

@@ -86,9 +86,8 @@ def build_scene(scenario: Scenario) -> Scene:
     obj, robots = scenario.object, scenario.robots
     outline = shapes.shape_outline(obj.shape, tuple(obj.size))
     props = shapes.mass_properties(outline, obj.mass)
-    centrosymmetric = robots.placement == "centrosymmetric"
-    contact_points, normals = shapes.perimeter_points(
-        outline, robots.count, centrosymmetric=centrosymmetric
+    contact_points, normals = shapes.attachment_points(
+        obj.shape, tuple(obj.size), outline, robots.count, robots.placement
     )
 
     spec = mujoco.MjSpec.from_file(str(SCENE_FILES[obj.support]))
@@ -164,7 +163,15 @@ def _shape_object(spec: mujoco.MjSpec, body, shape: str, outline: np.ndarray, th
 
 
 def _add_supports(spec, body, obj, outline, props, gravity: float) -> float:
-    """Skids (floor) or damped ball casters (platform) under the slab; returns the rest height."""
+    """Skids (floor) or damped ball casters (platform) under the slab; returns the rest height.
+
+    The model file's own skids or casters (for the default slab) are replaced by ones laid
+    out for the scenario's shape.
+    """
+    for geom in [g for g in body.geoms if g.name.startswith("skid")]:
+        spec.delete(geom)
+    for child in [b for b in body.bodies if b.name.startswith("caster")]:
+        spec.delete(child)
     if obj.support == "floor":
         skid = spec.find_default("object/skid")
         radius = float(skid.geom.size[0])

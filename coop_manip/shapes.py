@@ -153,6 +153,23 @@ def perimeter_points(
     return points, normals
 
 
+def attachment_points(
+    shape: str, size: tuple[float, ...], outline: np.ndarray, count: int, placement: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Attachment points r_i (count, 2) on the perimeter and their outward normals.
+
+    A disc uses its exact circle (angles 2*pi*k/N: sum r_i = 0 for every N); other shapes
+    use `perimeter_points` on their outline.
+    """
+    if placement not in ("centrosymmetric", "uniform"):
+        raise ValueError(f"unknown placement {placement!r}")
+    if shape == "disc":
+        angle = 2.0 * np.pi * np.arange(count) / count
+        normals = np.column_stack([np.cos(angle), np.sin(angle)])
+        return size[0] * normals, normals
+    return perimeter_points(outline, count, centrosymmetric=placement == "centrosymmetric")
+
+
 def _arc_length_ahead(outline: np.ndarray, edges: np.ndarray, cumulative: np.ndarray) -> float:
     """Arc length at which the ray from the centroid along +x leaves the outline."""
     for k, (p, e) in enumerate(zip(outline, edges, strict=True)):

@@ -26,6 +26,11 @@
       <joint name="yaw" type="hinge" axis="0 0 1"/>
       <inertial pos="0 0 0" mass="2" diaginertia="0.0603 0.1669 0.2267"/>
       <geom name="slab" type="box" size="0.5 0.3 0.02" mass="0"/>
+      <geom name="skid0" class="object/skid" pos="0.45 0.25 -0.02"/>
+      <geom name="skid1" class="object/skid" pos="-0.45 0.25 -0.02"/>
+      <geom name="skid2" class="object/skid" pos="-0.45 -0.25 -0.02"/>
+      <geom name="skid3" class="object/skid" pos="0.45 -0.25 -0.02"/>
+      <geom name="skid4" class="object/skid" pos="0 0 -0.02"/>
       <site name="center" size="0.01"/>
     </body>
   </worldbody>

@@ -26,6 +26,18 @@
       <joint name="yaw" type="hinge" axis="0 0 1"/>
       <inertial pos="0 0 0" mass="50" diaginertia="1.507 4.173 5.667"/>
       <geom name="slab" type="box" size="0.5 0.3 0.02" mass="0"/>
+      <body name="caster0" pos="0.2887 0.1732 -0.04" childclass="object/caster">
+        <joint name="caster0"/><geom name="caster0"/>
+      </body>
+      <body name="caster1" pos="-0.2887 0.1732 -0.04" childclass="object/caster">
+        <joint name="caster1"/><geom name="caster1"/>
+      </body>
+      <body name="caster2" pos="-0.2887 -0.1732 -0.04" childclass="object/caster">
+        <joint name="caster2"/><geom name="caster2"/>
+      </body>
+      <body name="caster3" pos="0.2887 -0.1732 -0.04" childclass="object/caster">
+        <joint name="caster3"/><geom name="caster3"/>
+      </body>
       <site name="center" size="0.01"/>
     </body>
   </worldbody>

@@ -1,0 +1,8 @@
+"""``python -m coop_manip``: the ``coop-manip`` command line (see ``coop_manip.cli``)."""
+
+import sys
+
+from coop_manip.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,562 @@
+"""The ``coop-manip`` command line (also ``python -m coop_manip``).
+
+Usage::
+
+    coop-manip run [SCENARIO|FILE.toml] [--set key=value]... [--out FILE.mcap] [--seed N]
+                   [--quiet] [--force]
+    coop-manip scenarios
+    coop-manip inspect FILE.mcap [--json]
+
+``run`` simulates a scenario (default ``cb-ants``) and logs it to MCAP (default
+``runs/<scenario>-<seed>.mcap``), then prints the measured figures beside the paper's
+predictions. ``scenarios`` lists the built-in scenarios. ``inspect`` describes a log.
+
+Exit statuses: 0 ok, 1 the run (or an unexpected step) failed, 2 bad input (scenario,
+``--set``, output path, unreadable log, usage), 130 interrupted. Every error is one line on
+stderr starting ``coop-manip: error:``; set ``COOP_MANIP_DEBUG=1`` to get the traceback of an
+unexpected error instead. See docs/cli.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import signal
+import sys
+import time
+import warnings
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import IO, Any, NoReturn
+
+from coop_manip import __version__
+from coop_manip.scenario import ScenarioError
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "Progress", "main"]
+
+PROG = "coop-manip"
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+DEFAULT_SCENARIO = "cb-ants"
+RUNS_DIR = "runs"
+PROGRESS_MIN_DURATION = 5.0  # s of simulated time; shorter runs show no progress line
+DEBUG_ENV = "COOP_MANIP_DEBUG"
+
+# Scenario keys `inspect` shows as text (all of them are in --json), in this order.
+KEY_SETTINGS = (
+    "object.support",
+    "robots.count",
+    "robots.placement",
+    "object.shape",
+    "object.size",
+    "object.mass",
+    "object.mu_k",
+    "object.mu_v",
+    "leader.trajectory",
+    "leader.speed",
+    "leader.law",
+    "followers.law",
+    "followers.gain",
+    "sim.duration",
+    "sim.timestep",
+    "seed",
+)
+
+
+class BadInput(Exception):
+    """A problem with what the user gave (exit status 2); the message is one line."""
+
+
+# --------------------------------------------------------------------------------------------
+# Output helpers
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def _error(message: object) -> None:
+    print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr, flush=True)
+
+
+def _describe(exc: BaseException) -> str:
+    text = _one_line(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _os_reason(exc: OSError) -> str:
+    return exc.strerror or _one_line(exc) or type(exc).__name__
+
+
+def _debug() -> bool:
+    return os.environ.get(DEBUG_ENV, "") not in ("", "0")
+
+
+def _clock(seconds: float) -> str:
+    """A wall-clock duration for humans: ``42 s``, ``3 min 05 s``, ``1 h 02 min``."""
+    s = max(round(seconds), 0)
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+class Progress:
+    """A single updating progress line (``\\r``) on a terminal: percentage, time, ETA.
+
+    Call it as ``simulate(..., progress=p)`` does, ``p(t, duration)``; ``clear()`` erases the
+    line. It writes nothing unless ``stream`` is a TTY.
+    """
+
+    def __init__(self, stream: IO[str]) -> None:
+        self.stream = stream
+        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
+        self.last_t = 0.0
+        self._started: float | None = None
+        self._width = 0
+
+    def __call__(self, t: float, duration: float) -> None:
+        self.last_t = t
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if self._started is None:
+            self._started = now
+        fraction = min(max(t / duration, 0.0), 1.0) if duration > 0 else 1.0
+        elapsed = now - self._started
+        eta = _clock(elapsed * (1.0 - fraction) / fraction) if fraction > 0 else "?"
+        line = f"{100 * fraction:5.1f}%  t = {t:.1f} / {duration:g} s  ETA {eta}"
+        pad = " " * max(self._width - len(line), 0)
+        self._width = len(line)
+        self.stream.write("\r" + line + pad)
+        self.stream.flush()
+
+    def clear(self) -> None:
+        """Erase the line (if one was drawn)."""
+        if self.enabled and self._width:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self.stream.flush()
+            self._width = 0
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore Ctrl-C while the log is being moved into place (main thread only)."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except (ValueError, OSError):  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+# --------------------------------------------------------------------------------------------
+# run
+
+
+def _is_file_source(source: str) -> bool:
+    # the rule of coop_manip.scenario: a path ends in .toml or names an existing file
+    return source.lower().endswith(".toml") or os.path.isfile(source)
+
+
+def _scenario_name(source: str) -> str:
+    return Path(source).stem if _is_file_source(source) else source
+
+
+def _prepare_output(out: Path, force: bool) -> None:
+    """Check the output path and create its directory; raises BadInput."""
+    if out.is_dir():
+        raise BadInput(f"output {out} is a directory")
+    if (out.exists() or out.is_symlink()) and not force:
+        raise BadInput(f"refusing to overwrite {out} (use --force)")
+    parent = out.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"cannot create directory {parent}: {_os_reason(exc)}") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise BadInput(f"cannot write to directory {parent}: permission denied")
+
+
+def _partial_path(out: Path) -> Path:
+    """The temporary name the run writes to: hidden, in the output's directory, per process."""
+    return out.with_name(f".{out.name}.{os.getpid()}.partial")
+
+
+def _keep(partial: Path, out: Path) -> bool:
+    """Move a (possibly partial) log to its final name; False if there is none."""
+    if not partial.exists():
+        return False
+    with _sigint_ignored():
+        os.replace(partial, out)
+    return True
+
+
+def _end_time(path: Path, fallback: float) -> float:
+    """The last logged time of a (possibly cut) log, from its summary or chunk records."""
+    from coop_manip.log import log_summary
+
+    try:
+        end = log_summary(path)["end_time"]
+    except Exception:
+        return fallback
+    return fallback if end is None else float(end)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from coop_manip.scenario import load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario, args.set, seed=args.seed)
+    except ScenarioError as exc:
+        raise BadInput(str(exc)) from None
+    name = _scenario_name(args.scenario)
+    out = Path(args.out) if args.out else Path(RUNS_DIR) / f"{name}-{scenario.seed}.mcap"
+    if out.exists() and not args.force and not out.is_dir():
+        raise BadInput(f"refusing to overwrite {out} (use --force)")
+
+    from coop_manip.scene import build_scene  # MuJoCo is imported only here
+
+    try:
+        scene = build_scene(scenario)
+    except ValueError as exc:
+        raise BadInput(f"scenario cannot be built: {_one_line(exc)}") from None
+    _prepare_output(out, args.force)
+
+    from coop_manip.simulation import simulate
+
+    partial = _partial_path(out)
+    duration = scenario.sim.duration
+    progress = Progress(sys.stderr)
+    progress.enabled = progress.enabled and not args.quiet and duration >= PROGRESS_MIN_DURATION
+    try:
+        result = simulate(scenario, out=partial, progress=progress, scene=scene)
+    except KeyboardInterrupt:
+        progress.clear()
+        if not _keep(partial, out):
+            print(f"{PROG}: interrupted before the log was opened; nothing written", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        t = _end_time(out, progress.last_t)
+        print(f"{PROG}: interrupted at t={t:.2f} s; log kept at {out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        progress.clear()
+        kept = _keep(partial, out)
+        if not kept and isinstance(exc, OSError):
+            _error(f"cannot write {out}: {_os_reason(exc)}")
+            return EXIT_BAD_INPUT
+        where = f"at t={_end_time(out, progress.last_t):.2f} s" if kept else "before logging"
+        tail = f"log kept at {out}" if kept else "no log written"
+        _error(f"run failed {where}: {_describe(exc)}; {tail}")
+        if _debug():
+            raise
+        return EXIT_FAILED
+    progress.clear()
+    _keep(partial, out)
+
+    if args.quiet:
+        print(out)
+        return EXIT_OK
+    from coop_manip.analysis import format_report
+
+    wall = result.wall_time
+    factor = f"{result.sim_time / wall:.1f}x" if wall > 0 else "inf x"
+    print(out)
+    print(
+        f"  {result.steps} steps, {result.sim_time:.3f} s simulated in {wall:.2f} s wall "
+        f"({factor} real time)"
+    )
+    if "speed" in result.metrics:
+        print()
+        print(format_report(result.metrics))
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# scenarios
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from coop_manip.scenario import builtin_scenarios
+
+    table = builtin_scenarios()
+    width = max((len(name) for name in table), default=0)
+    for name, description in table.items():
+        print(f"{name:<{width}}  {description}".rstrip())
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# inspect
+
+
+def _finite(value: Any) -> float | None:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _figures(log: Any) -> tuple[dict[str, float], str]:
+    """``analysis.metrics`` of a log, or ({}, why not) when the log does not allow them."""
+    from coop_manip import analysis
+
+    if not log.scenario:
+        return {}, "no scenario metadata: not a coop_manip run log"
+    if len(log.robots["t"]) == 0 or len(log.object["t"]) == 0:
+        return {}, "no state messages to measure"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import numpy as np
+
+            with np.errstate(all="ignore"):
+                return analysis.metrics(log), ""
+    except (KeyError, ValueError, IndexError, ZeroDivisionError) as exc:
+        return {}, f"cannot compute the figures: {_describe(exc)}"
+
+
+def _inspect_data(path: str) -> dict[str, Any]:
+    """Everything `inspect` shows; raises BadInput for a file that is not a readable log."""
+    from coop_manip.log import LogError, log_summary, read_log, schemas
+
+    try:
+        summary = log_summary(path)
+        log = read_log(path)
+    except LogError as exc:
+        raise BadInput(str(exc)) from None
+    except OSError as exc:
+        raise BadInput(f"cannot read {path}: {_os_reason(exc)}") from None
+    complete = bool(summary["complete"] and log.complete)
+    if summary["topics"]:
+        channels = {
+            topic: {"schema": info["schema"], "count": int(info["message_count"])}
+            for topic, info in sorted(summary["topics"].items())
+        }
+    else:  # cut: counts of what was read; schema names as the format defines them
+        known = {topic: name for topic, (name, _) in schemas().items()}
+        channels = {
+            topic: {"schema": known.get(topic, ""), "count": int(count)}
+            for topic, count in sorted(log.message_counts.items())
+        }
+    duration = summary["duration"]
+    if duration is None and len(log.robots["t"]):
+        duration = float(log.robots["t"][-1] - log.robots["t"][0])
+    figures, note = _figures(log)
+    return {
+        "path": path,
+        "complete": complete,
+        "format_version": summary["format_version"],
+        "library": summary["library"],
+        "channels": channels,
+        "message_count": sum(c["count"] for c in channels.values()),
+        "duration": _finite(duration),
+        "versions": dict(log.versions),
+        "attachments": list(summary["attachments"]),
+        "metadata": sorted(log.metadata),
+        "scenario": dict(log.scenario),
+        "metrics": {key: _finite(value) for key, value in figures.items()},
+        "metrics_note": note,
+        "_figures": figures,
+    }
+
+
+def _incomplete_note(data: dict[str, Any]) -> str:
+    return (
+        f"log is incomplete (cut): read {data['message_count']} messages from its "
+        "complete chunks"
+    )
+
+
+def _print_inspect(data: dict[str, Any]) -> None:
+    from coop_manip.analysis import format_report
+
+    print(data["path"])
+    if not data["complete"]:
+        print(f"  {_incomplete_note(data)}")
+    versions = data["versions"]
+    others = ", ".join(f"{k} {v}" for k, v in versions.items() if k != "format_version")
+    rows = [
+        ("status", "complete" if data["complete"] else "incomplete (cut)"),
+        ("format", f"version {data['format_version'] or '?'}" + (f" ({others})" if others else "")),
+        ("library", data["library"] or "?"),
+        ("duration", "?" if data["duration"] is None else f"{data['duration']:.3f} s"),
+        ("messages", str(data["message_count"])),
+        ("attachments", ", ".join(data["attachments"]) or "none"),
+        ("metadata", ", ".join(data["metadata"]) or "none"),
+    ]
+    for label, value in rows:
+        print(f"  {label:<12} {value}")
+
+    print("\nchannels")
+    channels = data["channels"]
+    tw = max((len(t) for t in channels), default=0)
+    sw = max((len(c["schema"]) for c in channels.values()), default=0)
+    for topic, c in channels.items():
+        print(f"  {topic:<{tw}}  {c['schema']:<{sw}}  {c['count']:>8}")
+
+    scenario = data["scenario"]
+    print("\nscenario" + (f": {scenario['description']}" if scenario.get("description") else ""))
+    shown = [k for k in KEY_SETTINGS if k in scenario]
+    if scenario.get("object.support") == "floor":
+        shown = [k for k in shown if k != "object.mu_v"]
+    elif scenario.get("object.support") == "platform":
+        shown = [k for k in shown if k != "object.mu_k"]
+    if scenario.get("followers.law") != "p-ants":
+        shown = [k for k in shown if k != "followers.gain"]
+    kw = max((len(k) for k in shown), default=0)
+    for key in shown:
+        print(f"  {key:<{kw}}  {scenario[key]}")
+    if not shown:
+        print("  (none)")
+
+    figures = data["_figures"]
+    print("\nmeasured (steady state, last half of the run) vs predicted")
+    if "speed" not in figures:
+        print(f"  {data['metrics_note'] or 'no figures'}")
+        return
+    print(format_report(figures))
+    if "follower_force_error" in figures:
+        print(
+            f"{'followers min..max (N)':22} {figures['follower_force_min']:.4f}.."
+            f"{figures['follower_force_max']:.4f}"
+        )
+        print("predicted: follower force mu_k*M*g/N, sum phi = (N-1)*mu_k*M*g/N, speed |v_d|")
+    elif "amplification" in figures:
+        print("predicted: amplification mu_v/(mu_v-(N-1)*K), total force mu_v*v, speed |v_d|")
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    data = _inspect_data(args.file)
+    if args.json:
+        if not data["complete"]:
+            print(f"{PROG}: warning: {_incomplete_note(data)}", file=sys.stderr)
+        public = {k: v for k, v in data.items() if not k.startswith("_")}
+        print(json.dumps(public, indent=2, allow_nan=False))
+    else:
+        _print_inspect(data)
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# Parser and entry point
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but errors go through main's return value (status 2), never sys.exit."""
+
+    def exit(self, status: int = 0, message: str | None = None) -> NoReturn:
+        if message:
+            self._print_message(message, sys.stderr)
+        raise _ParserExit(status)
+
+
+class _ParserExit(Exception):
+    def __init__(self, status: int) -> None:
+        super().__init__(status)
+        self.status = status
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``coop-manip``."""
+    parser = _Parser(
+        prog=PROG,
+        description="Teams of mobile robots carrying an object without communication "
+        "(Force-ANTS: CB-ANTS / P-ANTS), simulated in MuJoCo and logged to MCAP.",
+        epilog="Exit status: 0 ok, 1 run failed, 2 bad input, 130 interrupted. "
+        f"{DEBUG_ENV}=1 shows tracebacks of unexpected errors. See docs/cli.md.",
+        allow_abbrev=False,
+    )
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    run = sub.add_parser(
+        "run",
+        help="simulate a scenario and log it to MCAP",
+        description="Simulate a scenario and log it to MCAP, then print the measured figures "
+        "beside the paper's predictions.",
+        allow_abbrev=False,
+    )
+    run.add_argument(
+        "scenario",
+        nargs="?",
+        default=DEFAULT_SCENARIO,
+        metavar="SCENARIO|FILE.toml",
+        help=f"built-in name (see 'coop-manip scenarios') or TOML file (default: "
+        f"{DEFAULT_SCENARIO})",
+    )
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, value as TOML (repeatable; see docs/scenario-keys.md)",
+    )
+    run.add_argument(
+        "--out",
+        metavar="FILE.mcap",
+        help=f"output log (default: {RUNS_DIR}/<scenario>-<seed>.mcap)",
+    )
+    run.add_argument("--seed", type=int, metavar="N", help="random seed (overrides the scenario)")
+    run.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress, print only the output path"
+    )
+    run.add_argument("-f", "--force", action="store_true", help="overwrite an existing output")
+    run.set_defaults(func=_cmd_run)
+
+    scenarios = sub.add_parser(
+        "scenarios",
+        help="list the built-in scenarios",
+        description="List the built-in scenarios with their description.",
+    )
+    scenarios.set_defaults(func=_cmd_scenarios)
+
+    inspect = sub.add_parser(
+        "inspect",
+        help="describe a run log",
+        description="Describe a run log: channels, versions, scenario, and the measured "
+        "figures beside the paper's predictions.",
+        allow_abbrev=False,
+    )
+    inspect.add_argument("file", metavar="FILE.mcap", help="the log to describe")
+    inspect.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    inspect.set_defaults(func=_cmd_inspect)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+    except _ParserExit as exc:
+        return exc.status
+    try:
+        return args.func(args)
+    except BadInput as exc:
+        _error(exc)
+        return EXIT_BAD_INPUT
+    except ScenarioError as exc:
+        _error(exc)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # stdout closed early (e.g. `| head`): stop quietly, without a second error at exit
+        with contextlib.suppress(OSError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_FAILED
+    except Exception as exc:
+        if _debug():
+            raise
+        _error(f"unexpected {_describe(exc)} (set {DEBUG_ENV}=1 for the traceback)")
+        return EXIT_FAILED

@@ -1,0 +1,150 @@
+"""Controllers: locality (the heart of the paper), zero velocity, and the laws' formulas."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from coop_manip.controllers import (
+    SharedConstants,
+    cb_ants_com,
+    cb_ants_local,
+    follower_law,
+    motion_direction,
+    p_ants,
+)
+from coop_manip.scenario import load_scenario
+from coop_manip.scene import build_scene
+from coop_manip.sensing import Measurements
+from coop_manip.simulation import Controllers
+
+CONSTANTS = SharedConstants(mass=2.0, mu_k=0.59, mu_v=20.0, gravity=9.81, robot_count=6)
+LOCAL_LAWS = ["cb-ants", "p-ants"]
+
+
+def _law(name: str):
+    return follower_law(name, CONSTANTS, gain=3.0, speed_epsilon=0.01)
+
+
+@pytest.mark.parametrize("name", LOCAL_LAWS)
+def test_changing_robot_j_never_changes_robot_i(name: str) -> None:
+    """Perturb one follower's measurement at a time: only that follower's command moves."""
+    rng = np.random.default_rng(0)
+    law = _law(name)
+    velocity = rng.normal(scale=0.3, size=(5, 2))
+    baseline = law(velocity)
+    for j in range(len(velocity)):
+        for perturbation in (rng.normal(size=2), np.zeros(2) - velocity[j], [1e6, -1e6]):
+            changed = velocity.copy()
+            changed[j] = velocity[j] + perturbation
+            command = law(changed)
+            others = np.arange(len(velocity)) != j
+            np.testing.assert_array_equal(command[others], baseline[others])
+
+
+@pytest.mark.parametrize("name", LOCAL_LAWS)
+def test_a_follower_alone_computes_the_same_command(name: str) -> None:
+    """Row i of the vectorized law equals the law applied to follower i's row alone."""
+    velocity = np.random.default_rng(1).normal(size=(7, 2))
+    law = _law(name)
+    together = law(velocity)
+    for i in range(len(velocity)):
+        np.testing.assert_array_equal(law(velocity[i : i + 1])[0], together[i])
+
+
+def test_the_loop_hands_each_follower_only_its_own_measurements() -> None:
+    """In the running loop: perturbing every measurement of robot j (force, torque, velocity,
+    position, heading, gyro) leaves every other follower's command unchanged."""
+    scenario = load_scenario("cb-ants", ["robots.count=6"])
+    scene = build_scene(scenario)
+    rng = np.random.default_rng(2)
+    n = scene.robot_count
+
+    def measurements() -> Measurements:
+        return Measurements(
+            force=rng.normal(size=(n, 2)),
+            torque=rng.normal(size=n),
+            contact_velocity=rng.normal(scale=0.2, size=(n, 2)),
+            angular_velocity=rng.normal(scale=0.1, size=n),
+            position=rng.normal(size=(n, 2)),
+            yaw=rng.normal(size=n),
+        )
+
+    base = measurements()
+    object_velocity = np.array([0.2, 0.0])
+    reference, _ = Controllers(scenario, scene).control(0.0, base, object_velocity)
+    reference = reference.copy()
+    for j in range(1, n):
+        noise = measurements()
+        fields = {f: getattr(base, f).copy() for f in ("force", "torque", "contact_velocity")}
+        fields |= {f: getattr(base, f).copy() for f in ("angular_velocity", "position", "yaw")}
+        for name, value in fields.items():
+            value[j] = getattr(noise, name)[j]
+        perturbed = dataclasses.replace(base, **fields)
+        command, _ = Controllers(scenario, scene).control(0.0, perturbed, object_velocity)
+        followers = [i for i in range(1, n) if i != j]
+        np.testing.assert_array_equal(command[followers], reference[followers])
+
+
+def test_cb_ants_local_is_eq_16() -> None:
+    """F_i = (mu_k*M*g/N) v_i/|v_i| above the speed epsilon."""
+    velocity = np.array([[0.3, 0.4], [-0.2, 0.0], [0.0, -1.0]])
+    force = cb_ants_local(velocity, CONSTANTS, speed_epsilon=0.01)
+    boost = 0.59 * 2.0 * 9.81 / 6
+    np.testing.assert_allclose(np.linalg.norm(force, axis=1), boost)
+    np.testing.assert_allclose(force / boost, velocity / np.linalg.norm(velocity, axis=1)[:, None])
+
+
+def test_cb_ants_com_is_eq_9_for_every_follower() -> None:
+    force = cb_ants_com(np.array([0.0, 0.5]), 4, CONSTANTS, speed_epsilon=0.01)
+    np.testing.assert_allclose(force, np.tile([0.0, CONSTANTS.boost], (4, 1)))
+
+
+def test_p_ants_is_gain_times_velocity() -> None:
+    velocity = np.array([[0.1, -0.2], [0.0, 0.0]])
+    np.testing.assert_allclose(p_ants(velocity, gain=4.0), 4.0 * velocity)
+
+
+def test_boost_and_phi() -> None:
+    assert CONSTANTS.boost == pytest.approx(0.59 * 2.0 * 9.81 / 6)
+    assert CONSTANTS.phi == pytest.approx(5 * CONSTANTS.boost)
+
+
+@pytest.mark.parametrize("name", LOCAL_LAWS)
+def test_zero_velocity_gives_finite_zero_commands(name: str) -> None:
+    """At v = 0 the direction is undefined: the command is zero and finite, never NaN."""
+    command = _law(name)(np.zeros((3, 2)))
+    assert np.all(np.isfinite(command))
+    np.testing.assert_array_equal(command, 0.0)
+
+
+def test_the_boost_ramps_continuously_through_zero() -> None:
+    """Below the speed epsilon the boost ramps linearly: continuous, bounded, no jump."""
+    speeds = np.linspace(0.0, 0.02, 41)
+    velocity = np.column_stack([speeds, np.zeros_like(speeds)])
+    force = cb_ants_local(velocity, CONSTANTS, speed_epsilon=0.01)[:, 0]
+    np.testing.assert_allclose(force, CONSTANTS.boost * np.minimum(speeds / 0.01, 1.0))
+    assert np.max(np.abs(np.diff(force))) <= CONSTANTS.boost * 0.0005 / 0.01 + 1e-12
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("name", LOCAL_LAWS)
+def test_a_broken_sensor_gives_a_finite_command(name: str, bad: float) -> None:
+    velocity = np.array([[bad, 0.1], [0.1, 0.1]])
+    command = _law(name)(velocity)
+    assert np.all(np.isfinite(command))
+    np.testing.assert_array_equal(command[0], 0.0)
+    np.testing.assert_array_equal(command[1], _law(name)(velocity[1:])[0])
+
+
+def test_motion_direction_is_a_unit_vector_above_epsilon() -> None:
+    direction = motion_direction(np.array([[3.0, 4.0], [1e-3, 0.0]]), 0.01)
+    np.testing.assert_allclose(direction, [[0.6, 0.8], [0.1, 0.0]])
+
+
+def test_unknown_local_law_is_refused() -> None:
+    with pytest.raises(ValueError, match="not a local follower law"):
+        follower_law("cb-ants-com", CONSTANTS, gain=0.0, speed_epsilon=0.01)

@@ -1,0 +1,91 @@
+"""Every model loads, compiles and stays stable, as a menagerie model must."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from coop_manip.scenario import load_scenario
+from coop_manip.scene import build_scene
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+
+
+@pytest.mark.parametrize(
+    "path", sorted(MODELS.glob("*/*.xml")), ids=lambda p: p.parent.name + "/" + p.name
+)
+def test_model_file_compiles(path: Path) -> None:
+    assert mujoco.MjModel.from_xml_path(str(path)).nbody >= 2
+
+
+STANDALONE = ["robot/holonomic_robot.xml", "cb_ants/scene.xml", "p_ants/scene.xml"]
+
+
+@pytest.mark.parametrize("name", STANDALONE)
+def test_model_stays_at_rest(name: str) -> None:
+    """The robot alone (gravity-compensated) and each scene with its default slab settle."""
+    model = mujoco.MjModel.from_xml_path(str(MODELS / name))
+    data = mujoco.MjData(model)
+    for _ in range(500):
+        mujoco.mj_step(model, data)
+    assert np.all(np.isfinite(data.qpos))
+    assert np.all(np.abs(data.qvel) < 1e-3)
+    assert np.all(np.abs(data.qpos - model.qpos0) < 1e-2)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        ["object.shape=disc", "robots.count=3"],
+        ["object.shape=piano", "robots.placement=uniform", "robots.count=7"],
+        ["object.support=platform", "object.mass=50", "robots.count=2"],
+        ["robots.count=16", "robots.radius=0.03"],
+        ["object.yaw=45"],
+    ],
+    ids=lambda o: " ".join(o) or "default",
+)
+def test_composed_scene_is_at_rest_and_compiles_from_its_xml(overrides: list[str]) -> None:
+    """Idle robots: the composed scene settles without drift, the welds hold at the contact
+    points, and its XML (the log's model.xml) compiles on its own."""
+    scene = build_scene(load_scenario("cb-ants", overrides))
+    data = mujoco.MjData(scene.model)
+    scene.reset(data)
+    start = data.qpos[scene.indices.object_qpos].copy()
+    for _ in range(1000):
+        mujoco.mj_step(scene.model, data)
+    moved = data.qpos[scene.indices.object_qpos] - start
+    assert np.all(np.abs(moved[[0, 1, 3]]) < 1e-4)
+    # Settling into the soft contact: the skids' solimp width (1 cm) bounds the penetration.
+    assert abs(moved[2]) < 0.01
+    wrist = data.site_xpos[
+        [scene.model.site(f"robot{i}/attachment").id for i in range(1, scene.robot_count + 1)]
+    ]
+    contact = data.site_xpos[
+        [scene.model.site(f"contact{i}").id for i in range(1, scene.robot_count + 1)]
+    ]
+    assert np.max(np.linalg.norm(wrist - contact, axis=1)) < 1e-4
+    assert mujoco.MjModel.from_xml_string(scene.xml).nbody == scene.model.nbody
+
+
+def test_centrosymmetric_placement_satisfies_assumption_3() -> None:
+    for shape, count in (("rectangle", 4), ("rectangle", 10), ("disc", 5), ("disc", 8)):
+        scene = build_scene(
+            load_scenario("cb-ants", [f"object.shape={shape}", f"robots.count={count}"])
+        )
+        assert np.linalg.norm(scene.contact_points.sum(axis=0)) < 1e-9
+
+
+def test_impossible_centrosymmetric_placement_is_refused() -> None:
+    with pytest.raises(ValueError, match="centrosymmetric placement is impossible"):
+        build_scene(load_scenario("cb-ants", ["robots.count=5"]))
+
+
+def test_mass_and_inertia_come_from_the_shape() -> None:
+    scene = build_scene(load_scenario("cb-ants", ["object.mass=3", "object.size=[2.0, 1.0]"]))
+    body = scene.model.body("object")
+    assert body.mass[0] == pytest.approx(3.0)
+    assert body.inertia[2] == pytest.approx(3.0 * (2.0**2 + 1.0**2) / 12.0)

@@ -1,0 +1,192 @@
+"""The physics matches the paper's model, and the closed loop reaches the paper's predictions.
+
+Tolerances are the issue's acceptance bounds (2 % for the emergent kinetic friction, 5 % for the
+platform's viscous resistance, 3 % / 3 degrees for CB-ANTS consensus, 5 % for P-ANTS
+amplification); every figure is read back from the MCAP log the run wrote.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from coop_manip import analysis
+from coop_manip.log import read_log
+from coop_manip.scenario import load_scenario
+from coop_manip.scene import build_scene
+from coop_manip.simulation import simulate
+
+
+def _servo_force(scenario, velocity: np.ndarray, seconds: float = 4.0) -> tuple[float, float]:
+    """Drive the object at `velocity` with an external force (robots idle); return the mean
+    force magnitude and the mean contact normal force over the last half."""
+    scene = build_scene(scenario)
+    model, data = scene.model, mujoco.MjData(scene.model)
+    scene.reset(data)
+    body = model.body("object").id
+    qvel = scene.indices.object_qvel
+    integral = np.zeros(2)
+    forces, normals = [], []
+    steps = int(seconds / model.opt.timestep)
+    wrench = np.zeros(6)
+    for k in range(steps):
+        error = velocity - data.qvel[qvel[:2]]
+        integral += error * model.opt.timestep
+        force = 400.0 * error + 4000.0 * integral
+        data.xfrc_applied[body, :2] = force
+        mujoco.mj_step(model, data)
+        if k > steps // 2:
+            forces.append(force.copy())
+            total = 0.0
+            for c in range(data.ncon):
+                mujoco.mj_contactForce(model, data, c, wrench)
+                total += wrench[0]
+            normals.append(total)
+    return float(np.linalg.norm(np.mean(forces, axis=0))), float(np.mean(normals))
+
+
+@pytest.mark.parametrize("heading", [0.0, 90.0, 225.0])
+def test_floor_friction_is_mu_k_M_g(heading: float) -> None:
+    """Kinetic friction of the dragged slab equals mu_k*M*g within 2 %, in every direction,
+    and the floor carries exactly the slab's weight (the robots carry none of it)."""
+    scenario = load_scenario("cb-ants")
+    mass, mu_k, g = scenario.object.mass, scenario.object.mu_k, scenario.sim.gravity
+    direction = np.array([math.cos(math.radians(heading)), math.sin(math.radians(heading))])
+    friction, normal = _servo_force(scenario, 0.2 * direction)
+    assert friction == pytest.approx(mu_k * mass * g, rel=0.02)
+    assert normal == pytest.approx(mass * g, rel=0.01)
+
+
+def test_floor_friction_is_independent_of_speed() -> None:
+    """Coulomb friction: the same force at 0.05 and 0.5 m/s (within 2 %)."""
+    scenario = load_scenario("cb-ants", ["object.mu_k=0.3"])
+    expected = 0.3 * scenario.object.mass * scenario.sim.gravity
+    for speed in (0.05, 0.5):
+        friction, _ = _servo_force(scenario, np.array([speed, 0.0]))
+        assert friction == pytest.approx(expected, rel=0.02)
+
+
+def test_platform_resistance_is_viscous_mu_v() -> None:
+    """The rolling platform resists with mu_v*v within 5 %, at two speeds (viscous, not
+    Coulomb), from the casters' bearing damping alone."""
+    scenario = load_scenario("p-ants")
+    mu_v = scenario.object.mu_v
+    for speed in (0.1, 0.3):
+        resistance, normal = _servo_force(scenario, np.array([speed, 0.0]), seconds=6.0)
+        assert resistance == pytest.approx(mu_v * speed, rel=0.05)
+    assert normal == pytest.approx(scenario.object.mass * scenario.sim.gravity, rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def cb_ants_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cb") / "cb-ants.mcap"
+    simulate(load_scenario("cb-ants"), out=path)
+    return read_log(path)
+
+
+@pytest.fixture(scope="module")
+def p_ants_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("p") / "p-ants.mcap"
+    simulate(load_scenario("p-ants"), out=path)
+    return read_log(path)
+
+
+def _steady(log, key: str) -> np.ndarray:
+    t = log.robots["t"]
+    return log.robots[key][t >= t[-1] / 2]
+
+
+def test_cb_ants_followers_reach_the_boost_consensus(cb_ants_log) -> None:
+    """Theorem 1: each follower's measured force -> mu_k*M*g/N and their sum -> phi (3 %)."""
+    predicted = analysis.predictions(cb_ants_log.scenario)
+    force = _steady(cb_ants_log, "force_measured")  # (T, N, 2)
+    per_follower = np.linalg.norm(force[:, 1:, :], axis=2).mean(axis=0)
+    np.testing.assert_allclose(per_follower, predicted["boost"], rtol=0.03)
+    summed = np.linalg.norm(force[:, 1:, :].sum(axis=1), axis=1).mean()
+    assert summed == pytest.approx(predicted["phi"], rel=0.03)
+
+
+def test_cb_ants_followers_align_with_the_motion(cb_ants_log) -> None:
+    """Every follower pushes along the object's motion within 3 degrees."""
+    force = _steady(cb_ants_log, "force_measured")[:, 1:, :]
+    t = cb_ants_log.object["t"]
+    motion = cb_ants_log.object["velocity"][t >= t[-1] / 2]
+    angle = np.degrees(
+        np.abs(
+            np.arctan2(
+                force[..., 0] * motion[:, None, 1] - force[..., 1] * motion[:, None, 0],
+                force[..., 0] * motion[:, None, 0] + force[..., 1] * motion[:, None, 1],
+            )
+        )
+    )
+    assert angle.max() < 3.0
+
+
+def test_cb_ants_object_reaches_the_desired_speed(cb_ants_log) -> None:
+    t = cb_ants_log.object["t"]
+    speed = np.linalg.norm(cb_ants_log.object["velocity"][t >= t[-1] / 2], axis=1)
+    desired = float(cb_ants_log.scenario["leader.speed"])
+    assert speed.mean() == pytest.approx(desired, rel=0.03)
+    assert np.abs(speed / desired - 1.0).max() < 0.03
+
+
+def test_cb_ants_metrics_agree_with_the_raw_log(cb_ants_log) -> None:
+    figures = analysis.metrics(cb_ants_log)
+    assert abs(figures["follower_force_error"]) < 0.03
+    assert abs(figures["phi_error"]) < 0.03
+    assert abs(figures["speed_error"]) < 0.03
+    assert figures["alignment_error_deg"] < 3.0
+
+
+def test_p_ants_amplification(p_ants_log) -> None:
+    """P-ANTS: the team applies mu_v/(mu_v-(N-1)K) times the leader's force (5 %)."""
+    scenario = p_ants_log.scenario
+    mu_v, gain = float(scenario["object.mu_v"]), float(scenario["followers.gain"])
+    count = int(scenario["robots.count"])
+    force = _steady(p_ants_log, "force_measured")
+    total = np.linalg.norm(force.sum(axis=1), axis=1).mean()
+    leader = np.linalg.norm(force[:, 0, :], axis=1).mean()
+    assert total / leader == pytest.approx(mu_v / (mu_v - (count - 1) * gain), rel=0.05)
+
+
+def test_p_ants_followers_push_in_proportion_to_their_velocity(p_ants_log) -> None:
+    gain = float(p_ants_log.scenario["followers.gain"])
+    force = _steady(p_ants_log, "force_measured")[:, 1:, :]
+    velocity = _steady(p_ants_log, "contact_velocity")[:, 1:, :]
+    expected = gain * velocity.mean(axis=0)
+    np.testing.assert_allclose(force.mean(axis=0), expected, atol=0.03 * np.abs(expected).max())
+
+
+def test_wrist_sensor_reads_the_applied_force_in_the_world_frame(tmp_path) -> None:
+    """With the whole team turned by 30 degrees and moving along 60 degrees, each wrist
+    sensor (site frame, rotated by the robot's heading) reads its command at steady state."""
+    path = tmp_path / "turned.mcap"
+    simulate(
+        load_scenario("cb-ants", ["object.yaw=30", "leader.heading=60", "sim.duration=12"]),
+        out=path,
+    )
+    log = read_log(path)
+    command = _steady(log, "force_command").mean(axis=0)
+    measured = _steady(log, "force_measured").mean(axis=0)
+    np.testing.assert_allclose(measured, command, atol=0.01 * np.abs(command).max())
+    assert np.degrees(np.abs(log.object["yaw"][-1] - math.radians(30))) < 1.0
+
+
+def test_paper_law_without_integral_lags_by_its_share(tmp_path) -> None:
+    """Eq. 10 alone (no integral): the leader supplies its share mu_k*M*g/N only from a speed
+    deficit, so the steady speed is |v_d| - mu_k*M*g/(N*K_p) (with the path correction off)."""
+    path = tmp_path / "paper.mcap"
+    scenario = load_scenario(
+        "cb-ants",
+        ["leader.law=paper", "leader.gain=60", "leader.position_gain=0", "sim.duration=12"],
+    )
+    simulate(scenario, out=path)
+    log = read_log(path)
+    predicted = analysis.predictions(log.scenario)
+    t = log.object["t"]
+    speed = np.linalg.norm(log.object["velocity"][t >= t[-1] / 2], axis=1).mean()
+    expected = scenario.leader.speed - predicted["boost"] / scenario.leader.gain
+    assert speed == pytest.approx(expected, rel=0.03)
