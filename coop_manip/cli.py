@@ -189,13 +189,16 @@ def _partial_path(out: Path) -> Path:
     return out.with_name(f".{out.name}.{os.getpid()}.partial")
 
 
-def _keep(partial: Path, out: Path) -> bool:
-    """Move a (possibly partial) log to its final name; False if there is none."""
+def _keep(partial: Path, out: Path) -> Path | None:
+    """Move a (possibly partial) log to its final name; returns where the log is, or None."""
     if not partial.exists():
-        return False
-    with _sigint_ignored():
-        os.replace(partial, out)
-    return True
+        return None
+    try:
+        with _sigint_ignored():
+            os.replace(partial, out)
+    except OSError:
+        return partial
+    return out
 
 
 def _end_time(path: Path, fallback: float) -> float:
@@ -239,26 +242,32 @@ def _cmd_run(args: argparse.Namespace) -> int:
         result = simulate(scenario, out=partial, progress=progress, scene=scene)
     except KeyboardInterrupt:
         progress.clear()
-        if not _keep(partial, out):
-            print(f"{PROG}: interrupted before the log was opened; nothing written", file=sys.stderr)
+        kept = _keep(partial, out)
+        if kept is None:
+            print(
+                f"{PROG}: interrupted before the log was opened; nothing written", file=sys.stderr
+            )
             return EXIT_INTERRUPTED
-        t = _end_time(out, progress.last_t)
-        print(f"{PROG}: interrupted at t={t:.2f} s; log kept at {out}", file=sys.stderr)
+        t = _end_time(kept, progress.last_t)
+        print(f"{PROG}: interrupted at t={t:.2f} s; log kept at {kept}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
         progress.clear()
         kept = _keep(partial, out)
-        if not kept and isinstance(exc, OSError):
+        if kept is None and isinstance(exc, OSError):
             _error(f"cannot write {out}: {_os_reason(exc)}")
             return EXIT_BAD_INPUT
-        where = f"at t={_end_time(out, progress.last_t):.2f} s" if kept else "before logging"
-        tail = f"log kept at {out}" if kept else "no log written"
+        where = f"at t={_end_time(kept, progress.last_t):.2f} s" if kept else "before logging"
+        tail = f"log kept at {kept}" if kept else "no log written"
         _error(f"run failed {where}: {_describe(exc)}; {tail}")
         if _debug():
             raise
         return EXIT_FAILED
     progress.clear()
-    _keep(partial, out)
+    kept = _keep(partial, out)
+    if kept != out:
+        _error(f"cannot move the finished log to {out}; log kept at {kept}")
+        return EXIT_FAILED
 
     if args.quiet:
         print(out)
@@ -360,7 +369,7 @@ def _inspect_data(path: str) -> dict[str, Any]:
         "duration": _finite(duration),
         "versions": dict(log.versions),
         "attachments": list(summary["attachments"]),
-        "metadata": sorted(log.metadata),
+        "metadata_records": sorted(log.metadata),
         "scenario": dict(log.scenario),
         "metrics": {key: _finite(value) for key, value in figures.items()},
         "metrics_note": note,
@@ -370,8 +379,7 @@ def _inspect_data(path: str) -> dict[str, Any]:
 
 def _incomplete_note(data: dict[str, Any]) -> str:
     return (
-        f"log is incomplete (cut): read {data['message_count']} messages from its "
-        "complete chunks"
+        f"log is incomplete (cut): read {data['message_count']} messages from its complete chunks"
     )
 
 
@@ -390,7 +398,7 @@ def _print_inspect(data: dict[str, Any]) -> None:
         ("duration", "?" if data["duration"] is None else f"{data['duration']:.3f} s"),
         ("messages", str(data["message_count"])),
         ("attachments", ", ".join(data["attachments"]) or "none"),
-        ("metadata", ", ".join(data["metadata"]) or "none"),
+        ("metadata", ", ".join(data["metadata_records"]) or "none"),
     ]
     for label, value in rows:
         print(f"  {label:<12} {value}")

@@ -49,14 +49,20 @@ def motion_direction(velocity: np.ndarray, speed_epsilon: float) -> np.ndarray:
     """v/|v| row by row, ramping linearly to zero below `speed_epsilon`.
 
     At v = 0 the direction of motion is undefined; the ramp makes the command continuous and
-    finite there (zero at rest) and leaves it exactly v/|v| above `speed_epsilon`. Rows that
+    finite there (zero at rest) and leaves it exactly v/|v| above `speed_epsilon`. Rows
     with a non-finite component (a broken sensor) give zero.
     """
-    velocity = np.asarray(velocity, dtype=float)
-    speed = np.sqrt(np.sum(velocity * velocity, axis=-1, keepdims=True))
-    finite = np.isfinite(speed)
-    scale = np.where(finite, np.maximum(np.where(finite, speed, 1.0), speed_epsilon), 1.0)
-    return np.where(finite, velocity / scale, 0.0)
+    return _scaled_direction(np.asarray(velocity, dtype=float), 1.0, speed_epsilon)
+
+
+def _scaled_direction(velocity: np.ndarray, magnitude: float, speed_epsilon: float) -> np.ndarray:
+    # Few numpy calls: this runs every physics step on a handful of rows.
+    speed = np.hypot(velocity[..., 0], velocity[..., 1])
+    if not math.isfinite(speed.sum()):  # a broken sensor somewhere: zero its rows
+        broken = ~np.isfinite(speed)
+        velocity = np.where(broken[..., None], 0.0, velocity)
+        speed = np.where(broken, 0.0, speed)
+    return velocity * (magnitude / np.maximum(speed, speed_epsilon))[..., None]
 
 
 def cb_ants_local(
@@ -66,7 +72,9 @@ def cb_ants_local(
 
     `contact_velocity` is (F, 2): each follower's measured velocity at its own contact point.
     """
-    return constants.boost * motion_direction(contact_velocity, speed_epsilon)
+    return _scaled_direction(
+        np.asarray(contact_velocity, dtype=float), constants.boost, speed_epsilon
+    )
 
 
 def cb_ants_com(
@@ -77,8 +85,9 @@ def cb_ants_com(
     speed_epsilon: float,
 ) -> np.ndarray:
     """CB-ANTS with the centre-of-mass velocity (eq. 9): an oracle, not a local law."""
-    direction = motion_direction(np.asarray(object_velocity, dtype=float)[None, :], speed_epsilon)
-    return np.repeat(constants.boost * direction, follower_count, axis=0)
+    velocity = np.asarray(object_velocity, dtype=float)[None, :]
+    force = _scaled_direction(velocity, constants.boost, speed_epsilon)
+    return np.repeat(force, follower_count, axis=0)
 
 
 def p_ants(contact_velocity: np.ndarray, *, gain: float) -> np.ndarray:
@@ -105,9 +114,9 @@ def follower_law(
 
 @dataclass
 class LeaderCommand:
-    force: np.ndarray  # (2,) N, world frame
+    force: tuple[float, float]  # N, world frame
     torque: float  # N m
-    desired_velocity: np.ndarray  # (2,) v_d, m/s
+    desired_velocity: tuple[float, float]  # v_d, m/s
 
 
 class Leader:
@@ -151,41 +160,51 @@ class Leader:
         self.yaw_gain = yaw_gain
         self.omega_gain = omega_gain
         self.trajectory = trajectory
-        self.attachment = np.asarray(attachment, dtype=float)
+        self.attachment = (float(attachment[0]), float(attachment[1]))
         self.yaw_reference = yaw_reference
         self.max_force = max_force
         self.max_torque = max_torque
         self.timestep = timestep
-        self.integral = np.zeros(2)
+        self.integral = (0.0, 0.0)
 
     def command(
         self,
         t: float,
         *,
-        contact_velocity: np.ndarray,
-        position: np.ndarray,
+        contact_velocity: tuple[float, float],
+        position: tuple[float, float],
         yaw: float,
         angular_velocity: float,
     ) -> LeaderCommand:
-        """The leader's force and torque from its own measurements at time t."""
+        """The leader's force and torque from its own measurements at time t.
+
+        Plain float arithmetic: this runs every physics step on 2-vectors, where numpy's
+        per-call overhead would dominate.
+        """
         c, s = math.cos(yaw), math.sin(yaw)
-        r = np.array([c * self.attachment[0] - s * self.attachment[1],
-                      s * self.attachment[0] + c * self.attachment[1]])  # fmt: skip
-        centre = position - r
-        centre_velocity = contact_velocity - angular_velocity * np.array([-r[1], r[0]])
-        reference_position, reference_velocity = self.trajectory.reference(t)
-        desired = reference_velocity + self.position_gain * (reference_position - centre)
+        ax, ay = self.attachment
+        rx, ry = c * ax - s * ay, s * ax + c * ay  # r_1 in the world frame
+        vx, vy = contact_velocity
+        cx, cy = position[0] - rx, position[1] - ry  # estimated centre
+        cvx, cvy = vx + angular_velocity * ry, vy - angular_velocity * rx  # v_1 - omega x r_1
+        px, py, pvx, pvy = self.trajectory.reference_xy(t)
+        dx = pvx + self.position_gain * (px - cx)  # desired velocity v_d
+        dy = pvy + self.position_gain * (py - cy)
+        limit = self.max_force
         if self.law == "paper":
-            desired_speed = float(np.hypot(*desired))
-            magnitude = self.gain * max(desired_speed - float(np.hypot(*contact_velocity)), 0.0)
-            force = magnitude * desired / desired_speed if desired_speed > 0 else np.zeros(2)
+            desired_speed = math.hypot(dx, dy)
+            magnitude = self.gain * max(desired_speed - math.hypot(vx, vy), 0.0)
+            scale = magnitude / desired_speed if desired_speed > 0.0 else 0.0
+            fx, fy = scale * dx, scale * dy
         else:
-            error = desired - centre_velocity
-            force = self.gain * error + self.integral_gain * self.integral
-            if np.all(np.abs(force) < self.max_force):
-                self.integral = self.integral + error * self.timestep
-        force = np.clip(force, -self.max_force, self.max_force)
+            ex, ey = dx - cvx, dy - cvy
+            ix, iy = self.integral
+            fx = self.gain * ex + self.integral_gain * ix
+            fy = self.gain * ey + self.integral_gain * iy
+            if abs(fx) < limit and abs(fy) < limit:  # conditional integration (anti-windup)
+                self.integral = (ix + ex * self.timestep, iy + ey * self.timestep)
+        fx, fy = min(max(fx, -limit), limit), min(max(fy, -limit), limit)
         yaw_error = math.remainder(self.yaw_reference - yaw, 2.0 * math.pi)
         torque = self.yaw_gain * yaw_error - self.omega_gain * angular_velocity
         torque = min(max(torque, -self.max_torque), self.max_torque)
-        return LeaderCommand(force=force, torque=torque, desired_velocity=desired)
+        return LeaderCommand(force=(fx, fy), torque=torque, desired_velocity=(dx, dy))

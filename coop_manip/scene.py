@@ -53,6 +53,24 @@ class SceneIndices:
     yaw: np.ndarray  # (N,)
     weld: np.ndarray  # (N,) equality ids
 
+    def ctrl_view(self, data: mujoco.MjData) -> np.ndarray:
+        """data.ctrl as an (N, 3) view [fx, fy, torque] per robot (the robots' motors are the
+        model's only actuators, in robot order)."""
+        return data.ctrl.reshape(len(self.actuator), 3)
+
+    @property
+    def sensors(self) -> np.ndarray:
+        """(N, 16) sensordata rows per robot: force 3, torque 3, contact velocity 3, angular
+        velocity 3, position 3, yaw 1 (one gather reads every robot's sensors)."""
+        cached = self.__dict__.get("_sensors")
+        if cached is None:
+            cached = np.hstack(
+                [self.force, self.torque, self.contact_velocity, self.angular_velocity,
+                 self.position, self.yaw[:, None]]
+            )  # fmt: skip
+            object.__setattr__(self, "_sensors", cached)
+        return cached
+
 
 @dataclass(frozen=True)
 class Scene:
@@ -112,6 +130,8 @@ def build_scene(scenario: Scenario) -> Scene:
     xml = _attach_robots(spec.to_xml(), robots, contact_points, bases, height)
     model = mujoco.MjModel.from_xml_string(xml)
     indices = _indices(model, robots.count)
+    if not np.array_equal(indices.actuator.ravel(), np.arange(model.nu)):
+        raise AssertionError("the robots' motors must be the model's actuators, in order")
     initial_qpos = _initial_qpos(model, indices, bases, math.radians(obj.yaw))
     return Scene(
         model=model,

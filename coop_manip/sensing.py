@@ -25,16 +25,20 @@ from coop_manip.scene import Scene
 class Measurements:
     """Local measurements of all robots, one row per robot (robot 1 first)."""
 
-    force: np.ndarray  # (N, 2) force the robot applies to the object, world frame
+    force_site: np.ndarray  # (N, 2) force on the object in the robot's wrist frame
     torque: np.ndarray  # (N,) torque about z the robot applies to the object
     contact_velocity: np.ndarray  # (N, 2) velocity of the attachment point, world frame
     angular_velocity: np.ndarray  # (N,) about z
     position: np.ndarray  # (N, 2) attachment point, world frame
     yaw: np.ndarray  # (N,) heading of the robot's base
 
-    def row(self, i: int) -> Measurements:
-        """The measurements of robot i+1 alone, as a one-row Measurements."""
-        return Measurements(*(getattr(self, f)[i : i + 1] for f in self.__dataclass_fields__))
+    @property
+    def force(self) -> np.ndarray:
+        """(N, 2) force each robot applies to the object, in the world frame: its wrist
+        reading turned by its own heading (computed on use; the laws do not need it)."""
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        fx, fy = self.force_site[:, 0], self.force_site[:, 1]
+        return np.column_stack([c * fx - s * fy, s * fx + c * fy])
 
 
 @dataclass(frozen=True)
@@ -53,24 +57,17 @@ def sense(scene: Scene, data: mujoco.MjData) -> Measurements:
     The wrist force/torque sensor measures, in the wrist site's frame, the wrench that the
     robot's base exerts on its wrist; the wrist is welded to the object, so (up to the wrist's
     own tiny inertia) that is the wrench the robot applies to the object. The site frame turns
-    with the robot's heading, which the robot knows from its encoder; rotating by it gives the
-    force in the world frame.
+    with the robot's heading, which the robot knows from its encoder; `Measurements.force`
+    rotates by it into the world frame.
     """
-    ix = scene.indices
-    sensordata = data.sensordata
-    yaw = sensordata[ix.yaw]
-    force_site = sensordata[ix.force]
-    c, s = np.cos(yaw), np.sin(yaw)
-    force = np.column_stack(
-        [c * force_site[:, 0] - s * force_site[:, 1], s * force_site[:, 0] + c * force_site[:, 1]]
-    )
+    block = data.sensordata[scene.indices.sensors]  # (N, 16): one gather for all robots
     return Measurements(
-        force=force,
-        torque=sensordata[ix.torque][:, 2].copy(),
-        contact_velocity=sensordata[ix.contact_velocity][:, :2].copy(),
-        angular_velocity=sensordata[ix.angular_velocity][:, 2].copy(),
-        position=sensordata[ix.position][:, :2].copy(),
-        yaw=yaw.copy(),
+        force_site=block[:, 0:2],
+        torque=block[:, 5],
+        contact_velocity=block[:, 6:8],
+        angular_velocity=block[:, 11],
+        position=block[:, 12:14],
+        yaw=block[:, 15],
     )
 
 

@@ -99,15 +99,19 @@ class Controllers:
         self.roles = ["leader"] + ["follower"] * (count - 1)
 
     def control(
-        self, t: float, measured: Measurements, object_velocity: np.ndarray
+        self, t: float, measured: Measurements, object_velocity: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Commands (N, 2) forces and (N,) torques from the measurements at time t."""
+        """Commands (N, 2) forces and (N,) torques from the measurements at time t.
+
+        `object_velocity` (ground truth) is used only by the `cb-ants-com` oracle."""
+        vx, vy = measured.contact_velocity[LEADER].tolist()
+        px, py = measured.position[LEADER].tolist()
         command = self.leader.command(
             t,
-            contact_velocity=measured.contact_velocity[LEADER],
-            position=measured.position[LEADER],
-            yaw=float(measured.yaw[LEADER]),
-            angular_velocity=float(measured.angular_velocity[LEADER]),
+            contact_velocity=(vx, vy),
+            position=(px, py),
+            yaw=measured.yaw[LEADER].item(),
+            angular_velocity=measured.angular_velocity[LEADER].item(),
         )
         self.force[LEADER] = command.force
         self.torque[LEADER] = command.torque
@@ -126,10 +130,9 @@ class Controllers:
 
 def actuate(scene: Scene, data: mujoco.MjData, force: np.ndarray, torque: np.ndarray) -> None:
     """Write the force and torque commands to the robots' motors (clamped to their range)."""
-    actuator = scene.indices.actuator
-    data.ctrl[actuator[:, 0]] = force[:, 0]
-    data.ctrl[actuator[:, 1]] = force[:, 1]
-    data.ctrl[actuator[:, 2]] = torque
+    ctrl = scene.indices.ctrl_view(data)
+    ctrl[:, :2] = force
+    ctrl[:, 2] = torque
 
 
 def scene_geometry(scene: Scene) -> SceneGeometry:
@@ -150,11 +153,13 @@ def simulate(
     out: str | Path | None = None,
     progress: Callable[[float, float], None] | None = None,
     scene: Scene | None = None,
+    analyse: bool = True,
 ) -> RunResult:
     """Run `scenario` and log it to `out` (MCAP); returns the run's figures.
 
     `progress(t, duration)` is called about once per simulated second. Without `out`
-    nothing is written and the metrics are empty.
+    nothing is written and the metrics are empty; `analyse=False` skips reading the log back
+    for the metrics. A prebuilt `scene` (from `build_scene(scenario)`) saves the build.
     """
     scene = scene or build_scene(scenario)
     model = scene.model
@@ -182,9 +187,12 @@ def simulate(
         for step in range(steps + 1):
             t = data.time
             measured = sense(scene, data)
-            truth = object_state(scene, data)
-            force, torque = controllers.control(t, measured, truth.velocity)
-            if writer is not None and step % log_every == 0:
+            logging = writer is not None and step % log_every == 0
+            truth = object_state(scene, data) if logging or controllers.oracle else None
+            force, torque = controllers.control(
+                t, measured, truth.velocity if controllers.oracle else None
+            )
+            if logging:
                 writer.write(_sample(scene, data, controllers, measured, truth, t))
             if progress is not None and step % progress_every == 0:
                 progress(t, scenario.sim.duration)
@@ -201,7 +209,7 @@ def simulate(
         sim_time=float(data.time),
         wall_time=time.perf_counter() - started,
     )
-    if out is not None:
+    if out is not None and analyse:
         result.metrics = analysis.metrics(read_log(out))
     return result
 

@@ -9,6 +9,7 @@ desired speed |v_d| along the path; `waypoints` stops at its last point.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -30,26 +31,48 @@ class Trajectory:
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired position (2,) and velocity (2,) of the object's centre at time t >= 0."""
+        x, y, vx, vy = self.reference_xy(t)
+        return np.array([x, y]), np.array([vx, vy])
+
+    def reference_xy(self, t: float) -> tuple[float, float, float, float]:
+        """The same as plain floats (x, y, vx, vy): the leader calls this every step."""
         s = self.speed * max(t, 0.0)  # arc length travelled
-        u = np.array([math.cos(self.heading), math.sin(self.heading)])
+        ux, uy = math.cos(self.heading), math.sin(self.heading)
         if self.kind == "line":
-            return s * u, self.speed * u
+            return s * ux, s * uy, self.speed * ux, self.speed * uy
         if self.kind == "circle":
-            n = np.array([-u[1], u[0]])  # centre on the left: counter-clockwise
+            nx, ny = -uy, ux  # centre on the left: counter-clockwise
             theta = s / self.radius
-            position = self.radius * (math.sin(theta) * u + (1.0 - math.cos(theta)) * n)
-            velocity = self.speed * (math.cos(theta) * u + math.sin(theta) * n)
-            return position, velocity
-        segments = np.diff(self.points, axis=0)
-        lengths = np.linalg.norm(segments, axis=1)
-        for start, segment, length in zip(self.points[:-1], segments, lengths, strict=True):
-            if length == 0.0:
-                continue
+            sin, cos = math.sin(theta), math.cos(theta)
+            along, across = self.radius * sin, self.radius * (1.0 - cos)
+            return (
+                along * ux + across * nx,
+                along * uy + across * ny,
+                self.speed * (cos * ux + sin * nx),
+                self.speed * (cos * uy + sin * ny),
+            )
+        for (x0, y0), (x1, y1), length in self._segments:
             if s <= length:
-                direction = segment / length
-                return start + s * direction, self.speed * direction
+                f = s / length
+                return (
+                    x0 + f * (x1 - x0),
+                    y0 + f * (y1 - y0),
+                    self.speed * (x1 - x0) / length,
+                    self.speed * (y1 - y0) / length,
+                )
             s -= length
-        return self.points[-1].copy(), np.zeros(2)
+        x, y = self.points[-1]
+        return float(x), float(y), 0.0, 0.0
+
+    @property
+    def _segments(self) -> list[tuple[tuple[float, float], tuple[float, float], float]]:
+        segments = self.__dict__.get("_segment_cache")
+        if segments is None:
+            points = [tuple(map(float, p)) for p in self.points]
+            segments = [(a, b, math.dist(a, b)) for a, b in itertools.pairwise(points)]
+            segments = [segment for segment in segments if segment[2] > 0.0]
+            object.__setattr__(self, "_segment_cache", segments)
+        return segments
 
 
 def make_trajectory(

@@ -65,7 +65,7 @@ def test_the_loop_hands_each_follower_only_its_own_measurements() -> None:
 
     def measurements() -> Measurements:
         return Measurements(
-            force=rng.normal(size=(n, 2)),
+            force_site=rng.normal(size=(n, 2)),
             torque=rng.normal(size=n),
             contact_velocity=rng.normal(scale=0.2, size=(n, 2)),
             angular_velocity=rng.normal(scale=0.1, size=n),
@@ -79,7 +79,7 @@ def test_the_loop_hands_each_follower_only_its_own_measurements() -> None:
     reference = reference.copy()
     for j in range(1, n):
         noise = measurements()
-        fields = {f: getattr(base, f).copy() for f in ("force", "torque", "contact_velocity")}
+        fields = {f: getattr(base, f).copy() for f in ("force_site", "torque", "contact_velocity")}
         fields |= {f: getattr(base, f).copy() for f in ("angular_velocity", "position", "yaw")}
         for name, value in fields.items():
             value[j] = getattr(noise, name)[j]
