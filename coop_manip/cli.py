@@ -13,8 +13,10 @@ predictions. ``scenarios`` lists the built-in scenarios. ``inspect`` describes a
 
 Exit statuses: 0 ok, 1 the run (or an unexpected step) failed, 2 bad input (scenario,
 ``--set``, output path, unreadable log, usage), 130 interrupted. Every error is one line on
-stderr starting ``coop-manip: error:``; set ``COOP_MANIP_DEBUG=1`` to get the traceback of an
-unexpected error instead. See docs/cli.md.
+stderr starting ``coop-manip: error:`` (argparse usage errors add a usage line); set
+``COOP_MANIP_DEBUG=1`` to get the traceback of an unexpected error instead. See docs/cli.md.
+
+In Python: ``main(["run", "p-ants", "--set", "sim.duration=2"])`` returns the exit status.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@
 
   <visual>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
-    <global azimuth="120" elevation="-35"/>
+    <global azimuth="120" elevation="-35" offwidth="1280" offheight="960"/>
   </visual>
 
   <asset>

@@ -1,0 +1,75 @@
+"""Render one frame of a scenario mid-run to a PNG (the README's picture).
+
+    MUJOCO_GL=egl python tools/snapshot.py cb-ants docs/images/cb-ants.png --at 6 --set robots.count=8
+
+Runs the scenario's closed loop up to `--at` seconds, then renders the scene with MuJoCo's
+offscreen renderer from a camera that looks at the object. Writes the PNG with the standard
+library (zlib), so it needs no imaging package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import struct
+import zlib
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from coop_manip.scenario import load_scenario
+from coop_manip.scene import build_scene
+from coop_manip.sensing import sense
+from coop_manip.simulation import Controllers, actuate
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    """Write an (H, W, 3) uint8 image as an RGB PNG."""
+    height, width, _ = image.shape
+    rows = b"".join(b"\x00" + image[y].tobytes() for y in range(height))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(rows, 9))
+        + chunk(b"IEND", b"")
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario")
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--at", type=float, default=6.0, help="simulated time of the frame, s")
+    parser.add_argument("--set", action="append", default=[], dest="overrides")
+    parser.add_argument("--size", default="800x480", help="WIDTHxHEIGHT")
+    args = parser.parse_args()
+    scenario = load_scenario(args.scenario, args.overrides)
+    scene = build_scene(scenario)
+    model, data = scene.model, mujoco.MjData(scene.model)
+    scene.reset(data)
+    controllers = Controllers(scenario, scene)
+    while data.time < args.at:
+        force, torque = controllers.control(data.time, sense(scene, data))
+        actuate(scene, data, force, torque)
+        mujoco.mj_step(model, data)
+    width, height = (int(v) for v in args.size.split("x"))
+    camera = mujoco.MjvCamera()
+    camera.lookat[:] = [*data.qpos[scene.indices.object_qpos[:2]], 0.0]
+    camera.distance, camera.azimuth, camera.elevation = 2.4, 125.0, -32.0
+    with mujoco.Renderer(model, height, width) as renderer:
+        renderer.update_scene(data, camera)
+        image = renderer.render()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_png(args.out, image)
+    print(args.out)
+
+
+if __name__ == "__main__":
+    main()
