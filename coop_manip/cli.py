@@ -171,19 +171,22 @@ def _scenario_name(source: str) -> str:
     return Path(source).stem if _is_file_source(source) else source
 
 
-def _prepare_output(out: Path, force: bool) -> None:
-    """Check the output path and create its directory; raises BadInput."""
+def _check_output(out: Path, force: bool) -> None:
+    """Refuse an output that is a directory, or that exists without ``--force``."""
     if out.is_dir():
         raise BadInput(f"output {out} is a directory")
     if (out.exists() or out.is_symlink()) and not force:
         raise BadInput(f"refusing to overwrite {out} (use --force)")
-    parent = out.parent
+
+
+def _make_directory(directory: Path) -> None:
+    """Create the output directory (and its parents) and check it is writable."""
     try:
-        parent.mkdir(parents=True, exist_ok=True)
+        directory.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise BadInput(f"cannot create directory {parent}: {_os_reason(exc)}") from None
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise BadInput(f"cannot write to directory {parent}: permission denied")
+        raise BadInput(f"cannot create directory {directory}: {_os_reason(exc)}") from None
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise BadInput(f"cannot write to directory {directory}: permission denied")
 
 
 def _partial_path(out: Path) -> Path:
@@ -223,8 +226,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise BadInput(str(exc)) from None
     name = _scenario_name(args.scenario)
     out = Path(args.out) if args.out else Path(RUNS_DIR) / f"{name}-{scenario.seed}.mcap"
-    if out.exists() and not args.force and not out.is_dir():
-        raise BadInput(f"refusing to overwrite {out} (use --force)")
+    _check_output(out, args.force)
 
     from coop_manip.scene import build_scene  # MuJoCo is imported only here
 
@@ -232,7 +234,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scene = build_scene(scenario)
     except ValueError as exc:
         raise BadInput(f"scenario cannot be built: {_one_line(exc)}") from None
-    _prepare_output(out, args.force)
+    _make_directory(out.parent)
 
     from coop_manip.simulation import simulate
 
@@ -277,7 +279,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from coop_manip.analysis import format_report
 
     wall = result.wall_time
-    factor = f"{result.sim_time / wall:.1f}x" if wall > 0 else "inf x"
+    factor = f"{result.sim_time / wall:.1f}x" if wall > 0 else "infinite"
     print(out)
     print(
         f"  {result.steps} steps, {result.sim_time:.3f} s simulated in {wall:.2f} s wall "

@@ -132,7 +132,12 @@ class Leader:
     - `law = "pi"`: F_1 = K_p (v_d - v_c) + K_i * integral(v_d - v_c), with conditional
       integration while saturated (the integral supplies the leader's share of the friction,
       so the steady speed is the desired one);
-    - torque T_1 = K_yaw (yaw_ref - yaw) - K_omega omega (Assumption 2).
+    - torque T_1 = K_yaw (yaw_ref - yaw) - K_omega omega (Assumption 2);
+    - at break-away (the object starts to move) the integral is capped at the leader's share
+      mu_k*M*g/N of the friction (Assumption 1), which the followers cannot supply at rest;
+    - once a path with an end (`waypoints`) has ended and the centre is within
+      `arrival_tolerance` of it, no force and the integral cleared (otherwise the integral
+      winds up against static friction and the object hunts around the goal).
     """
 
     def __init__(
@@ -144,6 +149,9 @@ class Leader:
         position_gain: float,
         yaw_gain: float,
         omega_gain: float,
+        arrival_tolerance: float = 0.02,
+        share: float = 0.0,
+        speed_epsilon: float = 0.01,
         trajectory: Trajectory,
         attachment: np.ndarray,
         yaw_reference: float,
@@ -159,6 +167,11 @@ class Leader:
         self.position_gain = position_gain
         self.yaw_gain = yaw_gain
         self.omega_gain = omega_gain
+        self.arrival_tolerance = arrival_tolerance
+        self.end_time = trajectory.duration()
+        self.share = share
+        self.speed_epsilon = speed_epsilon
+        self.moving = False
         self.trajectory = trajectory
         self.attachment = (float(attachment[0]), float(attachment[1]))
         self.yaw_reference = yaw_reference
@@ -191,13 +204,20 @@ class Leader:
         dx = pvx + self.position_gain * (px - cx)  # desired velocity v_d
         dy = pvy + self.position_gain * (py - cy)
         limit = self.max_force
-        if self.law == "paper":
+        if t >= self.end_time and math.hypot(px - cx, py - cy) < self.arrival_tolerance:
+            fx = fy = 0.0  # arrived: let friction hold the object
+            self.integral = (0.0, 0.0)
+        elif self.law == "paper":
             desired_speed = math.hypot(dx, dy)
             magnitude = self.gain * max(desired_speed - math.hypot(vx, vy), 0.0)
             scale = magnitude / desired_speed if desired_speed > 0.0 else 0.0
             fx, fy = scale * dx, scale * dy
         else:
             ex, ey = dx - cvx, dy - cvy
+            moving = math.hypot(cvx, cvy) > self.speed_epsilon
+            if moving and not self.moving:
+                self._break_away()
+            self.moving = moving
             ix, iy = self.integral
             fx = self.gain * ex + self.integral_gain * ix
             fy = self.gain * ey + self.integral_gain * iy
@@ -208,3 +228,16 @@ class Leader:
         torque = self.yaw_gain * yaw_error - self.omega_gain * angular_velocity
         torque = min(max(torque, -self.max_torque), self.max_torque)
         return LeaderCommand(force=(fx, fy), torque=torque, desired_velocity=(dx, dy))
+
+    def _break_away(self) -> None:
+        """The object just started to move: from rest the leader alone had to overcome the
+        whole static friction (the followers push nothing at v = 0), but once it moves the
+        followers take (N-1)/N of it. Cap the integral at the leader's share mu_k*M*g/N so the
+        wound-up force does not throw the object forward."""
+        if self.integral_gain <= 0.0:
+            return
+        ix, iy = self.integral
+        magnitude = math.hypot(ix, iy) * self.integral_gain
+        if magnitude > self.share:
+            scale = self.share / magnitude
+            self.integral = (ix * scale, iy * scale)

@@ -311,6 +311,22 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "N m s/rad",
             ge=0,
         ),
+        "leader.acceleration": _key(
+            FLOAT,
+            0.2,
+            "Speed ramp of the reference: from rest up to leader.speed, and down to a stop at "
+            "the last waypoint.",
+            "m/s^2",
+            gt=0,
+        ),
+        "leader.arrival_tolerance": _key(
+            FLOAT,
+            0.02,
+            "Once the path has ended and the object's centre is this close to its end, the "
+            "leader stops pushing (and clears its integral): no stick-slip hunting at the goal.",
+            "m",
+            gt=0,
+        ),
         "followers.law": _key(
             STR,
             "cb-ants",
@@ -386,6 +402,8 @@ class LeaderConfig:
     position_gain: float
     yaw_gain: float
     omega_gain: float
+    acceleration: float
+    arrival_tolerance: float
 
 
 @dataclass(frozen=True)

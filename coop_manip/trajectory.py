@@ -3,8 +3,9 @@
     path = make_trajectory("circle", speed=0.2, heading=0.0, radius=1.0, waypoints=())
     position, velocity = path.reference(t)
 
-Every trajectory starts at the object's initial centre, the origin, at t = 0 and moves at the
-desired speed |v_d| along the path; `waypoints` stops at its last point.
+Every trajectory starts at rest at the object's initial centre, the origin, at t = 0, speeds
+up at `acceleration` to the desired speed |v_d| and keeps it along the path; `waypoints` slows
+down at the same rate to stop at its last point.
 """
 
 from __future__ import annotations
@@ -21,58 +22,92 @@ TRAJECTORIES = ("line", "circle", "waypoints")
 
 @dataclass(frozen=True)
 class Trajectory:
-    """A path at constant speed: `reference(t)` gives the desired position and velocity."""
+    """A path with trapezoidal speed profiles: `reference(t)` gives the desired position and
+    velocity. The speed ramps up from rest at `acceleration` and cruises at `speed`; along
+    `waypoints` each straight leg ramps down to rest at its end point (a dragged object
+    cannot turn a corner at speed), and the next leg starts from there."""
 
     kind: str
     speed: float
     heading: float  # rad, initial direction of motion
     radius: float
     points: np.ndarray  # (K, 2) polyline vertices, the origin first (waypoints)
+    acceleration: float = math.inf  # m/s^2
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired position (2,) and velocity (2,) of the object's centre at time t >= 0."""
         x, y, vx, vy = self.reference_xy(t)
         return np.array([x, y]), np.array([vx, vy])
 
+    def duration(self) -> float:
+        """Time at which the path ends (inf for `line` and `circle`)."""
+        if self.kind != "waypoints":
+            return math.inf
+        return sum(leg[3] for leg in self._legs)
+
     def reference_xy(self, t: float) -> tuple[float, float, float, float]:
         """The same as plain floats (x, y, vx, vy): the leader calls this every step."""
-        s = self.speed * max(t, 0.0)  # arc length travelled
+        t = max(t, 0.0)
+        if self.kind == "waypoints":
+            for (x0, y0), (x1, y1), length, duration in self._legs:
+                if t < duration:
+                    s, v = trapezoid(t, length, self.speed, self.acceleration)
+                    ux, uy = (x1 - x0) / length, (y1 - y0) / length
+                    return x0 + s * ux, y0 + s * uy, v * ux, v * uy
+                t -= duration
+            x, y = self.points[-1]
+            return float(x), float(y), 0.0, 0.0
+        s, v = trapezoid(t, math.inf, self.speed, self.acceleration)
         ux, uy = math.cos(self.heading), math.sin(self.heading)
         if self.kind == "line":
-            return s * ux, s * uy, self.speed * ux, self.speed * uy
-        if self.kind == "circle":
-            nx, ny = -uy, ux  # centre on the left: counter-clockwise
-            theta = s / self.radius
-            sin, cos = math.sin(theta), math.cos(theta)
-            along, across = self.radius * sin, self.radius * (1.0 - cos)
-            return (
-                along * ux + across * nx,
-                along * uy + across * ny,
-                self.speed * (cos * ux + sin * nx),
-                self.speed * (cos * uy + sin * ny),
-            )
-        for (x0, y0), (x1, y1), length in self._segments:
-            if s <= length:
-                f = s / length
-                return (
-                    x0 + f * (x1 - x0),
-                    y0 + f * (y1 - y0),
-                    self.speed * (x1 - x0) / length,
-                    self.speed * (y1 - y0) / length,
-                )
-            s -= length
-        x, y = self.points[-1]
-        return float(x), float(y), 0.0, 0.0
+            return s * ux, s * uy, v * ux, v * uy
+        nx, ny = -uy, ux  # circle: centre on the left, counter-clockwise
+        theta = s / self.radius
+        sin, cos = math.sin(theta), math.cos(theta)
+        along, across = self.radius * sin, self.radius * (1.0 - cos)
+        return (
+            along * ux + across * nx,
+            along * uy + across * ny,
+            v * (cos * ux + sin * nx),
+            v * (cos * uy + sin * ny),
+        )
 
     @property
-    def _segments(self) -> list[tuple[tuple[float, float], tuple[float, float], float]]:
-        segments = self.__dict__.get("_segment_cache")
-        if segments is None:
+    def _legs(self) -> list[tuple[tuple[float, float], tuple[float, float], float, float]]:
+        """(start, end, length, duration) of each non-empty straight leg of `waypoints`."""
+        legs = self.__dict__.get("_legs_cache")
+        if legs is None:
             points = [tuple(map(float, p)) for p in self.points]
-            segments = [(a, b, math.dist(a, b)) for a, b in itertools.pairwise(points)]
-            segments = [segment for segment in segments if segment[2] > 0.0]
-            object.__setattr__(self, "_segment_cache", segments)
-        return segments
+            legs = [
+                (a, b, length, trapezoid_duration(length, self.speed, self.acceleration))
+                for a, b in itertools.pairwise(points)
+                if (length := math.dist(a, b)) > 0.0
+            ]
+            object.__setattr__(self, "_legs_cache", legs)
+        return legs
+
+
+def trapezoid(t: float, length: float, speed: float, acceleration: float) -> tuple[float, float]:
+    """Arc length and speed at time t of a rest-to-rest move over `length` (inf: no stop)
+    that accelerates at `acceleration` up to at most `speed`."""
+    peak = speed if math.isinf(length) else min(speed, math.sqrt(acceleration * length))
+    ramp = peak / acceleration  # 0 when the acceleration is infinite
+    if t < ramp:
+        return 0.5 * acceleration * t * t, acceleration * t
+    ramp_length = 0.5 * peak * ramp
+    end_of_cruise = ramp + (length - 2.0 * ramp_length) / peak
+    if t < end_of_cruise:
+        return ramp_length + peak * (t - ramp), peak
+    tau = min(t - end_of_cruise, ramp)
+    return length - ramp_length + peak * tau - 0.5 * acceleration * tau * tau, peak - (
+        acceleration * tau
+    )
+
+
+def trapezoid_duration(length: float, speed: float, acceleration: float) -> float:
+    """Duration of `trapezoid` over a finite length."""
+    peak = min(speed, math.sqrt(acceleration * length))
+    return length / peak + peak / acceleration
 
 
 def make_trajectory(
@@ -82,12 +117,20 @@ def make_trajectory(
     heading: float,
     radius: float,
     waypoints: Sequence[Sequence[float]],
+    acceleration: float = math.inf,
 ) -> Trajectory:
-    """Build a trajectory; `heading` in radians."""
+    """Build a trajectory; `heading` in radians, `acceleration` of the speed ramps."""
     if kind not in TRAJECTORIES:
         raise ValueError(f"unknown trajectory {kind!r} (known: {', '.join(TRAJECTORIES)})")
     points = np.vstack([np.zeros((1, 2)), np.asarray(waypoints, dtype=float).reshape(-1, 2)])
     if kind == "waypoints" and len(points) > 1 and np.linalg.norm(points[1] - points[0]) > 0:
         first = points[1] - points[0]
         heading = math.atan2(first[1], first[0])
-    return Trajectory(kind=kind, speed=speed, heading=heading, radius=radius, points=points)
+    return Trajectory(
+        kind=kind,
+        speed=speed,
+        heading=heading,
+        radius=radius,
+        points=points,
+        acceleration=acceleration,
+    )

@@ -1,6 +1,6 @@
 """Render one frame of a scenario mid-run to a PNG (the README's picture).
 
-    MUJOCO_GL=egl python tools/snapshot.py cb-ants docs/images/cb-ants.png --at 6 --set robots.count=8
+    MUJOCO_GL=egl python tools/snapshot.py cb-ants docs/images/cb-ants.png --set robots.count=8
 
 Runs the scenario's closed loop up to `--at` seconds, then renders the scene with MuJoCo's
 offscreen renderer from a camera that looks at the object. Writes the PNG with the standard
