@@ -13,7 +13,7 @@ venv: $(VENV)/.installed
 
 run: venv
 	mkdir -p runs
-	$(VENV)/bin/coop-manip run cb-ants --out runs/cb-ants.mcap
+	$(VENV)/bin/coop-manip run cb-ants --out runs/cb-ants.mcap --force
 
 test: venv
 	$(VENV)/bin/ruff check coop_manip tests tools

@@ -50,66 +50,66 @@ def predictions(scenario: dict[str, str]) -> dict[str, float]:
 
 
 def metrics(log: Log) -> dict[str, float]:
-    """Measured steady-state figures and their relative errors against `predictions`."""
+    """Measured steady-state figures and their relative errors against `predictions`.
+
+    A cut log may hold one tick more of one channel than of another: the channels are
+    paired over the ticks they share. An empty log gives {"samples": 0}.
+    """
     scenario = log.scenario
     predicted = predictions(scenario)
-    t = log.robots["t"]
-    if len(t) == 0:
+    ticks = min(len(log.robots["t"]), len(log.object["t"]))
+    if ticks == 0:
         return {"samples": 0.0}
+    t = log.robots["t"][:ticks]
     window = t >= t[-1] * (1.0 - STEADY_FRACTION)
-    object_t = log.object["t"]
-    velocity = log.object["velocity"][object_t >= object_t[-1] * (1.0 - STEADY_FRACTION)]
-    speed = float(np.mean(np.linalg.norm(velocity, axis=1)))
-    forces = log.robots["force_measured"][window]  # (T, N, 2)
-    motion = log.object["velocity"][window[: len(object_t)]]
+    forces = log.robots["force_measured"][:ticks][window]  # (T, N, 2)
+    motion = log.object["velocity"][:ticks][window]  # (T, 2)
+    speed = float(np.mean(np.linalg.norm(motion, axis=1)))
     followers = forces[:, 1:, :]
     leader = forces[:, 0, :]
     follower_magnitude = np.linalg.norm(followers, axis=2).mean(axis=0)  # per follower
-    follower_sum = np.linalg.norm(followers.sum(axis=1), axis=1).mean()
-    total = np.linalg.norm(forces.sum(axis=1), axis=1).mean()
-    leader_magnitude = np.linalg.norm(leader, axis=1).mean()
+    follower_sum = float(np.linalg.norm(followers.sum(axis=1), axis=1).mean())
+    total = float(np.linalg.norm(forces.sum(axis=1), axis=1).mean())
+    leader_magnitude = float(np.linalg.norm(leader, axis=1).mean())
     result: dict[str, float] = {
-        "samples": float(len(t)),
+        "samples": float(ticks),
         "duration": float(t[-1]),
         "speed": speed,
         "speed_predicted": predicted["speed"],
         "speed_error": speed / predicted["speed"] - 1.0,
-        "leader_force": float(leader_magnitude),
-        "total_force": float(total),
-        "follower_force_mean": float(follower_magnitude.mean()),
-        "follower_force_min": float(follower_magnitude.min()),
-        "follower_force_max": float(follower_magnitude.max()),
-        "follower_sum": float(follower_sum),
+        "leader_force": leader_magnitude,
+        "total_force": total,
+        "follower_sum": follower_sum,
     }
-    if len(motion) == len(followers):
-        result["alignment_error_deg"] = float(np.max(_mean_angle_deg(followers, motion)))
+    if followers.shape[1] > 0:
+        result.update(
+            follower_force_mean=float(follower_magnitude.mean()),
+            follower_force_min=float(follower_magnitude.min()),
+            follower_force_max=float(follower_magnitude.max()),
+            alignment_error_deg=float(np.max(_mean_angle_deg(followers, motion))),
+        )
     law = scenario.get("followers.law", "")
-    if law.startswith("cb-ants"):
+    if law.startswith("cb-ants") and followers.shape[1] > 0:
         boost, phi = predicted["boost"], predicted["phi"]
         result.update(
             boost_predicted=boost,
             phi_predicted=phi,
             follower_force_error=float(np.max(np.abs(follower_magnitude / boost - 1.0))),
-            phi_error=float(follower_sum / phi - 1.0),
+            phi_error=follower_sum / phi - 1.0,
             friction_predicted=predicted["friction"],
-            friction_error=float(total / predicted["friction"] - 1.0),
+            friction_error=total / predicted["friction"] - 1.0,
         )
     elif law == "p-ants":
+        mu_v = float(scenario["object.mu_v"])
         amplification = total / leader_magnitude if leader_magnitude > 0 else math.inf
         result.update(
-            amplification=float(amplification),
+            amplification=amplification,
             amplification_predicted=predicted["amplification"],
-            amplification_error=float(amplification / predicted["amplification"] - 1.0),
-            resistance_predicted=float(scenario_mu_v(scenario) * speed),
-            resistance_error=float(total / (scenario_mu_v(scenario) * speed) - 1.0)
-            if speed > 0
-            else math.nan,
+            amplification_error=amplification / predicted["amplification"] - 1.0,
+            resistance_predicted=mu_v * speed,
+            resistance_error=total / (mu_v * speed) - 1.0 if speed > 0 else math.nan,
         )
     return result
-
-
-def scenario_mu_v(scenario: dict[str, str]) -> float:
-    return float(scenario["object.mu_v"])
 
 
 def _mean_angle_deg(forces: np.ndarray, motion: np.ndarray) -> np.ndarray:
@@ -121,6 +121,8 @@ def _mean_angle_deg(forces: np.ndarray, motion: np.ndarray) -> np.ndarray:
 
 def format_report(figures: dict[str, float]) -> str:
     """A short human-readable table of measured vs predicted figures."""
+    if "speed" not in figures:
+        return "no samples in the log: nothing to measure"
     rows = [("speed (m/s)", "speed", "speed_predicted", "speed_error")]
     if "follower_force_error" in figures:
         rows += [

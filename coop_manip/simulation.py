@@ -187,6 +187,7 @@ def simulate(
     )
     started = time.perf_counter()
     step = 0
+    status = "failed"
     try:
         for step in range(steps + 1):
             t = data.time
@@ -204,8 +205,19 @@ def simulate(
                 break
             actuate(scene, data, force, torque)
             mujoco.mj_step(model, data)
+        status = "completed"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    except Exception as error:
+        status = f"failed: {type(error).__name__}: {error}"
+        raise
     finally:
         if writer is not None:
+            writer.add_metadata(
+                "summary",
+                {"status": status, "steps": str(step), "sim_time": repr(float(data.time))},
+            )
             writer.close()
     result = RunResult(
         path=Path(out) if out is not None else None,
