@@ -40,6 +40,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from . import __version__
+from .shapes import counter_clockwise, triangulate
 
 __all__ = [
     "FORMAT_VERSION",
@@ -575,44 +576,6 @@ def _time_ns(t: float) -> int:
     return round(t * 1e9)
 
 
-def _ccw(outline: np.ndarray) -> np.ndarray:
-    x, y = outline[:, 0], outline[:, 1]
-    area2 = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-    return outline if area2 >= 0 else outline[::-1].copy()
-
-
-def _triangulate(outline: np.ndarray) -> list[tuple[int, int, int]]:
-    """Ear-clipping triangulation of a simple counter-clockwise polygon."""
-    pts = outline.tolist()
-    idx = list(range(len(pts)))
-    tris: list[tuple[int, int, int]] = []
-
-    def cross(o: int, a: int, b: int) -> float:
-        return (pts[a][0] - pts[o][0]) * (pts[b][1] - pts[o][1]) - (pts[a][1] - pts[o][1]) * (
-            pts[b][0] - pts[o][0]
-        )
-
-    while len(idx) > 3:
-        for k in range(len(idx)):
-            a, b, c = idx[k - 1], idx[k], idx[(k + 1) % len(idx)]
-            if cross(a, b, c) <= 0:
-                continue  # reflex or degenerate corner
-            if any(
-                cross(a, b, p) >= 0 and cross(b, c, p) >= 0 and cross(c, a, p) >= 0
-                for p in idx
-                if p not in (a, b, c)
-            ):
-                continue  # another vertex inside the ear
-            tris.append((a, b, c))
-            del idx[k]
-            break
-        else:  # not a simple polygon: fall back to a fan over what is left
-            tris.extend((idx[0], idx[i], idx[i + 1]) for i in range(1, len(idx) - 1))
-            return tris
-    tris.append((idx[0], idx[1], idx[2]))
-    return tris
-
-
 # Placeholders in the Foxglove message templates: a template is produced by json.dumps of the
 # real message structure with marker strings, then the markers become printf conversions, so
 # a tick costs one `%` over a flat tuple instead of building thousands of dicts.
@@ -662,12 +625,12 @@ class _FoxgloveEncoder:
         self.contacts = g.contact_points
         self.scale = float(force_arrow_scale)
         half = g.thickness / 2
-        outline = _ccw(g.outline)
+        outline = counter_clockwise(g.outline)
         k = len(outline)
         top = [_xyz(x, y, half) for x, y in outline.tolist()]
         bottom = [_xyz(x, y, -half) for x, y in outline.tolist()]
         points: list[dict[str, float]] = []
-        for a, b, c in _triangulate(outline):
+        for a, b, c in triangulate(outline).tolist():
             points += [top[a], top[b], top[c], bottom[a], bottom[c], bottom[b]]
         for i in range(k):  # side walls, outward facing
             j = (i + 1) % k

@@ -202,23 +202,41 @@ def _distance_to_boundary(points: np.ndarray, outline: np.ndarray) -> np.ndarray
     return np.min(np.linalg.norm(p - closest, axis=2), axis=1)
 
 
+def counter_clockwise(outline: np.ndarray) -> np.ndarray:
+    """The outline, reversed if it was given clockwise."""
+    return outline if polygon_area(outline) >= 0 else outline[::-1].copy()
+
+
 def triangulate(outline: np.ndarray) -> np.ndarray:
-    """Ear-clipping triangulation of a simple CCW polygon: (K-2, 3) vertex indices."""
-    remaining = list(range(len(outline)))
-    triangles = []
-    guard = 0
-    while len(remaining) > 3 and guard < 10 * len(outline) ** 2:
-        guard += 1
-        for k in range(len(remaining)):
-            i, j, m = remaining[k - 1], remaining[k], remaining[(k + 1) % len(remaining)]
-            a, b, c = outline[i], outline[j], outline[m]
-            if (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) <= 0:
-                continue  # reflex corner
-            others = [outline[q] for q in remaining if q not in (i, j, m)]
-            if others and point_in_polygon(np.array(others), np.array([a, b, c])).any():
-                continue
-            triangles.append((i, j, m))
-            remaining.pop(k)
+    """Ear-clipping triangulation of a simple counter-clockwise polygon: (K-2, 3) indices.
+
+    A polygon that is not simple (no ear left) is finished with a fan over what remains.
+    """
+    pts = np.asarray(outline, dtype=float).tolist()
+    idx = list(range(len(pts)))
+    triangles: list[tuple[int, int, int]] = []
+
+    def cross(o: int, a: int, b: int) -> float:
+        return (pts[a][0] - pts[o][0]) * (pts[b][1] - pts[o][1]) - (pts[a][1] - pts[o][1]) * (
+            pts[b][0] - pts[o][0]
+        )
+
+    while len(idx) > 3:
+        for k in range(len(idx)):
+            a, b, c = idx[k - 1], idx[k], idx[(k + 1) % len(idx)]
+            if cross(a, b, c) <= 0:
+                continue  # reflex or degenerate corner
+            if any(
+                cross(a, b, p) >= 0 and cross(b, c, p) >= 0 and cross(c, a, p) >= 0
+                for p in idx
+                if p not in (a, b, c)
+            ):
+                continue  # another vertex inside the ear
+            triangles.append((a, b, c))
+            del idx[k]
             break
-    triangles.append(tuple(remaining))
+        else:  # not a simple polygon: fall back to a fan over what is left
+            triangles.extend((idx[0], idx[i], idx[i + 1]) for i in range(1, len(idx) - 1))
+            return np.array(triangles, dtype=int)
+    triangles.append((idx[0], idx[1], idx[2]))
     return np.array(triangles, dtype=int)

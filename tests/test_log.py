@@ -414,21 +414,6 @@ def test_scene_and_tf_content(tmp_path: Path) -> None:
         assert len({color for _, color in colors}) == 2  # leader has its own colour
 
 
-def test_triangulation_of_concave_outline() -> None:
-    l_shape = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)
-    tris = logmod._triangulate(l_shape)
-    assert len(tris) == 4
-
-    def area(a: int, b: int, c: int) -> float:
-        (x1, y1), (x2, y2) = l_shape[b] - l_shape[a], l_shape[c] - l_shape[a]
-        return 0.5 * (x1 * y2 - x2 * y1)
-
-    assert all(area(*tri) > 0 for tri in tris)
-    assert sum(area(*tri) for tri in tris) == pytest.approx(3.0)
-    clockwise = logmod._ccw(l_shape[::-1])
-    np.testing.assert_array_equal(clockwise, l_shape[::-1][::-1])
-
-
 def test_documented_message_paths_resolve(tmp_path: Path) -> None:
     n = 3
     samples = make_samples(n, 2)

@@ -1,0 +1,63 @@
+"""Shapes: outlines, mass properties from the shape, attachment points, triangulation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from coop_manip import shapes
+from coop_manip.shapes import counter_clockwise, triangulate
+
+
+@pytest.mark.parametrize(
+    ("shape", "size", "area", "second"),
+    [
+        ("rectangle", (1.0, 0.6), 0.6, (1.0 / 12, 0.36 / 12)),
+        ("disc", (0.4,), math.pi * 0.16, (0.04, 0.04)),
+    ],
+)
+def test_mass_properties_match_the_closed_forms(shape, size, area, second) -> None:
+    outline = shapes.shape_outline(shape, size, disc_segments=720)
+    props = shapes.mass_properties(outline, mass=2.0)
+    assert props.area == pytest.approx(area, rel=1e-4)
+    np.testing.assert_allclose(props.second_moment, second, rtol=1e-4)
+    assert props.inertia == pytest.approx(2.0 * sum(second), rel=1e-4)
+    np.testing.assert_allclose(props.centroid, 0.0, atol=1e-12)
+
+
+def test_piano_outline_is_centred_on_its_centroid() -> None:
+    outline = shapes.shape_outline("piano", (1.5, 1.4))
+    props = shapes.mass_properties(outline, mass=300.0)
+    np.testing.assert_allclose(props.centroid, 0.0, atol=1e-12)
+    assert 0 < props.area < 1.5 * 1.4
+
+
+def test_zero_area_is_refused() -> None:
+    with pytest.raises(ValueError, match="zero area"):
+        shapes.polygon_centroid(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]))
+
+
+def test_uniform_points_are_equally_spaced_along_the_perimeter() -> None:
+    outline = shapes.shape_outline("rectangle", (1.0, 0.6))
+    points, normals = shapes.perimeter_points(outline, 8, centrosymmetric=False)
+    gaps = np.linalg.norm(np.diff(np.vstack([points, points[:1]]), axis=0), axis=1)
+    assert gaps.max() <= 3.2 / 8 + 1e-12  # a chord never exceeds the arc length
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
+    assert np.all(np.einsum("ij,ij->i", points, normals) > 0)  # outward
+
+
+def test_triangulation_of_a_concave_outline() -> None:
+    l_shape = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)
+    tris = triangulate(l_shape).tolist()
+    assert len(tris) == 4
+
+    def area(a: int, b: int, c: int) -> float:
+        (x1, y1), (x2, y2) = l_shape[b] - l_shape[a], l_shape[c] - l_shape[a]
+        return 0.5 * (x1 * y2 - x2 * y1)
+
+    assert all(area(*tri) > 0 for tri in tris)
+    assert sum(area(*tri) for tri in tris) == pytest.approx(3.0)
+    clockwise = counter_clockwise(l_shape[::-1])
+    np.testing.assert_array_equal(clockwise, l_shape[::-1][::-1])
