@@ -32,7 +32,7 @@ SCENE_FILES = {
 ROBOT_FILE = MODELS / "robot" / "holonomic_robot.xml"
 
 WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the default 2 ms
-SKID_SPACING = 0.15  # m, grid spacing of the floor skids under a dragged slab
+SKID_SPACING = 0.25  # m, grid spacing of the floor skids under a dragged slab (12 on the default)
 GAP = 0.02  # m, clearance between a robot's chassis and the object's edge
 
 
@@ -193,7 +193,7 @@ def _add_supports(spec, body, obj, outline, props, gravity: float) -> float:
     for child in [b for b in body.bodies if b.name.startswith("caster")]:
         spec.delete(child)
     if obj.support == "floor":
-        skid = spec.find_default("object/skid")
+        skid = spec.find_default("skid")
         radius = float(skid.geom.size[0])
         inset = max(radius, 0.02)
         points = shapes.interior_grid(outline, min(SKID_SPACING, _span(outline) / 2.0), inset)
@@ -205,7 +205,7 @@ def _add_supports(spec, body, obj, outline, props, gravity: float) -> float:
                 default=skid, name=f"skid{k}", pos=[p[0], p[1], z], friction=[obj.mu_k, 0.0, 0.0]
             )
         return obj.thickness / 2.0 + radius
-    caster = spec.find_default("object/caster")
+    caster = spec.find_default("caster")
     radius = float(caster.geom.size[0])
     a, b = np.sqrt(props.second_moment)  # mean |p|^2 of the casters = J/M (Proposition 1)
     positions = [(a, b), (-a, b), (-a, -b), (a, -b)]

@@ -11,7 +11,7 @@
     <default class="object">
       <joint damping="0" armature="0"/>
       <geom contype="0" conaffinity="0" group="0" rgba="0.85 0.6 0.3 1"/>
-      <default class="object/skid">
+      <default class="skid">
         <geom type="sphere" size="0.01" contype="1" conaffinity="1" condim="3" priority="1"
               friction="0.59 0 0" solimp="0 0.95 0.01" mass="0" group="3" rgba="0.3 0.3 0.3 1"/>
       </default>
@@ -26,11 +26,11 @@
       <joint name="yaw" type="hinge" axis="0 0 1"/>
       <inertial pos="0 0 0" mass="2" diaginertia="0.0603 0.1669 0.2267"/>
       <geom name="slab" type="box" size="0.5 0.3 0.02" mass="0"/>
-      <geom name="skid0" class="object/skid" pos="0.45 0.25 -0.02"/>
-      <geom name="skid1" class="object/skid" pos="-0.45 0.25 -0.02"/>
-      <geom name="skid2" class="object/skid" pos="-0.45 -0.25 -0.02"/>
-      <geom name="skid3" class="object/skid" pos="0.45 -0.25 -0.02"/>
-      <geom name="skid4" class="object/skid" pos="0 0 -0.02"/>
+      <geom name="skid0" class="skid" pos="0.45 0.25 -0.02"/>
+      <geom name="skid1" class="skid" pos="-0.45 0.25 -0.02"/>
+      <geom name="skid2" class="skid" pos="-0.45 -0.25 -0.02"/>
+      <geom name="skid3" class="skid" pos="0.45 -0.25 -0.02"/>
+      <geom name="skid4" class="skid" pos="0 0 -0.02"/>
       <site name="center" size="0.01"/>
     </body>
   </worldbody>

@@ -10,7 +10,7 @@
     <default class="object">
       <joint damping="0" armature="0"/>
       <geom contype="0" conaffinity="0" group="0" rgba="0.55 0.35 0.2 1"/>
-      <default class="object/caster">
+      <default class="caster">
         <joint type="ball" damping="0.002"/>
         <geom type="sphere" size="0.02" contype="1" conaffinity="1" condim="3" priority="1"
               friction="1 0 0" mass="0.05" group="3" rgba="0.7 0.7 0.75 1"/>
@@ -26,16 +26,16 @@
       <joint name="yaw" type="hinge" axis="0 0 1"/>
       <inertial pos="0 0 0" mass="50" diaginertia="1.507 4.173 5.667"/>
       <geom name="slab" type="box" size="0.5 0.3 0.02" mass="0"/>
-      <body name="caster0" pos="0.2887 0.1732 -0.04" childclass="object/caster">
+      <body name="caster0" pos="0.2887 0.1732 -0.04" childclass="caster">
         <joint name="caster0"/><geom name="caster0"/>
       </body>
-      <body name="caster1" pos="-0.2887 0.1732 -0.04" childclass="object/caster">
+      <body name="caster1" pos="-0.2887 0.1732 -0.04" childclass="caster">
         <joint name="caster1"/><geom name="caster1"/>
       </body>
-      <body name="caster2" pos="-0.2887 -0.1732 -0.04" childclass="object/caster">
+      <body name="caster2" pos="-0.2887 -0.1732 -0.04" childclass="caster">
         <joint name="caster2"/><geom name="caster2"/>
       </body>
-      <body name="caster3" pos="0.2887 -0.1732 -0.04" childclass="object/caster">
+      <body name="caster3" pos="0.2887 -0.1732 -0.04" childclass="caster">
         <joint name="caster3"/><geom name="caster3"/>
       </body>
       <site name="center" size="0.01"/>

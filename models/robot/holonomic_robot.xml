@@ -23,7 +23,7 @@
       <joint damping="0" armature="0"/>
       <geom contype="0" conaffinity="0" group="1"/>
       <motor ctrlrange="-100 100"/>
-      <default class="robot/yaw">
+      <default class="robot_yaw">
         <motor ctrlrange="-20 20"/>
       </default>
     </default>
@@ -46,7 +46,7 @@
   <actuator>
     <motor name="x" class="robot" joint="x"/>
     <motor name="y" class="robot" joint="y"/>
-    <motor name="yaw" class="robot/yaw" joint="yaw"/>
+    <motor name="yaw" class="robot_yaw" joint="yaw"/>
   </actuator>
 
   <sensor>
