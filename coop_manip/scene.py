@@ -113,7 +113,7 @@ def build_scene(scenario: Scenario) -> Scene:
     spec.option.gravity = [0.0, 0.0, -scenario.sim.gravity]
     body = spec.body("object")
     _shape_object(spec, body, obj.shape, outline, obj.thickness)
-    height = _add_supports(spec, body, obj, outline, props, scenario.sim.gravity)
+    height = _add_supports(spec, body, obj, outline, props)
     body.pos = [0.0, 0.0, height]
     body.mass = obj.mass
     body.inertia = [
@@ -182,7 +182,7 @@ def _shape_object(spec: mujoco.MjSpec, body, shape: str, outline: np.ndarray, th
         slab.meshname = "object_outline"
 
 
-def _add_supports(spec, body, obj, outline, props, gravity: float) -> float:
+def _add_supports(spec, body, obj, outline, props) -> float:
     """Skids (floor) or damped ball casters (platform) under the slab; returns the rest height.
 
     The model file's own skids or casters (for the default slab) are replaced by ones laid
@@ -197,7 +197,7 @@ def _add_supports(spec, body, obj, outline, props, gravity: float) -> float:
         radius = float(skid.geom.size[0])
         inset = max(radius, 0.02)
         points = shapes.interior_grid(outline, min(SKID_SPACING, _span(outline) / 2.0), inset)
-        if len(points) < 3:
+        if len(points) < 3:  # a small object: one skid at the centre (roll and pitch are locked)
             points = np.array([[0.0, 0.0]])
         z = -obj.thickness / 2.0
         for k, p in enumerate(points):
@@ -215,7 +215,6 @@ def _add_supports(spec, body, obj, outline, props, gravity: float) -> float:
         wheel = body.add_body(name=f"caster{k}", pos=[x, y, z])
         wheel.add_joint(default=caster, name=f"caster{k}", damping=[damping])
         wheel.add_geom(default=caster, name=f"caster{k}")
-    del gravity
     return obj.thickness / 2.0 + 2.0 * radius
 
 

@@ -73,7 +73,18 @@ def main() -> None:
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
     args = parser.parse_args()
 
-    rows = []
+    if args.markdown:
+        print(
+            f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+            f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}; "
+            f"{args.scenario}, {args.duration:g} s simulated, 2 ms step, best of {args.repeats}."
+        )
+        print()
+        print(
+            "| N | build (s) | bare mj_step (us) | loop (us) | loop / bare | loop + log (us) "
+            "| (loop + log) / bare | real time (loop + log) |"
+        )
+        print("|---|---|---|---|---|---|---|---|", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         for count in (int(c) for c in args.counts.split(",")):
             overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
@@ -93,32 +104,22 @@ def main() -> None:
             logged = min(
                 loop_step_seconds(scenario, scene, steps, out) for _ in range(args.repeats)
             )
-            rows.append((count, build, bare, loop, logged))
-            if not args.markdown:
+            real_time = scenario.sim.timestep / logged
+            if args.markdown:
+                print(
+                    f"| {count} | {build:.3f} | {bare * 1e6:.1f} | {loop * 1e6:.1f} | "
+                    f"{loop / bare:.2f}x | {logged * 1e6:.1f} | {logged / bare:.2f}x | "
+                    f"{real_time:.2f}x |",
+                    flush=True,
+                )
+            else:
                 print(
                     f"N={count:5d}  build {build:6.3f} s  bare {bare * 1e6:8.1f} us  "
                     f"loop {loop * 1e6:8.1f} us ({loop / bare:5.2f}x)  "
                     f"loop+log {logged * 1e6:8.1f} us ({logged / bare:5.2f}x)  "
-                    f"real-time {scenario.sim.timestep / logged:6.1f}x",
+                    f"real-time {real_time:6.2f}x",
                     flush=True,
                 )
-    if args.markdown:
-        print(
-            f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-            f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}; "
-            f"{args.scenario}, {args.duration:g} s simulated, 2 ms step, best of {args.repeats}."
-        )
-        print()
-        print(
-            "| N | build (s) | bare mj_step (us) | loop (us) | loop / bare | loop + log (us) "
-            "| (loop + log) / bare |"
-        )
-        print("|---|---|---|---|---|---|---|")
-        for count, build, bare, loop, logged in rows:
-            print(
-                f"| {count} | {build:.3f} | {bare * 1e6:.1f} | {loop * 1e6:.1f} | "
-                f"{loop / bare:.2f}x | {logged * 1e6:.1f} | {logged / bare:.2f}x |"
-            )
 
 
 if __name__ == "__main__":
