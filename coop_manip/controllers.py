@@ -57,6 +57,8 @@ def motion_direction(velocity: np.ndarray, speed_epsilon: float) -> np.ndarray:
 
 def _scaled_direction(velocity: np.ndarray, magnitude: float, speed_epsilon: float) -> np.ndarray:
     # Few numpy calls: this runs every physics step on a handful of rows.
+    if not isinstance(velocity, np.ndarray) or velocity.dtype != np.float64:
+        velocity = np.asarray(velocity, dtype=float)
     speed = np.hypot(velocity[..., 0], velocity[..., 1])
     if not math.isfinite(speed.sum()):  # a broken sensor somewhere: zero its rows
         broken = ~np.isfinite(speed)
@@ -72,9 +74,7 @@ def cb_ants_local(
 
     `contact_velocity` is (F, 2): each follower's measured velocity at its own contact point.
     """
-    return _scaled_direction(
-        np.asarray(contact_velocity, dtype=float), constants.boost, speed_epsilon
-    )
+    return _scaled_direction(contact_velocity, constants.boost, speed_epsilon)
 
 
 def cb_ants_com(

@@ -21,7 +21,7 @@ import numpy as np
 from coop_manip.scene import Scene
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Measurements:
     """Local measurements of all robots, one row per robot (robot 1 first)."""
 
