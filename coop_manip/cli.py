@@ -37,10 +37,44 @@ from typing import IO, Any, NoReturn
 from coop_manip import __version__
 from coop_manip.scenario import ScenarioError
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "Progress", "main"]
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_DIVERGED",
+    "EXIT_FAILED",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_TERMINATED",
+    "Progress",
+    "main",
+]
 
 PROG = "coop-manip"
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so the run unwinds like Ctrl-C (log finished)."""
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """Turn SIGTERM into `Terminated` for the duration of a run (main thread only)."""
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError):  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 DEFAULT_SCENARIO = "cb-ants"
 RUNS_DIR = "runs"
 PROGRESS_MIN_DURATION = 5.0  # s of simulated time; shorter runs show no progress line
@@ -236,25 +270,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise BadInput(f"scenario cannot be built: {_one_line(exc)}") from None
     _make_directory(out.parent)
 
-    from coop_manip.simulation import simulate
+    from coop_manip.simulation import Diverged, bound_warnings, simulate
 
+    for warning in bound_warnings(scenario):
+        print(f"{PROG}: warning: {warning}", file=sys.stderr)
     partial = _partial_path(out)
     duration = scenario.sim.duration
     progress = Progress(sys.stderr)
     progress.enabled = progress.enabled and not args.quiet and duration >= PROGRESS_MIN_DURATION
     try:
-        result = simulate(scenario, out=partial, progress=progress, scene=scene)
-    except KeyboardInterrupt:
+        with _sigterm_raises():
+            result = simulate(scenario, out=partial, progress=progress, scene=scene)
+    except KeyboardInterrupt as exc:
         progress.clear()
+        status = EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
         kept = _keep(partial, out)
         if kept is None:
-            print(
-                f"{PROG}: interrupted before the log was opened; nothing written", file=sys.stderr
-            )
-            return EXIT_INTERRUPTED
+            print(f"{PROG}: {what} before the log was opened; nothing written", file=sys.stderr)
+            return status
         t = _end_time(kept, progress.last_t)
-        print(f"{PROG}: interrupted at t={t:.2f} s; log kept at {kept}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"{PROG}: {what} at t={t:.2f} s; log kept at {kept}", file=sys.stderr)
+        return status
+    except Diverged as exc:
+        progress.clear()
+        kept = _keep(partial, out)
+        _error(f"{exc}; log kept at {kept}" if kept else str(exc))
+        return EXIT_DIVERGED
     except Exception as exc:
         progress.clear()
         kept = _keep(partial, out)

@@ -816,7 +816,10 @@ class LogWriter:
 
     Use as a context manager: the file is finished (summary and index written) on leaving
     the block, also on an exception or KeyboardInterrupt. Each ``write`` adds one message to
-    every channel; ``/scene`` draws force arrows ``force_arrow_scale`` m long per N.
+    every channel; ``/scene`` draws force arrows ``force_arrow_scale`` m long per N. Every
+    ``flush_interval`` seconds of log time the open chunk is finished and handed to the OS, so
+    a process killed outright (``kill -9``) loses at most that much; the rest reads back
+    through ``read_log`` (``complete=False``).
     """
 
     def __init__(
@@ -829,6 +832,7 @@ class LogWriter:
         foxglove: bool = True,
         chunk_size: int = 256 * 1024,
         force_arrow_scale: float = DEFAULT_FORCE_ARROW_SCALE,
+        flush_interval: float = 1.0,
     ) -> None:
         import mujoco  # imported here: readers of logs need not load MuJoCo
 
@@ -840,6 +844,8 @@ class LogWriter:
         self._closed = False
         self._ticks = 0
         self._last_ns = -1
+        self._flush_interval_ns = round(flush_interval * 1e9)
+        self._last_flush_ns = 0
         self._roles: tuple[str, ...] | None = None
         self._roles_json: list[str] = []
         self._foxglove = _FoxgloveEncoder(geometry, force_arrow_scale) if foxglove else None
@@ -957,6 +963,10 @@ class LogWriter:
             )
         self._ticks += 1
         self._last_ns = ns
+        if ns - self._last_flush_ns >= self._flush_interval_ns:
+            # Close the chunk and hand it to the OS: a killed run loses at most this much.
+            self._mcap.flush()
+            self._last_flush_ns = ns
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Add a metadata record (e.g. ``"summary"`` at the end of the run)."""

@@ -26,11 +26,64 @@ from coop_manip import analysis
 from coop_manip.controllers import Leader, SharedConstants, cb_ants_com, follower_law
 from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
-from coop_manip.scene import Scene, build_scene
+from coop_manip.scene import WELD_SOLREF, Scene, build_scene
 from coop_manip.sensing import Measurements, object_state, robot_pose, sense
 from coop_manip.trajectory import make_trajectory
 
 LEADER = 0  # row of the leader (robot 1) in every per-robot array
+# A weld force this many times the largest force the physics should carry (motors plus the
+# object's weight) means the simulation has blown up.
+EXPLODED_FORCE_FACTOR = 1000.0
+
+
+class Diverged(RuntimeError):
+    """The simulation blew up: non-finite state, a MuJoCo reset, or exploding weld forces."""
+
+    def __init__(self, t: float, cause: str) -> None:
+        super().__init__(f"simulation diverged at t={t:.4f} s: {cause}")
+        self.t = t
+        self.cause = cause
+
+
+def bound_warnings(scenario: Scenario) -> list[str]:
+    """Stated bounds the configuration breaks, one sentence each (empty when none).
+
+    - Theorem 1 holds for a time step 0 < dt < N*|v|/(mu_k*g) (CB-ANTS on the floor).
+    - P-ANTS is stable only while the followers' gain stays below the resistance,
+      (N-1)*K < mu_v; at or above it their push outgrows the platform's resistance.
+    """
+    warnings = []
+    count, dt = scenario.robots.count, scenario.sim.timestep
+    law, obj = scenario.followers.law, scenario.object
+    if law.startswith("cb-ants") and obj.mu_k > 0:
+        bound = count * scenario.leader.speed / (obj.mu_k * scenario.sim.gravity)
+        if dt >= bound:
+            warnings.append(
+                f"sim.timestep {dt:g} s breaks Theorem 1's bound N*|v|/(mu_k*g) = {bound:.4g} s"
+            )
+    if law == "p-ants" and (count - 1) * scenario.followers.gain >= obj.mu_v:
+        warnings.append(
+            f"P-ANTS is unstable: (N-1)*K = {(count - 1) * scenario.followers.gain:g} N s/m "
+            f">= mu_v = {obj.mu_v:g} N s/m (the followers' push outgrows the resistance)"
+        )
+    return warnings
+
+
+def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[str]) -> str:
+    """The likely cause of a blow-up, for the log and the error message."""
+    reasons = [f"MuJoCo: {message.strip().rstrip('.')}" for message in messages[:1]]
+    for warning in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"):
+        if not reasons and data.warning[int(getattr(mujoco.mjtWarning, warning))].number > 0:
+            reasons.append(f"MuJoCo {warning[7:].lower()} warning (the state was reset)")
+    if not reasons:
+        reasons.append("non-finite or exploding wrist forces")
+    reasons += bound_warnings(scenario)
+    if scenario.sim.timestep > WELD_SOLREF[0] / 2.0:
+        reasons.append(
+            f"sim.timestep {scenario.sim.timestep:g} s is more than half the welds' time "
+            f"constant ({WELD_SOLREF[0]:g} s): the step is too large for welds this stiff"
+        )
+    return "; ".join(reasons)
 
 
 @dataclass
@@ -185,13 +238,28 @@ def simulate(
         if out is not None
         else None
     )
+    force_limit = EXPLODED_FORCE_FACTOR * (
+        scenario.robots.max_force + scenario.object.mass * scenario.sim.gravity
+    )
+    force_limit_squared = force_limit**2
     started = time.perf_counter()
     step = 0
     status = "failed"
+    summary: dict[str, str] = {}
+    previous_t = 0.0
+    mujoco_warnings: list[str] = []  # MuJoCo's own warnings, kept for the cause, not printed
+    previous_handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(mujoco_warnings.append)
     try:
         for step in range(steps + 1):
             t = data.time
             measured = sense(scene, data)
+            # Blow-up checks, every step: MuJoCo resets the state (time back to 0) on a bad
+            # acceleration; NaN or exploding weld forces show in the wrist sensors.
+            load = float(np.sum(measured.force_site * measured.force_site))
+            if not load < force_limit_squared or t < previous_t:
+                raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
+            previous_t = t
             logging = writer is not None and step % log_every == 0
             truth = object_state(scene, data) if logging or controllers.oracle else None
             force, torque = controllers.control(
@@ -209,15 +277,18 @@ def simulate(
     except KeyboardInterrupt:
         status = "interrupted"
         raise
+    except Diverged as error:
+        status = "diverged"
+        summary = {"diverged_at": repr(error.t), "cause": error.cause}
+        raise
     except Exception as error:
         status = f"failed: {type(error).__name__}: {error}"
         raise
     finally:
+        mujoco.set_mju_user_warning(previous_handler)
         if writer is not None:
-            writer.add_metadata(
-                "summary",
-                {"status": status, "steps": str(step), "sim_time": repr(float(data.time))},
-            )
+            summary = {"status": status, "steps": str(step), "sim_time": repr(step * dt)} | summary
+            writer.add_metadata("summary", summary)
             writer.close()
     result = RunResult(
         path=Path(out) if out is not None else None,

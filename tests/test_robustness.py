@@ -1,0 +1,118 @@
+"""Robustness: divergence ends cleanly, signals and kill -9 keep what was computed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from coop_manip.cli import EXIT_DIVERGED, EXIT_TERMINATED, main
+from coop_manip.log import log_summary, read_log
+from coop_manip.scenario import load_scenario
+from coop_manip.simulation import Diverged, bound_warnings, simulate
+
+# A light robot pushed by a huge gain with a 20 ms step: MuJoCo's acceleration blows up.
+UNSTABLE = [
+    "sim.duration=5",
+    "sim.timestep=0.02",
+    "robots.mass=0.001",
+    "leader.gain=100000",
+    "robots.max_force=1000000",
+    "log.rate=10",
+]
+
+
+def test_divergence_stops_the_run_and_is_logged(tmp_path: Path) -> None:
+    path = tmp_path / "diverged.mcap"
+    with pytest.raises(Diverged) as caught:
+        simulate(load_scenario("cb-ants", UNSTABLE), out=path)
+    assert 0 < caught.value.t < 1.0
+    summary = read_log(path).metadata["summary"]
+    assert summary["status"] == "diverged"
+    assert float(summary["diverged_at"]) == pytest.approx(caught.value.t)
+    assert "QACC" in summary["cause"] and "welds" in summary["cause"]
+    assert log_summary(path)["complete"]
+
+
+def test_divergence_exits_3_with_one_error_line(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "d.mcap"
+    sets = [arg for setting in UNSTABLE for arg in ("--set", setting)]
+    status = main(["run", *sets, "--out", str(out), "-q"])
+    assert status == EXIT_DIVERGED
+    errors = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
+    assert len(errors) == 1 and "diverged at t=" in errors[0] and "Traceback" not in errors[0]
+    assert read_log(out).metadata["summary"]["status"] == "diverged"
+
+
+def test_bounds_are_warned_before_starting() -> None:
+    assert bound_warnings(load_scenario("cb-ants")) == []
+    assert bound_warnings(load_scenario("p-ants")) == []
+    unstable = bound_warnings(load_scenario("p-ants", ["followers.gain=7"]))
+    assert any("(N-1)*K = 21" in w and "mu_v = 20" in w for w in unstable)
+    coarse = load_scenario("cb-ants", ["sim.timestep=0.1", "robots.count=2", "log.rate=10"])
+    assert any("Theorem 1" in w for w in bound_warnings(coarse))
+
+
+def _child(tmp_path: Path, body: str) -> subprocess.Popen:
+    script = tmp_path / "child.py"
+    script.write_text(textwrap.dedent(body))
+    env = os.environ | {"PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen(
+        [sys.executable, str(script)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+
+
+def test_kill_9_loses_at_most_a_second(tmp_path: Path) -> None:
+    """SIGKILL at t = 10 s: the log was flushed every simulated second, so read_log gets
+    everything up to at least t = 9 s from the cut file and says it is incomplete."""
+    path = tmp_path / "killed.mcap"
+    child = _child(
+        tmp_path,
+        f"""
+        import os, signal
+        from coop_manip.scenario import load_scenario
+        from coop_manip.simulation import simulate
+
+        def progress(t, duration):
+            if t >= 10.0:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+        simulate(load_scenario("cb-ants", ["sim.duration=30"]), out={str(path)!r},
+                 progress=progress)
+        """,
+    )
+    child.wait(timeout=120)
+    assert child.returncode == -signal.SIGKILL
+    log = read_log(path)
+    assert not log.complete
+    assert 9.0 <= log.object["t"][-1] <= 10.0 + 1e-9
+    assert log.scenario["robots.count"] == "4" and log.model_xml
+
+
+def test_sigterm_finishes_the_log_and_exits_143(tmp_path: Path) -> None:
+    out = tmp_path / "term.mcap"
+    child = subprocess.Popen(
+        [sys.executable, "-m", "coop_manip", "run", "--set", "sim.duration=600", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        partials = list(tmp_path.glob(".term.mcap.*.partial"))
+        if partials and partials[0].stat().st_size > 20_000:
+            break
+        time.sleep(0.1)
+    child.send_signal(signal.SIGTERM)
+    _, err = child.communicate(timeout=60)
+    assert child.returncode == EXIT_TERMINATED
+    assert "terminated at t=" in err and "Traceback" not in err
+    log = read_log(out)
+    assert log.complete and log.metadata["summary"]["status"] == "interrupted"
+    assert len(log.object["t"]) > 10
