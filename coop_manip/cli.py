@@ -223,6 +223,23 @@ def _make_directory(directory: Path) -> None:
         raise BadInput(f"cannot write to directory {directory}: permission denied")
 
 
+def _check_disk_space(scenario: Any, directory: Path) -> None:
+    """Refuse a run whose log would not fit in the free space of `directory`."""
+    import shutil
+
+    from coop_manip.log import estimated_log_bytes
+
+    ticks = int(scenario.sim.duration * scenario.log.rate) + 1
+    needed = estimated_log_bytes(scenario.robots.count, ticks, foxglove=scenario.log.foxglove)
+    free = shutil.disk_usage(directory).free
+    if needed > free:
+        raise BadInput(
+            f"the log would need about {needed / 1e9:.3g} GB ({ticks} ticks x "
+            f"{scenario.robots.count} robots) but {directory} has {free / 1e9:.3g} GB free "
+            "(shorten sim.duration, lower log.rate, or set log.foxglove=false)"
+        )
+
+
 def _partial_path(out: Path) -> Path:
     """The temporary name the run writes to: hidden, in the output's directory, per process."""
     return out.with_name(f".{out.name}.{os.getpid()}.partial")
@@ -269,6 +286,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise BadInput(f"scenario cannot be built: {_one_line(exc)}") from None
     _make_directory(out.parent)
+    _check_disk_space(scenario, out.parent)
 
     from coop_manip.simulation import Diverged, bound_warnings, simulate
 

@@ -91,10 +91,14 @@ def cb_ants_com(
 
 
 def p_ants(contact_velocity: np.ndarray, *, gain: float) -> np.ndarray:
-    """P-ANTS: each follower pushes with K times its own measured contact velocity."""
-    velocity = np.asarray(contact_velocity, dtype=float)
-    finite = np.all(np.isfinite(velocity), axis=-1, keepdims=True)
-    return np.where(finite, gain * velocity, 0.0)
+    """P-ANTS: each follower pushes with K times its own measured contact velocity.
+
+    A row whose command is not finite (a broken sensor reading NaN, inf or an absurd value)
+    gives zero."""
+    force = gain * np.asarray(contact_velocity, dtype=float)
+    if not math.isfinite(force.sum()):
+        force[~np.all(np.isfinite(force), axis=-1)] = 0.0
+    return force
 
 
 # Local follower laws by scenario name: measurements of the followers -> (F, 2) commands.
@@ -194,6 +198,12 @@ class Leader:
         Plain float arithmetic: this runs every physics step on 2-vectors, where numpy's
         per-call overhead would dominate.
         """
+        if not math.isfinite(
+            contact_velocity[0] + contact_velocity[1] + position[0] + position[1] + yaw
+            + angular_velocity
+        ):  # fmt: skip
+            # A broken sensor: push nothing rather than pass NaN to the motors.
+            return LeaderCommand(force=(0.0, 0.0), torque=0.0, desired_velocity=(0.0, 0.0))
         c, s = math.cos(yaw), math.sin(yaw)
         ax, ay = self.attachment
         rx, ry = c * ax - s * ay, s * ax + c * ay  # r_1 in the world frame

@@ -24,6 +24,7 @@ Channels are JSON with JSON schemas; ``/scene`` and ``/tf`` are Foxglove's well-
 from __future__ import annotations
 
 import copy
+import functools
 import io
 import json
 import math
@@ -89,6 +90,14 @@ _SLAB_EDGE_RGBA = (0.35, 0.2, 0.05, 1.0)
 _FOLLOWER_RGB = (0.2, 0.45, 0.8)
 _LEADER_RGB = (0.9, 0.2, 0.15)
 _ARROW_RGBA = (0.1, 0.75, 0.2, 1.0)
+
+
+def estimated_log_bytes(robot_count: int, ticks: int, *, foxglove: bool = True) -> int:
+    """A generous estimate of a log's size on disk (measured: ~130 B per robot and tick with
+    the Foxglove channels, ~90 B without, plus ~1 kB per tick), for refusing up front a run
+    whose log cannot fit on the disk."""
+    per_robot = 140 if foxglove else 90
+    return ticks * (1000 + per_robot * robot_count) + 200 * robot_count + 100_000
 
 
 class LogError(Exception):
@@ -1212,12 +1221,31 @@ def _read_stream(
     return collector, info, footer
 
 
+def _as_log_error(function):
+    """Turn any failure of a reader other than LogError / OSError (a corrupt record the mcap
+    library trips on, a malformed message) into a one-line LogError naming the file."""
+
+    @functools.wraps(function)
+    def wrapper(path, *args, **kwargs):
+        try:
+            return function(path, *args, **kwargs)
+        except (LogError, OSError):
+            raise
+        except Exception as error:
+            reason = " ".join(f"{type(error).__name__}: {error}".split())[:300]
+            raise LogError(f"{os.fspath(path)}: not a readable log ({reason})") from error
+
+    return wrapper
+
+
+@_as_log_error
 def read_log(path: str | os.PathLike[str], *, topics: Sequence[str] | None = None) -> Log:
     """Read a log into numpy arrays.
 
     Reads the state topics by default (``topics`` may add ``/scene`` and ``/tf``, decoded into
     ``Log.extra``). A cut file (no summary) is read through its complete chunks and gives
-    ``complete=False``. Raises LogError for files that are not MCAP or hold no data.
+    ``complete=False``. Raises LogError for files that are not MCAP, hold no data, or are
+    corrupt beyond what can be read.
     """
     path = os.fspath(path)
     wanted = set(STATE_TOPICS if topics is None else topics)
@@ -1282,6 +1310,7 @@ def _assemble(path: str, c: _Collector, info: dict[str, Any], complete: bool) ->
     )
 
 
+@_as_log_error
 def log_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
     """What a log holds, from its summary section only (no chunk is decompressed).
 

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from coop_manip.analysis import predictions
+from coop_manip.analysis import STEADY_FRACTION, predictions
 from coop_manip.log import Log, LogError, read_log
 from coop_manip.shapes import shape_outline
 
@@ -71,11 +71,12 @@ def fit_exponential_rate(
 ) -> float | None:
     """Exponential decay rate (1/s) of a positive error series, or None if it does not decay.
 
-    The fit runs from the error's peak to the first sample below ``max(floor, noise)``, where
-    ``noise`` is 3x the median of the last fifth of the series (the noise floor). Over that
-    interval log(error) is fitted linearly on the upper envelope (the samples not exceeded
-    later), so that an oscillating decay is fitted by its peaks. None unless the envelope
-    falls by at least a decade over 5 or more samples with a straight-line fit (R^2 >= 0.9).
+    The fit runs from the error's peak to where the error falls (for good) below
+    ``max(floor, noise)``, ``noise`` being 3x the median of the last fifth of the series (the
+    noise floor). Over that interval log(error) is fitted linearly on the upper envelope (the
+    samples no later sample exceeds), so that an oscillating decay is fitted by its peaks.
+    None unless the envelope falls by at least a decade over 5 or more samples with a
+    straight-line fit (R^2 >= 0.9).
     """
     fit = _exponential_fit(np.asarray(t, dtype=float), np.asarray(error, dtype=float), floor)
     return None if fit is None else fit[0]
@@ -382,9 +383,7 @@ def _velocity(d: _Data) -> tuple[Any, str]:
     _legend(axes[0], loc="best")
     if math.isfinite(desired):
         line = axes[2].axhline(desired, color="0.5", linestyle=":", linewidth=1.2)
-        axes[2].legend(
-            [line], [f"leader.speed {desired:g} m/s"], fontsize=8, loc="lower right"
-        )
+        axes[2].legend([line], [f"leader.speed {desired:g} m/s"], fontsize=8, loc="lower right")
     return fig, "velocity"
 
 
@@ -397,16 +396,32 @@ def _outline(d: _Data) -> np.ndarray | None:
         return None
 
 
+def _instants(d: _Data, outline: np.ndarray | None, radius: float) -> np.ndarray:
+    """Up to 5 ticks, start and end included, evenly spaced along the object's path and at
+    least one team width apart when the path is long enough (the drawings do not overlap)."""
+    valid = np.flatnonzero(np.isfinite(d.position).all(axis=1))
+    if valid.size == 0:
+        return np.array([0])
+    path = d.position[valid]
+    travelled = np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
+    reach = np.hypot(*(d.robot_position[valid[0]] - path[0]).T).max() + radius
+    if outline is not None:
+        reach = max(reach, float(np.hypot(*outline.T).max()))
+    count = int(np.clip(travelled[-1] // (2.0 * reach) + 1, 2, 5))
+    targets = np.linspace(0.0, travelled[-1], count)
+    picks = np.searchsorted(travelled, targets).clip(0, valid.size - 1)
+    picks[-1] = valid.size - 1
+    return valid[np.unique(picks)]
+
+
 def _top_view(d: _Data) -> tuple[Any, str]:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle, Polygon
 
     outline = _outline(d)
     radius = _float(d.scenario.get("robots.radius"), 0.1)
+    instants = _instants(d, outline, radius)
     valid = np.flatnonzero(np.isfinite(d.position).all(axis=1))
-    if valid.size == 0:
-        valid = np.array([0])
-    instants = valid[np.unique(np.linspace(0, len(valid) - 1, 5).round().astype(int))]
     shapes = {}
     if outline is not None:
         for k in instants:
@@ -422,7 +437,7 @@ def _top_view(d: _Data) -> tuple[Any, str]:
     lo, hi = cloud.min(axis=0) - 2 * radius, cloud.max(axis=0) + 2 * radius
     hi[1] += 0.25 + 0.05 * (hi[1] - lo[1])  # room for the time labels
     aspect = max(hi[0] - lo[0], 1e-3) / max(hi[1] - lo[1], 1e-3)
-    fig, (ax,) = _figure(1, float(np.clip(8.6 / aspect + 2.0, 3.8, 9.5)))
+    fig, (ax,) = _figure(1, float(np.clip(8.4 / aspect + 1.4, 3.2, 9.5)))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     fig.suptitle(d.title(f"top view, world frame ({len(instants)} instants)"))
@@ -437,7 +452,14 @@ def _top_view(d: _Data) -> tuple[Any, str]:
             )
         for i in d.followers:
             ax.add_patch(
-                Circle(tuple(d.robot_position[k, i]), radius, color=FOLLOWER_COLOR, zorder=2)
+                Circle(
+                    tuple(d.robot_position[k, i]),
+                    radius,
+                    facecolor=FOLLOWER_COLOR,
+                    edgecolor="white",
+                    lw=0.6,
+                    zorder=2,
+                )
             )
         ax.add_patch(
             Circle(
@@ -526,11 +548,12 @@ def _consensus(d: _Data) -> tuple[Any, str]:
     start = d.t[moving[0]] if moving.size else None
     idx = _every(len(d.t))
     panels = [
-        (direction, r"direction error $|\angle(F_i, v)|$ (deg)", FIT_FLOOR, "deg"),
-        (magnitude, f"magnitude error {how}", FIT_FLOOR, ""),
+        (direction, r"(a) $|\angle(F_i, v)|$", "direction error (deg)", "deg"),
+        (magnitude, f"(b) {how}", "magnitude error", ""),
     ]
-    for ax, (error, ylabel, floor, unit) in zip(axes, panels, strict=True):
-        ax.set_ylabel(ylabel, fontsize=9)
+    floor = FIT_FLOOR
+    for ax, (error, name, ylabel, unit) in zip(axes, panels, strict=True):
+        ax.set_ylabel(ylabel)
         shown = np.where(error > 0, error, np.nan)[idx]
         if not np.isfinite(shown).any():
             _note(ax, "no data: the object never moved faster than speed_epsilon", "upper left")
@@ -541,17 +564,23 @@ def _consensus(d: _Data) -> tuple[Any, str]:
             ax.axvline(start, color="0.5", linestyle=":", linewidth=1.2, label="motion starts")
         after = d.t >= (start if start is not None else d.t[0])
         fit = _exponential_fit(d.t[after], error[after], floor)
-        if fit is None:
+        peak = np.nanmax(error[after]) if after.any() else math.nan
+        final = error[np.isfinite(error)][-1]
+        if fit is None and peak < floor:
+            text = f"no exponential fit: never above {floor:g}{unit and ' ' + unit}"
+        elif fit is None:
             text = "no exponential fit"
         else:
             rate, intercept, (t0, t1) = fit
             tt = np.linspace(t0, t1, 50)
             ax.plot(tt, np.exp(intercept - rate * tt), label="exponential fit", **THEORY_STYLE)
             text = f"fitted rate {rate:.3g} 1/s  (t = {t0:.2f}..{t1:.2f} s)"
-        peak = np.nanmax(error[after]) if after.any() else math.nan
-        final = error[np.isfinite(error)][-1] if np.isfinite(error).any() else math.nan
-        _note(ax, f"{text}\npeak {peak:.3g}{unit and ' ' + unit}, final {final:.3g}")
+        u = unit and " " + unit
+        ax.set_title(
+            f"{name}: {text};  peak {peak:.3g}{u}, final {final:.3g}{u}", fontsize=9, loc="left"
+        )
         _legend(ax, loc="lower left")
+    axes[-1].set_xlim(d.t[0], d.t[-1])
     return fig, "consensus"
 
 
@@ -567,6 +596,8 @@ def _p_ants_forces(d: _Data) -> tuple[Any, str]:
     followers = d.force[:, d.followers].sum(axis=1)
     total = leader + followers
     count = len(d.followers)
+    steady = idx[d.t[idx] >= d.t[-1] * (1.0 - STEADY_FRACTION)]  # where the speed is settled
+    scale = _scale(followers[idx], total[idx], leader[idx])
     for k, ax in enumerate(axes):
         c = "xy"[k]
         t = d.t[idx]
@@ -576,13 +607,12 @@ def _p_ants_forces(d: _Data) -> tuple[Any, str]:
         series = [followers[idx, k], total[idx, k], leader[idx, k]]
         if math.isfinite(amplification):
             ax.plot(
-                t,
-                amplification * leader[idx, k],
-                label=f"predicted total {amplification:.3g} x leader",
+                d.t[steady],
+                amplification * leader[steady, k],
+                label=f"predicted total {amplification:.3g} x leader (steady state)",
                 zorder=4,
                 **THEORY_STYLE,
             )
-            series.append(amplification * leader[idx, k])
         if math.isfinite(d.gain):
             ax.plot(
                 t,
@@ -593,7 +623,7 @@ def _p_ants_forces(d: _Data) -> tuple[Any, str]:
                 zorder=4,
                 label=f"predicted followers' sum (N-1) K v, K = {d.gain:g} N s/m",
             )
-        _pad_ylim(ax, series)
+        _pad_ylim(ax, series, scale)
         ax.set_ylabel(f"$F_{c}$ (N)")
     _legend(axes[0], loc="best")
     if not math.isfinite(amplification):
@@ -616,14 +646,11 @@ def _exponential_fit(
     noise = 3.0 * float(np.median(e[-max(e.size // 5, 1) :]))
     threshold = max(floor, noise)
     k0 = int(np.argmax(e))
-    below = np.flatnonzero(e[k0:] < threshold)
+    later_max = np.maximum.accumulate(e[::-1])[::-1]  # max of e[k:] for every k
+    below = np.flatnonzero(later_max[k0:] < threshold)  # below for good
     k1 = k0 + int(below[0]) if below.size else e.size
-    te, ee = t[k0:k1], e[k0:k1]
-    if ee.size < 5:
-        return None
-    later_max = np.maximum.accumulate(ee[::-1])[::-1]  # max of ee[k:] for every k
-    envelope = ee >= later_max
-    te, le = te[envelope], np.log(ee[envelope])
+    envelope = np.flatnonzero(e[k0:k1] >= later_max[k0:k1]) + k0
+    te, le = t[envelope], np.log(e[envelope])
     if te.size < 5 or le[0] - le[-1] < math.log(10.0) or te[-1] <= te[0]:
         return None
     slope, intercept = np.polyfit(te, le, 1)

@@ -35,7 +35,6 @@ import importlib
 import math
 import os
 import re
-import shutil
 import struct
 import subprocess
 import sys
@@ -139,7 +138,7 @@ ctx.free()
 """
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _probe_backend(backend: str) -> bool:
     """Whether MuJoCo can make an offscreen context with ``MUJOCO_GL=backend`` (subprocess)."""
     env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
@@ -191,7 +190,9 @@ def _sync_mujoco_gl(backend: str) -> None:
     try:
         importlib.reload(module)
     except Exception as exc:
-        raise RenderError(f"cannot switch MuJoCo to MUJOCO_GL={backend}: {_describe(exc)}") from None
+        raise RenderError(
+            f"cannot switch MuJoCo to MUJOCO_GL={backend}: {_describe(exc)}"
+        ) from None
     mujoco = sys.modules.get("mujoco")
     if mujoco is not None and hasattr(module, "GLContext"):
         mujoco.GLContext = module.GLContext
@@ -223,7 +224,7 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray, *, level: int = 6
     )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _encoder() -> str | None:
     try:
         import imageio_ffmpeg
@@ -362,7 +363,9 @@ class LogReplay:
         try:
             model = mujoco.MjModel.from_xml_string(log.model_xml)
         except Exception as exc:
-            raise RenderInputError(f"the log's model.xml does not compile: {_describe(exc)}") from None
+            raise RenderInputError(
+                f"the log's model.xml does not compile: {_describe(exc)}"
+            ) from None
         self.log = log
         self.model = model
         self.data = mujoco.MjData(model)
@@ -484,8 +487,7 @@ class LogRenderer:
             self.renderer = mujoco.Renderer(model, height, width)
         except Exception as exc:
             raise RenderError(
-                f"cannot create an offscreen OpenGL context (MUJOCO_GL={backend}): "
-                f"{_describe(exc)}"
+                f"cannot create an offscreen OpenGL context (MUJOCO_GL={backend}): {_describe(exc)}"
             ) from None
         self.width, self.height = width, height
         self.camera_mode = camera
@@ -698,7 +700,9 @@ def render_scenario(
 def _size(text: str) -> tuple[int, int]:
     match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
     if not match or int(match.group(1)) < 1 or int(match.group(2)) < 1:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}"
+        )
     return int(match.group(1)), int(match.group(2))
 
 
@@ -708,7 +712,9 @@ def _fps(text: str) -> float:
     except ValueError:
         value = float("nan")
     if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number of frames per second, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected a positive number of frames per second, got {text!r}"
+        )
     return value
 
 

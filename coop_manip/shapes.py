@@ -65,6 +65,56 @@ def shape_outline(shape: str, size: tuple[float, ...], *, disc_segments: int = 4
     return outline - polygon_centroid(outline)
 
 
+def check_outline(outline: np.ndarray) -> np.ndarray:
+    """A simple polygon's outline as a counter-clockwise (K, 2) array, or a ValueError.
+
+    Refused, each with a one-line reason: fewer than 3 vertices, non-finite coordinates,
+    repeated consecutive vertices, zero area, and self-intersecting outlines (two edges that
+    are not neighbours touch or cross).
+    """
+    points = np.asarray(outline, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 2 or len(points) < 3:
+        raise ValueError(f"an outline needs at least 3 (x, y) vertices, got shape {points.shape}")
+    if not np.all(np.isfinite(points)):
+        raise ValueError("the outline has non-finite coordinates")
+    edges = np.roll(points, -1, axis=0) - points
+    lengths = np.linalg.norm(edges, axis=1)
+    scale = float(np.max(np.abs(points))) or 1.0
+    if np.any(lengths <= 1e-12 * scale):
+        raise ValueError("the outline repeats a vertex (an edge of zero length)")
+    k = len(points)
+    for i in range(k):
+        for j in range(i + 2, k):
+            if i == 0 and j == k - 1:
+                continue  # neighbours through the closing edge
+            if _segments_touch(points[i], points[i + 1], points[j], points[(j + 1) % k]):
+                raise ValueError(f"the outline intersects itself (edges {i} and {j})")
+    area = polygon_area(points)
+    if abs(area) <= 1e-12 * scale * scale:
+        raise ValueError("the outline has zero area")
+    return points if area > 0 else points[::-1].copy()
+
+
+def _segments_touch(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> bool:
+    def orient(p, q, r) -> float:
+        return float((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+
+    def on_segment(p, q, r) -> bool:  # r on segment pq, given collinear
+        return min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(
+            p[1], q[1]
+        )
+
+    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+    if (o1 > 0) != (o2 > 0) and (o3 > 0) != (o4 > 0) and o1 * o2 < 0 and o3 * o4 < 0:
+        return True
+    return (
+        (o1 == 0 and on_segment(a, b, c))
+        or (o2 == 0 and on_segment(a, b, d))
+        or (o3 == 0 and on_segment(c, d, a))
+        or (o4 == 0 and on_segment(c, d, b))
+    )
+
+
 def polygon_area(outline: np.ndarray) -> float:
     """Signed area (positive when counter-clockwise)."""
     x, y = outline[:, 0], outline[:, 1]

@@ -116,3 +116,20 @@ def test_sigterm_finishes_the_log_and_exits_143(tmp_path: Path) -> None:
     log = read_log(out)
     assert log.complete and log.metadata["summary"]["status"] == "interrupted"
     assert len(log.object["t"]) > 10
+
+
+def test_same_seed_gives_identical_bytes_across_processes(tmp_path: Path) -> None:
+    """Two separate processes, same scenario and seed: byte-identical logs (no wall-clock
+    time anywhere in the file); and the log records the seed and the versions."""
+    paths = [tmp_path / f"run{i}.mcap" for i in range(2)]
+    for path in paths:
+        subprocess.run(
+            [sys.executable, "-m", "coop_manip", "run", "p-ants", "--set", "sim.duration=2",
+             "--seed", "7", "--out", str(path), "-q"],
+            check=True,
+            capture_output=True,
+        )  # fmt: skip
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+    log = read_log(paths[0])
+    assert log.scenario["seed"] == "7"
+    assert {"mujoco", "numpy", "coop_manip", "format_version"} <= set(log.versions)
