@@ -251,3 +251,68 @@ class Leader:
         if magnitude > self.share:
             scale = self.share / magnitude
             self.integral = (ix * scale, iy * scale)
+
+
+class HumanLeader:
+    """A person leading: a force and torque at the handle (robot 1's attachment point).
+
+    The person knows nothing of the followers' laws; their push comes from a profile:
+    `push` (`force` along `heading` throughout), `turn` (the push plus `torque` during the
+    middle third of the run), `stop` (the push for the first half, then nothing), or rows
+    (t, fx, fy, tau) from a CSV file, interpolated linearly and held after the last row.
+    """
+
+    def __init__(
+        self, profile: str, *, force: float, torque: float, heading: float, duration: float
+    ) -> None:
+        self.profile = profile
+        self.force = force
+        self.torque = torque
+        self.direction = (math.cos(heading), math.sin(heading))
+        self.duration = duration
+        self.table = load_force_profile(profile) if profile.lower().endswith(".csv") else None
+
+    def command(self, t: float) -> LeaderCommand:
+        """The person's force (2,) and torque at time t."""
+        if self.table is not None:
+            times, values = self.table
+            fx, fy, tau = (float(np.interp(t, times, values[:, k])) for k in range(3))
+            return LeaderCommand(force=(fx, fy), torque=tau, desired_velocity=(0.0, 0.0))
+        push = self.force
+        tau = 0.0
+        if self.profile == "stop" and t >= self.duration / 2.0:
+            push = 0.0
+        if self.profile == "turn" and self.duration / 3.0 <= t < 2.0 * self.duration / 3.0:
+            tau = self.torque
+        force = (push * self.direction[0], push * self.direction[1])
+        return LeaderCommand(force=force, torque=tau, desired_velocity=(0.0, 0.0))
+
+
+def load_force_profile(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Read a CSV of t, fx, fy, tau rows (a header line is allowed): times (K,), values (K, 3).
+
+    Raises ValueError with a one-line reason for a file that is not such a table.
+    """
+    rows = []
+    with open(path, encoding="utf-8") as f:
+        for number, line in enumerate(f, start=1):
+            cells = [c.strip() for c in line.split(",")]
+            if not line.strip() or (number == 1 and not _is_number(cells[0])):
+                continue
+            if len(cells) != 4 or not all(_is_number(c) for c in cells):
+                raise ValueError(f"{path}:{number}: expected 4 numbers t, fx, fy, tau")
+            rows.append([float(c) for c in cells])
+    if not rows:
+        raise ValueError(f"{path}: no rows of t, fx, fy, tau")
+    table = np.array(rows)
+    if not np.all(np.isfinite(table)) or np.any(np.diff(table[:, 0]) <= 0):
+        raise ValueError(f"{path}: times must increase and every value must be finite")
+    return table[:, 0], table[:, 1:]
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

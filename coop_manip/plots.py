@@ -435,9 +435,9 @@ def _top_view(d: _Data) -> tuple[Any, str]:
     if cloud.size == 0:
         cloud = np.zeros((1, 2))
     lo, hi = cloud.min(axis=0) - 2 * radius, cloud.max(axis=0) + 2 * radius
-    hi[1] += 0.25 + 0.05 * (hi[1] - lo[1])  # room for the time labels
+    hi[1] += 0.12 + 0.04 * (hi[1] - lo[1])  # room for the time labels
     aspect = max(hi[0] - lo[0], 1e-3) / max(hi[1] - lo[1], 1e-3)
-    fig, (ax,) = _figure(1, float(np.clip(8.4 / aspect + 1.4, 3.2, 9.5)))
+    fig, (ax,) = _figure(1, float(np.clip(8.1 / aspect + 1.5, 2.6, 9.5)))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     fig.suptitle(d.title(f"top view, world frame ({len(instants)} instants)"))
@@ -507,6 +507,12 @@ def _top_view(d: _Data) -> tuple[Any, str]:
             ),
         )
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
+    # Fit the figure's height to the equal-aspect box: lay out once, then resize.
+    fig.canvas.draw()
+    width, height = fig.get_size_inches()
+    box = ax.get_position(original=True)
+    wanted = box.width * width * (hi[1] - lo[1]) / (hi[0] - lo[0])
+    fig.set_size_inches(width, float(np.clip(height + wanted - box.height * height, 2.4, 12.0)))
     return fig, "top_view"
 
 

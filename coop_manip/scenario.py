@@ -108,6 +108,8 @@ def _toml(value: Any) -> str:
         return str(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
     raise TypeError(f"cannot write {value!r} as TOML")  # pragma: no cover
 
 
@@ -132,6 +134,47 @@ def _toml_str(s: str) -> str:
 # --------------------------------------------------------------------------------------------
 
 INT, FLOAT, STR, BOOL, FLOATS, POINTS = "int", "float", "str", "bool", "list[float]", "list[[x, y]]"
+TABLES = "list[table]"
+
+
+class Table(Mapping):
+    """One entry of a list-of-tables key (a hand-over, a fault event): a frozen, hashable
+    mapping whose fields are also attributes (``event.t``, ``event["t"]``)."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping[str, Any]) -> None:
+        object.__setattr__(self, "_items", tuple(items.items()))
+
+    def __getitem__(self, name: str) -> Any:
+        for key, value in self._items:
+            if key == name:
+                return value
+        raise KeyError(name)
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Table is read-only")
+
+    def __iter__(self):
+        return (key for key, _ in self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(self._items)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Mapping) and dict(self._items) == dict(other.items())
+
+    def __repr__(self) -> str:
+        return "Table(" + ", ".join(f"{k}={v!r}" for k, v in self._items) + ")"
 
 
 @dataclass(frozen=True)
@@ -153,6 +196,7 @@ class Key:
     min_open: bool = False
     max_open: bool = False
     note: str = ""
+    fields: tuple[tuple[str, Key], ...] = ()  # for list[table]: each table's fields
 
     def allowed(self) -> str:
         """Human-readable constraint, as shown in the docs."""
@@ -170,6 +214,12 @@ class Key:
             parts.append(("each " if self.type == FLOATS else "") + ", ".join(bounds))
         if self.type == POINTS:
             parts.append("at least 1 pair of finite numbers")
+        if self.type == TABLES:
+            described = []
+            for name, field in self.fields:
+                allowed = field.allowed()
+                described.append(f"`{name}` ({field.type}{': ' + allowed if allowed else ''})")
+            parts.append("tables with " + ", ".join(described))
         if self.note:
             parts.append(self.note)
         return "; ".join(parts)
@@ -187,8 +237,10 @@ def _key(
     lt: float | None = None,
     le: float | None = None,
     note: str = "",
+    fields: tuple[tuple[str, Key], ...] = (),
 ) -> Key:
     return Key(
+        fields=fields,
         type=type_,
         default=default,
         doc=doc,
@@ -327,13 +379,50 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "m",
             gt=0,
         ),
+        "leader.kind": _key(
+            STR,
+            "robot",
+            "Who leads: robot 1 tracking `leader.trajectory`, or a `human` pushing at robot "
+            "1's attachment point (the handle) with `leader.force_profile`; the followers "
+            "cannot tell the difference.",
+            choices=("robot", "human"),
+        ),
+        "leader.force_profile": _key(
+            STR,
+            "push",
+            "The human's force and torque over time: `push` (leader.force along "
+            "leader.heading), `turn` (the push plus leader.torque from 1/3 to 2/3 of the run), "
+            "`stop` (the push for the first half, then nothing), or a CSV file with columns "
+            "t, fx, fy, tau (s, N, N, N m; linear between rows, held after the last).",
+            note="a built-in name or an existing .csv file",
+        ),
+        "leader.force": _key(
+            FLOAT, 5.0, "The human's push for the built-in profiles.", "N", ge=0, le=1e5
+        ),
+        "leader.torque": _key(
+            FLOAT, 0.5, "The human's torque for the `turn` profile.", "N m", ge=-1e5, le=1e5
+        ),
+        "leader.handover": _key(
+            TABLES,
+            (),
+            "Leader hand-overs, e.g. `[{t = 10.0, to = 3}]`: at time t robot `to` becomes "
+            "the leader and continues the trajectory; the old leader becomes a follower. "
+            "No message passes: the new leader starts from its own measurements.",
+            fields=(
+                ("t", _key(FLOAT, 0.0, "", "s", ge=0)),
+                ("to", _key(INT, 1, "", ge=1)),
+            ),
+            note="`to` <= robots.count, times increasing",
+        ),
         "followers.law": _key(
             STR,
             "cb-ants",
             "Follower law: eq. 16 (`cb-ants`, local contact-point velocity), eq. 9 "
-            "(`cb-ants-com`, centre-of-mass velocity, an oracle) or P-ANTS (`p-ants`, "
-            "force = K v_local).",
-            choices=("cb-ants", "cb-ants-com", "p-ants"),
+            "(`cb-ants-com`, centre-of-mass velocity, an oracle), P-ANTS (`p-ants`, "
+            "force = K v_local), or the explicit-communication baseline (`comm`: each "
+            "follower applies the leader's last force command received over the `comm` "
+            "channel).",
+            choices=("cb-ants", "cb-ants-com", "p-ants", "comm"),
         ),
         "followers.gain": _key(FLOAT, 4.0, "K of P-ANTS (law = p-ants).", "N s/m", ge=0),
         "followers.speed_epsilon": _key(
@@ -352,6 +441,69 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         "sim.gravity": _key(FLOAT, 9.81, "g, gravitational acceleration.", "m/s^2", gt=0, le=100),
         "log.rate": _key(FLOAT, 50.0, "Logging rate.", "Hz", gt=0, note="<= 1/`sim.timestep`"),
         "log.foxglove": _key(BOOL, True, "Write the Foxglove 3D channels."),
+        "faults.events": _key(
+            TABLES,
+            (),
+            "Robots failing, leaving and joining, e.g. `[{t = 5.0, robot = 3, kind = "
+            '"detach"}]`: `detach` releases the weld (the robot leaves; role `detached`), '
+            "`attach` welds it back, `limp` keeps it attached but pushing nothing (role "
+            "`failed`), `sensor-stuck` freezes its measurements at their value at t (role "
+            "`stuck`). The others are not told.",
+            fields=(
+                ("t", _key(FLOAT, 0.0, "", "s", ge=0)),
+                ("robot", _key(INT, 1, "", ge=1)),
+                (
+                    "kind",
+                    _key(STR, "detach", "", choices=("detach", "attach", "limp", "sensor-stuck")),
+                ),
+            ),
+            note="`robot` <= robots.count",
+        ),
+        "sensing.force_noise": _key(
+            FLOAT, 0.0, "Std of Gaussian noise on each wrist force reading.", "N", ge=0
+        ),
+        "sensing.velocity_noise": _key(
+            FLOAT, 0.0, "Std of Gaussian noise on each contact-velocity reading.", "m/s", ge=0
+        ),
+        "sensing.bias": _key(
+            FLOATS,
+            (0.0, 0.0),
+            "Constant offset [x, y] added to every robot's contact-velocity reading "
+            "(miscalibrated odometry).",
+            "m/s",
+            ge=-10,
+            le=10,
+            note="2 values",
+        ),
+        "sensing.latency": _key(
+            FLOAT,
+            0.0,
+            "Age of every measurement when a controller sees it (whole physics steps).",
+            "s",
+            ge=0,
+            le=10,
+        ),
+        "control.rate": _key(
+            FLOAT,
+            0.0,
+            "Controller update rate; commands are held between updates (zero-order hold). "
+            "0: every physics step.",
+            "Hz",
+            ge=0,
+        ),
+        "comm.latency": _key(
+            FLOAT, 0.05, "Delay of each broadcast message (followers.law = comm).", "s", ge=0, le=10
+        ),
+        "comm.loss": _key(
+            FLOAT, 0.0, "Probability that a broadcast message is lost (seeded).", ge=0, lt=1
+        ),
+        "comm.rate": _key(
+            FLOAT,
+            50.0,
+            "Rate of the leader's broadcasts (at most one per physics step).",
+            "Hz",
+            gt=0,
+        ),
     }
 )
 
@@ -404,6 +556,11 @@ class LeaderConfig:
     omega_gain: float
     acceleration: float
     arrival_tolerance: float
+    kind: str
+    force_profile: str
+    force: float
+    torque: float
+    handover: tuple[Table, ...]
 
 
 @dataclass(frozen=True)
@@ -432,6 +589,39 @@ class LogConfig:
     foxglove: bool
 
 
+@dataclass(frozen=True)
+class FaultsConfig:
+    """``[faults]``: robots failing, leaving and joining during the run."""
+
+    events: tuple[Table, ...]
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    """``[sensing]``: what corrupts the robots' measurements."""
+
+    force_noise: float
+    velocity_noise: float
+    bias: tuple[float, ...]
+    latency: float
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """``[control]``: when the controllers run."""
+
+    rate: float
+
+
+@dataclass(frozen=True)
+class CommConfig:
+    """``[comm]``: the simulated radio of the explicit-communication baseline."""
+
+    latency: float
+    loss: float
+    rate: float
+
+
 _SECTIONS: Mapping[str, type] = MappingProxyType(
     {
         "robots": RobotsConfig,
@@ -440,6 +630,10 @@ _SECTIONS: Mapping[str, type] = MappingProxyType(
         "followers": FollowersConfig,
         "sim": SimConfig,
         "log": LogConfig,
+        "faults": FaultsConfig,
+        "sensing": SensingConfig,
+        "control": ControlConfig,
+        "comm": CommConfig,
     }
 )
 
@@ -456,6 +650,10 @@ class Scenario:
     followers: FollowersConfig
     sim: SimConfig
     log: LogConfig
+    faults: FaultsConfig
+    sensing: SensingConfig
+    control: ControlConfig
+    comm: CommConfig
 
     def _values(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -693,6 +891,42 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
             f"log.rate: must be <= 1/sim.timestep = {1.0 / dt:g} Hz, got {_show(raw['log.rate'])}"
         )
 
+    count = values["robots.count"]
+    if len(values["sensing.bias"]) != 2:
+        raise ScenarioError(
+            f"sensing.bias: takes 2 values [x, y], got {_show(raw['sensing.bias'])}"
+        )
+    for key in ("control.rate",):
+        if values[key] * dt > 1.0 + 1e-9:
+            raise ScenarioError(
+                f"{key}: must be <= 1/sim.timestep = {1.0 / dt:g} Hz, got {_show(raw[key])}"
+            )
+    last = -1.0
+    for i, handover in enumerate(values["leader.handover"]):
+        if handover.to > count:
+            raise ScenarioError(
+                f"leader.handover[{i}].to: must be <= robots.count = {count}, got {handover.to}"
+            )
+        if handover.t <= last:
+            raise ScenarioError(f"leader.handover[{i}].t: times must increase, got {handover.t}")
+        last = handover.t
+    if values["leader.handover"] and values["leader.kind"] == "human":
+        raise ScenarioError("leader.handover: a human leader cannot hand over (leader.kind)")
+    for i, event in enumerate(values["faults.events"]):
+        if event.robot > count:
+            raise ScenarioError(
+                f"faults.events[{i}].robot: must be <= robots.count = {count}, got {event.robot}"
+            )
+    profile = values["leader.force_profile"]
+    if profile not in ("push", "turn", "stop"):
+        if not profile.lower().endswith(".csv"):
+            raise ScenarioError(
+                "leader.force_profile: must be push, turn, stop or a .csv file, "
+                f"got {_show(profile)}"
+            )
+        if not os.path.isfile(profile):
+            raise ScenarioError(f"leader.force_profile: no such file {_show(profile)}")
+
     sections = {
         section: cls(
             **{k.partition(".")[2]: v for k, v in values.items() if k.startswith(section + ".")}
@@ -750,6 +984,32 @@ def _check(key: str, spec: Key, value: Any) -> Any:
                 raise ScenarioError(f"{key}[{i}]: expected an [x, y] pair, got {_show(item)}")
             points.append((_number(f"{key}[{i}]", item[0]), _number(f"{key}[{i}]", item[1])))
         return tuple(points)
+    if spec.type == TABLES:
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(f"{key}: expected a list of tables, got {_show(value)}")
+        tables = []
+        names = [name for name, _ in spec.fields]
+        for i, item in enumerate(value):
+            if not isinstance(item, Mapping):
+                like = ", ".join(n + " = ..." for n in names)
+                raise ScenarioError(
+                    f"{key}[{i}]: expected a table like {{{like}}}, got {_show(item)}"
+                )
+            unknown = [k for k in item if k not in names]
+            if unknown:
+                close = difflib.get_close_matches(str(unknown[0]), names, n=1, cutoff=0.5)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                raise ScenarioError(f"{key}[{i}]: unknown field '{unknown[0]}'{hint}")
+            missing = [n for n in names if n not in item]
+            if missing:
+                raise ScenarioError(f"{key}[{i}]: missing field '{missing[0]}'")
+            tables.append(
+                Table(
+                    {name: _check(f"{key}[{i}].{name}", field, item[name])
+                     for name, field in spec.fields}
+                )
+            )  # fmt: skip
+        return tuple(tables)
     raise AssertionError(f"{key}: unknown schema type {spec.type!r}")  # pragma: no cover
 
 

@@ -13,7 +13,8 @@ The object's true state is read separately (`object_state`) for logging, analysi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, fields
 
 import mujoco
 import numpy as np
@@ -84,3 +85,64 @@ def robot_pose(scene: Scene, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarra
     base = np.asarray(data.xpos[scene.indices.robot_body, :2]).copy()
     yaw = data.qpos[scene.indices.robot_qpos[:, 2]].copy()
     return base, yaw
+
+
+class SensorPipeline:
+    """What the robots' sensors get wrong, stage by stage (each robot's row on its own):
+
+    sensor -> bias (velocity offset) -> noise (Gaussian, seeded) -> stuck rows (frozen at
+    their value when they stuck) -> delay (`latency`, whole physics steps).
+
+    With every stage off it hands the measurements through untouched.
+    """
+
+    def __init__(
+        self,
+        *,
+        force_noise: float,
+        velocity_noise: float,
+        bias: tuple[float, float],
+        latency: float,
+        timestep: float,
+        seed: int,
+    ) -> None:
+        self.force_noise = force_noise
+        self.velocity_noise = velocity_noise
+        self.bias = np.asarray(bias, dtype=float)
+        self.delay = round(latency / timestep)
+        self.rng = np.random.default_rng([seed, 1])  # its own stream, independent of others
+        self.frozen: dict[int, tuple[np.ndarray, ...]] = {}
+        self.history: deque[Measurements] = deque(maxlen=self.delay + 1)
+        self.noisy = force_noise > 0 or velocity_noise > 0 or bool(np.any(self.bias))
+
+    @property
+    def active(self) -> bool:
+        return self.noisy or self.delay > 0 or bool(self.frozen)
+
+    def freeze(self, row: int) -> None:
+        """Robot row+1's sensors stick at the value they give next."""
+        self.frozen.setdefault(row, ())
+
+    def __call__(self, measured: Measurements) -> Measurements:
+        if not self.active:
+            return measured
+        if self.noisy:
+            n = len(measured.yaw)
+            measured.contact_velocity = measured.contact_velocity + self.bias
+            if self.velocity_noise > 0:
+                measured.contact_velocity += self.rng.normal(0.0, self.velocity_noise, (n, 2))
+            if self.force_noise > 0:
+                measured.force_site = measured.force_site + self.rng.normal(
+                    0.0, self.force_noise, (n, 2)
+                )
+        for row, values in self.frozen.items():
+            if not values:  # first reading after sticking: remember it
+                self.frozen[row] = values = tuple(
+                    np.array(getattr(measured, f.name)[row]) for f in fields(Measurements)
+                )
+            for f, value in zip(fields(Measurements), values, strict=True):
+                getattr(measured, f.name)[row] = value  # rows of this step's own copy
+        if self.delay == 0:
+            return measured
+        self.history.append(measured)
+        return self.history[0]

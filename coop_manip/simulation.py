@@ -13,7 +13,6 @@ error or Ctrl-C, and the result's metrics are computed from the log (`analysis`)
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,14 +22,12 @@ import mujoco
 import numpy as np
 
 from coop_manip import analysis
-from coop_manip.controllers import Leader, SharedConstants, cb_ants_com, follower_law
 from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
 from coop_manip.scene import WELD_SOLREF, Scene, build_scene
-from coop_manip.sensing import Measurements, object_state, robot_pose, sense
-from coop_manip.trajectory import make_trajectory
+from coop_manip.sensing import SensorPipeline, object_state, robot_pose, sense
+from coop_manip.team import Team
 
-LEADER = 0  # row of the leader (robot 1) in every per-robot array
 # A weld force this many times the largest force the physics should carry (motors plus the
 # object's weight) means the simulation has blown up.
 EXPLODED_FORCE_FACTOR = 1000.0
@@ -97,94 +94,6 @@ class RunResult:
     metrics: dict[str, float] = field(default_factory=dict)
 
 
-def shared_constants(scenario: Scenario) -> SharedConstants:
-    """The constants of Assumption 1 for this scenario."""
-    return SharedConstants(
-        mass=scenario.object.mass,
-        mu_k=scenario.object.mu_k,
-        mu_v=scenario.object.mu_v,
-        gravity=scenario.sim.gravity,
-        robot_count=scenario.robots.count,
-    )
-
-
-class Controllers:
-    """The team's controllers: the leader's and one local law shared by every follower."""
-
-    def __init__(self, scenario: Scenario, scene: Scene) -> None:
-        lead, followers = scenario.leader, scenario.followers
-        self.constants = shared_constants(scenario)
-        self.leader = Leader(
-            law=lead.law,
-            gain=lead.gain,
-            integral_gain=lead.integral_gain,
-            position_gain=lead.position_gain,
-            yaw_gain=lead.yaw_gain,
-            omega_gain=lead.omega_gain,
-            arrival_tolerance=lead.arrival_tolerance,
-            share=shared_constants(scenario).boost if scenario.object.support == "floor" else 0.0,
-            speed_epsilon=followers.speed_epsilon,
-            trajectory=make_trajectory(
-                lead.trajectory,
-                speed=lead.speed,
-                heading=math.radians(lead.heading),
-                radius=lead.radius,
-                waypoints=lead.waypoints,
-                acceleration=lead.acceleration,
-            ),
-            attachment=scene.contact_points[LEADER],
-            yaw_reference=math.radians(scenario.object.yaw),
-            max_force=scenario.robots.max_force,
-            max_torque=scenario.robots.max_torque,
-            timestep=scenario.sim.timestep,
-        )
-        self.oracle = followers.law == "cb-ants-com"
-        self.speed_epsilon = followers.speed_epsilon
-        self.follower_law = (
-            None
-            if self.oracle
-            else follower_law(
-                followers.law,
-                self.constants,
-                gain=followers.gain,
-                speed_epsilon=followers.speed_epsilon,
-            )
-        )
-        count = scene.robot_count
-        self.force = np.zeros((count, 2))
-        self.torque = np.zeros(count)
-        self.roles = ["leader"] + ["follower"] * (count - 1)
-
-    def control(
-        self, t: float, measured: Measurements, object_velocity: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Commands (N, 2) forces and (N,) torques from the measurements at time t.
-
-        `object_velocity` (ground truth) is used only by the `cb-ants-com` oracle."""
-        vx, vy = measured.contact_velocity[LEADER].tolist()
-        px, py = measured.position[LEADER].tolist()
-        command = self.leader.command(
-            t,
-            contact_velocity=(vx, vy),
-            position=(px, py),
-            yaw=measured.yaw[LEADER].item(),
-            angular_velocity=measured.angular_velocity[LEADER].item(),
-        )
-        self.force[LEADER] = command.force
-        self.torque[LEADER] = command.torque
-        if self.oracle:
-            self.force[1:] = cb_ants_com(
-                object_velocity,
-                len(self.force) - 1,
-                self.constants,
-                speed_epsilon=self.speed_epsilon,
-            )
-        else:
-            # Each follower sees its own row of measurements, nothing else.
-            self.force[1:] = self.follower_law(measured.contact_velocity[1:])
-        return self.force, self.torque
-
-
 def actuate(scene: Scene, data: mujoco.MjData, force: np.ndarray, torque: np.ndarray) -> None:
     """Write the force and torque commands to the robots' motors (clamped to their range)."""
     ctrl = scene.indices.ctrl_view(data)
@@ -222,8 +131,20 @@ def simulate(
     model = scene.model
     data = mujoco.MjData(model)
     scene.reset(data)
-    controllers = Controllers(scenario, scene)
+    team = Team(scenario, scene)
+    sensing = scenario.sensing
+    pipeline = SensorPipeline(
+        force_noise=sensing.force_noise,
+        velocity_noise=sensing.velocity_noise,
+        bias=sensing.bias,
+        latency=sensing.latency,
+        timestep=scenario.sim.timestep,
+        seed=scenario.seed,
+    )
     dt = model.opt.timestep
+    control_every = (
+        max(round(1.0 / (scenario.control.rate * dt)), 1) if scenario.control.rate > 0 else 1
+    )
     steps = round(scenario.sim.duration / dt)
     log_every = max(round(1.0 / (scenario.log.rate * dt)), 1)
     progress_every = max(round(1.0 / dt), 1)
@@ -253,6 +174,10 @@ def simulate(
     try:
         for step in range(steps + 1):
             t = data.time
+            if team.events and team.events[0][0] <= t + 1e-12:
+                team.apply_events(t, data)
+                for row in team.stuck_rows:
+                    pipeline.freeze(row)
             measured = sense(scene, data)
             # Blow-up checks, every step: MuJoCo resets the state (time back to 0) on a bad
             # acceleration; NaN or exploding weld forces show in the wrist sensors.
@@ -261,12 +186,13 @@ def simulate(
                 raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
             previous_t = t
             logging = writer is not None and step % log_every == 0
-            truth = object_state(scene, data) if logging or controllers.oracle else None
-            force, torque = controllers.control(
-                t, measured, truth.velocity if controllers.oracle else None
-            )
+            truth = object_state(scene, data) if logging or team.oracle else None
+            if step % control_every == 0:  # between updates the commands are held
+                force, torque = team.control(
+                    t, pipeline(measured), truth.velocity if team.oracle else None
+                )
             if logging:
-                writer.write(_sample(scene, data, controllers, measured, truth, t))
+                writer.write(_sample(scene, data, team, measured, truth, t))
             if progress is not None and step % progress_every == 0:
                 progress(t, scenario.sim.duration)
             if step == steps:
@@ -301,8 +227,10 @@ def simulate(
     return result
 
 
-def _sample(scene, data, controllers, measured, truth, t: float) -> LogSample:
-    reference_position, reference_velocity = controllers.leader.trajectory.reference(t)
+def _sample(scene, data, team, measured, truth, t: float) -> LogSample:
+    """One log tick. The measurements are the sensors' true readings (what the physics
+    produced); noise, bias, delay and stuck sensors are what the controllers see."""
+    reference_position, reference_velocity = team.trajectory.reference(t)
     base, yaw = robot_pose(scene, data)
     return LogSample(
         t=t,
@@ -312,11 +240,11 @@ def _sample(scene, data, controllers, measured, truth, t: float) -> LogSample:
         object_omega=truth.omega,
         reference_position=reference_position,
         reference_velocity=reference_velocity,
-        roles=controllers.roles,
-        force_command=controllers.force.copy(),
+        roles=team.role_list(),
+        force_command=team.force.copy(),
         force_measured=measured.force,
         contact_velocity=measured.contact_velocity,
-        torque_command=controllers.torque.copy(),
+        torque_command=team.torque.copy(),
         robot_position=base,
         robot_yaw=yaw,
     )

@@ -19,7 +19,7 @@ from coop_manip.controllers import (
 from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene
 from coop_manip.sensing import Measurements
-from coop_manip.simulation import Controllers
+from coop_manip.team import Team
 
 CONSTANTS = SharedConstants(mass=2.0, mu_k=0.59, mu_v=20.0, gravity=9.81, robot_count=6)
 LOCAL_LAWS = ["cb-ants", "p-ants"]
@@ -75,7 +75,7 @@ def test_the_loop_hands_each_follower_only_its_own_measurements() -> None:
 
     base = measurements()
     object_velocity = np.array([0.2, 0.0])
-    reference, _ = Controllers(scenario, scene).control(0.0, base, object_velocity)
+    reference, _ = Team(scenario, scene).control(0.0, base, object_velocity)
     reference = reference.copy()
     for j in range(1, n):
         noise = measurements()
@@ -84,7 +84,7 @@ def test_the_loop_hands_each_follower_only_its_own_measurements() -> None:
         for name, value in fields.items():
             value[j] = getattr(noise, name)[j]
         perturbed = dataclasses.replace(base, **fields)
-        command, _ = Controllers(scenario, scene).control(0.0, perturbed, object_velocity)
+        command, _ = Team(scenario, scene).control(0.0, perturbed, object_velocity)
         followers = [i for i in range(1, n) if i != j]
         np.testing.assert_array_equal(command[followers], reference[followers])
 

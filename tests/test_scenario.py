@@ -99,6 +99,7 @@ def test_schema_defaults_are_valid_and_constraints_consistent():
             "bool",
             "list[float]",
             "list[[x, y]]",
+            "list[table]",
         }
         if spec.choices:
             assert spec.default in spec.choices, key
@@ -493,3 +494,34 @@ def test_schema_markdown_lists_every_key():
 
 def test_module_docstring_shows_usage():
     assert "load_scenario(" in "\n".join(sc_mod.__doc__.splitlines()[:8])
+
+
+def test_list_of_tables_keys():
+    s = load_scenario(
+        "cb-ants",
+        ["leader.handover=[{t = 5.0, to = 3}]", 'faults.events=[{t=1, robot=2, kind="limp"}]'],
+    )
+    assert s.leader.handover[0].to == 3 and s.leader.handover[0]["t"] == 5.0
+    assert s.faults.events[0].kind == "limp" and isinstance(s.faults.events[0].t, float)
+    hash(s)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("leader.handover=[{t = 5.0, to = 9}]", "leader.handover[0].to: must be <= robots.count"),
+        ("leader.handover=[{t = 5.0, too = 2}]", "unknown field 'too' (did you mean 'to'?)"),
+        ("leader.handover=[{t = 5.0}]", "missing field 'to'"),
+        ("leader.handover=[3]", "expected a table"),
+        ('faults.events=[{t = 1, robot = 2, kind = "explode"}]', "must be one of detach"),
+        ("faults.events=[{t = -1, robot = 2, kind = 'limp'}]", "faults.events[0].t: must be >= 0"),
+        ("leader.force_profile=wobble", "must be push, turn, stop or a .csv file"),
+        ("leader.force_profile=missing.csv", "no such file"),
+        ("sensing.bias=[1.0]", "sensing.bias: takes 2 values"),
+        ("comm.loss=1.0", "comm.loss: must be < 1"),
+    ],
+)
+def test_issue_4_keys_are_validated(override, message):
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario("cb-ants", [override])
+    assert message in str(caught.value)

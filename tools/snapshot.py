@@ -20,7 +20,8 @@ import numpy as np
 from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene
 from coop_manip.sensing import sense
-from coop_manip.simulation import Controllers, actuate
+from coop_manip.simulation import actuate
+from coop_manip.team import Team
 
 
 def write_png(path: Path, image: np.ndarray) -> None:
@@ -54,7 +55,7 @@ def main() -> None:
     scene = build_scene(scenario)
     model, data = scene.model, mujoco.MjData(scene.model)
     scene.reset(data)
-    controllers = Controllers(scenario, scene)
+    controllers = Team(scenario, scene)
     while data.time < args.at:
         force, torque = controllers.control(data.time, sense(scene, data))
         actuate(scene, data, force, torque)
