@@ -6,13 +6,16 @@ Usage::
                    [--quiet] [--force]
     coop-manip scenarios
     coop-manip inspect FILE.mcap [--json]
+    coop-manip plot FILE.mcap [--out DIR]
 
 ``run`` simulates a scenario (default ``cb-ants``) and logs it to MCAP (default
 ``runs/<scenario>-<seed>.mcap``), then prints the measured figures beside the paper's
 predictions. ``scenarios`` lists the built-in scenarios. ``inspect`` describes a log.
+``plot`` writes the paper's figures of a log as PNGs (``coop_manip.plots``).
 
 Exit statuses: 0 ok, 1 the run (or an unexpected step) failed, 2 bad input (scenario,
-``--set``, output path, unreadable log, usage), 130 interrupted. Every error is one line on
+``--set``, output path, unreadable log, usage), 3 the simulation diverged, 130 interrupted,
+143 terminated. Every error is one line on
 stderr starting ``coop-manip: error:`` (argparse usage errors add a usage line); set
 ``COOP_MANIP_DEBUG=1`` to get the traceback of an unexpected error instead. See docs/cli.md.
 
@@ -542,7 +545,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="Teams of mobile robots carrying an object without communication "
         "(Force-ANTS: CB-ANTS / P-ANTS), simulated in MuJoCo and logged to MCAP.",
-        epilog="Exit status: 0 ok, 1 run failed, 2 bad input, 130 interrupted. "
+        epilog="Exit status: 0 ok, 1 run failed, 2 bad input, 3 diverged, 130 interrupted, "
+        "143 terminated. "
         f"{DEBUG_ENV}=1 shows tracebacks of unexpected errors. See docs/cli.md.",
         allow_abbrev=False,
     )
@@ -600,6 +604,10 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("file", metavar="FILE.mcap", help="the log to describe")
     inspect.add_argument("--json", action="store_true", help="one JSON object on stdout")
     inspect.set_defaults(func=_cmd_inspect)
+
+    from coop_manip import plots  # matplotlib itself is imported only when plotting
+
+    plots.add_parser(sub)
     return parser
 
 
