@@ -41,7 +41,14 @@ from typing import Any
 
 import numpy as np
 
-from coop_manip.analysis import STEADY_FRACTION, predictions
+from coop_manip.analysis import (
+    FIT_FLOOR,
+    STEADY_FRACTION,
+    consensus_errors,
+    exponential_fit,
+    fit_exponential_rate,
+    predictions,
+)
 from coop_manip.log import Log, LogError, read_log
 from coop_manip.shapes import shape_outline
 
@@ -49,7 +56,6 @@ __all__ = ["FIGURES", "add_parser", "fit_exponential_rate", "plot_log", "run"]
 
 FIGURES = ("forces", "velocity", "top_view", "consensus", "p_ants_forces")
 MAX_POINTS = 2000  # per plotted series; longer series are decimated
-FIT_FLOOR = 1e-3  # the exponential fit stops where the error falls below this
 DPI = 110
 
 LEADER_COLOR = "#d62728"
@@ -64,22 +70,6 @@ _NOTE_BOX: dict[str, Any] = {"boxstyle": "round", "facecolor": "white", "alpha":
 
 # --------------------------------------------------------------------------------------------
 # Public API
-
-
-def fit_exponential_rate(
-    t: np.ndarray, error: np.ndarray, *, floor: float = FIT_FLOOR
-) -> float | None:
-    """Exponential decay rate (1/s) of a positive error series, or None if it does not decay.
-
-    The fit runs from the error's peak to where the error falls (for good) below
-    ``max(floor, noise)``, ``noise`` being 3x the median of the last fifth of the series (the
-    noise floor). Over that interval log(error) is fitted linearly on the upper envelope (the
-    samples no later sample exceeds), so that an oscillating decay is fitted by its peaks.
-    None unless the envelope falls by at least a decade over 5 or more samples with a
-    straight-line fit (R^2 >= 0.9).
-    """
-    fit = _exponential_fit(np.asarray(t, dtype=float), np.asarray(error, dtype=float), floor)
-    return None if fit is None else fit[0]
 
 
 def plot_log(path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> list[Path]:
@@ -518,28 +508,25 @@ def _top_view(d: _Data) -> tuple[Any, str]:
 
 def _consensus_errors(d: _Data) -> tuple[np.ndarray, np.ndarray, str]:
     """Worst follower's direction error (deg) and magnitude error per tick (NaN at rest)."""
-    v = d.velocity
-    f = d.force[:, d.followers]
-    cross = f[..., 0] * v[:, None, 1] - f[..., 1] * v[:, None, 0]
-    dot = f[..., 0] * v[:, None, 0] + f[..., 1] * v[:, None, 1]
-    moving = np.hypot(v[:, 0], v[:, 1]) >= d.speed_epsilon
-    direction = np.degrees(np.abs(np.arctan2(cross, dot)))
-    magnitude = np.hypot(f[..., 0], f[..., 1])
+    mask = np.zeros(d.force.shape[:2], dtype=bool)
+    mask[:, d.followers] = True
     if d.law == "p-ants" and math.isfinite(d.gain) and d.gain > 0:
-        local = d.gain * np.hypot(*np.moveaxis(d.contact_velocity[:, d.followers], -1, 0))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            relative = np.where(local >= d.gain * d.speed_epsilon, magnitude / local, np.nan)
         how = r"$|\,|F_i| / (K |v_i|) - 1\,|$"
     elif d.predicted is not None and d.predicted["boost"] > 0:
-        relative = magnitude / d.predicted["boost"]
         how = r"$|\,|F_i| / (\mu_k M g / N) - 1\,|$"
     else:
-        relative = np.full_like(magnitude, np.nan)
         how = "(no prediction)"
-    with np.errstate(invalid="ignore"):
-        worst_direction = np.where(moving, np.nanmax(direction, axis=1), np.nan)
-        worst_magnitude = np.where(moving, np.nanmax(np.abs(relative - 1.0), axis=1), np.nan)
-    return worst_direction, worst_magnitude, how
+    direction, magnitude = consensus_errors(
+        d.force,
+        d.velocity,
+        d.contact_velocity,
+        mask,
+        law=d.law or "",
+        boost=d.predicted["boost"] if d.predicted is not None else math.nan,
+        gain=d.gain,
+        speed_epsilon=d.speed_epsilon,
+    )
+    return direction, magnitude, how
 
 
 def _consensus(d: _Data) -> tuple[Any, str]:
@@ -569,7 +556,7 @@ def _consensus(d: _Data) -> tuple[Any, str]:
         if start is not None:
             ax.axvline(start, color="0.5", linestyle=":", linewidth=1.2, label="motion starts")
         after = d.t >= (start if start is not None else d.t[0])
-        fit = _exponential_fit(d.t[after], error[after], floor)
+        fit = exponential_fit(d.t[after], error[after], floor)
         peak = np.nanmax(error[after]) if after.any() else math.nan
         final = error[np.isfinite(error)][-1]
         if fit is None and peak < floor:
@@ -639,30 +626,3 @@ def _p_ants_forces(d: _Data) -> tuple[Any, str]:
 
 # --------------------------------------------------------------------------------------------
 # Exponential fit
-
-
-def _exponential_fit(
-    t: np.ndarray, error: np.ndarray, floor: float
-) -> tuple[float, float, tuple[float, float]] | None:
-    """(rate, intercept, (t0, t1)) of log(error) ~ intercept - rate*t, see fit_exponential_rate."""
-    keep = np.isfinite(t) & np.isfinite(error) & (error > 0)
-    t, e = t[keep], error[keep]
-    if e.size < 5:
-        return None
-    noise = 3.0 * float(np.median(e[-max(e.size // 5, 1) :]))
-    threshold = max(floor, noise)
-    k0 = int(np.argmax(e))
-    later_max = np.maximum.accumulate(e[::-1])[::-1]  # max of e[k:] for every k
-    below = np.flatnonzero(later_max[k0:] < threshold)  # below for good
-    k1 = k0 + int(below[0]) if below.size else e.size
-    envelope = np.flatnonzero(e[k0:k1] >= later_max[k0:k1]) + k0
-    te, le = t[envelope], np.log(e[envelope])
-    if te.size < 5 or le[0] - le[-1] < math.log(10.0) or te[-1] <= te[0]:
-        return None
-    slope, intercept = np.polyfit(te, le, 1)
-    residual = le - (intercept + slope * te)
-    spread = float(np.sum((le - le.mean()) ** 2))
-    r2 = 1.0 - float(np.sum(residual**2)) / spread if spread > 0 else 0.0
-    if slope >= 0 or r2 < 0.9:
-        return None
-    return float(-slope), float(intercept), (float(te[0]), float(te[-1]))
