@@ -174,14 +174,15 @@ def metrics(log: Log) -> dict[str, float]:
         "samples": float(ticks),
         "duration": float(t[-1]),
         "speed": speed,
-        "speed_predicted": predicted["speed"],
-        "speed_error": speed / predicted["speed"] - 1.0,
         "leader_force": leader_magnitude,
         "total_force": total,
         "follower_sum": follower_sum,
     }
     result.update(_effort_figures(log, ticks, all_forces, leading))
-    if scenario.get("leader.kind", "robot") == "robot":
+    if scenario.get("leader.kind", "robot") == "robot":  # a person follows no given path
+        result.update(
+            speed_predicted=predicted["speed"], speed_error=speed / predicted["speed"] - 1.0
+        )
         result.update(_tracking_figures(log, ticks))
     law = scenario.get("followers.law", "")
     if per_follower.size:
@@ -302,7 +303,9 @@ def format_report(figures: dict[str, float]) -> str:
     """A short human-readable table of measured vs predicted figures."""
     if "speed" not in figures:
         return "no samples in the log: nothing to measure"
-    rows = [("speed (m/s)", "speed", "speed_predicted", "speed_error")]
+    rows = []
+    if "speed_predicted" in figures:
+        rows.append(("speed (m/s)", "speed", "speed_predicted", "speed_error"))
     if "follower_force_error" in figures:
         rows += [
             (
@@ -325,6 +328,16 @@ def format_report(figures: dict[str, float]) -> str:
             f"{label:22} {figures[measured]:10.4f} {figures[predicted]:10.4f} "
             f"{100 * figures[error]:7.2f}%"
         )
+    if "speed_predicted" not in figures:
+        lines.append(f"{'speed (m/s)':22} {figures['speed']:10.4f}")
     if "alignment_error_deg" in figures:
         lines.append(f"{'alignment (deg)':22} {figures['alignment_error_deg']:10.3f}")
+    for label, key in (
+        ("tracking RMSE (m)", "tracking_rmse"),
+        ("internal force (N)", "internal_force_mean"),
+        ("consensus at 5 % (s)", "consensus_time"),
+        ("consensus rate (1/s)", "consensus_rate"),
+    ):
+        if key in figures:
+            lines.append(f"{label:22} {figures[key]:10.4f}")
     return "\n".join(lines)

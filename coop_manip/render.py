@@ -93,7 +93,8 @@ LEADER_RGBA = (0.95, 0.1, 0.05, 1.0)
 FOLLOWER_RGBA = (0.1, 0.35, 1.0, 1.0)
 TRACK_DISTANCE = 3.2  # tracking camera distance, in radii of the team (object + robots)
 FIXED_ELEVATION = -55.0  # deg, elevation of the fixed camera (the tracking one: the model's)
-FIXED_MARGIN = 1.1  # the fixed camera's view holds the path's bounding sphere times this
+FIXED_MARGIN = 1.08  # the fixed camera's distance: just fits the path's bounding box, times this
+SHADOW_CLIP = 1.25  # half-size of the directional lights' shadow box, in radii of the team
 
 DEFAULT_SIZE = (640, 480)
 DEFAULT_FPS = 25.0
@@ -403,6 +404,13 @@ class LogReplay:
         reach = np.linalg.norm(base0 - centre0[:2], axis=1) + self.robot_radius
         self.radius = float(max(model.geom_rbound[slab], *reach, 0.1))
 
+        # Directional lights move with the object, so that its shadows stay inside their small
+        # shadow box: a box the size of the team avoids the speckles of a large one.
+        self._lights = np.flatnonzero(model.light_type == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+        self._light_pos0 = model.light_pos[self._lights].copy()
+        self._object_xy0 = centre0[:2].copy()
+        model.vis.map.shadowclip = SHADOW_CLIP * self.radius / max(float(model.stat.extent), 1e-9)
+
         self._object_at = _interpolator(obj["t"])
         self._robots_at = _interpolator(robots["t"])
         self._object_pose = np.column_stack([obj["position"], obj["yaw"]])  # (T, 3)
@@ -442,8 +450,11 @@ class LogReplay:
         r = self._robots_at(t)
         qpos = self.data.qpos
         qpos[:] = self.model.qpos0
-        qpos[self.object_qpos] = _mix(self._object_pose, o) + self._object_offset
+        pose = _mix(self._object_pose, o)
+        qpos[self.object_qpos] = pose + self._object_offset
         qpos[self.robot_qpos] = _mix(self._robot_pose, r) + self._robot_offset
+        shift = pose[:2] - self._object_xy0 if np.all(np.isfinite(pose)) else 0.0
+        self.model.light_pos[self._lights, :2] = self._light_pos0[:, :2] + shift
         self._mujoco.mj_forward(self.model, self.data)
         nearest = r[1] if r[2] >= 0.5 else r[0]
         return FrameState(t=float(t), force=_mix(self._force, r), leader=self._leader[nearest])
@@ -510,14 +521,23 @@ class LogRenderer:
         xy = np.vstack([p[np.all(np.isfinite(p), axis=1)] for p in points])
         if len(xy) == 0:
             xy = np.zeros((1, 2))
-        low, high = xy.min(axis=0), xy.max(axis=0)
-        centre = (low + high) / 2.0
-        half = float(np.linalg.norm((high - low) / 2.0)) + replay.radius
-        half_fovy = math.radians(float(model.vis.global_.fovy)) / 2.0
-        half_fovx = math.atan(math.tan(half_fovy) * self.width / self.height)
+        low = xy.min(axis=0) - replay.radius
+        high = xy.max(axis=0) + replay.radius
+        top = replay.object_height + replay.slab_half_thickness
+        span = high - low
+        camera.azimuth = 90.0 if span[0] >= span[1] else 180.0  # the long side across the view
         camera.elevation = FIXED_ELEVATION
-        camera.distance = FIXED_MARGIN * half / math.sin(min(half_fovy, half_fovx))
-        camera.lookat[:] = [centre[0], centre[1], replay.object_height]
+        camera.lookat[:] = [*(low + high) / 2.0, top / 2.0]
+        corners = np.array(
+            [[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (0.0, top)]
+        )
+        camera.distance = FIXED_MARGIN * _fit_distance(
+            corners - camera.lookat,
+            camera.azimuth,
+            camera.elevation,
+            math.radians(float(model.vis.global_.fovy)) / 2.0,
+            self.width / self.height,
+        )
         return camera
 
     def __enter__(self) -> LogRenderer:
@@ -563,6 +583,22 @@ class LogRenderer:
             mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, ARROW_WIDTH, start, end)
             scene.ngeom += 1
         return renderer.render()
+
+
+def _fit_distance(
+    points: np.ndarray, azimuth: float, elevation: float, half_fovy: float, aspect: float
+) -> float:
+    """The smallest distance of a free camera (MuJoCo's azimuth / elevation, degrees) from its
+    lookat at which every point (relative to the lookat) is in view."""
+    a, e = math.radians(azimuth), math.radians(elevation)
+    forward = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    up = np.array([-math.sin(e) * math.cos(a), -math.sin(e) * math.sin(a), math.cos(e)])
+    right = np.cross(forward, up)
+    tan_y = math.tan(half_fovy)
+    tan_x = tan_y * aspect
+    depth = points @ forward  # a point's depth in view is distance + depth
+    need = np.maximum(np.abs(points @ right) / tan_x, np.abs(points @ up) / tan_y) - depth
+    return float(max(need.max(), 0.1))
 
 
 def _check_size(width: int, height: int) -> None:

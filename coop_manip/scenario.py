@@ -758,11 +758,13 @@ def _source_layers(source: str | os.PathLike[str], chain: tuple[str, ...]) -> li
     text = os.fspath(source)
     if text.lower().endswith(".toml") or os.path.isfile(text):
         label, data = text, _read_path(text)
+        folder = os.path.dirname(os.path.abspath(text))
     else:
         if text not in _builtin_names():
             raise ScenarioError(_no_scenario(text))
         label = f"built-in scenario '{text}'"
         data = _parse_toml(label, (_builtin_dir() / f"{text}.toml").read_bytes())
+        folder = str(_builtin_dir())
     layers: list[dict[str, Any]] = []
     base = data.pop("base", None)
     if base is not None:
@@ -773,7 +775,12 @@ def _source_layers(source: str | os.PathLike[str], chain: tuple[str, ...]) -> li
         if base in chain or base == text:
             raise ScenarioError(f"{label}: base: cycle through '{base}'")
         layers = _source_layers(base, (*chain, text))
-    layers.append(_flatten(data))
+    layer = _flatten(data)
+    profile = layer.get("leader.force_profile")
+    if isinstance(profile, str) and profile.lower().endswith(".csv"):
+        # A file named in a scenario file is relative to that file's folder.
+        layer["leader.force_profile"] = os.path.join(folder, os.path.expanduser(profile))
+    layers.append(layer)
     return layers
 
 

@@ -60,7 +60,8 @@ def test_default_source_is_cb_ants():
 
 def test_builtins_listed_sorted_with_descriptions():
     b = builtin_scenarios()
-    assert list(b) == sorted(b) == ["cb-ants", "p-ants"]
+    assert list(b) == sorted(b)
+    assert {"cb-ants", "p-ants"} <= set(b)
     assert b["cb-ants"].startswith("CB-ANTS: 4 robots drag a 2 kg slab")
     assert b["p-ants"].startswith("P-ANTS: 4 robots push a 50 kg slab")
     assert all(d and "\n" not in d for d in b.values())
@@ -377,7 +378,8 @@ def test_malformed_set(text):
 
 
 def test_unknown_builtin():
-    assert error(load_scenario, "foo") == "no scenario 'foo' (built-ins: cb-ants, p-ants)"
+    names = ", ".join(builtin_scenarios())
+    assert error(load_scenario, "foo") == f"no scenario 'foo' (built-ins: {names})"
 
 
 def test_missing_file(tmp_path):
@@ -403,7 +405,7 @@ def test_invalid_toml(tmp_path):
 
 def test_bad_base(tmp_path):
     msg = error(load_scenario, write(tmp_path, 'base = "foo"\n'))
-    assert msg.endswith("base: no scenario 'foo' (built-ins: cb-ants, p-ants)")
+    assert msg.endswith(f"base: no scenario 'foo' (built-ins: {', '.join(builtin_scenarios())})")
     msg = error(load_scenario, write(tmp_path, "base = 3\n"))
     assert "base: expected a built-in name, got 3" in msg
 

@@ -1,0 +1,147 @@
+"""The paper's harder claims, each a built-in scenario checked from its log: a human leader,
+leader hand-over, robots failing and leaving, imperfect sensing, and the explicit-
+communication baseline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coop_manip import analysis
+from coop_manip.log import read_log
+from coop_manip.scenario import builtin_scenarios, load_scenario
+from coop_manip.simulation import simulate
+
+
+def _run(tmp_path_factory, name: str, overrides=()):
+    path = tmp_path_factory.mktemp(name) / f"{name}.mcap"
+    result = simulate(load_scenario(name, list(overrides)), out=path)
+    return read_log(path), result.metrics
+
+
+@pytest.fixture(scope="module")
+def human_push(tmp_path_factory):
+    return _run(tmp_path_factory, "human-push")
+
+
+def test_every_hard_case_is_a_built_in() -> None:
+    names = builtin_scenarios()
+    for name in ("human-push", "human-stop", "handover", "detach", "noisy", "comm"):
+        assert name in names
+
+
+def test_the_humans_push_is_amplified_by_the_followers(human_push) -> None:
+    """A person pushes the P-ANTS platform with 2 N: at steady speed the team applies
+    mu_v/(mu_v-(N-1)K) = 2.5 times that (5 %), and the person is logged with role human."""
+    log, figures = human_push
+    assert set(log.robots["role"][:, 0]) == {"human"}
+    t = log.robots["t"]
+    late = t >= t[-1] - 10.0
+    force = log.robots["force_measured"][late]
+    human = np.linalg.norm(force[:, 0], axis=1).mean()
+    total = np.linalg.norm(force.sum(axis=1), axis=1).mean()
+    assert human == pytest.approx(2.0, rel=0.02)
+    assert total / human == pytest.approx(2.5, rel=0.05)
+    assert figures["amplification"] == pytest.approx(2.5, rel=0.05)
+
+
+def test_followers_stop_when_the_human_lets_go(tmp_path_factory) -> None:
+    """The person lets go at t = 10 s: without being told, the followers' push (less than
+    the friction) lets the slab stop, and their boost ramps out to nothing."""
+    log, _ = _run(tmp_path_factory, "human-stop")
+    t = log.robots["t"]
+    speed = np.linalg.norm(log.object["velocity"], axis=1)
+    assert speed[(t > 3.0) & (t < 10.0)].min() > 0.1  # moving while pushed
+    assert speed[t > 16.0].max() < 1e-3  # at rest after letting go
+    followers = np.linalg.norm(log.robots["force_command"][t > 16.0, 1:], axis=2)
+    assert followers.max() < 0.1 * analysis.predictions(log.scenario)["boost"]
+
+
+def test_after_a_hand_over_the_object_follows_the_new_leader(tmp_path_factory) -> None:
+    log, figures = _run(tmp_path_factory, "handover")
+    t, roles = log.robots["t"], log.robots["role"]
+    before, after = t < 10.0, t >= 10.0 + 1e-9
+    assert set(roles[before, 0]) == {"leader"} and set(roles[before, 2]) == {"follower"}
+    assert set(roles[after, 0]) == {"follower"} and set(roles[after, 2]) == {"leader"}
+    late = t >= 18.0
+    error = np.linalg.norm(log.object["position"][late] - log.reference["position"][late], axis=1)
+    assert error.max() < 0.05  # on the 1 m circle within 5 cm
+    speed = np.linalg.norm(log.object["velocity"][late], axis=1)
+    assert speed.mean() == pytest.approx(0.2, rel=0.05)
+    assert figures["follower_force_error"] < 0.03  # robot 1 now follows at mu_k*M*g/N
+
+
+def test_a_detached_follower_leaves_its_share_to_the_leader(tmp_path_factory) -> None:
+    """Robot 3 detaches at t = 8 s. The others were told N = 4 and cannot know: each keeps
+    mu_k*M*g/N (3 %), the leader makes up the missing share (2 x mu_k*M*g/N), the speed
+    holds."""
+    log, figures = _run(tmp_path_factory, "detach")
+    boost = analysis.predictions(log.scenario)["boost"]
+    t = log.robots["t"]
+    late = t >= 14.0
+    assert set(log.robots["role"][late, 2]) == {"detached"}
+    force = np.linalg.norm(log.robots["force_measured"][late], axis=2).mean(axis=0)
+    assert force[2] < 1e-6
+    np.testing.assert_allclose(force[[1, 3]], boost, rtol=0.03)
+    assert force[0] == pytest.approx(2 * boost, rel=0.03)
+    assert figures["speed"] == pytest.approx(0.2, rel=0.03)
+
+
+@pytest.mark.parametrize("kind", ["limp", "sensor-stuck"])
+def test_a_failed_follower(tmp_path_factory, kind: str) -> None:
+    """`limp`: still welded, it pushes nothing (role failed). `sensor-stuck`: its readings
+    freeze, so its command freezes too (role stuck); the team carries on at speed."""
+    events = f'faults.events=[{{t = 6.0, robot = 2, kind = "{kind}"}}]'
+    log, figures = _run(tmp_path_factory, "cb-ants", [events, "sim.duration=16"])
+    t = log.robots["t"]
+    late = t >= 8.0
+    command = log.robots["force_command"][late, 1]
+    if kind == "limp":
+        assert set(log.robots["role"][late, 1]) == {"failed"}
+        np.testing.assert_array_equal(command, 0.0)
+    else:
+        assert set(log.robots["role"][late, 1]) == {"stuck"}
+        np.testing.assert_array_equal(command, np.broadcast_to(command[0], command.shape))
+    assert figures["speed"] == pytest.approx(0.2, rel=0.05)
+
+
+def test_noisy_late_held_sensing_still_reaches_consensus(tmp_path_factory) -> None:
+    """Noise (1 cm/s, 0.2 N), 20 ms latency, 50 Hz zero-order hold and 20 N motors: the
+    followers' mean force is still mu_k*M*g/N (3 %) and the speed is held (3 %)."""
+    log, figures = _run(tmp_path_factory, "noisy")
+    assert figures["follower_force_error"] < 0.03
+    assert abs(figures["speed_error"]) < 0.03
+    command = log.robots["force_command"]
+    assert np.abs(command).max() <= 20.0 + 1e-9
+    t = log.robots["t"]
+    # Logged at 50 Hz with a 50 Hz controller: every logged command is a fresh update, but
+    # a 10 Hz controller holds each command over five log ticks.
+    slow_log, _ = _run(tmp_path_factory, "noisy", ["control.rate=10", "sim.duration=4"])
+    slow = slow_log.robots["force_command"][:, 1, 0]
+    changes = np.flatnonzero(np.diff(slow) != 0) + 1
+    assert len(changes) > 5
+    assert np.all(np.round(slow_log.robots["t"][changes] * 10, 6) % 1 == 0)
+    assert len(t) > 0
+
+
+def test_the_comm_baseline_degrades_with_latency_while_cb_ants_does_not(
+    tmp_path_factory,
+) -> None:
+    """Followers told the leader's force over a radio track the circle worse as the radio's
+    latency grows; CB-ANTS, which needs no radio, gives the same run whatever it is."""
+    rmse = {}
+    for latency in (0.0, 0.3):
+        _, figures = _run(
+            tmp_path_factory, "comm", [f"comm.latency={latency}", "comm.loss=0", "sim.duration=20"]
+        )
+        rmse[latency] = figures["tracking_rmse"]
+    assert rmse[0.3] > 1.2 * rmse[0.0]
+    implicit = [
+        _run(
+            tmp_path_factory,
+            "cb-ants",
+            [f"comm.latency={latency}", "leader.trajectory=circle", "sim.duration=20"],
+        )[1]["tracking_rmse"]
+        for latency in (0.0, 0.3)
+    ]
+    assert implicit[0] == implicit[1]
