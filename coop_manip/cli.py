@@ -56,26 +56,21 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2,
 EXIT_TERMINATED = 143  # 128 + SIGTERM
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so the run unwinds like Ctrl-C (log finished)."""
-
-
 @contextlib.contextmanager
-def _sigterm_raises() -> Iterator[None]:
-    """Turn SIGTERM into `Terminated` for the duration of a run (main thread only)."""
-
-    def handler(signum: int, frame: object) -> None:
-        raise Terminated
-
+def _signals_stop(stop: Any) -> Iterator[None]:
+    """While a run goes, SIGINT and SIGTERM ask it to stop at the next step boundary (so the
+    log is never cut in the middle of a record); main thread only."""
+    previous = {}
     try:
-        previous = signal.signal(signal.SIGTERM, handler)
+        for number in (signal.SIGINT, signal.SIGTERM):
+            previous[number] = signal.signal(number, stop)
     except (ValueError, OSError):  # not the main thread
-        yield
-        return
+        pass
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 DEFAULT_SCENARIO = "cb-ants"
@@ -291,7 +286,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _make_directory(out.parent)
     _check_disk_space(scenario, out.parent)
 
-    from coop_manip.simulation import Diverged, bound_warnings, simulate
+    from coop_manip.simulation import Diverged, Interrupted, StopRequest, bound_warnings, simulate
 
     for warning in bound_warnings(scenario):
         print(f"{PROG}: warning: {warning}", file=sys.stderr)
@@ -300,12 +295,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     progress = Progress(sys.stderr)
     progress.enabled = progress.enabled and not args.quiet and duration >= PROGRESS_MIN_DURATION
     try:
-        with _sigterm_raises():
-            result = simulate(scenario, out=partial, progress=progress, scene=scene)
+        stop = StopRequest()
+        with _signals_stop(stop):
+            result = simulate(scenario, out=partial, progress=progress, scene=scene, stop=stop)
     except KeyboardInterrupt as exc:
         progress.clear()
-        status = EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
-        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        terminated = isinstance(exc, Interrupted) and exc.signal_number == signal.SIGTERM
+        status = EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+        what = "terminated" if terminated else "interrupted"
         kept = _keep(partial, out)
         if kept is None:
             print(f"{PROG}: {what} before the log was opened; nothing written", file=sys.stderr)

@@ -260,6 +260,9 @@ _SHAPE_SIZES: Mapping[str, tuple[tuple[float, ...], str]] = MappingProxyType(
         "rectangle": ((1.0, 0.6), "[length, width]"),
         "disc": ((0.4,), "[radius]"),
         "piano": ((1.5, 1.4), "[length, width]"),
+        "polygon": ((0.5,), "[circumradius] (a regular polygon with object.sides sides)"),
+        "l-shape": ((1.0, 0.8), "[length, width] (the corner quarter cut away)"),
+        "vertices": ((1.0,), "[scale] (the outline object.vertices, scaled)"),
     }
 )
 
@@ -277,9 +280,18 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         "robots.placement": _key(
             STR,
             "centrosymmetric",
-            "Attachment points: centrosymmetric pairs (Assumption 3: sum r_i = 0) or uniform "
-            "along the perimeter.",
-            choices=("centrosymmetric", "uniform"),
+            "Attachment points: centrosymmetric pairs (Assumption 3: sum r_i = 0), `uniform` "
+            "along the perimeter, `random` along the perimeter (seeded), or `explicit` "
+            "(robots.points).",
+            choices=("centrosymmetric", "uniform", "random", "explicit"),
+        ),
+        "robots.points": _key(
+            POINTS,
+            ((0.5, 0.0), (-0.5, 0.0)),
+            "Attachment points [x, y] in the object frame for placement = explicit, robot 1 "
+            "first; each is moved to the nearest point of the perimeter (at most 1 cm away).",
+            "m",
+            note="one per robot",
         ),
         "robots.mass": _key(FLOAT, 3.0, "Mass of each robot base.", "kg", gt=0),
         "robots.radius": _key(FLOAT, 0.1, "Robot base radius.", "m", gt=0, le=5),
@@ -297,6 +309,26 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "m",
             gt=0,
             note="length fits `object.shape`",
+        ),
+        "object.sides": _key(INT, 6, "Sides of the regular `polygon`.", ge=3, le=1000),
+        "object.vertices": _key(
+            POINTS,
+            ((0.5, -0.3), (0.5, 0.3), (-0.5, 0.3), (-0.5, -0.3)),
+            "Outline of the `vertices` shape [x, y] (either winding); it is recentred on its "
+            "centroid. Self-intersecting or zero-area outlines are refused.",
+            "m",
+            note="at least 3 points",
+        ),
+        "object.com_offset": _key(
+            FLOATS,
+            (0.0, 0.0),
+            "Centre of mass [x, y] relative to the outline's centroid (a non-uniform object); "
+            "the inertia is taken about it. With an offset, sum r_i = 0 (Assumption 3) no longer "
+            "holds about the centre of mass.",
+            "m",
+            ge=-100,
+            le=100,
+            note="2 values",
         ),
         "object.thickness": _key(FLOAT, 0.04, "Object thickness.", "m", gt=0),
         "object.mass": _key(FLOAT, 2.0, "M, object mass.", "kg", gt=0, le=100000),
@@ -519,6 +551,7 @@ class RobotsConfig:
 
     count: int
     placement: str
+    points: tuple[tuple[float, float], ...]
     mass: float
     radius: float
     max_force: float
@@ -531,6 +564,9 @@ class ObjectConfig:
 
     shape: str
     size: tuple[float, ...]
+    sides: int
+    vertices: tuple[tuple[float, float], ...]
+    com_offset: tuple[float, ...]
     thickness: float
     mass: float
     mu_k: float
@@ -899,6 +935,22 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
         )
 
     count = values["robots.count"]
+    if len(values["object.com_offset"]) != 2:
+        raise ScenarioError(
+            f"object.com_offset: takes 2 values [x, y], got {_show(raw['object.com_offset'])}"
+        )
+    if values["robots.placement"] == "explicit" and len(values["robots.points"]) != count:
+        raise ScenarioError(
+            f"robots.points: placement explicit needs robots.count = {count} points, got "
+            f"{len(values['robots.points'])}"
+        )
+    if values["object.shape"] == "vertices":
+        from coop_manip.shapes import check_outline  # numpy: imported only when needed
+
+        try:
+            check_outline(values["object.vertices"])
+        except ValueError as error:
+            raise ScenarioError(f"object.vertices: {error}") from None
     if len(values["sensing.bias"]) != 2:
         raise ScenarioError(
             f"sensing.bias: takes 2 values [x, y], got {_show(raw['sensing.bias'])}"

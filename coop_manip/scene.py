@@ -34,6 +34,7 @@ ROBOT_FILE = MODELS / "robot" / "holonomic_robot.xml"
 WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the default 2 ms
 SKID_SPACING = 0.25  # m, grid spacing of the floor skids under a dragged slab (12 on the default)
 GAP = 0.02  # m, clearance between a robot's chassis and the object's edge
+RANDOM_ATTEMPTS = 100  # draws of a random placement before giving up on overlaps
 
 
 @dataclass(frozen=True)
@@ -102,11 +103,25 @@ class Scene:
 def build_scene(scenario: Scenario) -> Scene:
     """Compose the scene described by `scenario`."""
     obj, robots = scenario.object, scenario.robots
-    outline = shapes.shape_outline(obj.shape, tuple(obj.size))
-    props = shapes.mass_properties(outline, obj.mass)
-    contact_points, normals = shapes.attachment_points(
-        obj.shape, tuple(obj.size), outline, robots.count, robots.placement
+    outline = shapes.shape_outline(
+        obj.shape, tuple(obj.size), sides=obj.sides, vertices=np.array(obj.vertices)
     )
+    props = shapes.mass_properties(outline, obj.mass, com_offset=np.array(obj.com_offset))
+    # A random layout is drawn again (same seed, next attempt) until no robots overlap.
+    for attempt in range(RANDOM_ATTEMPTS if robots.placement == "random" else 1):
+        contact_points, normals = shapes.attachment_points(
+            obj.shape,
+            tuple(obj.size),
+            outline,
+            robots.count,
+            robots.placement,
+            seed=scenario.seed,
+            attempt=attempt,
+            points=np.array(robots.points),
+        )
+        bases = contact_points + normals * (robots.radius + GAP)
+        if shapes.overlaps(bases, robots.radius, outline) is None:
+            break
 
     spec = mujoco.MjSpec.from_file(str(SCENE_FILES[obj.support]))
     spec.option.timestep = scenario.sim.timestep
@@ -121,10 +136,10 @@ def build_scene(scenario: Scenario) -> Scene:
         obj.mass * (props.second_moment[0] + obj.thickness**2 / 12.0),
         props.inertia,
     ]
-    body.ipos = [0.0, 0.0, 0.0]
+    body.ipos = [obj.com_offset[0], obj.com_offset[1], 0.0]
     body.explicitinertial = True
 
-    bases = contact_points + normals * (robots.radius + GAP)
+    _refuse_overlaps(bases, robots.radius, outline)
     for i, r in enumerate(contact_points, start=1):
         body.add_site(name=f"contact{i}", pos=[r[0], r[1], 0.0], size=[0.01, 0.0, 0.0])
     xml = _attach_robots(spec.to_xml(), robots, contact_points, bases, height)
@@ -208,7 +223,8 @@ def _add_supports(spec, body, obj, outline, props) -> float:
     caster = spec.find_default("caster")
     radius = float(caster.geom.size[0])
     a, b = np.sqrt(props.second_moment)  # mean |p|^2 of the casters = J/M (Proposition 1)
-    positions = [(a, b), (-a, b), (-a, -b), (a, -b)]
+    cx, cy = obj.com_offset
+    positions = [(cx + a, cy + b), (cx - a, cy + b), (cx - a, cy - b), (cx + a, cy - b)]
     damping = obj.mu_v * radius**2 / len(positions)
     z = -obj.thickness / 2.0 - radius
     for k, (x, y) in enumerate(positions):
@@ -216,6 +232,38 @@ def _add_supports(spec, body, obj, outline, props) -> float:
         wheel.add_joint(default=caster, name=f"caster{k}", damping=[damping])
         wheel.add_geom(default=caster, name=f"caster{k}")
     return obj.thickness / 2.0 + 2.0 * radius
+
+
+def piano_for(count: int, radius: float) -> list[str]:
+    """Scenario overrides for a piano big enough to carry `count` robots of `radius` around
+    its perimeter without overlapping (Wang & Schwager's 1000 robots carrying a piano)."""
+    length = max(1.5, count * 2.6 * radius / 3.388)  # 3.388 = perimeter of the unit piano
+    return [
+        "object.shape=piano",
+        f"object.size=[{length:.4g}, {0.933 * length:.4g}]",
+        "robots.placement=uniform",
+        f"robots.radius={radius:g}",
+        f"robots.count={count}",
+    ]
+
+
+def _refuse_overlaps(bases: np.ndarray, radius: float, outline: np.ndarray) -> None:
+    """A ValueError naming the robots that would overlap each other or the object."""
+    found = shapes.overlaps(bases, radius, outline)
+    if found is None:
+        return
+    if len(found) == 3:
+        i, j, distance = found
+        raise ValueError(
+            f"robots {i + 1} and {j + 1} overlap: their bases are {distance:.3g} m apart, less "
+            f"than 2 x robots.radius = {2 * radius:.3g} m (use fewer robots, a smaller "
+            "robots.radius or a larger object)"
+        )
+    i, clearance = found
+    raise ValueError(
+        f"robot {i + 1} overlaps the object: its base is {clearance:.3g} m from the outline, "
+        f"less than robots.radius = {radius:.3g} m (move robots.points or change the shape)"
+    )
 
 
 def _span(outline: np.ndarray) -> float:

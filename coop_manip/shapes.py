@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SHAPES = ("rectangle", "disc", "piano")
+SHAPES = ("rectangle", "disc", "piano", "polygon", "l-shape", "vertices")
 
 # A grand piano's outline seen from above, in units of (length, width): the straight spine on
 # the left (y = -0.5), the keyboard at the front (x = -0.5) and the curved bentside.
@@ -46,8 +46,19 @@ class MassProperties:
     inertia: float  # J, kg m^2, about the vertical axis through the centroid
 
 
-def shape_outline(shape: str, size: tuple[float, ...], *, disc_segments: int = 48) -> np.ndarray:
-    """The counter-clockwise outline (K, 2) of a named shape, centred on its centroid."""
+def shape_outline(
+    shape: str,
+    size: tuple[float, ...],
+    *,
+    disc_segments: int = 48,
+    sides: int = 6,
+    vertices: np.ndarray | None = None,
+) -> np.ndarray:
+    """The counter-clockwise outline (K, 2) of a named shape, centred on its centroid.
+
+    `polygon` is regular with `sides` sides and circumradius size[0]; `l-shape` is a
+    size[0] x size[1] rectangle with its (+x, +y) quarter cut away; `vertices` is the given
+    outline scaled by size[0] (checked by `check_outline`)."""
     if shape == "rectangle":
         length, width = size
         outline = 0.5 * np.array(
@@ -60,6 +71,19 @@ def shape_outline(shape: str, size: tuple[float, ...], *, disc_segments: int = 4
     elif shape == "piano":
         length, width = size
         outline = _PIANO_UNIT * np.array([length, width])
+    elif shape == "polygon":
+        (radius,) = size
+        angle = 2.0 * np.pi * np.arange(sides) / sides
+        outline = radius * np.column_stack([np.cos(angle), np.sin(angle)])
+    elif shape == "l-shape":
+        length, width = size
+        outline = np.array(
+            [[0, 0], [1, 0], [1, 0.5], [0.5, 0.5], [0.5, 1], [0, 1]], dtype=float
+        ) * np.array([length, width])
+    elif shape == "vertices":
+        if vertices is None:
+            raise ValueError("shape 'vertices' needs the vertices")
+        outline = check_outline(np.asarray(vertices, dtype=float)) * size[0]
     else:
         raise ValueError(f"unknown shape {shape!r} (known: {', '.join(SHAPES)})")
     return outline - polygon_centroid(outline)
@@ -133,8 +157,15 @@ def polygon_centroid(outline: np.ndarray) -> np.ndarray:
     return np.array([cx, cy])
 
 
-def mass_properties(outline: np.ndarray, mass: float) -> MassProperties:
-    """Area, centroid and polar moment of inertia of a uniform slab with this outline."""
+def mass_properties(
+    outline: np.ndarray, mass: float, *, com_offset: np.ndarray | None = None
+) -> MassProperties:
+    """Area, centroid and polar moment of inertia J of a slab with this outline.
+
+    Uniform by default. With `com_offset` d (the centre of mass d away from the centroid),
+    the second moments and J are taken about the centre of mass by the parallel-axis
+    theorem (J_com = J_centroid - M*|d|^2); a ValueError if d is too far for that to stay
+    positive."""
     area = polygon_area(outline)
     if area <= 0:
         raise ValueError("the outline must be counter-clockwise with positive area")
@@ -147,6 +178,13 @@ def mass_properties(outline: np.ndarray, mass: float) -> MassProperties:
     ixx = np.sum((y**2 + y * yn + yn**2) * cross) / 12.0  # integral of y^2
     iyy = np.sum((x**2 + x * xn + xn**2) * cross) / 12.0  # integral of x^2
     second_moment = np.array([iyy, ixx]) / area
+    if com_offset is not None and np.any(com_offset):
+        second_moment = second_moment - np.asarray(com_offset, dtype=float) ** 2
+        if np.any(second_moment <= 0):
+            raise ValueError(
+                f"object.com_offset {list(map(float, com_offset))} m is too far from the "
+                "centroid for this shape (the inertia about it would not be positive)"
+            )
     return MassProperties(
         area=area,
         centroid=centroid,
@@ -204,20 +242,104 @@ def perimeter_points(
 
 
 def attachment_points(
-    shape: str, size: tuple[float, ...], outline: np.ndarray, count: int, placement: str
+    shape: str,
+    size: tuple[float, ...],
+    outline: np.ndarray,
+    count: int,
+    placement: str,
+    *,
+    seed: int = 0,
+    attempt: int = 0,
+    points: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Attachment points r_i (count, 2) on the perimeter and their outward normals.
 
-    A disc uses its exact circle (angles 2*pi*k/N: sum r_i = 0 for every N); other shapes
-    use `perimeter_points` on their outline.
+    `centrosymmetric` and `uniform` space the points equally by arc length (a disc uses its
+    exact circle: angles 2*pi*k/N, so sum r_i = 0 for every N); `random` draws arc lengths
+    uniformly (seeded; `attempt` draws another layout from the same seed); `explicit` moves
+    each of `points` to the nearest perimeter point
+    (a ValueError if one is more than 1 cm off the outline).
     """
-    if placement not in ("centrosymmetric", "uniform"):
-        raise ValueError(f"unknown placement {placement!r}")
-    if shape == "disc":
-        angle = 2.0 * np.pi * np.arange(count) / count
-        normals = np.column_stack([np.cos(angle), np.sin(angle)])
-        return size[0] * normals, normals
-    return perimeter_points(outline, count, centrosymmetric=placement == "centrosymmetric")
+    if placement in ("centrosymmetric", "uniform"):
+        if shape == "disc":
+            angle = 2.0 * np.pi * np.arange(count) / count
+            normals = np.column_stack([np.cos(angle), np.sin(angle)])
+            return size[0] * normals, normals
+        return perimeter_points(outline, count, centrosymmetric=placement == "centrosymmetric")
+    if placement == "random":
+        rng = np.random.default_rng([seed, 2, attempt])
+        fractions = np.sort(rng.uniform(0.0, 1.0, count))
+        return _points_at(outline, fractions)
+    if placement == "explicit":
+        if points is None or len(points) != count:
+            raise ValueError(f"placement explicit needs {count} points")
+        return _nearest_on_outline(outline, np.asarray(points, dtype=float))
+    raise ValueError(f"unknown placement {placement!r}")
+
+
+def _points_at(outline: np.ndarray, fractions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points at the given arc-length fractions (from the +x point) and outward normals."""
+    edges = np.roll(outline, -1, axis=0) - outline
+    lengths = np.linalg.norm(edges, axis=1)
+    cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
+    perimeter = cumulative[-1]
+    origin = _arc_length_ahead(outline, edges, cumulative)
+    s = ((origin / perimeter + fractions) % 1.0) * perimeter
+    edge = np.clip(np.searchsorted(cumulative, s, side="right") - 1, 0, len(outline) - 1)
+    local = (s - cumulative[edge]) / lengths[edge]
+    points = outline[edge] + local[:, None] * edges[edge]
+    tangent = edges[edge] / lengths[edge][:, None]
+    return points, np.column_stack([tangent[:, 1], -tangent[:, 0]])
+
+
+def _nearest_on_outline(
+    outline: np.ndarray, points: np.ndarray, tolerance: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
+    a = outline[None, :, :]
+    ab = np.roll(outline, -1, axis=0)[None, :, :] - a
+    p = points[:, None, :]
+    t = np.clip(np.sum((p - a) * ab, axis=2) / np.sum(ab * ab, axis=2), 0.0, 1.0)
+    closest = a + t[..., None] * ab
+    distance = np.linalg.norm(p - closest, axis=2)
+    edge = np.argmin(distance, axis=1)
+    rows = np.arange(len(points))
+    off = distance[rows, edge]
+    if np.any(off > tolerance):
+        k = int(np.argmax(off))
+        raise ValueError(
+            f"robots.points[{k}] is {off[k]:.3g} m from the object's outline (at most "
+            f"{tolerance:g} m allowed)"
+        )
+    tangent = ab[0, edge] / np.linalg.norm(ab[0, edge], axis=1)[:, None]
+    return closest[rows, edge], np.column_stack([tangent[:, 1], -tangent[:, 0]])
+
+
+def overlaps(
+    bases: np.ndarray, radius: float, outline: np.ndarray
+) -> tuple[int, int, float] | tuple[int, float] | None:
+    """The first robot bases (circles of `radius`) that overlap: (i, j, distance) for two
+    robots, (i, distance) for a robot and the object, or None. Chunked: fine for 10^4 robots."""
+    tolerance = 1e-9
+    for start in range(0, len(bases), 512):
+        block = bases[start : start + 512]
+        distance = np.linalg.norm(block[:, None, :] - bases[None, :, :], axis=2)
+        index = np.arange(len(block))
+        distance[index, start + index] = np.inf
+        distance[:, : start + 1] = np.where(
+            np.arange(start + 1)[None, :] <= start + index[:, None],
+            np.inf,
+            distance[:, : start + 1],
+        )
+        hit = np.argwhere(distance < 2.0 * radius - tolerance)
+        if len(hit):
+            i, j = hit[0]
+            return int(start + i), int(j), float(distance[i, j])
+    inside = point_in_polygon(bases, outline)
+    clearance = _distance_to_boundary(bases, outline)
+    bad = np.flatnonzero(inside | (clearance < radius - tolerance))
+    if len(bad):
+        return int(bad[0]), float(clearance[bad[0]])
+    return None
 
 
 def _arc_length_ahead(outline: np.ndarray, edges: np.ndarray, cumulative: np.ndarray) -> float:

@@ -33,6 +33,25 @@ from coop_manip.team import Team
 EXPLODED_FORCE_FACTOR = 1000.0
 
 
+class Interrupted(KeyboardInterrupt):
+    """The run was asked to stop (a signal); it stopped between two steps, log finished."""
+
+    def __init__(self, signal_number: int) -> None:
+        super().__init__(signal_number)
+        self.signal_number = signal_number
+
+
+class StopRequest:
+    """Set by a signal handler, checked by the loop once per step: the run then stops at a
+    step boundary, never in the middle of writing the log."""
+
+    def __init__(self) -> None:
+        self.signal_number = 0
+
+    def __call__(self, signal_number: int, frame: object = None) -> None:
+        self.signal_number = signal_number
+
+
 class Diverged(RuntimeError):
     """The simulation blew up: non-finite state, a MuJoCo reset, or exploding weld forces."""
 
@@ -120,6 +139,7 @@ def simulate(
     progress: Callable[[float, float], None] | None = None,
     scene: Scene | None = None,
     analyse: bool = True,
+    stop: StopRequest | None = None,
 ) -> RunResult:
     """Run `scenario` and log it to `out` (MCAP); returns the run's figures.
 
@@ -195,6 +215,8 @@ def simulate(
                 writer.write(_sample(scene, data, team, measured, truth, t))
             if progress is not None and step % progress_every == 0:
                 progress(t, scenario.sim.duration)
+            if stop is not None and stop.signal_number:
+                raise Interrupted(stop.signal_number)
             if step == steps:
                 break
             actuate(scene, data, force, torque)

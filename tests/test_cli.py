@@ -153,12 +153,12 @@ def _failing_simulate(monkeypatch, exc: BaseException) -> None:
 
     real = simulation.simulate
 
-    def simulate(scenario, *, out=None, progress=None, scene=None):
+    def simulate(scenario, *, out=None, progress=None, scene=None, stop=None):
         def boom(t: float, duration: float) -> None:
             if t >= 1.0:
                 raise exc
 
-        return real(scenario, out=out, progress=boom, scene=scene)
+        return real(scenario, out=out, progress=boom, scene=scene, stop=stop)
 
     monkeypatch.setattr(simulation, "simulate", simulate)
 

@@ -89,3 +89,78 @@ def test_mass_and_inertia_come_from_the_shape() -> None:
     body = scene.model.body("object")
     assert body.mass[0] == pytest.approx(3.0)
     assert body.inertia[2] == pytest.approx(3.0 * (2.0**2 + 1.0**2) / 12.0)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["object.shape=polygon", "object.sides=5", "robots.count=5", "robots.placement=uniform"],
+        ["object.shape=l-shape", "robots.placement=uniform", "robots.count=5",
+         "robots.radius=0.04"],
+        [
+            "object.shape=vertices",
+            "object.vertices=[[0, 0], [1.2, 0], [1.2, 0.4], [0.6, 0.8], [0, 0.4]]",
+            "robots.placement=uniform",
+        ],
+        ["object.com_offset=[0.1, -0.05]"],
+        ["robots.placement=random", "seed=3", "robots.radius=0.03"],
+        ["robots.placement=explicit", "robots.points=[[0.5, 0.1], [-0.5, -0.1], [0.2, 0.3]]",
+         "robots.count=3"],
+    ],
+    ids=lambda o: " ".join(o),
+)  # fmt: skip
+def test_shapes_and_placements_build_and_settle(overrides: list[str]) -> None:
+    scene = build_scene(load_scenario("cb-ants", overrides))
+    data = mujoco.MjData(scene.model)
+    scene.reset(data)
+    start = data.qpos[scene.indices.object_qpos].copy()
+    for _ in range(500):
+        mujoco.mj_step(scene.model, data)
+    assert np.all(np.abs((data.qpos[scene.indices.object_qpos] - start)[[0, 1, 3]]) < 1e-4)
+
+
+def test_vertices_give_the_polygon_mass_properties() -> None:
+    """A 2 x 1 rectangle given as vertices (clockwise, off-centre): recentred, CCW, and
+    J = M (a^2 + b^2) / 12."""
+    scenario = load_scenario(
+        "cb-ants",
+        ["object.shape=vertices", "object.vertices=[[3, 1], [3, 2], [5, 2], [5, 1]]",
+         "object.mass=6", "robots.placement=uniform"],
+    )  # fmt: skip
+    scene = build_scene(scenario)
+    assert scene.inertia == pytest.approx(6.0 * (4.0 + 1.0) / 12.0)
+    np.testing.assert_allclose(scene.outline.mean(axis=0), 0.0, atol=1e-12)
+
+
+def test_com_offset_moves_the_centre_of_mass_and_lowers_j() -> None:
+    scene = build_scene(load_scenario("cb-ants", ["object.com_offset=[0.1, 0.0]"]))
+    body = scene.model.body("object")
+    np.testing.assert_allclose(body.ipos, [0.1, 0.0, 0.0])
+    # (the model's XML keeps 6 significant digits)
+    assert body.inertia[2] == pytest.approx(2.0 * (1.36 / 12.0 - 0.01), rel=1e-5)
+
+
+def test_random_placement_is_seeded() -> None:
+    def placed(seed: int):
+        sets = ["robots.placement=random", f"seed={seed}", "robots.radius=0.02"]
+        return build_scene(load_scenario("cb-ants", sets))
+
+    a, b, c = placed(1), placed(1), placed(2)
+    np.testing.assert_array_equal(a.contact_points, b.contact_points)
+    assert not np.allclose(a.contact_points, c.contact_points)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["robots.count=40"], "overlap: their bases are"),
+        (["robots.placement=explicit", "robots.count=2", "robots.points=[[0.5, 0], [0, 0]]"],
+         "from the object's outline"),
+        (["object.shape=vertices", "object.vertices=[[0, 0], [1, 1], [1, 0], [0, 2]]"],
+         "intersects itself"),
+        (["object.com_offset=[0.45, 0.0]"], "too far from the centroid"),
+    ],
+)  # fmt: skip
+def test_impossible_layouts_are_refused(overrides, message) -> None:
+    with pytest.raises(Exception, match=message):
+        build_scene(load_scenario("cb-ants", overrides))

@@ -241,7 +241,11 @@ def test_unknown_key_and_section_in_file(tmp_path):
         ("robots.count=2.5", "robots.count: expected an integer, got 2.5"),
         ("object.mass=heavy", "object.mass: expected a number, got 'heavy'"),
         ("object.mass=true", "object.mass: expected a number, got true"),
-        ("object.shape=[1]", "object.shape: must be one of rectangle, disc, piano, got '[1]'"),
+        (
+            "object.shape=[1]",
+            "object.shape: must be one of rectangle, disc, piano, polygon, l-shape, vertices, "
+            "got '[1]'",
+        ),
         ("log.foxglove=1", "log.foxglove: expected true or false, got 1"),
         ("log.foxglove=yes", "log.foxglove: expected true or false, got 'yes'"),
         ("object.size=1.0", "object.size: expected a list of numbers, got 1.0"),
@@ -284,7 +288,8 @@ def test_wrong_type_in_file(tmp_path):
         ("object.size=[1.0, 0]", "object.size[1]: must be > 0, got 0"),
         (
             "object.shape=disk",
-            "object.shape: must be one of rectangle, disc, piano, got 'disk'"
+            "object.shape: must be one of rectangle, disc, piano, polygon, l-shape, vertices, "
+            "got 'disk'"
             " (did you mean 'disc'?)",
         ),
     ],

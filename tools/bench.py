@@ -28,7 +28,7 @@ import numpy as np
 
 from coop_manip import simulation
 from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
+from coop_manip.scene import build_scene, piano_for
 from coop_manip.simulation import simulate
 
 
@@ -88,8 +88,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for count in (int(c) for c in args.counts.split(",")):
             overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
-            if count > 16:
-                overrides.append("robots.radius=0.02")
+            if count > 16:  # a piano large enough for them (Wang & Schwager's piano)
+                overrides += piano_for(count, 0.02)
             scenario = load_scenario(args.scenario, overrides)
             started = time.perf_counter()
             scene = build_scene(scenario)

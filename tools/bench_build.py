@@ -26,9 +26,9 @@ MODELS = Path(__file__).resolve().parent.parent / "models"
 
 def build_text(count: int) -> float:
     from coop_manip.scenario import load_scenario
-    from coop_manip.scene import build_scene
+    from coop_manip.scene import build_scene, piano_for
 
-    scenario = load_scenario("cb-ants", [f"robots.count={count}", "robots.radius=0.005"])
+    scenario = load_scenario("cb-ants", piano_for(count, 0.01))
     start = time.perf_counter()
     build_scene(scenario)
     return time.perf_counter() - start
