@@ -179,6 +179,10 @@ def metrics(log: Log) -> dict[str, float]:
         "follower_sum": follower_sum,
     }
     result.update(_effort_figures(log, ticks, all_forces, leading))
+    summary = log.metadata.get("summary", {})
+    for key in ("obstacle_collisions", "obstacle_contact_time"):
+        if key in summary:
+            result[key] = float(summary[key])
     if scenario.get("leader.kind", "robot") == "robot":  # a person follows no given path
         result.update(
             speed_predicted=predicted["speed"], speed_error=speed / predicted["speed"] - 1.0
@@ -337,6 +341,7 @@ def format_report(figures: dict[str, float]) -> str:
         ("internal force (N)", "internal_force_mean"),
         ("consensus at 5 % (s)", "consensus_time"),
         ("consensus rate (1/s)", "consensus_rate"),
+        ("collisions", "obstacle_collisions"),
     ):
         if key in figures:
             lines.append(f"{label:22} {figures[key]:10.4f}")

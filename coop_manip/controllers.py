@@ -136,7 +136,8 @@ class Leader:
     - `law = "pi"`: F_1 = K_p (v_d - v_c) + K_i * integral(v_d - v_c), with conditional
       integration while saturated (the integral supplies the leader's share of the friction,
       so the steady speed is the desired one);
-    - torque T_1 = K_yaw (yaw_ref - yaw) - K_omega omega (Assumption 2);
+    - torque T_1 = K_yaw (yaw_ref - yaw) - K_omega omega (Assumption 2), yaw_ref the initial
+      yaw (`hold`) or the path's direction (`path`);
     - at break-away (the object starts to move) the integral is capped at the leader's share
       mu_k*M*g/N of the friction (Assumption 1), which the followers cannot supply at rest;
     - once a path with an end (`waypoints`) has ended and the centre is within
@@ -159,6 +160,7 @@ class Leader:
         trajectory: Trajectory,
         attachment: np.ndarray,
         yaw_reference: float,
+        yaw_mode: str = "hold",
         max_force: float,
         max_torque: float,
         timestep: float,
@@ -179,6 +181,7 @@ class Leader:
         self.trajectory = trajectory
         self.attachment = (float(attachment[0]), float(attachment[1]))
         self.yaw_reference = yaw_reference
+        self.yaw_mode = yaw_mode
         self.max_force = max_force
         self.max_torque = max_torque
         self.timestep = timestep
@@ -234,7 +237,10 @@ class Leader:
             if abs(fx) < limit and abs(fy) < limit:  # conditional integration (anti-windup)
                 self.integral = (ix + ex * self.timestep, iy + ey * self.timestep)
         fx, fy = min(max(fx, -limit), limit), min(max(fy, -limit), limit)
-        yaw_error = math.remainder(self.yaw_reference - yaw, 2.0 * math.pi)
+        yaw_reference = (
+            self.trajectory.heading_at(t) if self.yaw_mode == "path" else self.yaw_reference
+        )
+        yaw_error = math.remainder(yaw_reference - yaw, 2.0 * math.pi)
         torque = self.yaw_gain * yaw_error - self.omega_gain * angular_velocity
         torque = min(max(torque, -self.max_torque), self.max_torque)
         return LeaderCommand(force=(fx, fy), torque=torque, desired_velocity=(dx, dy))

@@ -411,6 +411,14 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "m",
             gt=0,
         ),
+        "leader.yaw_mode": _key(
+            STR,
+            "hold",
+            "The object's yaw the leader steers to with its torque T_1 (eq. 6): `hold` keeps "
+            "object.yaw; `path` turns the object's x axis along the path's direction (to fit "
+            "it through a corridor lengthwise).",
+            choices=("hold", "path"),
+        ),
         "leader.kind": _key(
             STR,
             "robot",
@@ -473,6 +481,20 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         "sim.gravity": _key(FLOAT, 9.81, "g, gravitational acceleration.", "m/s^2", gt=0, le=100),
         "log.rate": _key(FLOAT, 50.0, "Logging rate.", "Hz", gt=0, note="<= 1/`sim.timestep`"),
         "log.foxglove": _key(BOOL, True, "Write the Foxglove 3D channels."),
+        "scene.obstacles": _key(
+            TABLES,
+            (),
+            "Static boxes the object and the robots collide with, e.g. walls: "
+            "`[{center = [0.0, 2.0], size = [0.1, 3.0], yaw = 0.0}]` (size = full lengths "
+            "along the box's own x and y, in m; yaw in deg). Collisions are counted in the "
+            "run's metrics.",
+            fields=(
+                ("center", _key(FLOATS, (0.0, 0.0), "", "m", ge=-1e4, le=1e4)),
+                ("size", _key(FLOATS, (1.0, 1.0), "", "m", gt=0, le=1e4)),
+                ("yaw", _key(FLOAT, 0.0, "", "deg", ge=-360, le=360)),
+            ),
+            note="center and size take 2 values",
+        ),
         "faults.events": _key(
             TABLES,
             (),
@@ -590,6 +612,7 @@ class LeaderConfig:
     position_gain: float
     yaw_gain: float
     omega_gain: float
+    yaw_mode: str
     acceleration: float
     arrival_tolerance: float
     kind: str
@@ -623,6 +646,13 @@ class LogConfig:
 
     rate: float
     foxglove: bool
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """``[scene]``: what else is in the world."""
+
+    obstacles: tuple[Table, ...]
 
 
 @dataclass(frozen=True)
@@ -666,6 +696,7 @@ _SECTIONS: Mapping[str, type] = MappingProxyType(
         "followers": FollowersConfig,
         "sim": SimConfig,
         "log": LogConfig,
+        "scene": SceneConfig,
         "faults": FaultsConfig,
         "sensing": SensingConfig,
         "control": ControlConfig,
@@ -686,6 +717,7 @@ class Scenario:
     followers: FollowersConfig
     sim: SimConfig
     log: LogConfig
+    scene: SceneConfig
     faults: FaultsConfig
     sensing: SensingConfig
     control: ControlConfig
@@ -951,6 +983,12 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
             check_outline(values["object.vertices"])
         except ValueError as error:
             raise ScenarioError(f"object.vertices: {error}") from None
+    for i, box in enumerate(values["scene.obstacles"]):
+        for name in ("center", "size"):
+            if len(box[name]) != 2:
+                raise ScenarioError(
+                    f"scene.obstacles[{i}].{name}: takes 2 values [x, y], got {_show(box[name])}"
+                )
     if len(values["sensing.bias"]) != 2:
         raise ScenarioError(
             f"sensing.bias: takes 2 values [x, y], got {_show(raw['sensing.bias'])}"

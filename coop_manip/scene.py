@@ -34,6 +34,8 @@ ROBOT_FILE = MODELS / "robot" / "holonomic_robot.xml"
 WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the default 2 ms
 SKID_SPACING = 0.25  # m, grid spacing of the floor skids under a dragged slab (12 on the default)
 GAP = 0.02  # m, clearance between a robot's chassis and the object's edge
+OBSTACLE_BIT = 2  # collision bit shared by obstacles (conaffinity) and what hits them (contype)
+OBSTACLE_HEIGHT = 0.3  # m
 RANDOM_ATTEMPTS = 100  # draws of a random placement before giving up on overlaps
 
 
@@ -140,9 +142,14 @@ def build_scene(scenario: Scenario) -> Scene:
     body.explicitinertial = True
 
     _refuse_overlaps(bases, robots.radius, outline)
+    obstacles = scenario.scene.obstacles
+    if obstacles:
+        _add_obstacles(spec, obstacles)
     for i, r in enumerate(contact_points, start=1):
         body.add_site(name=f"contact{i}", pos=[r[0], r[1], 0.0], size=[0.01, 0.0, 0.0])
-    xml = _attach_robots(spec.to_xml(), robots, contact_points, bases, height)
+    xml = _attach_robots(
+        spec.to_xml(), robots, contact_points, bases, height, collide=bool(obstacles)
+    )
     model = mujoco.MjModel.from_xml_string(xml)
     indices = _indices(model, robots.count)
     if not np.array_equal(indices.actuator.ravel(), np.arange(model.nu)):
@@ -234,6 +241,31 @@ def _add_supports(spec, body, obj, outline, props) -> float:
     return obj.thickness / 2.0 + 2.0 * radius
 
 
+def _add_obstacles(spec: mujoco.MjSpec, obstacles) -> None:
+    """Static boxes in the world; the slab's geom gets the obstacle bit so it hits them
+    (and, with conaffinity 0, still nothing else: the floor carries it on its skids)."""
+    for k, box in enumerate(obstacles):
+        yaw = math.radians(box.yaw)
+        spec.worldbody.add_geom(
+            name=f"obstacle{k}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[box.center[0], box.center[1], OBSTACLE_HEIGHT / 2.0],
+            quat=[math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)],
+            size=[box.size[0] / 2.0, box.size[1] / 2.0, OBSTACLE_HEIGHT / 2.0],
+            contype=0,
+            conaffinity=OBSTACLE_BIT,
+            rgba=[0.55, 0.55, 0.6, 1.0],
+        )
+    spec.geom("slab").contype = OBSTACLE_BIT
+
+
+def obstacle_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Geom ids of the obstacles."""
+    return np.array(
+        [i for i in range(model.ngeom) if model.geom(i).name.startswith("obstacle")], dtype=int
+    )
+
+
 def piano_for(count: int, radius: float) -> list[str]:
     """Scenario overrides for a piano big enough to carry `count` robots of `radius` around
     its perimeter without overlapping (Wang & Schwager's 1000 robots carrying a piano)."""
@@ -275,7 +307,13 @@ _NAME_ATTRIBUTES = {"name", "joint", "site", "objname", "body", "target"}
 
 
 def _attach_robots(
-    scene_xml: str, robots, contact_points: np.ndarray, bases: np.ndarray, height: float
+    scene_xml: str,
+    robots,
+    contact_points: np.ndarray,
+    bases: np.ndarray,
+    height: float,
+    *,
+    collide: bool = False,
 ) -> str:
     """Insert N copies of the robot model into the scene and weld each wrist to its contact.
 
@@ -298,6 +336,8 @@ def _attach_robots(
     template = robot.find("worldbody/body")
     template.find("geom[@name='chassis']").set("size", f"{robots.radius:.9g} 0.04")
     template.find("geom[@name='chassis']").set("mass", f"{robots.mass:.9g}")
+    if collide:  # the chassis hits obstacles (and nothing else: see OBSTACLE_BIT)
+        template.find("geom[@name='chassis']").set("contype", str(OBSTACLE_BIT))
     for motor in robot.find("actuator"):
         limit = robots.max_torque if motor.get("joint") == "yaw" else robots.max_force
         motor.set("ctrlrange", f"{-limit:.9g} {limit:.9g}")

@@ -24,7 +24,7 @@ import numpy as np
 from coop_manip import analysis
 from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
-from coop_manip.scene import WELD_SOLREF, Scene, build_scene
+from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
 from coop_manip.sensing import SensorPipeline, object_state, robot_pose, sense
 from coop_manip.team import Team
 
@@ -188,6 +188,9 @@ def simulate(
     status = "failed"
     summary: dict[str, str] = {}
     previous_t = 0.0
+    obstacles = obstacle_geoms(model)
+    contact_steps = collisions = 0
+    touching = False
     mujoco_warnings: list[str] = []  # MuJoCo's own warnings, kept for the cause, not printed
     previous_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(mujoco_warnings.append)
@@ -221,6 +224,13 @@ def simulate(
                 break
             actuate(scene, data, force, torque)
             mujoco.mj_step(model, data)
+            if len(obstacles) and data.ncon:
+                hit = bool(np.isin(data.contact.geom[: data.ncon], obstacles).any())
+                contact_steps += hit
+                collisions += hit and not touching
+                touching = hit
+            elif touching:
+                touching = False
         status = "completed"
     except KeyboardInterrupt:
         status = "interrupted"
@@ -236,6 +246,11 @@ def simulate(
         mujoco.set_mju_user_warning(previous_handler)
         if writer is not None:
             summary = {"status": status, "steps": str(step), "sim_time": repr(step * dt)} | summary
+            if len(obstacles):
+                summary |= {
+                    "obstacle_collisions": str(collisions),
+                    "obstacle_contact_time": repr(contact_steps * dt),
+                }
             writer.add_metadata("summary", summary)
             writer.close()
     result = RunResult(

@@ -135,6 +135,7 @@ class Team:
             trajectory=self.trajectory,
             attachment=self.scene.contact_points[index],
             yaw_reference=math.radians(scenario.object.yaw),
+            yaw_mode=lead.yaw_mode,
             max_force=scenario.robots.max_force,
             max_torque=scenario.robots.max_torque,
             timestep=scenario.sim.timestep,

@@ -72,6 +72,25 @@ class Trajectory:
             v * (cos * uy + sin * ny),
         )
 
+    def heading_at(self, t: float) -> float:
+        """Direction of the path (rad) at time t: the tangent of a line or circle, the
+        current leg of waypoints (the last leg once they end)."""
+        if self.kind == "line":
+            return self.heading
+        if self.kind == "circle":
+            s, _ = trapezoid(max(t, 0.0), math.inf, self.speed, self.acceleration)
+            return self.heading + s / self.radius
+        legs = self._legs
+        if not legs:
+            return self.heading
+        t = max(t, 0.0)
+        for (x0, y0), (x1, y1), _, duration in legs:
+            if t < duration:
+                return math.atan2(y1 - y0, x1 - x0)
+            t -= duration
+        (x0, y0), (x1, y1), _, _ = legs[-1]
+        return math.atan2(y1 - y0, x1 - x0)
+
     @property
     def _legs(self) -> list[tuple[tuple[float, float], tuple[float, float], float, float]]:
         """(start, end, length, duration) of each non-empty straight leg of `waypoints`."""

@@ -26,7 +26,7 @@ def human_push(tmp_path_factory):
 
 def test_every_hard_case_is_a_built_in() -> None:
     names = builtin_scenarios()
-    for name in ("human-push", "human-stop", "handover", "detach", "noisy", "comm"):
+    for name in ("human-push", "human-stop", "handover", "detach", "noisy", "comm", "corridor"):
         assert name in names
 
 
@@ -145,3 +145,16 @@ def test_the_comm_baseline_degrades_with_latency_while_cb_ants_does_not(
         for latency in (0.0, 0.3)
     ]
     assert implicit[0] == implicit[1]
+
+
+def test_the_leader_turns_the_object_through_the_corridor(tmp_path_factory) -> None:
+    """With leader.yaw_mode = path the leader's torque turns the object 90 degrees and the
+    team passes the 1.2 m gap without touching a wall; holding the yaw, it jams at the
+    entrance and the collisions are counted."""
+    log, figures = _run(tmp_path_factory, "corridor")
+    assert figures["obstacle_collisions"] == 0 and figures["obstacle_contact_time"] == 0
+    assert abs(log.object["yaw"][-1] - np.pi / 2) < 0.02
+    assert log.object["position"][-1][1] > 4.4  # out of the far end (the walls end at 4.5)
+    _, held = _run(tmp_path_factory, "corridor", ["leader.yaw_mode=hold"])
+    assert held["obstacle_collisions"] >= 1 and held["obstacle_contact_time"] > 1.0
+    assert held["tracking_final_error"] > 1.0
