@@ -24,7 +24,9 @@ from coop_manip.scene import Scene
 
 @dataclass(slots=True)
 class Measurements:
-    """Local measurements of all robots, one row per robot (robot 1 first)."""
+    """Local measurements of all robots, one row per robot (robot 1 first).
+
+    `load` is the sum of squares of every reading (the loop's one-number blow-up check)."""
 
     force_site: np.ndarray  # (N, 2) force on the object in the robot's wrist frame
     torque: np.ndarray  # (N,) torque about z the robot applies to the object
@@ -32,6 +34,7 @@ class Measurements:
     angular_velocity: np.ndarray  # (N,) about z
     position: np.ndarray  # (N, 2) attachment point, world frame
     yaw: np.ndarray  # (N,) heading of the robot's base
+    load: float = 0.0
 
     @property
     def force(self) -> np.ndarray:
@@ -62,7 +65,9 @@ def sense(scene: Scene, data: mujoco.MjData) -> Measurements:
     rotates by it into the world frame.
     """
     block = data.sensordata[scene.indices.sensors]  # (N, 16): one gather for all robots
+    flat = block.ravel()
     return Measurements(
+        load=float(flat @ flat),
         force_site=block[:, 0:2],
         torque=block[:, 5],
         contact_velocity=block[:, 6:8],
@@ -85,6 +90,9 @@ def robot_pose(scene: Scene, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarra
     base = np.asarray(data.xpos[scene.indices.robot_body, :2]).copy()
     yaw = data.qpos[scene.indices.robot_qpos[:, 2]].copy()
     return base, yaw
+
+
+_ROW_FIELDS = tuple(f for f in fields(Measurements) if f.name != "load")
 
 
 class SensorPipeline:
@@ -138,9 +146,9 @@ class SensorPipeline:
         for row, values in self.frozen.items():
             if not values:  # first reading after sticking: remember it
                 self.frozen[row] = values = tuple(
-                    np.array(getattr(measured, f.name)[row]) for f in fields(Measurements)
+                    np.array(getattr(measured, f.name)[row]) for f in _ROW_FIELDS
                 )
-            for f, value in zip(fields(Measurements), values, strict=True):
+            for f, value in zip(_ROW_FIELDS, values, strict=True):
                 getattr(measured, f.name)[row] = value  # rows of this step's own copy
         if self.delay == 0:
             return measured

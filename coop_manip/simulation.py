@@ -203,9 +203,8 @@ def simulate(
                     pipeline.freeze(row)
             measured = sense(scene, data)
             # Blow-up checks, every step: MuJoCo resets the state (time back to 0) on a bad
-            # acceleration; NaN or exploding weld forces show in the wrist sensors.
-            load = float(np.sum(measured.force_site * measured.force_site))
-            if not load < force_limit_squared or t < previous_t:
+            # acceleration; NaN or exploding weld forces show in the sensors' sum of squares.
+            if not measured.load < force_limit_squared or t < previous_t:
                 raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
             previous_t = t
             logging = writer is not None and step % log_every == 0

@@ -202,8 +202,11 @@ class Team:
         if not self._intact:
             self.force[:] = 0.0
             self.torque[:] = 0.0
-        if self.roles[lead] in ("leader", "human"):
-            self.force[lead] = command.force
+        if self._intact or self.roles[lead] in ("leader", "human"):
+            fx, fy = command.force
+            force = self.force
+            force[lead, 0] = fx
+            force[lead, 1] = fy
             self.torque[lead] = command.torque
         rows = self._pushing
         if self._intact or len(rows):
