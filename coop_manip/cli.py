@@ -7,11 +7,13 @@ Usage::
     coop-manip scenarios
     coop-manip inspect FILE.mcap [--json]
     coop-manip plot FILE.mcap [--out DIR]
+    coop-manip render (FILE.mcap | SCENARIO) [--out FILE.mp4 | DIR] [--camera track|fixed]
 
 ``run`` simulates a scenario (default ``cb-ants``) and logs it to MCAP (default
 ``runs/<scenario>-<seed>.mcap``), then prints the measured figures beside the paper's
 predictions. ``scenarios`` lists the built-in scenarios. ``inspect`` describes a log.
-``plot`` writes the paper's figures of a log as PNGs (``coop_manip.plots``).
+``plot`` writes the paper's figures of a log as PNGs (``coop_manip.plots``); ``render``
+makes a video of a log or a scenario with MuJoCo's renderer (``coop_manip.render``).
 
 Exit statuses: 0 ok, 1 the run (or an unexpected step) failed, 2 bad input (scenario,
 ``--set``, output path, unreadable log, usage), 3 the simulation diverged, 130 interrupted,
@@ -602,9 +604,10 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("--json", action="store_true", help="one JSON object on stdout")
     inspect.set_defaults(func=_cmd_inspect)
 
-    from coop_manip import plots  # matplotlib itself is imported only when plotting
+    from coop_manip import plots, render  # matplotlib / GL are imported only when used
 
     plots.add_parser(sub)
+    render.add_parser(sub)
     return parser
 
 

@@ -3,44 +3,23 @@
     MUJOCO_GL=egl python tools/snapshot.py cb-ants docs/images/cb-ants.png --set robots.count=8
 
 Runs the scenario's closed loop up to `--at` seconds, then renders the scene with MuJoCo's
-offscreen renderer from a camera that looks at the object. Writes the PNG with the standard
-library (zlib), so it needs no imaging package.
+offscreen renderer from a camera that looks at the object (PNG written by
+coop_manip.render.write_png).
 """
 
 from __future__ import annotations
 
 import argparse
-import struct
-import zlib
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
+from coop_manip.render import write_png
 from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene
 from coop_manip.sensing import sense
 from coop_manip.simulation import actuate
 from coop_manip.team import Team
-
-
-def write_png(path: Path, image: np.ndarray) -> None:
-    """Write an (H, W, 3) uint8 image as an RGB PNG."""
-    height, width, _ = image.shape
-    rows = b"".join(b"\x00" + image[y].tobytes() for y in range(height))
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return (
-            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
-        )
-
-    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    path.write_bytes(
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", header)
-        + chunk(b"IDAT", zlib.compress(rows, 9))
-        + chunk(b"IEND", b"")
-    )
 
 
 def main() -> None:

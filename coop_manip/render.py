@@ -1,0 +1,979 @@
+"""Videos of runs: replay a log's states on its own MuJoCo model and render them offscreen.
+
+    from coop_manip.render import render_log, render_scenario
+
+    render_log("runs/cb-ants-0.mcap", "runs/cb-ants-0.mp4")        # H.264 MP4
+    render_log("runs/cb-ants-0.mcap", "frames")                    # frames/frame_00000.png ...
+    render_scenario("p-ants", "p-ants.mp4", overrides=["sim.duration=5"], camera="fixed")
+
+Nothing is simulated again: the frames show the logged states. The log's ``model.xml``
+attachment (the compiled scene of the run) is rebuilt, and for every frame time (``fps``
+frames per second of simulated time, linearly interpolated between the log's ticks) the object
+and every robot are put where the log says (``LogReplay``), then MuJoCo's offscreen renderer
+draws the scene with one arrow per robot from its attachment point along its measured force
+(``FORCE_ARROW_SCALE`` = 0.05 m per N, the scale of the log's Foxglove arrows; leader red,
+followers blue).
+
+Cameras: ``track`` (default) follows the object's centre at a fixed azimuth, elevation and
+distance (the distance from the size of the object and its team); ``fixed`` looks at the
+bounding box of the whole run's path.
+
+OpenGL: rendering needs an offscreen context. ``choose_gl_backend()`` keeps ``MUJOCO_GL`` if
+it is set, else picks the first of ``egl`` and ``osmesa`` that works (each tried in a
+subprocess, since MuJoCo and PyOpenGL fix their backend at import time) and sets
+``MUJOCO_GL``; ``render_log`` calls it itself. The command line is ``coop-manip render``
+(``add_parser`` / ``run``); see docs/rendering.md.
+
+This module does not import MuJoCo at import time, so that ``choose_gl_backend`` can run first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import importlib
+import math
+import os
+import re
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from coop_manip.log import DEFAULT_FORCE_ARROW_SCALE, Log, LogError, read_log
+from coop_manip.scenario import ScenarioError
+
+__all__ = [
+    "BACKENDS",
+    "CAMERAS",
+    "FORCE_ARROW_SCALE",
+    "NO_BACKEND_MESSAGE",
+    "FrameState",
+    "LogRenderer",
+    "LogReplay",
+    "RenderError",
+    "RenderInputError",
+    "RenderWarning",
+    "add_parser",
+    "choose_gl_backend",
+    "mp4_encoder",
+    "render_frame",
+    "render_log",
+    "render_scenario",
+    "run",
+    "write_png",
+]
+
+PROG = "coop-manip"
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+DEBUG_ENV = "COOP_MANIP_DEBUG"
+
+BACKENDS = ("egl", "osmesa")  # tried in this order when MUJOCO_GL is not set
+NO_BACKEND_MESSAGE = (
+    "no OpenGL backend for offscreen rendering (tried egl, osmesa): install Mesa's EGL "
+    "(libegl1) or libosmesa6, or set MUJOCO_GL"
+)
+PROBE_TIMEOUT = 60.0  # s, for one backend probe
+
+CAMERAS = ("track", "fixed")
+FORCE_ARROW_SCALE = DEFAULT_FORCE_ARROW_SCALE  # m of arrow per N of measured force (0.05)
+ARROW_WIDTH = 0.012  # m, shaft radius of the force arrows
+ARROW_LIFT = 0.015  # m, arrows are drawn this far above the slab's and the robots' tops
+MIN_ARROW = 1e-4  # m, shorter arrows are not drawn
+LEADER_RGBA = (0.95, 0.1, 0.05, 1.0)
+FOLLOWER_RGBA = (0.1, 0.35, 1.0, 1.0)
+TRACK_DISTANCE = 3.2  # tracking camera distance, in radii of the team (object + robots)
+FIXED_ELEVATION = -55.0  # deg, elevation of the fixed camera (the tracking one: the model's)
+FIXED_MARGIN = 1.08  # the fixed camera's distance: just fits the path's bounding box, times this
+SHADOW_CLIP = 1.25  # half-size of the directional lights' shadow box, in radii of the team
+SHADOW_SIZE = 1024  # px of the shadow map (MuJoCo's default 4096 triples the time of a frame)
+MULTISAMPLES = 0  # MSAA samples of the offscreen buffer: 4 smooths edges, about 2x the time
+
+DEFAULT_SIZE = (640, 480)
+DEFAULT_FPS = 25.0
+FRAME_PATTERN = "frame_{:05d}.png"
+_FRAME_RE = re.compile(r"frame_(\d{5,})\.png")
+VIDEO_SUFFIX = ".mp4"
+RUNS_DIR = "runs"
+
+
+class RenderError(Exception):
+    """Rendering failed (no OpenGL backend, no context, encoder error); one-line message."""
+
+
+class RenderInputError(ValueError):
+    """A problem with what the caller gave (log, scenario, options, output); one-line message."""
+
+
+class RenderWarning(UserWarning):
+    """Something the user should know, e.g. PNG frames were written instead of an MP4."""
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def _describe(exc: BaseException) -> str:
+    text = _one_line(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+# --------------------------------------------------------------------------------------------
+# OpenGL backend
+
+_PROBE = """
+import mujoco
+ctx = mujoco.GLContext(16, 16)
+ctx.make_current()
+model = mujoco.MjModel.from_xml_string("<mujoco/>")
+mjr = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+mjr.free()
+ctx.free()
+"""
+
+
+@functools.cache
+def _probe_backend(backend: str) -> bool:
+    """Whether MuJoCo can make an offscreen context with ``MUJOCO_GL=backend`` (subprocess)."""
+    env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _PROBE],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            timeout=PROBE_TIMEOUT,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return done.returncode == 0
+
+
+def choose_gl_backend() -> str:
+    """The OpenGL backend for offscreen rendering; sets ``MUJOCO_GL`` to it.
+
+    Keeps ``MUJOCO_GL`` if it is set (not checked: a bad value fails when rendering). Else
+    tries ``egl`` then ``osmesa`` (each in a subprocess, about a second; the answer is cached)
+    and sets ``MUJOCO_GL`` to the first that works. Call it before MuJoCo is imported, as the
+    command line does; if MuJoCo was already imported with another backend, its GL context
+    module is reloaded so that new renderers use the chosen one. Raises RenderError
+    (``NO_BACKEND_MESSAGE``) when no backend works.
+    """
+    chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if not chosen:
+        for backend in BACKENDS:
+            if _probe_backend(backend):
+                chosen = backend
+                break
+        else:
+            raise RenderError(NO_BACKEND_MESSAGE)
+        os.environ["MUJOCO_GL"] = chosen
+    _sync_mujoco_gl(chosen)
+    return chosen
+
+
+GL_HINT = "install Mesa's EGL (libegl1) or libosmesa6, or set MUJOCO_GL to one that works"
+
+
+def _import_mujoco() -> Any:
+    """``import mujoco``, which loads the OpenGL backend of MUJOCO_GL (RenderError if it fails)."""
+    try:
+        import mujoco
+    except Exception as exc:  # a bad MUJOCO_GL, or its library missing, fails the import
+        backend = os.environ.get("MUJOCO_GL", "")
+        raise RenderError(
+            f"MuJoCo cannot load its OpenGL backend (MUJOCO_GL={backend}): {_describe(exc)}; "
+            f"{GL_HINT}"
+        ) from None
+    return mujoco
+
+
+def _sync_mujoco_gl(backend: str) -> None:
+    """Make an already imported MuJoCo use `backend` for new GL contexts."""
+    module = sys.modules.get("mujoco.rendering.classic.gl_context")
+    if module is None or getattr(module, "_MUJOCO_GL", backend) == backend:
+        return  # not imported yet (it will read MUJOCO_GL), or already on `backend`
+    if backend in BACKENDS and os.environ.get("PYOPENGL_PLATFORM", backend) != backend:
+        os.environ.pop("PYOPENGL_PLATFORM")  # set by MuJoCo's earlier backend, not the user
+    try:
+        importlib.reload(module)
+    except Exception as exc:
+        raise RenderError(
+            f"cannot switch MuJoCo to MUJOCO_GL={backend}: {_describe(exc)}"
+        ) from None
+    mujoco = sys.modules.get("mujoco")
+    if mujoco is not None and hasattr(module, "GLContext"):
+        mujoco.GLContext = module.GLContext
+
+
+# --------------------------------------------------------------------------------------------
+# Output: PNG frames, MP4
+
+
+def write_png(path: str | os.PathLike[str], image: np.ndarray, *, level: int = 6) -> None:
+    """Write an (H, W, 3) uint8 image as an RGB PNG (standard library only: zlib)."""
+    image = np.ascontiguousarray(image, dtype=np.uint8)
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) image, got shape {image.shape}")
+    height, width, _ = image.shape
+    rows = np.zeros((height, 1 + 3 * width), dtype=np.uint8)  # filter byte 0 on every row
+    rows[:, 1:] = image.reshape(height, 3 * width)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = struct.pack(">I", zlib.crc32(kind + data))
+        return struct.pack(">I", len(data)) + kind + data + crc
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    Path(path).write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(rows.tobytes(), level))
+        + chunk(b"IEND", b"")
+    )
+
+
+@functools.cache
+def _encoder() -> str | None:
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    try:
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+        done = subprocess.run(
+            [exe, "-hide_banner", "-encoders"],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=False,
+        )
+    except Exception:
+        return None
+    return exe if done.returncode == 0 and "libx264" in done.stdout else None
+
+
+def mp4_encoder() -> str | None:
+    """Path of the ffmpeg (with libx264) that imageio-ffmpeg provides, or None."""
+    return _encoder()
+
+
+class _PngFrames:
+    """Numbered PNG frames in a directory; stale ``frame_*.png`` past the last are removed."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.count = 0
+
+    def write(self, image: np.ndarray) -> None:
+        write_png(self.directory / FRAME_PATTERN.format(self.count), image, level=3)
+        self.count += 1
+
+    def close(self, ok: bool) -> None:
+        if not ok:
+            return
+        for path in self.directory.iterdir():
+            match = _FRAME_RE.fullmatch(path.name)
+            if match and int(match.group(1)) >= self.count:
+                path.unlink()
+
+
+class _Mp4:
+    """An H.264 MP4 (yuv420p) written through imageio-ffmpeg to a partial name, then moved."""
+
+    def __init__(self, path: Path, width: int, height: int, fps: float) -> None:
+        import imageio_ffmpeg
+
+        self.path = path
+        self.partial = path.with_name(f".{path.stem}.{os.getpid()}.partial{VIDEO_SUFFIX}")
+        self._writer = imageio_ffmpeg.write_frames(
+            str(self.partial),
+            (width, height),
+            fps=fps,
+            codec="libx264",
+            pix_fmt_out="yuv420p",
+            quality=None,
+            macro_block_size=1,
+            ffmpeg_log_level="error",
+            output_params=["-crf", "20", "-preset", "fast", "-movflags", "+faststart"],
+        )
+        self._writer.send(None)
+
+    def write(self, image: np.ndarray) -> None:
+        self._writer.send(np.ascontiguousarray(image))
+
+    def close(self, ok: bool) -> None:
+        try:
+            self._writer.close()
+        except Exception as exc:
+            self.partial.unlink(missing_ok=True)
+            if ok:
+                raise RenderError(f"MP4 encoder failed: {_describe(exc)}") from None
+            return
+        if ok:
+            os.replace(self.partial, self.path)
+        else:
+            self.partial.unlink(missing_ok=True)
+
+
+# --------------------------------------------------------------------------------------------
+# Replay
+
+
+@dataclass(frozen=True)
+class FrameState:
+    """What a frame shows besides the model's state: forces (N, 2) in N, the leader mask (N,)."""
+
+    t: float
+    force: np.ndarray
+    leader: np.ndarray
+
+
+def _interpolator(t: np.ndarray) -> Callable[[float], tuple[int, int, float]]:
+    """(i, j, w): the value at time s is a[i] * (1 - w) + a[j] * w."""
+    last = len(t) - 1
+
+    def at(s: float) -> tuple[int, int, float]:
+        if last <= 0:
+            return 0, 0, 0.0
+        i = int(np.clip(np.searchsorted(t, s, side="right") - 1, 0, last - 1))
+        span = t[i + 1] - t[i]
+        w = float(np.clip((s - t[i]) / span, 0.0, 1.0)) if span > 0 else 0.0
+        return i, i + 1, w
+
+    return at
+
+
+def _mix(a: np.ndarray, ijw: tuple[int, int, float]) -> np.ndarray:
+    i, j, w = ijw
+    return a[i] if w == 0.0 else a[i] * (1.0 - w) + a[j] * w
+
+
+class LogReplay:
+    """A log's states replayed on its own model (the ``model.xml`` attachment).
+
+    ``set_time(t)`` writes the object's x, y, yaw and every robot's x, y, yaw into
+    ``data.qpos`` (linear interpolation between the log's ticks) and runs ``mj_forward``. The
+    slides are relative to each body's position at ``qpos0`` (read from ``data.xpos`` after
+    ``mj_forward`` at ``qpos0``), so a robot base lands where the log's ``position`` puts it;
+    the z slides keep their ``qpos0`` values.
+    """
+
+    def __init__(self, log: Log) -> None:
+        mujoco = _import_mujoco()
+        if log.model_xml is None:
+            raise RenderInputError("the log has no model.xml attachment to replay on")
+        robots, obj = log.robots, log.object
+        count = len(robots["id"])
+        if len(robots["t"]) == 0 or len(obj["t"]) == 0:
+            raise RenderInputError("the log has no state messages to replay")
+        try:
+            model = mujoco.MjModel.from_xml_string(log.model_xml)
+        except Exception as exc:
+            raise RenderInputError(
+                f"the log's model.xml does not compile: {_describe(exc)}"
+            ) from None
+        self.log = log
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self._mujoco = mujoco
+        try:
+            self.object_body = model.body("object").id
+            self.object_qpos = np.array([self._qpos_adr(n) for n in ("x", "y", "yaw")])
+            prefixes = [f"robot{i}/" for i in range(1, count + 1)]
+            self.robot_body = np.array([model.body(p + "base").id for p in prefixes])
+            self.robot_qpos = np.array(
+                [[self._qpos_adr(p + n) for n in ("x", "y", "yaw")] for p in prefixes]
+            )
+            self.attachment = np.array([model.site(p + "attachment").id for p in prefixes])
+            chassis = model.geom(prefixes[0] + "chassis").id if prefixes else -1
+            slab = model.geom("slab").id
+        except KeyError as exc:
+            raise RenderInputError(
+                f"the log's model does not match its robots: no {_one_line(exc)}"
+            ) from None
+
+        data = self.data
+        data.qpos[:] = model.qpos0
+        mujoco.mj_forward(model, data)
+        qpos0 = model.qpos0
+        self._object_offset = qpos0[self.object_qpos] - np.array(
+            [*data.xpos[self.object_body, :2], _yaw_of(data.xmat[self.object_body])]
+        )
+        base0 = data.xpos[self.robot_body, :2]
+        yaw0 = np.array([_yaw_of(data.xmat[b]) for b in self.robot_body]).reshape(count)
+        self._robot_offset = qpos0[self.robot_qpos] - np.column_stack([base0, yaw0])
+        centre0 = data.xpos[self.object_body].copy()
+        self.object_height = float(centre0[2])
+        self.slab_half_thickness = float(model.geom_aabb[slab, 5])
+        self.robot_radius = float(model.geom_size[chassis, 0]) if chassis >= 0 else 0.0
+        robot_top = float(model.geom_size[chassis, 1]) if chassis >= 0 else 0.0
+        self.arrow_height = (
+            self.object_height + max(self.slab_half_thickness, robot_top) + ARROW_LIFT
+        )
+        reach = np.linalg.norm(base0 - centre0[:2], axis=1) + self.robot_radius
+        self.radius = float(max(model.geom_rbound[slab], *reach, 0.1))
+
+        # Directional lights move with the object, so that its shadows stay inside their small
+        # shadow box: a box the size of the team avoids the speckles of a large one.
+        self._lights = np.flatnonzero(model.light_type == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+        self._light_pos0 = model.light_pos[self._lights].copy()
+        self._object_xy0 = centre0[:2].copy()
+        model.vis.map.shadowclip = SHADOW_CLIP * self.radius / max(float(model.stat.extent), 1e-9)
+
+        self._object_at = _interpolator(obj["t"])
+        self._robots_at = _interpolator(robots["t"])
+        self._object_pose = np.column_stack([obj["position"], obj["yaw"]])  # (T, 3)
+        self._robot_pose = np.concatenate([robots["position"], robots["yaw"][:, :, None]], axis=2)
+        self._force = robots["force_measured"]
+        self._leader = np.asarray(robots["role"]) == "leader"
+
+    def _qpos_adr(self, joint: str) -> int:
+        return int(self.model.jnt_qposadr[self.model.joint(joint).id])
+
+    @property
+    def robot_count(self) -> int:
+        return len(self.robot_body)
+
+    @property
+    def start(self) -> float:
+        return float(max(self.log.robots["t"][0], self.log.object["t"][0]))
+
+    @property
+    def end(self) -> float:
+        return float(min(self.log.robots["t"][-1], self.log.object["t"][-1]))
+
+    def times(self, fps: float) -> np.ndarray:
+        """Frame times: every 1/fps s of simulated time from the log's first to its last tick."""
+        if not fps > 0:
+            raise RenderInputError(f"fps must be positive, got {fps}")
+        count = math.floor((self.end - self.start) * fps + 1e-9) + 1
+        return self.start + np.arange(max(count, 1)) / fps
+
+    def object_path(self) -> np.ndarray:
+        """(T, 2) logged object centre positions."""
+        return self.log.object["position"]
+
+    def set_time(self, t: float) -> FrameState:
+        """Put the model in the logged state at time t (s) and return the frame's forces."""
+        o = self._object_at(t)
+        r = self._robots_at(t)
+        qpos = self.data.qpos
+        qpos[:] = self.model.qpos0
+        pose = _mix(self._object_pose, o)
+        qpos[self.object_qpos] = pose + self._object_offset
+        qpos[self.robot_qpos] = _mix(self._robot_pose, r) + self._robot_offset
+        shift = pose[:2] - self._object_xy0 if np.all(np.isfinite(pose)) else 0.0
+        self.model.light_pos[self._lights, :2] = self._light_pos0[:, :2] + shift
+        self._mujoco.mj_forward(self.model, self.data)
+        nearest = r[1] if r[2] >= 0.5 else r[0]
+        return FrameState(t=float(t), force=_mix(self._force, r), leader=self._leader[nearest])
+
+
+def _yaw_of(xmat: np.ndarray) -> float:
+    return math.atan2(float(xmat[3]), float(xmat[0]))
+
+
+# --------------------------------------------------------------------------------------------
+# Rendering
+
+
+class LogRenderer:
+    """Frames of a log: ``with LogRenderer(log, width=..., height=...) as r: r.render(t)``.
+
+    Creates the offscreen context (``choose_gl_backend`` first); raises RenderError when it
+    cannot.
+    """
+
+    def __init__(
+        self,
+        log: Log,
+        *,
+        width: int = DEFAULT_SIZE[0],
+        height: int = DEFAULT_SIZE[1],
+        camera: str = "track",
+        multisamples: int = MULTISAMPLES,
+    ) -> None:
+        _check_size(width, height)
+        if camera not in CAMERAS:
+            raise RenderInputError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
+        self.replay = LogReplay(log)
+        backend = choose_gl_backend()
+        mujoco = _import_mujoco()
+        self._mujoco = mujoco
+        model = self.replay.model
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+        model.vis.quality.shadowsize = SHADOW_SIZE
+        model.vis.quality.offsamples = int(multisamples)
+        try:
+            self.renderer = mujoco.Renderer(model, height, width)
+        except Exception as exc:
+            raise RenderError(
+                f"cannot create an offscreen OpenGL context (MUJOCO_GL={backend}): "
+                f"{_describe(exc)}; {GL_HINT}"
+            ) from None
+        self.width, self.height = width, height
+        self.camera_mode = camera
+        self.option = mujoco.MjvOption()
+        self.option.sitegroup[:] = 0  # no site markers (attachment points, object centre)
+        self.camera = self._make_camera()
+
+    def _make_camera(self) -> Any:
+        mujoco, replay = self._mujoco, self.replay
+        model = replay.model
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        camera.azimuth = float(model.vis.global_.azimuth)
+        if self.camera_mode == "track":
+            camera.elevation = float(model.vis.global_.elevation)
+            camera.distance = TRACK_DISTANCE * replay.radius
+            return camera
+        # fixed: the bounding box of every logged position, padded by the team's radius
+        points = [replay.object_path(), replay.log.robots["position"].reshape(-1, 2)]
+        xy = np.vstack([p[np.all(np.isfinite(p), axis=1)] for p in points])
+        if len(xy) == 0:
+            xy = np.zeros((1, 2))
+        low = xy.min(axis=0) - replay.radius
+        high = xy.max(axis=0) + replay.radius
+        top = replay.object_height + replay.slab_half_thickness
+        span = high - low
+        camera.azimuth = 90.0 if span[0] >= span[1] else 180.0  # the long side across the view
+        camera.elevation = FIXED_ELEVATION
+        camera.lookat[:] = [*(low + high) / 2.0, top / 2.0]
+        corners = np.array(
+            [[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (0.0, top)]
+        )
+        camera.distance = FIXED_MARGIN * _fit_distance(
+            corners - camera.lookat,
+            camera.azimuth,
+            camera.elevation,
+            math.radians(float(model.vis.global_.fovy)) / 2.0,
+            self.width / self.height,
+        )
+        return camera
+
+    def __enter__(self) -> LogRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        renderer = getattr(self, "renderer", None)
+        if renderer is not None:
+            renderer.close()
+            self.renderer = None
+
+    def render(self, t: float) -> np.ndarray:
+        """The (height, width, 3) uint8 frame at log time t (s)."""
+        mujoco, replay = self._mujoco, self.replay
+        state = replay.set_time(t)
+        data = replay.data
+        if self.camera_mode == "track":
+            self.camera.lookat[:] = data.xpos[replay.object_body]
+        renderer = self.renderer
+        renderer.update_scene(data, self.camera, scene_option=self.option)
+        scene = renderer.scene
+        z = replay.arrow_height
+        for i, site in enumerate(replay.attachment):
+            force = state.force[i]
+            length = FORCE_ARROW_SCALE * float(np.hypot(*force))
+            if not math.isfinite(length) or length < MIN_ARROW or scene.ngeom >= scene.maxgeom:
+                continue
+            start = np.array([data.site_xpos[site, 0], data.site_xpos[site, 1], z])
+            end = start + np.array([FORCE_ARROW_SCALE * force[0], FORCE_ARROW_SCALE * force[1], 0])
+            geom = scene.geoms[scene.ngeom]
+            rgba = LEADER_RGBA if state.leader[i] else FOLLOWER_RGBA
+            mujoco.mjv_initGeom(
+                geom,
+                mujoco.mjtGeom.mjGEOM_ARROW,
+                np.zeros(3),
+                np.zeros(3),
+                np.eye(3).ravel(),
+                np.array(rgba, dtype=np.float32),
+            )
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, ARROW_WIDTH, start, end)
+            scene.ngeom += 1
+        return renderer.render()
+
+
+def _fit_distance(
+    points: np.ndarray, azimuth: float, elevation: float, half_fovy: float, aspect: float
+) -> float:
+    """The smallest distance of a free camera (MuJoCo's azimuth / elevation, degrees) from its
+    lookat at which every point (relative to the lookat) is in view."""
+    a, e = math.radians(azimuth), math.radians(elevation)
+    forward = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    up = np.array([-math.sin(e) * math.cos(a), -math.sin(e) * math.sin(a), math.cos(e)])
+    right = np.cross(forward, up)
+    tan_y = math.tan(half_fovy)
+    tan_x = tan_y * aspect
+    depth = points @ forward  # a point's depth in view is distance + depth
+    need = np.maximum(np.abs(points @ right) / tan_x, np.abs(points @ up) / tan_y) - depth
+    return float(max(need.max(), 0.1))
+
+
+def _check_size(width: int, height: int) -> None:
+    if not (isinstance(width, int) and isinstance(height, int)) or width < 1 or height < 1:
+        raise RenderInputError(f"frame size must be positive integers, got {width}x{height}")
+
+
+def _check_options(width: int, height: int, fps: float, camera: str) -> None:
+    _check_size(width, height)
+    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
+        raise RenderInputError(f"fps must be a positive number, got {fps!r}")
+    if camera not in CAMERAS:
+        raise RenderInputError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
+
+
+def _load(path: str | os.PathLike[str]) -> Log:
+    try:
+        return read_log(path)
+    except LogError as exc:
+        raise RenderInputError(str(exc)) from None
+    except OSError as exc:
+        raise RenderInputError(f"cannot read {os.fspath(path)}: {exc.strerror or exc}") from None
+
+
+def render_frame(
+    log: Log | str | os.PathLike[str],
+    t: float,
+    *,
+    width: int = DEFAULT_SIZE[0],
+    height: int = DEFAULT_SIZE[1],
+    camera: str = "track",
+    multisamples: int = MULTISAMPLES,
+) -> np.ndarray:
+    """One (height, width, 3) uint8 frame of a log (a Log or a path) at time t (s)."""
+    log = log if isinstance(log, Log) else _load(log)
+    with LogRenderer(
+        log, width=width, height=height, camera=camera, multisamples=multisamples
+    ) as renderer:
+        return renderer.render(t)
+
+
+def _plan_output(out: Path, width: int, height: int, *, warn: bool = True) -> tuple[str, Path]:
+    """("mp4", file) or ("png", directory) for `out`; checks it without creating anything."""
+    video = out.suffix.lower() == VIDEO_SUFFIX and not out.is_dir()
+    if video and mp4_encoder() is None:
+        directory = out.with_suffix("")
+        if warn:
+            warnings.warn(
+                f"no MP4 encoder (install imageio-ffmpeg): writing PNG frames to {directory} "
+                f"instead of {out}",
+                RenderWarning,
+                stacklevel=3,
+            )
+        out, video = directory, False
+    if not video and out.suffix and not out.is_dir():
+        raise RenderInputError(f"output must be a FILE.mp4 or a directory, got {out}")
+    if video and (width % 2 or height % 2):
+        raise RenderInputError(f"an MP4 needs an even width and height, got {width}x{height}")
+    if out.exists() and not out.is_dir() and not video:
+        raise RenderInputError(f"output {out} exists and is not a directory")
+    return ("mp4" if video else "png"), out
+
+
+def _make_directory(directory: Path) -> None:
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RenderInputError(
+            f"cannot create directory {directory}: {exc.strerror or exc}"
+        ) from None
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise RenderInputError(f"cannot write to directory {directory}: permission denied")
+
+
+def render_log(
+    path: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    width: int = DEFAULT_SIZE[0],
+    height: int = DEFAULT_SIZE[1],
+    fps: float = DEFAULT_FPS,
+    camera: str = "track",
+    progress: Callable[[int, int], None] | None = None,
+    multisamples: int = MULTISAMPLES,
+) -> Path:
+    """Render the log at `path` to `out`; returns what was written.
+
+    `out` ending in ``.mp4``: an H.264 MP4 (yuv420p, so width and height must be even),
+    written to a temporary name in the same directory and moved into place at the end. `out`
+    a directory (or any path without a suffix, created if needed), or ``.mp4`` when no encoder
+    is available (imageio-ffmpeg missing; a RenderWarning says so): numbered PNG frames
+    ``frame_00000.png``... in that directory (for ``x.mp4``: the directory ``x``); older
+    ``frame_*.png`` numbered past the new last frame are removed. `fps` frames per second of
+    simulated time; `camera` "track" or "fixed"; `progress(done, total)` after each frame;
+    `multisamples` MSAA samples (default 0; 4 gives smoother edges for about twice the time).
+
+    Raises RenderInputError (a bad log or option) and RenderError (no OpenGL, encoder error).
+    """
+    _check_options(width, height, fps, camera)
+    log = _load(path)
+    kind, target = _plan_output(Path(out), width, height)
+    with LogRenderer(
+        log, width=width, height=height, camera=camera, multisamples=multisamples
+    ) as renderer:
+        times = renderer.replay.times(fps)
+        _make_directory(target.parent if kind == "mp4" else target)
+        sink = _Mp4(target, width, height, fps) if kind == "mp4" else _PngFrames(target)
+        ok = False
+        try:
+            for k, t in enumerate(times):
+                sink.write(renderer.render(float(t)))
+                if progress is not None:
+                    progress(k + 1, len(times))
+            ok = True
+        finally:
+            sink.close(ok)
+    return target
+
+
+def render_scenario(
+    scenario_name_or_path: str,
+    out: str | os.PathLike[str],
+    *,
+    overrides: Sequence[str] = (),
+    seed: int | None = None,
+    width: int = DEFAULT_SIZE[0],
+    height: int = DEFAULT_SIZE[1],
+    fps: float = DEFAULT_FPS,
+    camera: str = "track",
+    progress: Callable[[int, int], None] | None = None,
+    multisamples: int = MULTISAMPLES,
+) -> Path:
+    """Simulate a scenario (a built-in name or a TOML file, with ``--set`` style `overrides`)
+    into a temporary log, then ``render_log`` it to `out`."""
+    from coop_manip.scenario import load_scenario
+
+    scenario = load_scenario(scenario_name_or_path, list(overrides), seed=seed)
+    _check_options(width, height, fps, camera)
+    _plan_output(Path(out), width, height, warn=False)  # fail before simulating, not after
+    choose_gl_backend()
+    _import_mujoco()
+    from coop_manip.scene import build_scene
+    from coop_manip.simulation import simulate
+
+    try:
+        scene = build_scene(scenario)
+    except ValueError as exc:
+        raise RenderInputError(f"scenario cannot be built: {_one_line(exc)}") from None
+    with tempfile.TemporaryDirectory(prefix="coop-manip-render-") as tmp:
+        log_path = Path(tmp) / "run.mcap"
+        simulate(scenario, out=log_path, scene=scene, analyse=False)
+        return render_log(
+            log_path,
+            out,
+            width=width,
+            height=height,
+            fps=fps,
+            camera=camera,
+            progress=progress,
+            multisamples=multisamples,
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Command line: coop-manip render
+
+
+def _size(text: str) -> tuple[int, int]:
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not match or int(match.group(1)) < 1 or int(match.group(2)) < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}"
+        )
+    return int(match.group(1)), int(match.group(2))
+
+
+def _fps(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(
+            f"expected a positive number of frames per second, got {text!r}"
+        )
+    return value
+
+
+def add_parser(subparsers: Any) -> None:
+    """Add the ``render`` subcommand to `subparsers` (``parser.add_subparsers()``)."""
+    p = subparsers.add_parser(
+        "render",
+        help="render a run log or a scenario to an MP4 video (or PNG frames)",
+        description="Render a run log (FILE.mcap: its logged states, replayed on its "
+        "model) or a scenario (simulated first) to an H.264 MP4 or to numbered PNG frames, "
+        "with each robot's measured force drawn as an arrow (0.05 m per N; leader red, "
+        "followers blue). Needs an offscreen OpenGL backend: MUJOCO_GL, else egl, else osmesa.",
+        allow_abbrev=False,
+    )
+    p.add_argument(
+        "source",
+        metavar="FILE.mcap|SCENARIO",
+        help="a run log (ends in .mcap), or a built-in scenario name or TOML file",
+    )
+    p.add_argument(
+        "--out",
+        metavar="FILE.mp4|DIR",
+        help="an MP4 file, or a directory for PNG frames (default: the log's path with .mp4, "
+        f"or {RUNS_DIR}/<scenario>-<seed>.mp4)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key (repeatable; scenarios only)",
+    )
+    p.add_argument("--seed", type=int, metavar="N", help="random seed (scenarios only)")
+    p.add_argument(
+        "--fps",
+        type=_fps,
+        default=DEFAULT_FPS,
+        metavar="N",
+        help=f"frames per second of simulated time (default: {DEFAULT_FPS:g})",
+    )
+    p.add_argument(
+        "--size",
+        type=_size,
+        default=DEFAULT_SIZE,
+        metavar="WxH",
+        help=f"frame size in pixels (default: {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})",
+    )
+    p.add_argument(
+        "--camera",
+        choices=CAMERAS,
+        default="track",
+        help="track: follow the object (default); fixed: the whole path in view",
+    )
+    p.add_argument("-f", "--force", action="store_true", help="overwrite an existing output")
+    p.set_defaults(func=run)
+
+
+def _is_log(source: str) -> bool:
+    return source.lower().endswith(".mcap")
+
+
+def _default_out(args: argparse.Namespace, seed: int | None) -> Path:
+    if _is_log(args.source):
+        return Path(args.source).with_suffix(VIDEO_SUFFIX)
+    source = args.source
+    is_file = source.lower().endswith(".toml") or os.path.isfile(source)
+    name = Path(source).stem if is_file else source
+    return Path(RUNS_DIR) / f"{name}-{seed}{VIDEO_SUFFIX}"
+
+
+def _check_overwrite(out: Path, force: bool) -> None:
+    if force:
+        return
+    if out.is_dir():
+        if any(_FRAME_RE.fullmatch(p.name) for p in out.iterdir()):
+            raise RenderInputError(f"refusing to overwrite the frames in {out} (use --force)")
+    elif out.exists() or out.is_symlink():
+        raise RenderInputError(f"refusing to overwrite {out} (use --force)")
+
+
+class _Progress:
+    """``frame k / n`` on one updating line, only when `stream` is a terminal."""
+
+    def __init__(self, stream: IO[str]) -> None:
+        self.stream = stream
+        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
+        self.shown = False
+        self._last = 0.0
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        if not self.enabled or (done < total and now - self._last < 0.2):
+            return
+        self._last = now
+        self.stream.write(f"\rrendering frame {done} / {total}")
+        self.stream.flush()
+        self.shown = True
+
+    def clear(self) -> None:
+        if self.shown:
+            self.stream.write("\r" + " " * 40 + "\r")
+            self.stream.flush()
+            self.shown = False
+
+
+def _error(message: object) -> None:
+    print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``coop-manip render``: prints the output path; returns the exit status (0 ok, 1 render
+    failure, 2 bad input, 130 interrupted). Errors are one line ``coop-manip: error: ...``."""
+    progress = _Progress(sys.stderr)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RenderWarning)
+            out = _run(args, progress)
+        progress.clear()
+        for warning in caught:
+            if issubclass(warning.category, RenderWarning):
+                print(f"{PROG}: warning: {_one_line(warning.message)}", file=sys.stderr)
+        print(out)
+        return EXIT_OK
+    except (RenderInputError, ScenarioError, LogError) as exc:
+        progress.clear()
+        _error(exc)
+        return EXIT_BAD_INPUT
+    except RenderError as exc:
+        progress.clear()
+        _error(exc)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        progress.clear()
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        progress.clear()
+        if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
+            raise
+        _error(f"render failed: {_describe(exc)} (set {DEBUG_ENV}=1 for the traceback)")
+        return EXIT_FAILED
+
+
+def _run(args: argparse.Namespace, progress: _Progress) -> Path:
+    width, height = args.size
+    options = {"width": width, "height": height, "fps": args.fps, "camera": args.camera}
+    if _is_log(args.source):
+        if args.set or args.seed is not None:
+            raise RenderInputError("--set and --seed apply to a scenario, not to a log")
+        if not os.path.isfile(args.source):
+            raise RenderInputError(f"no such log: {args.source}")
+        out = Path(args.out) if args.out else _default_out(args, None)
+        _check_overwrite(out, args.force)
+        return render_log(args.source, out, progress=progress, **options)
+    from coop_manip.scenario import load_scenario
+
+    scenario = load_scenario(args.source, args.set, seed=args.seed)  # validates early
+    out = Path(args.out) if args.out else _default_out(args, scenario.seed)
+    _check_overwrite(out, args.force)
+    return render_scenario(
+        args.source, out, overrides=args.set, seed=args.seed, progress=progress, **options
+    )
+
+
+if __name__ == "__main__":  # python -m coop_manip.render ... (same as coop-manip render ...)
+    _parser = argparse.ArgumentParser(prog=f"{PROG}")
+    add_parser(_parser.add_subparsers(dest="command", required=True))
+    _args = _parser.parse_args(["render", *sys.argv[1:]])
+    sys.exit(_args.func(_args))
