@@ -30,11 +30,13 @@ import json
 import math
 import os
 import struct
+import zlib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
 
 import numpy as np
+import zstandard
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata
 from mcap.stream_reader import StreamReader
@@ -78,6 +80,7 @@ DEFAULT_FORCE_ARROW_SCALE = 0.05  # m of arrow per N of measured force
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OPCODE_FOOTER = 0x02
+_OPCODE_MESSAGE = 0x05
 _OPCODE_CHUNK = 0x06
 _OPCODE_ATTACHMENT = 0x09
 _OPCODE_METADATA = 0x0C
@@ -1024,6 +1027,12 @@ class Log:
         return {"object": self.object, "robots": self.robots, "reference": self.reference}
 
 
+try:  # twice as fast as the standard library on these messages (10^6-message logs)
+    from orjson import loads as _loads
+except ImportError:  # pragma: no cover - orjson is a dependency; json is the fallback
+    _loads = json.loads
+
+
 class _Collector:
     """Accumulates decoded messages of the wanted topics."""
 
@@ -1043,7 +1052,7 @@ class _Collector:
         if topic not in self.wanted:
             return
         try:
-            msg = json.loads(data)
+            msg = _loads(data)
             if topic == TOPIC_OBJECT:
                 o = self.object
                 o["t"].append(msg["t"])
@@ -1174,9 +1183,57 @@ def _read_indexed(
         collector.counts.setdefault(ch.topic, 0)
     topics = sorted(t for t in wanted if t in collector.counts)
     if topics:
-        for _, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
-            collector.add(channel.topic, message.log_time, message.data)
+        wanted_ids = {cid: ch.topic for cid, ch in channels.items() if ch.topic in topics}
+        indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        if indexes and all(c.compression in ("zstd", "") for c in indexes):
+            for index in indexes:
+                _scan_chunk(f, path, index, wanted_ids, collector)
+        else:  # another compression: the mcap library's reader (slower)
+            for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
+                collector.add(channel.topic, message.log_time, message.data)
     return collector, info
+
+
+_MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_RECORD_HEADER = struct.Struct("<BQ")  # opcode, length
+
+
+def _scan_chunk(
+    f: IO[bytes], path: str, index: Any, wanted: dict[int, str], collector: _Collector
+) -> None:
+    """Decompress one chunk and hand its messages on wanted channels to the collector.
+
+    Reading the message records with struct is several times faster than the mcap library's
+    record objects (which matters for 10^6-message logs); the chunk's CRC is still checked
+    (a ValueError on a mismatch sends read_log to its streaming reader, which keeps the chunks
+    before the corrupt one).
+    Messages are taken in file order, which is time order for these logs."""
+    f.seek(index.chunk_start_offset)
+    raw = f.read(index.chunk_length)
+    body = 9 + 8 + 8 + 8  # opcode, length, message start/end times, uncompressed size
+    (crc,) = struct.unpack_from("<I", raw, body)
+    (name_length,) = struct.unpack_from("<I", raw, body + 4)
+    start = body + 8 + name_length
+    (records_length,) = struct.unpack_from("<Q", raw, start)
+    records = raw[start + 8 : start + 8 + records_length]
+    if index.compression == "zstd":
+        records = zstandard.ZstdDecompressor().decompress(
+            records, max_output_size=index.uncompressed_size
+        )
+    if crc and zlib.crc32(records) != crc:
+        raise ValueError(f"{path}: chunk at byte {index.chunk_start_offset} fails its CRC")
+    position, end = 0, len(records)
+    unpack_record, unpack_message = _RECORD_HEADER.unpack_from, _MESSAGE_HEADER.unpack_from
+    add = collector.add
+    while position < end:
+        opcode, length = unpack_record(records, position)
+        position += 9
+        if opcode == _OPCODE_MESSAGE:
+            channel, _, log_time, _ = unpack_message(records, position)
+            topic = wanted.get(channel)
+            if topic is not None:
+                add(topic, log_time, records[position + 22 : position + length])
+        position += length
 
 
 def _read_stream(
