@@ -78,7 +78,8 @@ def sense(scene: Scene, data: mujoco.MjData) -> Measurements:
 
 
 def object_state(scene: Scene, data: mujoco.MjData) -> ObjectState:
-    """The object's true state from its joints."""
+    """The object's true state from its joints (position and velocity of the outline's
+    centroid, the body's origin; see `com_velocity` for the centre of mass)."""
     q, v = data.qpos[scene.indices.object_qpos], data.qvel[scene.indices.object_qvel]
     return ObjectState(
         position=q[:2].copy(), yaw=float(q[3]), velocity=v[:2].copy(), omega=float(v[3])
@@ -154,3 +155,14 @@ class SensorPipeline:
             return measured
         self.history.append(measured)
         return self.history[0]
+
+
+def com_velocity(state: ObjectState, com_offset: tuple[float, float]) -> np.ndarray:
+    """Velocity of the centre of mass, `com_offset` from the centroid in the object frame:
+    v + omega x R(yaw) d (what eq. 9's oracle is given)."""
+    dx, dy = com_offset
+    if not (dx or dy):
+        return state.velocity
+    c, s = np.cos(state.yaw), np.sin(state.yaw)
+    rx, ry = c * dx - s * dy, s * dx + c * dy
+    return state.velocity + state.omega * np.array([-ry, rx])

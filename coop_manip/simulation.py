@@ -25,7 +25,7 @@ from coop_manip import analysis
 from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
 from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
-from coop_manip.sensing import SensorPipeline, object_state, robot_pose, sense
+from coop_manip.sensing import SensorPipeline, com_velocity, object_state, robot_pose, sense
 from coop_manip.team import Team
 
 # A weld force this many times the largest force the physics should carry (motors plus the
@@ -211,7 +211,9 @@ def simulate(
             truth = object_state(scene, data) if logging or team.oracle else None
             if step % control_every == 0:  # between updates the commands are held
                 force, torque = team.control(
-                    t, pipeline(measured), truth.velocity if team.oracle else None
+                    t,
+                    pipeline(measured),
+                    com_velocity(truth, scenario.object.com_offset) if team.oracle else None,
                 )
             if logging:
                 writer.write(_sample(scene, data, team, measured, truth, t))
