@@ -26,7 +26,8 @@ def human_push(tmp_path_factory):
 
 def test_every_hard_case_is_a_built_in() -> None:
     names = builtin_scenarios()
-    for name in ("human-push", "human-stop", "handover", "detach", "noisy", "comm", "corridor"):
+    for name in ("human-push", "human-stop", "handover", "detach", "noisy", "comm", "corridor",
+                 "piano", "l-shape"):  # fmt: skip
         assert name in names
 
 
@@ -158,3 +159,33 @@ def test_the_leader_turns_the_object_through_the_corridor(tmp_path_factory) -> N
     _, held = _run(tmp_path_factory, "corridor", ["leader.yaw_mode=hold"])
     assert held["obstacle_collisions"] >= 1 and held["obstacle_contact_time"] > 1.0
     assert held["tracking_final_error"] > 1.0
+
+
+def test_a_piano_on_twelve_robots_is_amplified(tmp_path_factory) -> None:
+    """The piano outline (not centrosymmetric) with 12 robots around its rim: P-ANTS still
+    amplifies the leader by mu_v/(mu_v-(N-1)K) = 3.75 (5 %) and the leader holds the yaw."""
+    log, figures = _run(tmp_path_factory, "piano")
+    assert figures["amplification"] == pytest.approx(3.75, rel=0.05)
+    assert np.abs(log.object["yaw"]).max() < 0.05
+
+
+def test_an_l_shape_gripped_at_random_points(tmp_path_factory) -> None:
+    """Offset centre of mass and a seeded random grip: the followers still each push
+    mu_k*M*g/N (3 %) along the motion, and the leader's torque keeps the yaw within a few
+    degrees."""
+    log, figures = _run(tmp_path_factory, "l-shape")
+    assert figures["follower_force_error"] < 0.03 and figures["alignment_error_deg"] < 3.0
+    # The uneven grip's torque is held by T_1's proportional yaw gain: a small steady error.
+    yaw = np.abs(log.object["yaw"])
+    assert yaw.max() < 0.1 and yaw[log.object["t"] > 15.0].max() < 0.03
+
+
+def test_a_robot_that_detaches_can_attach_again(tmp_path_factory) -> None:
+    events = 'faults.events=[{t=4.0, robot=2, kind="detach"}, {t=8.0, robot=2, kind="attach"}]'
+    log, _ = _run(tmp_path_factory, "cb-ants", [events, "sim.duration=16"])
+    t, roles = log.robots["t"], log.robots["role"]
+    assert set(roles[(t > 4.1) & (t < 7.9), 1]) == {"detached"}
+    assert set(roles[t > 8.1, 1]) == {"follower"}
+    boost = analysis.predictions(log.scenario)["boost"]
+    late = np.linalg.norm(log.robots["force_measured"][t > 12.0, 1], axis=1)
+    assert late.mean() == pytest.approx(boost, rel=0.03)
