@@ -8,6 +8,8 @@ Usage::
     coop-manip inspect FILE.mcap [--json]
     coop-manip plot FILE.mcap [--out DIR]
     coop-manip render (FILE.mcap | SCENARIO) [--out FILE.mp4 | DIR] [--camera track|fixed]
+    coop-manip sweep SPEC.toml [--workers K] [--backend local|ray] [--out DIR]
+    coop-manip sweep-plot DIR [--x KEY] [--metric NAME]...
 
 ``run`` simulates a scenario (default ``cb-ants``) and logs it to MCAP (default
 ``runs/<scenario>-<seed>.mcap``), then prints the measured figures beside the paper's
@@ -604,10 +606,11 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("--json", action="store_true", help="one JSON object on stdout")
     inspect.set_defaults(func=_cmd_inspect)
 
-    from coop_manip import plots, render  # matplotlib / GL are imported only when used
+    from coop_manip import plots, render, sweep  # matplotlib / GL / ray load only when used
 
     plots.add_parser(sub)
     render.add_parser(sub)
+    sweep.add_parser(sub)
     return parser
 
 
