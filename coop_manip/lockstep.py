@@ -54,7 +54,7 @@ from coop_manip.log import (
 )
 from coop_manip.scenario import SCHEMA, Scenario, load_scenario
 from coop_manip.scene import Scene, build_scene
-from coop_manip.sensing import Measurements, com_velocity, object_state, sense
+from coop_manip.sensing import com_velocity, measurements_from, object_state, sense
 from coop_manip.simulation import EXPLODED_FORCE_FACTOR, Diverged, scene_geometry, simulate
 from coop_manip.team import Team
 
@@ -747,7 +747,7 @@ class _Group:
                 if fast[k]:
                     continue
                 team = teams[k]
-                measured = _measurements(block[j].copy())
+                measured = measurements_from(block[j].copy())
                 velocity = None
                 if team.oracle:
                     truth = object_state(team.scene, views[k])
@@ -780,15 +780,3 @@ class _Group:
         except Exception as error:
             return Outcome(status=f"error: {_describe(error)}", steps=step, sim_time=t)
         return Outcome(status="ok", metrics=metrics, steps=step, sim_time=t)
-
-
-def _measurements(block: np.ndarray) -> Measurements:
-    """Measurements from a fresh (N, 16) sensor block, as `sensing.sense` builds them."""
-    return Measurements(
-        force_site=block[:, 0:2],
-        torque=block[:, 5],
-        contact_velocity=block[:, 6:8],
-        angular_velocity=block[:, 11],
-        position=block[:, 12:14],
-        yaw=block[:, 15],
-    )

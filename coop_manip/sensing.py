@@ -64,7 +64,11 @@ def sense(scene: Scene, data: mujoco.MjData) -> Measurements:
     with the robot's heading, which the robot knows from its encoder; `Measurements.force`
     rotates by it into the world frame.
     """
-    block = data.sensordata[scene.indices.sensors]  # (N, 16): one gather for all robots
+    return measurements_from(data.sensordata[scene.indices.sensors])  # one gather, (N, 16)
+
+
+def measurements_from(block: np.ndarray) -> Measurements:
+    """Measurements from a fresh (N, 16) sensor block (see `SceneIndices.sensors`)."""
     flat = block.ravel()
     return Measurements(
         load=float(flat @ flat),

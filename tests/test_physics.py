@@ -9,43 +9,14 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 
 from coop_manip import analysis
+from coop_manip.calibration import drive_object
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
 from coop_manip.simulation import simulate
-
-
-def _servo_force(scenario, velocity: np.ndarray, seconds: float = 4.0) -> tuple[float, float]:
-    """Drive the object at `velocity` with an external force (robots idle); return the mean
-    force magnitude and the mean contact normal force over the last half."""
-    scene = build_scene(scenario)
-    model, data = scene.model, mujoco.MjData(scene.model)
-    scene.reset(data)
-    body = model.body("object").id
-    qvel = scene.indices.object_qvel
-    integral = np.zeros(2)
-    forces, normals = [], []
-    steps = int(seconds / model.opt.timestep)
-    wrench = np.zeros(6)
-    for k in range(steps):
-        error = velocity - data.qvel[qvel[:2]]
-        integral += error * model.opt.timestep
-        force = 400.0 * error + 4000.0 * integral
-        data.xfrc_applied[body, :2] = force
-        mujoco.mj_step(model, data)
-        if k > steps // 2:
-            forces.append(force.copy())
-            total = 0.0
-            for c in range(data.ncon):
-                mujoco.mj_contactForce(model, data, c, wrench)
-                total += wrench[0]
-            normals.append(total)
-    return float(np.linalg.norm(np.mean(forces, axis=0))), float(np.mean(normals))
 
 
 @pytest.mark.parametrize("heading", [0.0, 90.0, 225.0])
@@ -55,7 +26,7 @@ def test_floor_friction_is_mu_k_M_g(heading: float) -> None:
     scenario = load_scenario("cb-ants")
     mass, mu_k, g = scenario.object.mass, scenario.object.mu_k, scenario.sim.gravity
     direction = np.array([math.cos(math.radians(heading)), math.sin(math.radians(heading))])
-    friction, normal = _servo_force(scenario, 0.2 * direction)
+    friction, normal = drive_object(scenario, 0.2 * direction)
     assert friction == pytest.approx(mu_k * mass * g, rel=0.02)
     assert normal == pytest.approx(mass * g, rel=0.01)
 
@@ -65,7 +36,7 @@ def test_floor_friction_is_independent_of_speed() -> None:
     scenario = load_scenario("cb-ants", ["object.mu_k=0.3"])
     expected = 0.3 * scenario.object.mass * scenario.sim.gravity
     for speed in (0.05, 0.5):
-        friction, _ = _servo_force(scenario, np.array([speed, 0.0]))
+        friction, _ = drive_object(scenario, np.array([speed, 0.0]))
         assert friction == pytest.approx(expected, rel=0.02)
 
 
@@ -75,7 +46,7 @@ def test_platform_resistance_is_viscous_mu_v() -> None:
     scenario = load_scenario("p-ants")
     mu_v = scenario.object.mu_v
     for speed in (0.1, 0.3):
-        resistance, normal = _servo_force(scenario, np.array([speed, 0.0]), seconds=6.0)
+        resistance, normal = drive_object(scenario, np.array([speed, 0.0]), seconds=6.0)
         assert resistance == pytest.approx(mu_v * speed, rel=0.05)
     assert normal == pytest.approx(scenario.object.mass * scenario.sim.gravity, rel=0.02)
 

@@ -14,37 +14,13 @@ import math
 import tempfile
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from coop_manip import analysis
+from coop_manip.calibration import drive_object
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
 from coop_manip.simulation import simulate
-
-
-def servo(scenario, velocity, seconds: float = 4.0) -> tuple[float, float]:
-    """Mean external force that drives the object at `velocity`, and mean normal force."""
-    scene = build_scene(scenario)
-    model, data = scene.model, mujoco.MjData(scene.model)
-    scene.reset(data)
-    body, qvel = model.body("object").id, scene.indices.object_qvel
-    integral, forces, normals, wrench = np.zeros(2), [], [], np.zeros(6)
-    steps = int(seconds / model.opt.timestep)
-    for k in range(steps):
-        error = velocity - data.qvel[qvel[:2]]
-        integral += error * model.opt.timestep
-        data.xfrc_applied[body, :2] = 400.0 * error + 4000.0 * integral
-        mujoco.mj_step(model, data)
-        if k > steps // 2:
-            forces.append(data.xfrc_applied[body, :2].copy())
-            total = 0.0
-            for c in range(data.ncon):
-                mujoco.mj_contactForce(model, data, c, wrench)
-                total += wrench[0]
-            normals.append(total)
-    return float(np.linalg.norm(np.mean(forces, axis=0))), float(np.mean(normals))
 
 
 def row(what: str, predicted: str, measured: str, error: float) -> str:
@@ -59,7 +35,7 @@ def main() -> None:
     for heading in (0, 90, 225):
         for speed in (0.05, 0.5):
             u = np.array([math.cos(math.radians(heading)), math.sin(math.radians(heading))])
-            measured, normal = servo(cb, speed * u)
+            measured, normal = drive_object(cb, speed * u)
             worst = max(worst, abs(measured / friction - 1), key=abs)
     rows.append(
         row("floor friction, 3 directions, 0.05 and 0.5 m/s (worst)",
@@ -70,7 +46,7 @@ def main() -> None:
                     normal / weight - 1))  # fmt: skip
     pa = load_scenario("p-ants")
     for speed in (0.1, 0.3):
-        measured, _ = servo(pa, np.array([speed, 0.0]), seconds=6.0)
+        measured, _ = drive_object(pa, np.array([speed, 0.0]), seconds=6.0)
         expected = pa.object.mu_v * speed
         rows.append(row(f"platform resistance at {speed} m/s", f"mu_v*v = {expected:.3f} N",
                         f"{measured:.3f} N", measured / expected - 1))  # fmt: skip
