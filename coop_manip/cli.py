@@ -233,7 +233,10 @@ def _check_disk_space(scenario: Any, directory: Path) -> None:
 
     ticks = int(scenario.sim.duration * scenario.log.rate) + 1
     needed = estimated_log_bytes(scenario.robots.count, ticks, foxglove=scenario.log.foxglove)
-    free = shutil.disk_usage(directory).free
+    existing = directory.absolute()
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent  # the output folder may not exist yet
+    free = shutil.disk_usage(existing).free
     if needed > free:
         raise BadInput(
             f"the log would need about {needed / 1e9:.3g} GB ({ticks} ticks x "
@@ -280,6 +283,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     name = _scenario_name(args.scenario)
     out = Path(args.out) if args.out else Path(RUNS_DIR) / f"{name}-{scenario.seed}.mcap"
     _check_output(out, args.force)
+    _check_disk_space(scenario, out.parent)
 
     from coop_manip.scene import build_scene  # MuJoCo is imported only here
 
@@ -288,7 +292,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise BadInput(f"scenario cannot be built: {_one_line(exc)}") from None
     _make_directory(out.parent)
-    _check_disk_space(scenario, out.parent)
 
     from coop_manip.simulation import Diverged, Interrupted, StopRequest, bound_warnings, simulate
 

@@ -133,3 +133,18 @@ def test_same_seed_gives_identical_bytes_across_processes(tmp_path: Path) -> Non
     log = read_log(paths[0])
     assert log.scenario["seed"] == "7"
     assert {"mujoco", "numpy", "coop_manip", "format_version"} <= set(log.versions)
+
+
+def test_absurd_sizes_are_refused_up_front(tmp_path: Path, capsys) -> None:
+    """A log that would not fit on the disk, or more robots than the schema allows: one
+    line naming the number, exit 2, nothing written."""
+    out = tmp_path / "huge.mcap"
+    # 5e8 ticks of 10^4 robots: about 700 TB, more than any disk CI will have.
+    status = main(["run", "--set", "sim.duration=1000000", "--set", "log.rate=500",
+                   "--set", "robots.count=10000", "--out", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert status == 2 and "the log would need about" in err and "GB free" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+    assert main(["run", "--set", "robots.count=100000", "--out", str(out)]) == 2
+    assert "robots.count: must be <= 10000, got 100000" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
