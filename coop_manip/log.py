@@ -831,7 +831,8 @@ class LogWriter:
     every channel; ``/scene`` draws force arrows ``force_arrow_scale`` m long per N. Every
     ``flush_interval`` seconds of log time the open chunk is finished and handed to the OS, so
     a process killed outright (``kill -9``) loses at most that much; the rest reads back
-    through ``read_log`` (``complete=False``).
+    through ``read_log`` (``complete=False``). ``foxglove_every = k`` writes ``/scene`` and
+    ``/tf`` on every k-th tick only (they are for display and cost the most to write).
     """
 
     def __init__(
@@ -845,6 +846,7 @@ class LogWriter:
         chunk_size: int = 256 * 1024,
         force_arrow_scale: float = DEFAULT_FORCE_ARROW_SCALE,
         flush_interval: float = 1.0,
+        foxglove_every: int = 1,
     ) -> None:
         import mujoco  # imported here: readers of logs need not load MuJoCo
 
@@ -857,6 +859,7 @@ class LogWriter:
         self._ticks = 0
         self._last_ns = -1
         self._flush_interval_ns = round(flush_interval * 1e9)
+        self._foxglove_every = max(int(foxglove_every), 1)
         self._last_flush_ns = 0
         self._roles: tuple[str, ...] | None = None
         self._roles_json: list[str] = []
@@ -964,7 +967,7 @@ class LogWriter:
                 ),
             ),
         ]
-        if self._foxglove is not None:
+        if self._foxglove is not None and self._ticks % self._foxglove_every == 0:
             scene, tf = self._foxglove.encode(ns, s)
             payloads += [(TOPIC_TF, tf), (TOPIC_SCENE, scene)]
         # every payload is built before the first is added: a failed write adds nothing

@@ -481,6 +481,14 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         "sim.gravity": _key(FLOAT, 9.81, "g, gravitational acceleration.", "m/s^2", gt=0, le=100),
         "log.rate": _key(FLOAT, 50.0, "Logging rate.", "Hz", gt=0, note="<= 1/`sim.timestep`"),
         "log.foxglove": _key(BOOL, True, "Write the Foxglove 3D channels."),
+        "log.foxglove_rate": _key(
+            FLOAT,
+            0.0,
+            "Rate of the Foxglove 3D channels (/scene, /tf), which cost the most to write; "
+            "0: every log tick. Rounded to a whole number of log ticks.",
+            "Hz",
+            ge=0,
+        ),
         "scene.obstacles": _key(
             TABLES,
             (),
@@ -646,6 +654,7 @@ class LogConfig:
 
     rate: float
     foxglove: bool
+    foxglove_rate: float
 
 
 @dataclass(frozen=True)
@@ -992,6 +1001,11 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
     if len(values["sensing.bias"]) != 2:
         raise ScenarioError(
             f"sensing.bias: takes 2 values [x, y], got {_show(raw['sensing.bias'])}"
+        )
+    if values["log.foxglove_rate"] > values["log.rate"] + 1e-9:
+        raise ScenarioError(
+            f"log.foxglove_rate: must be <= log.rate = {values['log.rate']:g} Hz, "
+            f"got {_show(raw['log.foxglove_rate'])}"
         )
     for key in ("control.rate",):
         if values[key] * dt > 1.0 + 1e-9:

@@ -175,6 +175,11 @@ def simulate(
             model_xml=scene.xml,
             geometry=scene_geometry(scene),
             foxglove=scenario.log.foxglove,
+            foxglove_every=(
+                max(round(scenario.log.rate / scenario.log.foxglove_rate), 1)
+                if scenario.log.foxglove_rate > 0
+                else 1
+            ),
         )
         if out is not None
         else None

@@ -652,3 +652,17 @@ def test_corrupt_chunk_reads_the_chunks_before_it(tmp_path: Path) -> None:
         k = len(log.robots["t"])
         assert not log.complete and 0 < k < 100
         np.testing.assert_array_equal(log.robots["t"], stack(samples, "t")[:k])
+
+
+def test_foxglove_channels_at_a_lower_rate(tmp_path) -> None:
+    """log.foxglove_rate = 10 Hz with a 50 Hz log: /scene and /tf on every 5th tick, the
+    state channels on every tick."""
+    from coop_manip.scenario import load_scenario
+    from coop_manip.simulation import simulate
+
+    path = tmp_path / "fox.mcap"
+    scenario = load_scenario("cb-ants", ["sim.duration=2", "log.foxglove_rate=10"])
+    simulate(scenario, out=path, analyse=False)
+    topics = log_summary(path)["topics"]
+    assert topics["/robots/state"]["message_count"] == 101
+    assert topics["/scene"]["message_count"] == topics["/tf"]["message_count"] == 21
