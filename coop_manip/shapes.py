@@ -218,18 +218,7 @@ def perimeter_points(
     """
     if count < 1:
         raise ValueError("count must be >= 1")
-    edges = np.roll(outline, -1, axis=0) - outline
-    lengths = np.linalg.norm(edges, axis=1)
-    cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
-    perimeter = cumulative[-1]
-    origin = _arc_length_ahead(outline, edges, cumulative)
-    fractions = (origin / perimeter + start + np.arange(count) / count) % 1.0
-    s = fractions * perimeter
-    edge = np.clip(np.searchsorted(cumulative, s, side="right") - 1, 0, len(outline) - 1)
-    local = (s - cumulative[edge]) / lengths[edge]
-    points = outline[edge] + local[:, None] * edges[edge]
-    tangent = edges[edge] / lengths[edge][:, None]
-    normals = np.column_stack([tangent[:, 1], -tangent[:, 0]])  # outward for CCW outlines
+    points, normals = _points_at(outline, start + np.arange(count) / count)
     if centrosymmetric:
         imbalance = np.linalg.norm(points.sum(axis=0))
         scale = np.max(np.linalg.norm(outline, axis=1))
@@ -278,7 +267,8 @@ def attachment_points(
 
 
 def _points_at(outline: np.ndarray, fractions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Points at the given arc-length fractions (from the +x point) and outward normals."""
+    """Points at the given arc-length fractions (from the +x point) and outward normals
+    (outward for counter-clockwise outlines)."""
     edges = np.roll(outline, -1, axis=0) - outline
     lengths = np.linalg.norm(edges, axis=1)
     cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
@@ -295,12 +285,7 @@ def _points_at(outline: np.ndarray, fractions: np.ndarray) -> tuple[np.ndarray, 
 def _nearest_on_outline(
     outline: np.ndarray, points: np.ndarray, tolerance: float = 0.01
 ) -> tuple[np.ndarray, np.ndarray]:
-    a = outline[None, :, :]
-    ab = np.roll(outline, -1, axis=0)[None, :, :] - a
-    p = points[:, None, :]
-    t = np.clip(np.sum((p - a) * ab, axis=2) / np.sum(ab * ab, axis=2), 0.0, 1.0)
-    closest = a + t[..., None] * ab
-    distance = np.linalg.norm(p - closest, axis=2)
+    closest, distance = _closest_on_edges(points, outline)
     edge = np.argmin(distance, axis=1)
     rows = np.arange(len(points))
     off = distance[rows, edge]
@@ -310,7 +295,8 @@ def _nearest_on_outline(
             f"robots.points[{k}] is {off[k]:.3g} m from the object's outline (at most "
             f"{tolerance:g} m allowed)"
         )
-    tangent = ab[0, edge] / np.linalg.norm(ab[0, edge], axis=1)[:, None]
+    edges = np.roll(outline, -1, axis=0) - outline
+    tangent = edges[edge] / np.linalg.norm(edges[edge], axis=1)[:, None]
     return closest[rows, edge], np.column_stack([tangent[:, 1], -tangent[:, 0]])
 
 
@@ -364,14 +350,18 @@ def interior_grid(outline: np.ndarray, spacing: float, inset: float) -> np.ndarr
     return grid[inside]
 
 
-def _distance_to_boundary(points: np.ndarray, outline: np.ndarray) -> np.ndarray:
+def _closest_on_edges(points: np.ndarray, outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The closest point of every edge to every point: (M, K, 2) points and (M, K) distances."""
     a = outline[None, :, :]
-    b = np.roll(outline, -1, axis=0)[None, :, :]
+    ab = np.roll(outline, -1, axis=0)[None, :, :] - a
     p = points[:, None, :]
-    ab = b - a
     t = np.clip(np.sum((p - a) * ab, axis=2) / np.sum(ab * ab, axis=2), 0.0, 1.0)
     closest = a + t[..., None] * ab
-    return np.min(np.linalg.norm(p - closest, axis=2), axis=1)
+    return closest, np.linalg.norm(p - closest, axis=2)
+
+
+def _distance_to_boundary(points: np.ndarray, outline: np.ndarray) -> np.ndarray:
+    return np.min(_closest_on_edges(points, outline)[1], axis=1)
 
 
 def counter_clockwise(outline: np.ndarray) -> np.ndarray:

@@ -49,14 +49,14 @@ class Trajectory:
         """The same as plain floats (x, y, vx, vy): the leader calls this every step."""
         t = max(t, 0.0)
         if self.kind == "waypoints":
-            for (x0, y0), (x1, y1), length, duration in self._legs:
-                if t < duration:
-                    s, v = trapezoid(t, length, self.speed, self.acceleration)
-                    ux, uy = (x1 - x0) / length, (y1 - y0) / length
-                    return x0 + s * ux, y0 + s * uy, v * ux, v * uy
-                t -= duration
-            x, y = self.points[-1]
-            return float(x), float(y), 0.0, 0.0
+            leg, local = self._leg_at(t)
+            if leg is None:
+                x, y = self.points[-1]
+                return float(x), float(y), 0.0, 0.0
+            (x0, y0), (x1, y1), length, _ = leg
+            s, v = trapezoid(local, length, self.speed, self.acceleration)
+            ux, uy = (x1 - x0) / length, (y1 - y0) / length
+            return x0 + s * ux, y0 + s * uy, v * ux, v * uy
         s, v = trapezoid(t, math.inf, self.speed, self.acceleration)
         ux, uy = math.cos(self.heading), math.sin(self.heading)
         if self.kind == "line":
@@ -80,16 +80,19 @@ class Trajectory:
         if self.kind == "circle":
             s, _ = trapezoid(max(t, 0.0), math.inf, self.speed, self.acceleration)
             return self.heading + s / self.radius
-        legs = self._legs
-        if not legs:
+        if not self._legs:
             return self.heading
-        t = max(t, 0.0)
-        for (x0, y0), (x1, y1), _, duration in legs:
-            if t < duration:
-                return math.atan2(y1 - y0, x1 - x0)
-            t -= duration
-        (x0, y0), (x1, y1), _, _ = legs[-1]
+        leg, _ = self._leg_at(max(t, 0.0))
+        (x0, y0), (x1, y1), _, _ = leg if leg is not None else self._legs[-1]
         return math.atan2(y1 - y0, x1 - x0)
+
+    def _leg_at(self, t: float) -> tuple[tuple | None, float]:
+        """The waypoint leg under way at time t and the time into it (None once they end)."""
+        for leg in self._legs:
+            if t < leg[3]:
+                return leg, t
+            t -= leg[3]
+        return None, t
 
     @property
     def _legs(self) -> list[tuple[tuple[float, float], tuple[float, float], float, float]]:
