@@ -241,7 +241,9 @@ def _effort_figures(
     magnitude = np.linalg.norm(forces, axis=2)  # (T, N)
     internal = magnitude.sum(axis=1) - np.linalg.norm(forces.sum(axis=1), axis=1)
     velocity = log.robots["contact_velocity"][:ticks]
-    power = np.einsum("tnk,tnk->t", forces, velocity)  # total power the robots put in, W
+    # total power the robots put in, W; a plain product and sum, not einsum, whose SIMD path
+    # (and last bit) depends on the arrays' memory alignment
+    power = np.ascontiguousarray(forces * velocity).sum(axis=(1, 2))
     leader = (magnitude * leading).sum(axis=1)
     figures = {
         "internal_force_mean": float(internal.mean()),

@@ -45,6 +45,7 @@ import numpy as np
 
 from coop_manip import __version__, analysis
 from coop_manip.log import (
+    FORMAT_VERSION,
     STATE_TOPICS,
     TOPIC_SCENE,
     TOPIC_TF,
@@ -460,7 +461,7 @@ class _Recording:
         return Log(
             scenario=dict(sorted(scenario.flat().items())),
             versions={
-                "format_version": "1",
+                "format_version": FORMAT_VERSION,
                 "coop_manip": __version__,
                 "mujoco": mujoco.__version__,
                 "numpy": np.__version__,

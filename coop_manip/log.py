@@ -1,4 +1,4 @@
-"""MCAP run log: the product's data interface (format version "1", see docs/log-format.md).
+"""MCAP run log: the product's data interface (format version "2", see docs/log-format.md).
 
 Write one log per run::
 
@@ -17,13 +17,13 @@ Read it back as numpy arrays (the file may be cut: ``log.complete`` tells)::
     log = read_log("run.mcap")
     log.robots["force_measured"][:, 0, 0]   # leader's measured force, x component, N
 
-Channels are JSON with JSON schemas; ``/scene`` and ``/tf`` are Foxglove's well-known
-``foxglove.SceneUpdate`` / ``foxglove.FrameTransforms`` for the 3D panel.
+Channels are CDR (the ROS 2 wire format) with ``ros2msg`` schemas; ``/scene`` and ``/tf`` are
+Foxglove's well-known ``foxglove_msgs/msg/SceneUpdate`` / ``FrameTransforms`` for the 3D
+panel. Format 1 logs (JSON channels) still read back the same way.
 """
 
 from __future__ import annotations
 
-import copy
 import functools
 import io
 import json
@@ -38,11 +38,12 @@ from typing import IO, Any
 import numpy as np
 import zstandard
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata
+from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from . import __version__
+from .cdr import CDR_LE_HEADER, Layout, Slot, read_strings, schema_text
+from .mcap_writer import ChunkWriter
 from .shapes import counter_clockwise, triangulate
 
 __all__ = [
@@ -59,11 +60,13 @@ __all__ = [
     "LogWriter",
     "SceneGeometry",
     "log_summary",
+    "messages",
     "read_log",
     "schemas",
 ]
 
-FORMAT_VERSION = "1"
+FORMAT_VERSION = "2"
+READABLE_VERSIONS = ("1", "2")  # format 1: JSON channels, read only
 
 TOPIC_OBJECT = "/object/state"
 TOPIC_ROBOTS = "/robots/state"
@@ -85,7 +88,6 @@ _OPCODE_CHUNK = 0x06
 _OPCODE_ATTACHMENT = 0x09
 _OPCODE_METADATA = 0x0C
 
-_SEPARATORS = (",", ":")
 
 # Colours (r, g, b, a) of the Foxglove scene.
 _SLAB_RGBA = (0.85, 0.6, 0.3, 1.0)
@@ -162,417 +164,167 @@ class LogSample:
 
 
 # --------------------------------------------------------------------------------------------
-# JSON schemas
+# Channels: CDR messages with ROS 2 schemas (coop_manip.cdr), laid out once per run
 
-
-def _number(description: str) -> dict[str, Any]:
-    return {"type": "number", "description": description}
-
-
-def _numbers(description: str) -> dict[str, Any]:
-    return {"type": "array", "items": {"type": "number"}, "description": description}
-
-
-def _xy(description: str) -> dict[str, Any]:
-    return {
-        "type": "object",
-        "description": description,
-        "properties": {"x": _number("x component"), "y": _number("y component")},
-        "required": ["x", "y"],
-    }
-
-
-def _xy_per_robot(description: str) -> dict[str, Any]:
-    return {
-        "type": "object",
-        "description": description + "; x[i], y[i] belong to robot id[i]",
-        "properties": {"x": _numbers("x components"), "y": _numbers("y components")},
-        "required": ["x", "y"],
-    }
-
-
-def _message(title: str, description: str, properties: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "title": title,
-        "description": description,
-        "type": "object",
-        "properties": properties,
-        "required": list(properties),
-    }
-
-
-_TIME_S = _number("simulation time, s")
-
-OBJECT_STATE_SCHEMA = _message(
-    "coop_manip.ObjectState",
-    "Pose and velocity of the carried object's centre, world frame.",
-    {
-        "t": _TIME_S,
-        "position": _xy("object centre position, m"),
-        "yaw": _number("object yaw about +z, rad"),
-        "velocity": _xy("object centre velocity, m/s"),
-        "omega": _number("object yaw rate, rad/s"),
-    },
-)
-
-ROBOTS_STATE_SCHEMA = _message(
-    "coop_manip.RobotsState",
-    "Per-robot state, world frame; every array is indexed by robot (index 0 = robot id 1 = "
-    "leader).",
-    {
-        "t": _TIME_S,
-        "id": {"type": "array", "items": {"type": "integer"}, "description": "robot ids"},
-        "role": {
-            "type": "array",
-            "items": {"type": "string"},
-            "description": "robot roles: leader or follower",
-        },
-        "force_command": _xy_per_robot("commanded force, N"),
-        "force_measured": _xy_per_robot(
-            "wrist force/torque sensor: force the robot applies to the object, N"
-        ),
-        "contact_velocity": _xy_per_robot("velocity of the robot's attachment point, m/s"),
-        "torque_command": _numbers("commanded yaw torque, N m (only the leader's is nonzero)"),
-        "position": _xy_per_robot("robot base centre position, m"),
-        "yaw": _numbers("robot base yaw, rad"),
-    },
-)
-
-LEADER_REFERENCE_SCHEMA = _message(
-    "coop_manip.LeaderReference",
-    "The leader's reference for the object centre, world frame.",
-    {
-        "t": _TIME_S,
-        "position": _xy("reference position, m"),
-        "velocity": _xy("reference velocity, m/s"),
-    },
-)
-
-
-# Foxglove's well-known schemas, rebuilt from their published definitions
-# (https://docs.foxglove.dev/docs/visualization/message-schemas).
-
-
-def _fg(title: str, description: str, properties: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "title": title,
-        "description": description,
-        "type": "object",
-        "properties": properties,
-        "required": list(properties),
-    }
-
-
-def _fg_time(description: str) -> dict[str, Any]:
-    return {
-        "type": "object",
-        "title": "time",
-        "description": description,
-        "properties": {
-            "sec": {"type": "integer", "minimum": 0},
-            "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
-        },
-        "required": ["sec", "nsec"],
-    }
-
-
-def _fg_duration(description: str) -> dict[str, Any]:
-    return {
-        "type": "object",
-        "title": "duration",
-        "description": description,
-        "properties": {
-            "sec": {"type": "integer"},
-            "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
-        },
-        "required": ["sec", "nsec"],
-    }
-
-
-def _fg_vector3(description: str) -> dict[str, Any]:
-    return _fg(
-        "foxglove.Vector3",
-        description,
-        {a: _number(f"{a} coordinate length") for a in "xyz"},
-    )
-
-
-def _fg_point3(description: str) -> dict[str, Any]:
-    return _fg(
-        "foxglove.Point3", description, {a: _number(f"{a} coordinate position") for a in "xyz"}
-    )
-
-
-def _fg_quaternion(description: str) -> dict[str, Any]:
-    return _fg("foxglove.Quaternion", description, {a: _number(f"{a} value") for a in "xyzw"})
-
-
-def _fg_pose(description: str) -> dict[str, Any]:
-    return _fg(
-        "foxglove.Pose",
-        description,
-        {
-            "position": _fg_vector3("Point denoting position in 3D space"),
-            "orientation": _fg_quaternion("Quaternion denoting orientation in 3D space"),
-        },
-    )
-
-
-def _fg_color(description: str) -> dict[str, Any]:
-    return _fg(
-        "foxglove.Color",
-        description,
-        {
-            "r": _number("Red value between 0 and 1"),
-            "g": _number("Green value between 0 and 1"),
-            "b": _number("Blue value between 0 and 1"),
-            "a": _number("Alpha value between 0 and 1"),
-        },
-    )
-
-
-def _fg_array(items: dict[str, Any], description: str) -> dict[str, Any]:
-    return {"type": "array", "items": items, "description": description}
-
-
-def _fg_enum(title: str, description: str, values: Sequence[tuple[str, int]]) -> dict[str, Any]:
-    # Foxglove writes enums as oneOf consts; "type" is added so stricter parsers accept it too.
-    return {
-        "title": title,
-        "description": description,
-        "type": "integer",
-        "oneOf": [{"title": name, "const": value} for name, value in values],
-    }
-
-
-def _fg_bool(description: str) -> dict[str, Any]:
-    return {"type": "boolean", "description": description}
-
-
-def _fg_string(description: str) -> dict[str, Any]:
-    return {"type": "string", "description": description}
-
-
-def _fg_scene_entity() -> dict[str, Any]:
-    pose = _fg_pose
-    color = _fg_color
-    indices = _fg_array({"type": "integer", "minimum": 0}, "Indices into points and colors")
-    arrow = _fg(
-        "foxglove.ArrowPrimitive",
-        "A primitive representing an arrow",
-        {
-            "pose": pose("Position of the arrow's tail; identity orientation points along +x"),
-            "shaft_length": _number("Length of the arrow shaft"),
-            "shaft_diameter": _number("Diameter of the arrow shaft"),
-            "head_length": _number("Length of the arrow head"),
-            "head_diameter": _number("Diameter of the arrow head"),
-            "color": color("Color of the arrow"),
-        },
-    )
-    cube = _fg(
-        "foxglove.CubePrimitive",
-        "A primitive representing a cube or rectangular prism",
-        {
-            "pose": pose("Position of the center of the cube and orientation of the cube"),
-            "size": _fg_vector3("Size of the cube along each axis"),
-            "color": color("Color of the cube"),
-        },
-    )
-    sphere = _fg(
-        "foxglove.SpherePrimitive",
-        "A primitive representing a sphere or ellipsoid",
-        {
-            "pose": pose("Position of the center of the sphere and orientation of the sphere"),
-            "size": _fg_vector3("Size (diameter) of the sphere along each axis"),
-            "color": color("Color of the sphere"),
-        },
-    )
-    cylinder = _fg(
-        "foxglove.CylinderPrimitive",
-        "A primitive representing a cylinder, elliptic cylinder, or truncated cone",
-        {
-            "pose": pose("Position of the center of the cylinder; flat faces normal to z"),
-            "size": _fg_vector3("Size of the cylinder's bounding box"),
-            "bottom_scale": _number("0-1, ratio of the bottom face diameter to the bounding box"),
-            "top_scale": _number("0-1, ratio of the top face diameter to the bounding box"),
-            "color": color("Color of the cylinder"),
-        },
-    )
-    line = _fg(
-        "foxglove.LinePrimitive",
-        "A primitive representing a series of points connected by lines",
-        {
-            "type": _fg_enum(
-                "foxglove.LineType",
-                "Drawing primitive to use for lines",
-                [("LINE_STRIP", 0), ("LINE_LOOP", 1), ("LINE_LIST", 2)],
-            ),
-            "pose": pose("Origin of lines relative to reference frame"),
-            "thickness": _number("Line thickness"),
-            "scale_invariant": _fg_bool("thickness in screen pixels (true) or world units"),
-            "points": _fg_array(_fg_point3("A point in 3D space"), "Points along the line"),
-            "color": color("Solid color of the whole line; ignored if colors is non-empty"),
-            "colors": _fg_array(color("A color in RGBA format"), "Per-point colors"),
-            "indices": indices,
-        },
-    )
-    triangles = _fg(
-        "foxglove.TriangleListPrimitive",
-        "A primitive representing a set of triangles or a surface tiled by triangles",
-        {
-            "pose": pose("Origin of triangles relative to reference frame"),
-            "points": _fg_array(_fg_point3("A point in 3D space"), "Vertices, as triples"),
-            "color": color("Solid color of the whole shape; ignored if colors is non-empty"),
-            "colors": _fg_array(color("A color in RGBA format"), "Per-vertex colors"),
-            "indices": indices,
-        },
-    )
-    text = _fg(
-        "foxglove.TextPrimitive",
-        "A primitive representing a text label",
-        {
-            "pose": pose("Position of the center of the text box and orientation of the text"),
-            "billboard": _fg_bool("Whether the text always faces the camera"),
-            "font_size": _number("Font size (height of one line of text)"),
-            "scale_invariant": _fg_bool("font_size in screen pixels (true) or world units"),
-            "color": color("Color of the text"),
-            "text": _fg_string("Text"),
-        },
-    )
-    model = _fg(
-        "foxglove.ModelPrimitive",
-        "A primitive representing a 3D model file loaded from an external URL or embedded data",
-        {
-            "pose": pose("Origin of model relative to reference frame"),
-            "scale": _fg_vector3("Scale factor to apply to the model along each axis"),
-            "color": color("Solid color to use for the whole model if override_color is true"),
-            "override_color": _fg_bool("Whether to use color instead of embedded materials"),
-            "url": _fg_string("URL pointing to model file"),
-            "media_type": _fg_string("Media type of embedded model (e.g. model/gltf-binary)"),
-            "data": {
-                "type": "string",
-                "contentEncoding": "base64",
-                "description": "Embedded model",
-            },
-        },
-    )
-    key_value = _fg(
-        "foxglove.KeyValuePair",
-        "A key with its associated value",
-        {"key": _fg_string("Key"), "value": _fg_string("Value")},
-    )
-    return _fg(
-        "foxglove.SceneEntity",
-        "A visual element in a 3D scene, composed of primitives sharing one frame of reference",
-        {
-            "timestamp": _fg_time("Timestamp of the entity"),
-            "frame_id": _fg_string("Frame of reference"),
-            "id": _fg_string("Identifier; replaces any prior entity on the topic with this id"),
-            "lifetime": _fg_duration("Time after which the entity is removed; zero = never"),
-            "frame_locked": _fg_bool("Whether the entity follows frame_id as it moves"),
-            "metadata": _fg_array(key_value, "Additional user-provided metadata"),
-            "arrows": _fg_array(arrow, "Arrow primitives"),
-            "cubes": _fg_array(cube, "Cube primitives"),
-            "spheres": _fg_array(sphere, "Sphere primitives"),
-            "cylinders": _fg_array(cylinder, "Cylinder primitives"),
-            "lines": _fg_array(line, "Line primitives"),
-            "triangles": _fg_array(triangles, "Triangle list primitives"),
-            "texts": _fg_array(text, "Text primitives"),
-            "models": _fg_array(model, "Model primitives"),
-        },
-    )
-
-
-SCENE_UPDATE_SCHEMA = _fg(
-    "foxglove.SceneUpdate",
-    "An update to the entities displayed in a 3D scene",
-    {
-        "deletions": _fg_array(
-            _fg(
-                "foxglove.SceneEntityDeletion",
-                "Command to remove previously published entities",
-                {
-                    "timestamp": _fg_time("Only matching entities earlier than this are deleted"),
-                    "type": _fg_enum(
-                        "foxglove.SceneEntityDeletionType",
-                        "Type of deletion action to perform",
-                        [("MATCHING_ID", 0), ("ALL", 1)],
-                    ),
-                    "id": _fg_string("Identifier which must match if type is MATCHING_ID"),
-                },
-            ),
-            "Scene entities to delete",
-        ),
-        "entities": _fg_array(_fg_scene_entity(), "Scene entities to add or replace"),
-    },
-)
-
-FRAME_TRANSFORMS_SCHEMA = _fg(
-    "foxglove.FrameTransforms",
-    "An array of FrameTransform messages",
-    {
-        "transforms": _fg_array(
-            _fg(
-                "foxglove.FrameTransform",
-                "A transform between two reference frames in 3D space",
-                {
-                    "timestamp": _fg_time("Timestamp of transform"),
-                    "parent_frame_id": _fg_string("Name of the parent frame"),
-                    "child_frame_id": _fg_string("Name of the child frame"),
-                    "translation": _fg_vector3("Translation component of the transform"),
-                    "rotation": _fg_quaternion("Rotation component of the transform"),
-                },
-            ),
-            "Array of transforms",
-        )
-    },
-)
-
-# topic -> (schema name, JSON schema)
-_CHANNELS: dict[str, tuple[str, dict[str, Any]]] = {
-    TOPIC_OBJECT: ("coop_manip.ObjectState", OBJECT_STATE_SCHEMA),
-    TOPIC_ROBOTS: ("coop_manip.RobotsState", ROBOTS_STATE_SCHEMA),
-    TOPIC_REFERENCE: ("coop_manip.LeaderReference", LEADER_REFERENCE_SCHEMA),
-    TOPIC_SCENE: ("foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA),
-    TOPIC_TF: ("foxglove.FrameTransforms", FRAME_TRANSFORMS_SCHEMA),
+# topic -> message type (its ros2msg schema is coop_manip.cdr.schema_text of it)
+_CHANNELS: dict[str, str] = {
+    TOPIC_OBJECT: "coop_manip/ObjectState",
+    TOPIC_ROBOTS: "coop_manip/RobotsState",
+    TOPIC_REFERENCE: "coop_manip/LeaderReference",
+    TOPIC_TF: "foxglove_msgs/FrameTransforms",
+    TOPIC_SCENE: "foxglove_msgs/SceneUpdate",
 }
+_MESSAGE_ENCODING = "cdr"
+_SCHEMA_ENCODING = "ros2msg"
 
 
-def schemas() -> dict[str, tuple[str, dict[str, Any]]]:
-    """Topic -> (schema name, JSON schema) for every channel of the format (a deep copy)."""
-    return copy.deepcopy(_CHANNELS)
+def schemas() -> dict[str, tuple[str, str]]:
+    """Topic -> (schema name, ros2msg schema text) for every channel of the format."""
+    return {topic: (name, schema_text(name)) for topic, name in _CHANNELS.items()}
+
+
+def _xy(name: str, count: int | None = None) -> dict[str, Any]:
+    """A Vector2 (count None) or Vectors2 of slots `name_x`, `name_y`."""
+    if count is None:
+        return {"x": Slot(name + "_x"), "y": Slot(name + "_y")}
+    return {"x": [Slot(name + "_x")] * count, "y": [Slot(name + "_y")] * count}
+
+
+def _object_layout(lead: int) -> Layout:
+    value = {
+        "t": Slot("t"),
+        "position": _xy("position"),
+        "yaw": Slot("yaw"),
+        "velocity": _xy("velocity"),
+        "omega": Slot("omega"),
+    }
+    return Layout(_CHANNELS[TOPIC_OBJECT], value, lead=lead)
+
+
+def _reference_layout(lead: int) -> Layout:
+    value = {"t": Slot("t"), "position": _xy("position"), "velocity": _xy("velocity")}
+    return Layout(_CHANNELS[TOPIC_REFERENCE], value, lead=lead)
+
+
+def _robots_layout(n: int, ids: Sequence[int] | None, roles: Sequence[str], lead: int) -> Layout:
+    """`ids` None makes the ids slots (for reading); the roles come last, so that every
+    number sits at the same place whatever the roles' lengths."""
+    value: dict[str, Any] = {
+        "t": Slot("t"),
+        "id": [Slot("id")] * n if ids is None else list(ids),
+        "torque_command": [Slot("torque_command")] * n,
+        "yaw": [Slot("yaw")] * n,
+        "role": list(roles),
+    }
+    for name in _ROBOT_VECTORS:
+        value[name] = _xy(name, n)
+    return Layout(_CHANNELS[TOPIC_ROBOTS], value, lead=lead)
+
+
+def _time_value() -> dict[str, Slot]:
+    return {"sec": Slot("sec"), "nanosec": Slot("nanosec")}
+
+
+def _xyz(x: Any, y: Any, z: Any) -> dict[str, Any]:
+    return {"x": x, "y": y, "z": z}
+
+
+def _rgba(c: Sequence[Any]) -> dict[str, Any]:
+    return {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
+
+
+def _yaw_pose(prefix: str, z: float) -> dict[str, Any]:
+    """A pose at (prefix_x, prefix_y, z) turned by a yaw (quaternion prefix_qz, prefix_qw)."""
+    return {
+        "position": _xyz(Slot(prefix + "_x"), Slot(prefix + "_y"), z),
+        "orientation": {"x": 0.0, "y": 0.0, "z": Slot(prefix + "_qz"), "w": Slot(prefix + "_qw")},
+    }
+
+
+def _scene_layout(g: SceneGeometry, lead: int) -> Layout:
+    """/scene: the slab (outline and faces) and per robot a cylinder and a force arrow."""
+    half = g.thickness / 2
+    outline = counter_clockwise(g.outline)
+    k = len(outline)
+    top = [_xyz(x, y, half) for x, y in outline.tolist()]
+    bottom = [_xyz(x, y, -half) for x, y in outline.tolist()]
+    points: list[dict[str, float]] = []
+    for a, b, c in triangulate(outline).tolist():
+        points += [top[a], top[b], top[c], bottom[a], bottom[c], bottom[b]]
+    for i in range(k):  # side walls, outward facing
+        j = (i + 1) % k
+        points += [bottom[i], bottom[j], top[j], bottom[i], top[j], top[i]]
+    edge = [_xyz(x, y, half + 0.001) for x, y in outline.tolist()]
+    slab = {
+        "timestamp": _time_value(),
+        "frame_id": WORLD_FRAME,
+        "id": "object",
+        "lines": [
+            {
+                "type": 1,  # LINE_LOOP
+                "pose": _yaw_pose("object", g.height),
+                "thickness": 2.0,
+                "scale_invariant": True,
+                "points": edge,
+                "color": _rgba(_SLAB_EDGE_RGBA),
+            }
+        ],
+        "triangles": [
+            {"pose": _yaw_pose("object", g.height), "points": points, "color": _rgba(_SLAB_RGBA)}
+        ],
+    }
+    arrow_z = g.height + half + 0.005  # just above the slab top
+    cylinder_height = max(g.height, 0.02)
+    robots = [
+        {
+            "timestamp": _time_value(),
+            "frame_id": WORLD_FRAME,
+            "id": f"robot_{rid}",
+            "arrows": [
+                {
+                    "pose": _yaw_pose("arrow", arrow_z),
+                    "shaft_length": Slot("shaft_length"),
+                    "shaft_diameter": 0.25 * g.robot_radius,
+                    "head_length": Slot("head_length"),
+                    "head_diameter": 0.5 * g.robot_radius,
+                    "color": _rgba(_ARROW_RGBA),
+                }
+            ],
+            "cylinders": [
+                {
+                    "pose": _yaw_pose("robot", cylinder_height / 2),
+                    "size": _xyz(2 * g.robot_radius, 2 * g.robot_radius, cylinder_height),
+                    "bottom_scale": 1.0,
+                    "top_scale": 1.0,
+                    "color": _rgba((Slot("r"), Slot("g"), Slot("b"), 1.0)),
+                }
+            ],
+        }
+        for rid in g.robot_ids
+    ]
+    return Layout(_CHANNELS[TOPIC_SCENE], {"entities": [slab, *robots]}, lead=lead)
+
+
+def _tf_layout(g: SceneGeometry, lead: int) -> Layout:
+    """/tf: world -> object, and world -> robot_<id> for every robot."""
+
+    def transform(child: str, prefix: str, z: float) -> dict[str, Any]:
+        pose = _yaw_pose(prefix, z)
+        return {
+            "timestamp": _time_value(),
+            "parent_frame_id": WORLD_FRAME,
+            "child_frame_id": child,
+            "translation": pose["position"],
+            "rotation": pose["orientation"],
+        }
+
+    transforms = [transform(OBJECT_FRAME, "object", g.height)]
+    transforms += [transform(f"robot_{rid}", "robot", 0.0) for rid in g.robot_ids]
+    return Layout(_CHANNELS[TOPIC_TF], {"transforms": transforms}, lead=lead)
 
 
 # --------------------------------------------------------------------------------------------
 # Writer helpers
-
-
-def _dumps(obj: Any) -> bytes:
-    """Compact JSON; non-finite floats (which JSON cannot hold) become null."""
-    try:
-        return json.dumps(obj, separators=_SEPARATORS, allow_nan=False).encode()
-    except ValueError:
-        return json.dumps(_finite_or_none(obj), separators=_SEPARATORS).encode()
-
-
-def _finite_or_none(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite_or_none(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite_or_none(v) for v in obj]
-    return obj
-
-
-def _xy_dict(v: np.ndarray) -> dict[str, float]:
-    x, y = v.tolist()
-    return {"x": x, "y": y}
-
-
-def _xy_columns(a: np.ndarray) -> dict[str, list[float]]:
-    x, y = a.T.tolist()
-    return {"x": x, "y": y}
 
 
 def _vec(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -588,230 +340,6 @@ def _time_ns(t: float) -> int:
     return round(t * 1e9)
 
 
-# Placeholders in the Foxglove message templates: a template is produced by json.dumps of the
-# real message structure with marker strings, then the markers become printf conversions, so
-# a tick costs one `%` over a flat tuple instead of building thousands of dicts.
-_F = "\x00f"  # float, 5 decimals (10 um, 1e-5 quaternion): /scene and /tf are for display
-_D = "\x00d"  # integer (Foxglove time fields)
-_ZERO_TIME = {"sec": 0, "nsec": 0}
-
-
-def _template(obj: Any) -> str:
-    text = json.dumps(obj, separators=_SEPARATORS).replace("%", "%%")
-    return text.replace(json.dumps(_F), "%.5f").replace(json.dumps(_D), "%d")
-
-
-def _xyz(x: Any, y: Any, z: Any) -> dict[str, Any]:
-    return {"x": x, "y": y, "z": z}
-
-
-def _rgba(c: Sequence[Any]) -> dict[str, Any]:
-    return {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
-
-
-def _yaw_pose(x: Any, y: Any, z: Any) -> dict[str, Any]:
-    return {"position": _xyz(x, y, z), "orientation": {"x": 0.0, "y": 0.0, "z": _F, "w": _F}}
-
-
-def _entity(entity_id: str, **primitives: list[Any]) -> dict[str, Any]:
-    entity: dict[str, Any] = {
-        "timestamp": {"sec": _D, "nsec": _D},
-        "frame_id": WORLD_FRAME,
-        "id": entity_id,
-        "lifetime": _ZERO_TIME,
-        "frame_locked": False,
-        "metadata": [],
-    }
-    for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts"):
-        entity[kind] = primitives.get(kind, [])
-    entity["models"] = []
-    return entity
-
-
-class _FoxgloveEncoder:
-    """Builds the /scene and /tf messages of a tick from precomputed templates."""
-
-    def __init__(self, geometry: SceneGeometry, force_arrow_scale: float) -> None:
-        g = geometry
-        n = len(g.robot_ids)
-        self.contacts = g.contact_points
-        self.scale = float(force_arrow_scale)
-        half = g.thickness / 2
-        outline = counter_clockwise(g.outline)
-        k = len(outline)
-        top = [_xyz(x, y, half) for x, y in outline.tolist()]
-        bottom = [_xyz(x, y, -half) for x, y in outline.tolist()]
-        points: list[dict[str, float]] = []
-        for a, b, c in triangulate(outline).tolist():
-            points += [top[a], top[b], top[c], bottom[a], bottom[c], bottom[b]]
-        for i in range(k):  # side walls, outward facing
-            j = (i + 1) % k
-            points += [bottom[i], bottom[j], top[j], bottom[i], top[j], top[i]]
-        edge = [_xyz(x, y, half + 0.001) for x, y in outline.tolist()]
-        slab = _entity(
-            "object",
-            lines=[
-                {
-                    "type": 1,  # LINE_LOOP
-                    "pose": _yaw_pose(_F, _F, g.height),
-                    "thickness": 2.0,
-                    "scale_invariant": True,
-                    "points": edge,
-                    "color": _rgba(_SLAB_EDGE_RGBA),
-                    "colors": [],
-                    "indices": [],
-                }
-            ],
-            triangles=[
-                {
-                    "pose": _yaw_pose(_F, _F, g.height),
-                    "points": points,
-                    "color": _rgba(_SLAB_RGBA),
-                    "colors": [],
-                    "indices": [],
-                }
-            ],
-        )
-        arrow_z = g.height + half + 0.005  # just above the slab top
-        cyl_height = max(g.height, 0.02)
-        robots = [
-            _entity(
-                f"robot_{rid}",
-                arrows=[
-                    {
-                        "pose": _yaw_pose(_F, _F, arrow_z),
-                        "shaft_length": _F,
-                        "shaft_diameter": 0.25 * g.robot_radius,
-                        "head_length": _F,
-                        "head_diameter": 0.5 * g.robot_radius,
-                        "color": _rgba(_ARROW_RGBA),
-                    }
-                ],
-                cylinders=[
-                    {
-                        "pose": _yaw_pose(_F, _F, cyl_height / 2),
-                        "size": _xyz(2 * g.robot_radius, 2 * g.robot_radius, cyl_height),
-                        "bottom_scale": 1.0,
-                        "top_scale": 1.0,
-                        "color": _rgba((_F, _F, _F, 1.0)),
-                    }
-                ],
-            )
-            for rid in g.robot_ids
-        ]
-        self.scene_template = (
-            '{"deletions":[],"entities":[' + ",".join(_template(e) for e in [slab, *robots]) + "]}"
-        )
-        transform = {
-            "timestamp": {"sec": _D, "nsec": _D},
-            "parent_frame_id": WORLD_FRAME,
-            "child_frame_id": OBJECT_FRAME,
-            "translation": _xyz(_F, _F, g.height),
-            "rotation": {"x": 0.0, "y": 0.0, "z": _F, "w": _F},
-        }
-        parts = [_template(transform)]
-        for rid in g.robot_ids:
-            transform["child_frame_id"] = f"robot_{rid}"
-            transform["translation"] = _xyz(_F, _F, 0.0)
-            parts.append(_template(transform))
-        self.tf_template = '{"transforms":[' + ",".join(parts) + "]}"
-        # per-robot values in template order: sec, nsec, arrow x, y, qz, qw, shaft, head,
-        # cylinder x, y, qz, qw, r, g, b; /tf rows: sec, nsec, x, y, qz, qw
-        self._scene_values = np.empty((n, 15))
-        self._tf_values = np.empty((n + 1, 6))
-        self._roles: tuple[str, ...] | None = None
-        self._rgb = np.empty((n, 3))
-
-    def encode(self, ns: int, s: _Checked) -> tuple[bytes, bytes]:
-        sec, nsec = divmod(ns, 1_000_000_000)
-        c, sn = math.cos(s.object_yaw), math.sin(s.object_yaw)
-        ox, oy = s.object_position.tolist()
-        oqz, oqw = math.sin(s.object_yaw / 2), math.cos(s.object_yaw / 2)
-        if s.roles != self._roles:
-            self._roles = s.roles
-            leader = np.array([r == "leader" for r in s.roles], dtype=bool)
-            self._rgb[:] = np.where(leader[:, None], _LEADER_RGB, _FOLLOWER_RGB)
-
-        v = self._scene_values
-        v[:, 0] = sec
-        v[:, 1] = nsec
-        r = self.contacts
-        v[:, 2] = ox + c * r[:, 0] - sn * r[:, 1]  # arrow tail at the attachment point
-        v[:, 3] = oy + sn * r[:, 0] + c * r[:, 1]
-        f = s.force_measured
-        half_angle = 0.5 * np.arctan2(f[:, 1], f[:, 0])
-        v[:, 4] = np.sin(half_angle)
-        v[:, 5] = np.cos(half_angle)
-        length = self.scale * np.hypot(f[:, 0], f[:, 1])
-        v[:, 6] = 0.7 * length  # shaft
-        v[:, 7] = 0.3 * length  # head
-        v[:, 8:10] = s.robot_position
-        half_yaw = 0.5 * s.robot_yaw
-        v[:, 10] = np.sin(half_yaw)
-        v[:, 11] = np.cos(half_yaw)
-        v[:, 12:15] = self._rgb
-
-        w = self._tf_values
-        w[:, 0] = sec
-        w[:, 1] = nsec
-        w[0, 2:] = (ox, oy, oqz, oqw)
-        w[1:, 2:4] = s.robot_position
-        w[1:, 4] = v[:, 10]
-        w[1:, 5] = v[:, 11]
-        if not (np.isfinite(v).all() and np.isfinite(w).all()):
-            np.nan_to_num(v, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-            np.nan_to_num(w, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-
-        slab = [sec, nsec, ox, oy, oqz, oqw, ox, oy, oqz, oqw]
-        if not all(map(math.isfinite, slab)):
-            slab = [x if math.isfinite(x) else 0.0 for x in slab]
-        scene = self.scene_template % tuple(slab + v.ravel().tolist())
-        tf = self.tf_template % tuple(w.ravel().tolist())
-        return scene.encode(), tf.encode()
-
-
-@dataclass
-class _Checked:
-    """A LogSample converted to float64 arrays of the right shapes."""
-
-    t: float
-    object_position: np.ndarray
-    object_yaw: float
-    object_velocity: np.ndarray
-    object_omega: float
-    reference_position: np.ndarray
-    reference_velocity: np.ndarray
-    roles: tuple[str, ...]
-    force_command: np.ndarray
-    force_measured: np.ndarray
-    contact_velocity: np.ndarray
-    torque_command: np.ndarray
-    robot_position: np.ndarray
-    robot_yaw: np.ndarray
-
-
-def _check(s: LogSample, n: int, known_roles: tuple[str, ...] | None) -> _Checked:
-    roles = tuple(s.roles)
-    if roles != known_roles and (len(roles) != n or not all(isinstance(r, str) for r in roles)):
-        raise ValueError(f"LogSample.roles must be {n} strings, got {roles!r}")
-    return _Checked(
-        t=float(s.t),
-        object_position=_vec(s.object_position, (2,), "object_position"),
-        object_yaw=float(s.object_yaw),
-        object_velocity=_vec(s.object_velocity, (2,), "object_velocity"),
-        object_omega=float(s.object_omega),
-        reference_position=_vec(s.reference_position, (2,), "reference_position"),
-        reference_velocity=_vec(s.reference_velocity, (2,), "reference_velocity"),
-        roles=roles,
-        force_command=_vec(s.force_command, (n, 2), "force_command"),
-        force_measured=_vec(s.force_measured, (n, 2), "force_measured"),
-        contact_velocity=_vec(s.contact_velocity, (n, 2), "contact_velocity"),
-        torque_command=_vec(s.torque_command, (n,), "torque_command"),
-        robot_position=_vec(s.robot_position, (n, 2), "robot_position"),
-        robot_yaw=_vec(s.robot_yaw, (n,), "robot_yaw"),
-    )
-
-
 def _string_map(name: str, data: Mapping[str, str]) -> dict[str, str]:
     bad = [k for k, v in data.items() if not isinstance(k, str) or not isinstance(v, str)]
     if bad:
@@ -819,20 +347,63 @@ def _string_map(name: str, data: Mapping[str, str]) -> dict[str, str]:
     return dict(data)
 
 
+# LogSample's per-tick fields: name -> shape of one tick (n = robot count)
+def _tick_shapes(n: int) -> dict[str, tuple[int, ...]]:
+    return {
+        "object_position": (2,),
+        "object_velocity": (2,),
+        "reference_position": (2,),
+        "reference_velocity": (2,),
+        "force_command": (n, 2),
+        "force_measured": (n, 2),
+        "contact_velocity": (n, 2),
+        "torque_command": (n,),
+        "robot_position": (n, 2),
+        "robot_yaw": (n,),
+    }
+
+
+_SCALARS = ("t", "object_yaw", "object_omega")
+
+# The MCAP Message record header (opcode, length, channel, sequence, log and publish times)
+# fills the 31 bytes before the CDR header of a layout row whose lead is 40.
+_LEAD = 40
+_RECORD_START = _LEAD - 4 - 31
+
+
+def _record_header(stride: int) -> np.dtype:
+    return np.dtype(
+        {
+            "names": ["opcode", "length", "channel", "sequence", "log_time", "publish_time"],
+            "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"],
+            "offsets": [_RECORD_START + k for k in (0, 1, 9, 11, 15, 23)],
+            "itemsize": stride,
+        }
+    )
+
+
+def _finite(a: np.ndarray) -> np.ndarray:
+    """Display values: non-finite numbers (a blown-up run) drawn as 0."""
+    return a if np.isfinite(a).all() else np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)
+
+
 # --------------------------------------------------------------------------------------------
 # Writer
 
 
 class LogWriter:
-    """Writes a run to an MCAP file (zstd chunks, JSON messages, log_time = sim time in ns).
+    """Writes a run to an MCAP file (zstd chunks, CDR messages, log_time = sim time in ns).
 
     Use as a context manager: the file is finished (summary and index written) on leaving
     the block, also on an exception or KeyboardInterrupt. Each ``write`` adds one message to
-    every channel; ``/scene`` draws force arrows ``force_arrow_scale`` m long per N. Every
-    ``flush_interval`` seconds of log time the open chunk is finished and handed to the OS, so
-    a process killed outright (``kill -9``) loses at most that much; the rest reads back
-    through ``read_log`` (``complete=False``). ``foxglove_every = k`` writes ``/scene`` and
-    ``/tf`` on every k-th tick only (they are for display and cost the most to write).
+    every channel; ``/scene`` draws force arrows ``force_arrow_scale`` m long per N.
+
+    The ticks are kept in arrays and encoded a block at a time (`coop_manip.cdr`): a block
+    ends, and becomes one chunk of the file, when it reaches ``chunk_size`` bytes, when the
+    roles change, and every ``flush_interval`` seconds of log time, when the chunk is also
+    handed to the OS; so a process killed outright (``kill -9``) loses at most that much and
+    the rest reads back through ``read_log`` (``complete=False``). ``foxglove_every = k``
+    writes ``/scene`` and ``/tf`` on every k-th tick only.
     """
 
     def __init__(
@@ -843,7 +414,7 @@ class LogWriter:
         model_xml: str,
         geometry: SceneGeometry,
         foxglove: bool = True,
-        chunk_size: int = 256 * 1024,
+        chunk_size: int = 4 * 1024 * 1024,
         force_arrow_scale: float = DEFAULT_FORCE_ARROW_SCALE,
         flush_interval: float = 1.0,
         foxglove_every: int = 1,
@@ -853,38 +424,48 @@ class LogWriter:
         scenario_map = _string_map("scenario", scenario)
         self.path = os.fspath(path)
         self.geometry = geometry
-        self._n = len(geometry.robot_ids)
-        self._ids_json = list(geometry.robot_ids)
+        n = self._n = len(geometry.robot_ids)
         self._closed = False
-        self._ticks = 0
+        self._ticks = 0  # ticks written, all blocks
         self._last_ns = -1
         self._flush_interval_ns = round(flush_interval * 1e9)
-        self._foxglove_every = max(int(foxglove_every), 1)
         self._last_flush_ns = 0
+        self._foxglove_every = max(int(foxglove_every), 1)
+        self._scale = float(force_arrow_scale)
         self._roles: tuple[str, ...] | None = None
-        self._roles_json: list[str] = []
-        self._foxglove = _FoxgloveEncoder(geometry, force_arrow_scale) if foxglove else None
+        self._shapes = _tick_shapes(n)
+        self._layouts = {
+            TOPIC_OBJECT: _object_layout(_LEAD),
+            TOPIC_REFERENCE: _reference_layout(_LEAD),
+        }
+        self._robot_layouts: dict[tuple[str, ...], Layout] = {}
+        if foxglove:
+            self._layouts[TOPIC_TF] = _tf_layout(geometry, _LEAD)
+            self._layouts[TOPIC_SCENE] = _scene_layout(geometry, _LEAD)
+        tick_bytes = sum(layout.stride for layout in self._layouts.values()) + 100 * n
+        capacity = int(min(max(chunk_size // tick_bytes, 1), 4096))
+        self._buffer = {name: np.empty((capacity, *shape)) for name, shape in self._shapes.items()}
+        self._buffer |= {name: np.empty(capacity) for name in _SCALARS}
+        self._ns = np.empty(capacity, np.int64)
+        self._fill = 0
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         try:
-            self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-            self._mcap.start(profile="", library=f"coop_manip/{__version__}; {LIBRARY_IDENTIFIER}")
+            self._out = ChunkWriter(self._file, library=f"coop_manip/{__version__}")
             topics = [*STATE_TOPICS, TOPIC_TF, TOPIC_SCENE] if foxglove else list(STATE_TOPICS)
             self._channel: dict[str, int] = {}
             for topic in topics:
-                name, schema = _CHANNELS[topic]
-                schema_id = self._mcap.register_schema(
-                    name=name,
-                    encoding="jsonschema",
-                    data=json.dumps(schema, separators=_SEPARATORS).encode(),
+                name = _CHANNELS[topic]
+                schema_id = self._out.register_schema(
+                    name=name, encoding=_SCHEMA_ENCODING, data=schema_text(name).encode()
                 )
                 meta = {}
                 if topic == TOPIC_SCENE:
-                    meta = {"force_arrow_scale_m_per_N": repr(float(force_arrow_scale))}
-                self._channel[topic] = self._mcap.register_channel(
-                    topic=topic, message_encoding="json", schema_id=schema_id, metadata=meta
+                    meta = {"force_arrow_scale_m_per_N": repr(self._scale)}
+                self._channel[topic] = self._out.register_channel(
+                    topic, _MESSAGE_ENCODING, schema_id, meta
                 )
-            self._mcap.add_metadata("scenario", dict(sorted(scenario_map.items())))
-            self._mcap.add_metadata(
+            self._out.add_metadata("scenario", dict(sorted(scenario_map.items())))
+            self._out.add_metadata(
                 "coop_manip",
                 {
                     "format_version": FORMAT_VERSION,
@@ -893,13 +474,7 @@ class LogWriter:
                     "numpy": np.__version__,
                 },
             )
-            self._mcap.add_attachment(
-                create_time=0,
-                log_time=0,
-                name=MODEL_ATTACHMENT,
-                media_type="application/xml",
-                data=model_xml.encode(),
-            )
+            self._out.add_attachment(MODEL_ATTACHMENT, "application/xml", model_xml.encode())
         except BaseException:
             self._closed = True
             self._file.close()
@@ -919,83 +494,198 @@ class LogWriter:
         """Log one tick: one message on every channel, stamped with ``sample.t``."""
         if self._closed:
             raise ValueError(f"LogWriter for {self.path} is closed")
-        s = _check(sample, self._n, self._roles)
-        ns = _time_ns(s.t)
+        roles = tuple(sample.roles)
+        if roles != self._roles and (
+            len(roles) != self._n or not all(isinstance(r, str) for r in roles)
+        ):
+            raise ValueError(f"LogSample.roles must be {self._n} strings, got {roles!r}")
+        # every value is checked before the first is kept: a failed write adds nothing
+        values = {
+            name: _vec(getattr(sample, name), shape, name) for name, shape in self._shapes.items()
+        }
+        scalars = [float(getattr(sample, name)) for name in _SCALARS]
+        ns = _time_ns(scalars[0])
         if ns < self._last_ns:
-            raise ValueError(f"LogSample.t went backwards: {s.t!r} after {self._last_ns / 1e9!r}")
-        if s.roles != self._roles:
-            self._roles, self._roles_json = s.roles, list(s.roles)
-
-        t = s.t
-        payloads = [
-            (
-                TOPIC_OBJECT,
-                _dumps(
-                    {
-                        "t": t,
-                        "position": _xy_dict(s.object_position),
-                        "yaw": s.object_yaw,
-                        "velocity": _xy_dict(s.object_velocity),
-                        "omega": s.object_omega,
-                    }
-                ),
-            ),
-            (
-                TOPIC_ROBOTS,
-                _dumps(
-                    {
-                        "t": t,
-                        "id": self._ids_json,
-                        "role": self._roles_json,
-                        "force_command": _xy_columns(s.force_command),
-                        "force_measured": _xy_columns(s.force_measured),
-                        "contact_velocity": _xy_columns(s.contact_velocity),
-                        "torque_command": s.torque_command.tolist(),
-                        "position": _xy_columns(s.robot_position),
-                        "yaw": s.robot_yaw.tolist(),
-                    }
-                ),
-            ),
-            (
-                TOPIC_REFERENCE,
-                _dumps(
-                    {
-                        "t": t,
-                        "position": _xy_dict(s.reference_position),
-                        "velocity": _xy_dict(s.reference_velocity),
-                    }
-                ),
-            ),
-        ]
-        if self._foxglove is not None and self._ticks % self._foxglove_every == 0:
-            scene, tf = self._foxglove.encode(ns, s)
-            payloads += [(TOPIC_TF, tf), (TOPIC_SCENE, scene)]
-        # every payload is built before the first is added: a failed write adds nothing
-        seq = self._ticks & 0xFFFFFFFF
-        for topic, data in payloads:
-            self._mcap.add_message(
-                self._channel[topic], log_time=ns, data=data, publish_time=ns, sequence=seq
+            raise ValueError(
+                f"LogSample.t went backwards: {scalars[0]!r} after {self._last_ns / 1e9!r}"
             )
-        self._ticks += 1
+        if roles != self._roles:
+            self._end_block()
+            self._roles = roles
+        i = self._fill
+        buffer = self._buffer
+        for name, value in values.items():
+            buffer[name][i] = value
+        for name, value in zip(_SCALARS, scalars, strict=True):
+            buffer[name][i] = value
+        self._ns[i] = ns
+        self._fill = i + 1
         self._last_ns = ns
         if ns - self._last_flush_ns >= self._flush_interval_ns:
-            # Close the chunk and hand it to the OS: a killed run loses at most this much.
-            self._mcap.flush()
+            # Write the chunk and hand it to the OS: a killed run loses at most this much.
+            self._end_block()
+            self._out.flush()
             self._last_flush_ns = ns
+        elif self._fill == len(self._ns):
+            self._end_block()
+
+    def _end_block(self) -> None:
+        """Encode the buffered ticks and write them as one chunk."""
+        rows = self._fill
+        if rows == 0:
+            return
+        first = self._ticks
+        b = {name: array[:rows] for name, array in self._buffer.items()}
+        ns = self._ns[:rows]
+        encoded = {
+            TOPIC_OBJECT: self._layouts[TOPIC_OBJECT].encode(
+                {
+                    "t": b["t"],
+                    "position_x": b["object_position"][:, 0],
+                    "position_y": b["object_position"][:, 1],
+                    "yaw": b["object_yaw"],
+                    "velocity_x": b["object_velocity"][:, 0],
+                    "velocity_y": b["object_velocity"][:, 1],
+                    "omega": b["object_omega"],
+                },
+                rows,
+            ),
+            TOPIC_ROBOTS: self._robots_rows(b, rows),
+            TOPIC_REFERENCE: self._layouts[TOPIC_REFERENCE].encode(
+                {
+                    "t": b["t"],
+                    "position_x": b["reference_position"][:, 0],
+                    "position_y": b["reference_position"][:, 1],
+                    "velocity_x": b["reference_velocity"][:, 0],
+                    "velocity_y": b["reference_velocity"][:, 1],
+                },
+                rows,
+            ),
+        }
+        fox = np.flatnonzero((first + np.arange(rows)) % self._foxglove_every == 0)
+        if TOPIC_SCENE in self._layouts and len(fox):
+            encoded |= self._foxglove_rows(b, ns, fox)
+        # stamp the record headers, then interleave the records tick by tick
+        sequence = (first + np.arange(rows)) & 0xFFFFFFFF
+        tick_of: dict[str, np.ndarray] = {}
+        records: dict[str, tuple[memoryview, int, int]] = {}
+        for topic, block in encoded.items():
+            ticks = fox if topic in (TOPIC_TF, TOPIC_SCENE) else np.arange(rows)
+            layout = (
+                self._robot_layouts[self._roles] if topic == TOPIC_ROBOTS else self._layouts[topic]
+            )
+            header = block.view(_record_header(layout.stride))[:, 0]
+            header["opcode"] = 0x05
+            header["length"] = 22 + layout.size
+            header["channel"] = self._channel[topic]
+            header["sequence"] = sequence[ticks]
+            header["log_time"] = ns[ticks]
+            header["publish_time"] = ns[ticks]
+            tick_of[topic] = ticks
+            records[topic] = (memoryview(block.reshape(-1)), layout.stride, 31 + layout.size)
+        parts: list[memoryview] = []
+        entries: list[tuple[int, int]] = []
+        cursor = dict.fromkeys(encoded, 0)
+        has_fox = np.zeros(rows, bool)
+        has_fox[fox] = True
+        times = ns.tolist()
+        for row in range(rows):
+            for topic in encoded:
+                if topic in (TOPIC_TF, TOPIC_SCENE) and not has_fox[row]:
+                    continue
+                view, stride, length = records[topic]
+                start = cursor[topic] * stride + _RECORD_START
+                parts.append(view[start : start + length])
+                entries.append((self._channel[topic], times[row]))
+                cursor[topic] += 1
+        self._out.add_chunk(parts, entries)
+        self._ticks += rows
+        self._fill = 0
+
+    def _layout(self, topic: str) -> Layout:
+        return self._robot_layouts[self._roles] if topic == TOPIC_ROBOTS else self._layouts[topic]
+
+    def _robots_rows(self, b: dict[str, np.ndarray], rows: int) -> np.ndarray:
+        layout = self._robot_layouts.get(self._roles)
+        if layout is None:
+            layout = _robots_layout(self._n, self.geometry.robot_ids, self._roles, _LEAD)
+            self._robot_layouts[self._roles] = layout
+        values = {
+            "t": b["t"],
+            "torque_command": b["torque_command"],
+            "yaw": b["robot_yaw"],
+            "position_x": b["robot_position"][:, :, 0],
+            "position_y": b["robot_position"][:, :, 1],
+        }
+        for name in ("force_command", "force_measured", "contact_velocity"):
+            values[name + "_x"] = b[name][:, :, 0]
+            values[name + "_y"] = b[name][:, :, 1]
+        return layout.encode(values, rows)
+
+    def _foxglove_rows(
+        self, b: dict[str, np.ndarray], ns: np.ndarray, fox: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """/tf and /scene rows for the ticks `fox` of the block."""
+        rows = len(fox)
+        sec, nanosec = np.divmod(ns[fox], 1_000_000_000)
+        yaw = _finite(b["object_yaw"][fox])
+        position = _finite(b["object_position"][fox])
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        r = self.geometry.contact_points
+        force = _finite(b["force_measured"][fox])
+        half_angle = 0.5 * np.arctan2(force[:, :, 1], force[:, :, 0])
+        length = self._scale * np.hypot(force[:, :, 0], force[:, :, 1])
+        robot = _finite(b["robot_position"][fox])
+        half_yaw = 0.5 * _finite(b["robot_yaw"][fox])
+        leader = np.array([role == "leader" for role in self._roles], dtype=bool)
+        rgb = np.where(leader[:, None], _LEADER_RGB, _FOLLOWER_RGB)
+        common = {
+            "sec": sec,
+            "nanosec": nanosec,
+            "object_x": position[:, 0],
+            "object_y": position[:, 1],
+            "object_qz": np.sin(yaw / 2),
+            "object_qw": np.cos(yaw / 2),
+            "robot_x": robot[:, :, 0],
+            "robot_y": robot[:, :, 1],
+            "robot_qz": np.sin(half_yaw),
+            "robot_qw": np.cos(half_yaw),
+        }
+        scene = (
+            common
+            | {
+                "arrow_x": position[:, :1] + c * r[:, 0] - s * r[:, 1],  # tail at the attachment
+                "arrow_y": position[:, 1:] + s * r[:, 0] + c * r[:, 1],
+                "arrow_qz": np.sin(half_angle),
+                "arrow_qw": np.cos(half_angle),
+                "shaft_length": 0.7 * length,
+                "head_length": 0.3 * length,
+                "r": np.broadcast_to(rgb[:, 0], (rows, self._n)),
+                "g": np.broadcast_to(rgb[:, 1], (rows, self._n)),
+                "b": np.broadcast_to(rgb[:, 2], (rows, self._n)),
+            }
+        )
+        return {
+            TOPIC_TF: self._layouts[TOPIC_TF].encode(common, rows),
+            TOPIC_SCENE: self._layouts[TOPIC_SCENE].encode(scene, rows),
+        }
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Add a metadata record (e.g. ``"summary"`` at the end of the run)."""
         if self._closed:
             raise ValueError(f"LogWriter for {self.path} is closed")
-        self._mcap.add_metadata(name, _string_map(name, data))
+        self._end_block()
+        self._out.add_metadata(name, _string_map(name, data))
 
     def close(self) -> None:
-        """Finish the file (summary section, indexes, footer) and close it. Idempotent."""
+        """Finish the file (the last ticks, summary section, indexes, footer) and close it.
+        Idempotent."""
         if self._closed:
             return
         self._closed = True
         try:
-            self._mcap.finish()
+            self._end_block()
+            self._out.finish()
         finally:
             self._file.close()
 
@@ -1037,7 +727,8 @@ except ImportError:  # pragma: no cover - orjson is a dependency; json is the fa
 
 
 class _Collector:
-    """Accumulates decoded messages of the wanted topics."""
+    """Accumulates the messages of the wanted topics: JSON ones (format 1) decoded one by
+    one, CDR ones (format 2) kept as bytes and decoded all at once by `_assemble`."""
 
     def __init__(self, path: str, wanted: set[str]) -> None:
         self.path = path
@@ -1050,9 +741,14 @@ class _Collector:
         self.ids: list[int] | None = None
         self.extra: dict[str, list[Any]] = {}
         self.counts: dict[str, int] = {}
+        self.encodings: dict[str, str] = {}  # topic -> message encoding
+        self.raw: dict[str, list[bytes]] = {}  # CDR messages per topic, in time order
 
     def add(self, topic: str, log_time: int, data: bytes) -> None:
         if topic not in self.wanted:
+            return
+        if self.encodings.get(topic) == _MESSAGE_ENCODING:
+            self.raw.setdefault(topic, []).append(data)
             return
         try:
             msg = _loads(data)
@@ -1182,6 +878,7 @@ def _read_indexed(
     channels = summary.channels
     counts = summary.statistics.channel_message_counts
     collector.counts = {channels[cid].topic: n for cid, n in sorted(counts.items())}
+    collector.encodings = {ch.topic: ch.message_encoding for ch in channels.values()}
     for ch in channels.values():
         collector.counts.setdefault(ch.topic, 0)
     topics = sorted(t for t in wanted if t in collector.counts)
@@ -1275,6 +972,7 @@ def _read_stream(
         raise LogError(f"{path}: cut before its first complete chunk, no messages to read")
     for ch in channels.values():
         collector.counts.setdefault(ch.topic, 0)
+        collector.encodings[ch.topic] = ch.message_encoding
     messages.sort(key=lambda m: m[0])  # stable: file order within one log time
     for log_time, topic, data in messages:
         collector.add(topic, log_time, data)
@@ -1329,12 +1027,32 @@ def _assemble(path: str, c: _Collector, info: dict[str, Any], complete: bool) ->
     metadata: dict[str, dict[str, str]] = info["metadata"]
     versions = dict(metadata.get("coop_manip", {}))
     version = versions.get("format_version")
-    if version is not None and version != FORMAT_VERSION:
+    if version is not None and version not in READABLE_VERSIONS:
         raise LogError(
             f"{path}: log format version {version!r} is not supported (this reader: "
-            f"{FORMAT_VERSION!r})"
+            f"{', '.join(map(repr, READABLE_VERSIONS))})"
         )
     model = info["attachments"].get(MODEL_ATTACHMENT)
+    if any(c.encodings.get(topic) == _MESSAGE_ENCODING for topic in STATE_TOPICS):
+        groups = _cdr_groups(path, c)
+    else:
+        groups = _json_groups(c)
+    return Log(
+        scenario=dict(metadata.get("scenario", {})),
+        versions=versions,
+        metadata=metadata,
+        model_xml=None if model is None else bytes(model).decode(),
+        object=groups["object"],
+        robots=groups["robots"],
+        reference=groups["reference"],
+        complete=complete,
+        message_counts=dict(c.counts),
+        extra=c.extra,
+    )
+
+
+def _json_groups(c: _Collector) -> dict[str, dict[str, np.ndarray]]:
+    """Format 1: the decoded JSON messages as arrays."""
     o, r, q = c.object, c.robots, c.reference
     n = len(c.ids or [])
     robots: dict[str, np.ndarray] = {
@@ -1346,28 +1064,162 @@ def _assemble(path: str, c: _Collector, info: dict[str, Any], complete: bool) ->
     }
     for key in _ROBOT_VECTORS:  # stored as {x: [N], y: [N]} per message -> (T, N, 2)
         robots[key] = _floats(r[key], (0, 2, n)).transpose(0, 2, 1).copy()
-    return Log(
-        scenario=dict(metadata.get("scenario", {})),
-        versions=versions,
-        metadata=metadata,
-        model_xml=None if model is None else bytes(model).decode(),
-        object={
+    return {
+        "object": {
             "t": _floats(o["t"], (0,)),
             "position": _floats(o["position"], (0, 2)),
             "yaw": _floats(o["yaw"], (0,)),
             "velocity": _floats(o["velocity"], (0, 2)),
             "omega": _floats(o["omega"], (0,)),
         },
-        robots=robots,
-        reference={
+        "robots": robots,
+        "reference": {
             "t": _floats(q["t"], (0,)),
             "position": _floats(q["position"], (0, 2)),
             "velocity": _floats(q["velocity"], (0, 2)),
         },
-        complete=complete,
-        message_counts=dict(c.counts),
-        extra=c.extra,
-    )
+    }
+
+
+def _slots(
+    path: str, topic: str, layout: Layout, messages: list[bytes], length: int | None = None
+) -> dict[str, np.ndarray]:
+    """Decode every message of a topic through its layout (all of them at once)."""
+    need = layout.size if length is None else length
+    for k, message in enumerate(messages):
+        if len(message) < need or (length is None and len(message) != need):
+            raise LogError(
+                f"{path}: bad message {k} on {topic}: {len(message)} bytes, expected "
+                f"{'at least ' if length is not None else ''}{need}"
+            )
+        if message[:4] != CDR_LE_HEADER:
+            raise LogError(f"{path}: bad message {k} on {topic}: not little-endian CDR")
+    return layout.decode(layout.rows_from(messages, length))
+
+
+def _pair(values: dict[str, np.ndarray], name: str, *, per_robot: bool = False) -> np.ndarray:
+    """Slots name_x, name_y -> (T, 2) for a Vector2, (T, N, 2) for a Vectors2 (per robot)."""
+    pair = np.stack([values[name + "_x"], values[name + "_y"]], axis=-1)
+    return np.ascontiguousarray(pair if per_robot else pair[:, 0])
+
+
+def _cdr_groups(path: str, c: _Collector) -> dict[str, dict[str, np.ndarray]]:
+    """Format 2: every CDR message of the state topics decoded at once per topic."""
+    o = _slots(path, TOPIC_OBJECT, _object_layout(8), c.raw.get(TOPIC_OBJECT, []))
+    q = _slots(path, TOPIC_REFERENCE, _reference_layout(8), c.raw.get(TOPIC_REFERENCE, []))
+    messages = c.raw.get(TOPIC_ROBOTS, [])
+    n = struct.unpack_from("<I", messages[0], 12)[0] if messages and len(messages[0]) >= 16 else 0
+    if messages and (
+        len(messages[0]) < 16
+        or n > len(messages[0])
+        or any(m[12:16] != messages[0][12:16] for m in messages)
+    ):
+        raise LogError(f"{path}: the robot count changes between messages on {TOPIC_ROBOTS}")
+    robots = _cdr_robots(path, messages, n) if messages else _no_robots()
+    for topic in (TOPIC_SCENE, TOPIC_TF):
+        if topic in c.raw:
+            c.extra[topic] = _decode_display(topic, c.raw[topic])
+    return {
+        "object": {
+            "t": o["t"][:, 0],
+            "position": _pair(o, "position"),
+            "yaw": o["yaw"][:, 0],
+            "velocity": _pair(o, "velocity"),
+            "omega": o["omega"][:, 0],
+        },
+        "robots": robots,
+        "reference": {
+            "t": q["t"][:, 0],
+            "position": _pair(q, "position"),
+            "velocity": _pair(q, "velocity"),
+        },
+    }
+
+
+def _no_robots() -> dict[str, np.ndarray]:
+    robots = {"t": np.zeros(0), "id": np.zeros(0, np.int64), "role": np.empty((0, 0), "<U8")}
+    robots |= {name: np.zeros((0, 0)) for name in ("torque_command", "yaw")}
+    return robots | {name: np.zeros((0, 0, 2)) for name in _ROBOT_VECTORS}
+
+
+def _cdr_robots(path: str, messages: list[bytes], n: int) -> dict[str, np.ndarray]:
+    layout = _robots_layout(n, None, [], 8)
+    numbers = layout.offsets["role"]  # every number comes before the roles
+    r = _slots(path, TOPIC_ROBOTS, layout, messages, numbers)
+    ids = r["id"].astype(np.int64)
+    if (ids != ids[0]).any():
+        k = int(np.flatnonzero((ids != ids[0]).any(axis=1))[0])
+        raise LogError(f"{path}: robot ids changed at t={r['t'][k, 0]}")
+    known: dict[bytes, tuple[str, ...]] = {}
+    roles = []
+    for message in messages:
+        tail = message[numbers:]
+        if tail not in known:
+            try:
+                known[tail] = tuple(read_strings(message, numbers))
+            except (struct.error, UnicodeDecodeError) as exc:
+                raise LogError(f"{path}: bad roles on {TOPIC_ROBOTS}: {exc}") from None
+            if len(known[tail]) != n:
+                raise LogError(f"{path}: {len(known[tail])} roles for {n} robots")
+        roles.append(known[tail])
+    robots = {
+        "t": r["t"][:, 0],
+        "id": ids[0],
+        "role": np.array(roles, dtype=str),
+        "torque_command": r["torque_command"],
+        "yaw": r["yaw"],
+    }
+    return robots | {name: _pair(r, name, per_robot=True) for name in _ROBOT_VECTORS}
+
+
+@_as_log_error
+def messages(
+    path: str | os.PathLike[str], *, topics: Sequence[str] | None = None
+) -> list[tuple[str, int, dict[str, Any]]]:
+    """Every message (of `topics`, default all) as (topic, log time in ns, message as nested
+    dicts and lists), in log-time order: the raw view of a log, e.g. for Foxglove message
+    paths. CDR messages (format 2) are decoded by the mcap-ros2-support decoder from the
+    schemas in the file, JSON ones (format 1) by json."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    path = os.fspath(path)
+    out = []
+    factory = DecoderFactory()
+    decoders: dict[int, Any] = {}
+    with open(path, "rb") as f:
+        _check_magic(f, path)
+        f.seek(0)
+        reader = make_reader(f, validate_crcs=True)
+        for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+            if channel.message_encoding == "json":
+                out.append((channel.topic, message.log_time, json.loads(message.data)))
+                continue
+            if channel.id not in decoders:
+                decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+            decode = decoders[channel.id]
+            if decode is None:
+                raise LogError(f"{path}: no decoder for {channel.message_encoding!r} messages")
+            out.append((channel.topic, message.log_time, _as_dict(decode(message.data))))
+    return out
+
+
+def _decode_display(topic: str, messages: list[bytes]) -> list[dict[str, Any]]:
+    """/scene and /tf messages as nested dicts, through the mcap-ros2-support decoder."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    name = _CHANNELS[topic]
+    schema = Schema(id=1, name=name, encoding=_SCHEMA_ENCODING, data=schema_text(name).encode())
+    decode = DecoderFactory().decoder_for(_MESSAGE_ENCODING, schema)
+    return [_as_dict(decode(message)) for message in messages]
+
+
+def _as_dict(value: Any) -> Any:
+    if isinstance(value, list):
+        return [_as_dict(v) for v in value]
+    slots = getattr(value, "__slots__", None)
+    if slots is not None and not isinstance(value, (str, bytes)):
+        return {name: _as_dict(getattr(value, name)) for name in slots}
+    return value
 
 
 @_as_log_error

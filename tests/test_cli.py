@@ -305,9 +305,9 @@ def test_inspect_text(logs, capsys):
     text = capsys.readouterr().out
     for expected in (
         "complete",
-        "version 1",
+        "version 2",
         "/robots/state",
-        "coop_manip.RobotsState",
+        "coop_manip/RobotsState",
         "model.xml",
         "robots.count",
         "object.support",
@@ -327,10 +327,10 @@ def test_inspect_json(logs, capsys):
     data = json.loads(captured.out)
     assert captured.err == ""
     assert data["path"] == str(logs["p-ants"]) and data["complete"] is True
-    assert data["channels"]["/robots/state"] == {"schema": "coop_manip.RobotsState", "count": 51}
+    assert data["channels"]["/robots/state"] == {"schema": "coop_manip/RobotsState", "count": 51}
     assert all(c["count"] > 0 for c in data["channels"].values())
     assert data["duration"] == pytest.approx(1.0)
-    assert data["versions"]["format_version"] == "1"
+    assert data["versions"]["format_version"] == "2"
     assert data["scenario"]["robots.count"] == "4"
     assert data["metrics"]["speed"] > 0 and "amplification" in data["metrics"]
 
@@ -343,8 +343,11 @@ def test_inspect_json_non_finite_is_null(logs, capsys, monkeypatch):
     assert json.loads(capsys.readouterr().out)["metrics"] == {"speed": None, "x": None}
 
 
-def test_inspect_cut_file(logs, tmp_path, capsys):
-    data = logs["cb-ants"].read_bytes()
+def test_inspect_cut_file(tmp_path, capsys):
+    # 3 s of log: a chunk per simulated second, so a cut at 60 % keeps whole chunks
+    full = tmp_path / "full.mcap"
+    assert main(["run", "cb-ants", "--set", "sim.duration=3", "--out", str(full), "--quiet"]) == 0
+    data = full.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) * 6 // 10])
     assert main(["inspect", str(cut)]) == 0

@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from pathlib import Path
 
-import jsonschema
 import mujoco
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 import coop_manip
+from coop_manip import cdr
 from coop_manip import log as logmod
 from coop_manip.log import (
     STATE_TOPICS,
@@ -31,6 +31,7 @@ from coop_manip.log import (
 )
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "log-format.md"
+DATA = Path(__file__).resolve().parent / "data"
 
 MODEL_XML = """<mujoco model="log_test">
   <worldbody>
@@ -45,12 +46,13 @@ MODEL_XML = """<mujoco model="log_test">
 
 SCENARIO = {"controller.kind": "cb-ants", "object.mass": "2.0", "robots.n": "3"}
 
-# Required fields of Foxglove's well-known message definitions (foxglove/schemas,
-# schemas/jsonschema/*.json), keyed by the path to the (sub)schema in our registered schemas.
-FOXGLOVE_SCENE_REQUIRED = {
-    (): ["deletions", "entities"],
-    ("deletions",): ["timestamp", "type", "id"],
-    ("entities",): [
+# The fields, in order, of Foxglove's ROS 2 definitions (foxglove/schemas,
+# ros_foxglove_msgs/ros2/*.msg) and of the ROS 2 types they use: CDR is positional, so the
+# order is the wire format.
+FOXGLOVE_FIELDS = {
+    "foxglove_msgs/SceneUpdate": ["deletions", "entities"],
+    "foxglove_msgs/SceneEntityDeletion": ["timestamp", "type", "id"],
+    "foxglove_msgs/SceneEntity": [
         "timestamp",
         "frame_id",
         "id",
@@ -66,8 +68,9 @@ FOXGLOVE_SCENE_REQUIRED = {
         "texts",
         "models",
     ],
-    ("entities", "timestamp"): ["sec", "nsec"],
-    ("entities", "arrows"): [
+    "builtin_interfaces/Time": ["sec", "nanosec"],
+    "builtin_interfaces/Duration": ["sec", "nanosec"],
+    "foxglove_msgs/ArrowPrimitive": [
         "pose",
         "shaft_length",
         "shaft_diameter",
@@ -75,14 +78,16 @@ FOXGLOVE_SCENE_REQUIRED = {
         "head_diameter",
         "color",
     ],
-    ("entities", "arrows", "pose"): ["position", "orientation"],
-    ("entities", "arrows", "pose", "position"): ["x", "y", "z"],
-    ("entities", "arrows", "pose", "orientation"): ["x", "y", "z", "w"],
-    ("entities", "arrows", "color"): ["r", "g", "b", "a"],
-    ("entities", "cubes"): ["pose", "size", "color"],
-    ("entities", "spheres"): ["pose", "size", "color"],
-    ("entities", "cylinders"): ["pose", "size", "bottom_scale", "top_scale", "color"],
-    ("entities", "lines"): [
+    "geometry_msgs/Pose": ["position", "orientation"],
+    "geometry_msgs/Point": ["x", "y", "z"],
+    "geometry_msgs/Vector3": ["x", "y", "z"],
+    "geometry_msgs/Quaternion": ["x", "y", "z", "w"],
+    "foxglove_msgs/Color": ["r", "g", "b", "a"],
+    "foxglove_msgs/KeyValuePair": ["key", "value"],
+    "foxglove_msgs/CubePrimitive": ["pose", "size", "color"],
+    "foxglove_msgs/SpherePrimitive": ["pose", "size", "color"],
+    "foxglove_msgs/CylinderPrimitive": ["pose", "size", "bottom_scale", "top_scale", "color"],
+    "foxglove_msgs/LinePrimitive": [
         "type",
         "pose",
         "thickness",
@@ -92,9 +97,16 @@ FOXGLOVE_SCENE_REQUIRED = {
         "colors",
         "indices",
     ],
-    ("entities", "triangles"): ["pose", "points", "color", "colors", "indices"],
-    ("entities", "texts"): ["pose", "billboard", "font_size", "scale_invariant", "color", "text"],
-    ("entities", "models"): [
+    "foxglove_msgs/TriangleListPrimitive": ["pose", "points", "color", "colors", "indices"],
+    "foxglove_msgs/TextPrimitive": [
+        "pose",
+        "billboard",
+        "font_size",
+        "scale_invariant",
+        "color",
+        "text",
+    ],
+    "foxglove_msgs/ModelPrimitive": [
         "pose",
         "scale",
         "color",
@@ -103,12 +115,14 @@ FOXGLOVE_SCENE_REQUIRED = {
         "media_type",
         "data",
     ],
-}
-FOXGLOVE_TF_REQUIRED = {
-    (): ["transforms"],
-    ("transforms",): ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
-    ("transforms", "translation"): ["x", "y", "z"],
-    ("transforms", "rotation"): ["x", "y", "z", "w"],
+    "foxglove_msgs/FrameTransforms": ["transforms"],
+    "foxglove_msgs/FrameTransform": [
+        "timestamp",
+        "parent_frame_id",
+        "child_frame_id",
+        "translation",
+        "rotation",
+    ],
 }
 
 
@@ -169,35 +183,17 @@ def stack(samples: list[LogSample], name: str) -> np.ndarray:
     return np.array([getattr(s, name) for s in samples], dtype=float)
 
 
-def subschema(schema: dict, path: tuple[str, ...]) -> dict:
-    for key in path:
-        schema = schema["properties"][key]
-        if schema.get("type") == "array":
-            schema = schema["items"]
-    return schema
-
-
-def foxglove_parse(schema: dict, where: str = "") -> None:
-    """The JSON-schema rules of Foxglove's parser (packages/mcap-support parseJsonSchema.ts)."""
-    assert schema.get("type") == "object", where
-    for name, field in schema["properties"].items():
-        here = f"{where}.{name}"
-        if "oneOf" in field:
-            assert all(isinstance(alt.get("const"), int) for alt in field["oneOf"]), here
-            continue
-        kind = field.get("type")
-        assert kind in ("boolean", "string", "number", "integer", "object", "array"), here
-        if kind == "string":
-            assert field.get("contentEncoding") in (None, "base64"), here
-        elif kind == "object":
-            foxglove_parse(field, here)
-        elif kind == "array":
-            item = field["items"].get("type")
-            assert item in ("boolean", "string", "number", "integer", "object"), (
-                f"{here}: Foxglove rejects arrays of {item!r}"
-            )
-            if item == "object":
-                foxglove_parse(field["items"], here)
+def decoded_messages(path: Path) -> list[tuple[str, object, dict]]:
+    """(topic, mcap message, decoded message as dicts) of every message, decoded by the
+    independent mcap-ros2-support decoder from the schemas in the file; the same as
+    `coop_manip.log.messages` gives."""
+    out = []
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
+            out.append((channel.topic, message, logmod._as_dict(decoded)))
+    assert [(t, m.log_time, d) for t, m, d in out] == logmod.messages(path)
+    return out
 
 
 # Foxglove message-path elements: `.name` with at most one `[index]` (no 2-D arrays).
@@ -221,18 +217,6 @@ def resolve_message_path(message: dict, path: str) -> object:
     return value
 
 
-def validators(path: Path) -> dict[str, jsonschema.protocols.Validator]:
-    with open(path, "rb") as f:
-        summary = make_reader(f, validate_crcs=True).get_summary()
-    out = {}
-    for ch in summary.channels.values():
-        schema = json.loads(summary.schemas[ch.schema_id].data)
-        cls = jsonschema.validators.validator_for(schema)
-        cls.check_schema(schema)
-        out[ch.topic] = cls(schema)
-    return out
-
-
 # --------------------------------------------------------------------------------------------
 # format
 
@@ -247,36 +231,52 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
         summary = reader.get_summary()
         assert summary is not None and summary.statistics is not None
         expected = {
-            TOPIC_OBJECT: "coop_manip.ObjectState",
-            TOPIC_ROBOTS: "coop_manip.RobotsState",
-            TOPIC_REFERENCE: "coop_manip.LeaderReference",
-            TOPIC_SCENE: "foxglove.SceneUpdate",
-            TOPIC_TF: "foxglove.FrameTransforms",
+            TOPIC_OBJECT: "coop_manip/ObjectState",
+            TOPIC_ROBOTS: "coop_manip/RobotsState",
+            TOPIC_REFERENCE: "coop_manip/LeaderReference",
+            TOPIC_SCENE: "foxglove_msgs/SceneUpdate",
+            TOPIC_TF: "foxglove_msgs/FrameTransforms",
         }
         channels = {ch.topic: ch for ch in summary.channels.values()}
         assert set(channels) == set(expected)
         for topic, name in expected.items():
             ch = channels[topic]
-            assert ch.message_encoding == "json"
+            assert ch.message_encoding == "cdr"
             assert summary.schemas[ch.schema_id].name == name
-            assert summary.schemas[ch.schema_id].encoding == "jsonschema"
+            assert summary.schemas[ch.schema_id].encoding == "ros2msg"
             assert summary.statistics.channel_message_counts[ch.id] == len(samples)
-        check = validators(path)
-        seen = dict.fromkeys(expected, 0)
-        for schema, channel, message in reader.iter_messages():
-            decoded = json.loads(message.data)
-            check[channel.topic].validate(decoded)
-            if channel.topic in STATE_TOPICS:  # no undocumented fields
-                assert list(decoded) == list(json.loads(schema.data)["properties"])
-                assert message.log_time == message.publish_time == round(decoded["t"] * 1e9)
-            seen[channel.topic] += 1
-        assert seen == dict.fromkeys(expected, len(samples))
+        assert summary.statistics.message_count == 5 * len(samples)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
         attachments = list(reader.iter_attachments())
 
+    # every message, decoded by an independent CDR decoder, holds the sample's values
+    seen = dict.fromkeys(expected, 0)
+    for topic, message, decoded in decoded_messages(path):
+        s = samples[seen[topic]]
+        seen[topic] += 1
+        assert message.log_time == message.publish_time == round(s.t * 1e9)
+        if topic == TOPIC_OBJECT:
+            assert decoded == {
+                "t": s.t,
+                "position": dict(zip("xy", s.object_position.tolist(), strict=True)),
+                "yaw": s.object_yaw,
+                "velocity": dict(zip("xy", s.object_velocity.tolist(), strict=True)),
+                "omega": s.object_omega,
+            }
+        elif topic == TOPIC_ROBOTS:
+            assert decoded["t"] == s.t and decoded["id"] == list(range(1, n + 1))
+            assert decoded["role"] == list(s.roles)
+            assert decoded["force_measured"]["y"] == s.force_measured[:, 1].tolist()
+            assert decoded["yaw"] == s.robot_yaw.tolist()
+        elif topic == TOPIC_REFERENCE:
+            assert decoded["velocity"] == dict(
+                zip("xy", s.reference_velocity.tolist(), strict=True)
+            )
+    assert seen == dict.fromkeys(expected, len(samples))
+
     assert metadata["scenario"] == SCENARIO
     assert metadata["coop_manip"] == {
-        "format_version": "1",
+        "format_version": "2",
         "coop_manip": coop_manip.__version__,
         "mujoco": mujoco.__version__,
         "numpy": np.__version__,
@@ -287,7 +287,7 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
     log = read_log(path)
     assert log.complete
     assert log.scenario == SCENARIO
-    assert log.versions["format_version"] == "1"
+    assert log.versions["format_version"] == "2"
     assert log.metadata["summary"] == {"success": "true", "ticks": str(len(samples))}
     mujoco.MjModel.from_xml_string(log.model_xml)
     assert log.message_counts == dict.fromkeys(expected, len(samples))
@@ -323,42 +323,53 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
         np.testing.assert_array_equal(r[key], expected_values, err_msg=key)
 
 
-def test_schemas_parse_with_foxglove_rules() -> None:
-    for topic, (name, schema) in logmod.schemas().items():
-        assert schema["title"] == name, topic
-        foxglove_parse(schema, topic)
-    nested = {"type": "object", "properties": {"f": {"type": "array", "items": {"type": "array"}}}}
-    with pytest.raises(AssertionError):  # the rule that rules out [[fx, fy], ...]
-        foxglove_parse(nested)
+def test_format_1_logs_still_read(tmp_path: Path) -> None:
+    """A log written by format 1 (JSON channels; tests/data, a 0.4 s hand-over run) reads
+    back to the arrays it gave when it was written."""
+    log = read_log(DATA / "format-v1.mcap")
+    assert log.versions["format_version"] == "1" and log.complete
+    expected = np.load(DATA / "format-v1.npz")
+    for group in ("object", "robots", "reference"):
+        for key, value in getattr(log, group).items():
+            np.testing.assert_array_equal(value, expected[f"{group}.{key}"], err_msg=key)
 
 
-def test_foxglove_schemas_match_foxglove_definitions(tmp_path: Path) -> None:
-    path = write_log(tmp_path / "run.mcap", make_samples(3, 5), 3)
-    with open(path, "rb") as f:
-        summary = make_reader(f, validate_crcs=True).get_summary()
-    registered = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
-    assert registered[TOPIC_SCENE].name == "foxglove.SceneUpdate"
-    assert registered[TOPIC_TF].name == "foxglove.FrameTransforms"
-    for topic, required in [
-        (TOPIC_SCENE, FOXGLOVE_SCENE_REQUIRED),
-        (TOPIC_TF, FOXGLOVE_TF_REQUIRED),
-    ]:
-        assert registered[topic].encoding == "jsonschema"
-        schema = json.loads(registered[topic].data)
-        for where, fields in required.items():
-            sub = subschema(schema, where)
-            assert set(fields) <= set(sub["properties"]), (topic, where)
-            assert set(fields) <= set(sub.get("required", [])), (topic, where)
-    entity = subschema(json.loads(registered[TOPIC_SCENE].data), ("entities",))
-    assert entity["title"] == "foxglove.SceneEntity"
-    assert entity["properties"]["cylinders"]["items"]["title"] == "foxglove.CylinderPrimitive"
-    assert entity["properties"]["arrows"]["items"]["title"] == "foxglove.ArrowPrimitive"
-    lines = entity["properties"]["lines"]["items"]["properties"]["type"]
-    assert [(alt["title"], alt["const"]) for alt in lines["oneOf"]] == [
-        ("LINE_STRIP", 0),
-        ("LINE_LOOP", 1),
-        ("LINE_LIST", 2),
-    ]
+def test_roles_change_within_a_run(tmp_path: Path) -> None:
+    """A hand-over (the roles change) ends the block; every tick keeps its own roles."""
+    n = 3
+    samples = make_samples(n, 30)
+    for s in samples[10:20]:
+        s.roles = ["detached", "leader", "follower"]
+    path = write_log(tmp_path / "run.mcap", samples, n)
+    roles = read_log(path).robots["role"]
+    assert roles.tolist() == [list(s.roles) for s in samples]
+    decoded = [d for topic, _, d in decoded_messages(path) if topic == TOPIC_ROBOTS]
+    assert [d["role"] for d in decoded] == [list(s.roles) for s in samples]
+
+
+def test_schemas_are_the_published_definitions() -> None:
+    """Every schema parses with the ROS 2 message parser, and Foxglove's types have the
+    fields of Foxglove's ROS 2 definitions in their order (which is their wire format)."""
+    from mcap_ros2._dynamic import generate_dynamic
+
+    registered = logmod.schemas()
+    assert {name for name, _ in registered.values()} == {
+        "coop_manip/ObjectState",
+        "coop_manip/RobotsState",
+        "coop_manip/LeaderReference",
+        "foxglove_msgs/SceneUpdate",
+        "foxglove_msgs/FrameTransforms",
+    }
+    for topic, (name, text) in registered.items():
+        types = generate_dynamic(name, text)
+        assert name in types, topic
+    for name, expected in FOXGLOVE_FIELDS.items():
+        assert [field for _, field in cdr.fields(name)] == expected, name
+    scene_text = registered[TOPIC_SCENE][1]
+    for name in FOXGLOVE_FIELDS:
+        if name != "foxglove_msgs/SceneUpdate" and "Transform" not in name:
+            assert f"MSG: {name}\n" in scene_text, name
+    assert "uint8 LINE_LOOP=1" in scene_text
 
 
 def test_scene_and_tf_content(tmp_path: Path) -> None:
@@ -371,7 +382,7 @@ def test_scene_and_tf_content(tmp_path: Path) -> None:
     assert len(log.object["t"]) == 0  # only the asked topics are decoded
     for sample, scene, tf in zip(samples, log.extra[TOPIC_SCENE], log.extra[TOPIC_TF], strict=True):
         ns = round(sample.t * 1e9)
-        stamp = {"sec": ns // 10**9, "nsec": ns % 10**9}
+        stamp = {"sec": ns // 10**9, "nanosec": ns % 10**9}
         frames = {"world"} | {x["child_frame_id"] for x in tf["transforms"]}
         assert [x["child_frame_id"] for x in tf["transforms"]] == ["object"] + [
             f"robot_{i}" for i in range(1, n + 1)
@@ -380,36 +391,39 @@ def test_scene_and_tf_content(tmp_path: Path) -> None:
             x["parent_frame_id"] == "world" and x["timestamp"] == stamp for x in tf["transforms"]
         )
         obj_tf = tf["transforms"][0]
-        assert obj_tf["translation"]["x"] == pytest.approx(sample.object_position[0], abs=1e-5)
-        assert obj_tf["rotation"]["z"] == pytest.approx(math.sin(sample.object_yaw / 2), abs=1e-5)
+        assert obj_tf["translation"]["x"] == pytest.approx(sample.object_position[0], abs=1e-12)
+        assert obj_tf["rotation"]["z"] == pytest.approx(math.sin(sample.object_yaw / 2), abs=1e-12)
 
         entities = scene["entities"]
         assert [e["id"] for e in entities] == ["object"] + [f"robot_{i}" for i in range(1, n + 1)]
         assert all(e["frame_id"] in frames and e["timestamp"] == stamp for e in entities)
         slab = entities[0]
         assert slab["triangles"] and slab["lines"] and len(slab["triangles"][0]["points"]) % 3 == 0
+        assert slab["lines"][0]["type"] == 1  # LINE_LOOP
         c, s = math.cos(sample.object_yaw), math.sin(sample.object_yaw)
         colors = set()
         for i, e in enumerate(entities[1:]):
             (cyl,) = e["cylinders"]
             (arrow,) = e["arrows"]
-            assert cyl["pose"]["position"]["x"] == pytest.approx(
-                sample.robot_position[i, 0], abs=1e-5
-            )
+            assert cyl["pose"]["position"]["x"] == sample.robot_position[i, 0]
             assert cyl["size"]["x"] == pytest.approx(2 * geometry.robot_radius)
             rx, ry = geometry.contact_points[i]
             tail = arrow["pose"]["position"]
-            assert tail["x"] == pytest.approx(sample.object_position[0] + c * rx - s * ry, abs=1e-5)
-            assert tail["y"] == pytest.approx(sample.object_position[1] + s * rx + c * ry, abs=1e-5)
+            assert tail["x"] == pytest.approx(
+                sample.object_position[0] + c * rx - s * ry, abs=1e-12
+            )
+            assert tail["y"] == pytest.approx(
+                sample.object_position[1] + s * rx + c * ry, abs=1e-12
+            )
             length = arrow["shaft_length"] + arrow["head_length"]
             force = np.hypot(*sample.force_measured[i])
-            assert length == pytest.approx(0.1 * force, abs=1e-4)
+            assert length == pytest.approx(0.1 * force, rel=1e-12)
             q = arrow["pose"]["orientation"]
             heading = 2 * math.atan2(q["z"], q["w"])
             fx, fy = sample.force_measured[i]
             along = math.cos(heading) * fx + math.sin(heading) * fy
             across = math.cos(heading) * fy - math.sin(heading) * fx
-            assert along == pytest.approx(force, rel=1e-3) and abs(across) < 1e-3 * force
+            assert along == pytest.approx(force, rel=1e-9) and abs(across) < 1e-9 * force
             colors.add((i == 0, tuple(cyl["color"].values())))
         assert len({color for _, color in colors}) == 2  # leader has its own colour
 
@@ -418,10 +432,9 @@ def test_documented_message_paths_resolve(tmp_path: Path) -> None:
     n = 3
     samples = make_samples(n, 2)
     path = write_log(tmp_path / "run.mcap", samples, n)
-    with open(path, "rb") as f:
-        first = {}
-        for _, channel, message in make_reader(f).iter_messages():
-            first.setdefault(channel.topic, json.loads(message.data))
+    first: dict[str, dict] = {}
+    for topic, _, decoded in decoded_messages(path):
+        first.setdefault(topic, decoded)
     s = samples[0]
     assert (
         resolve_message_path(first[TOPIC_ROBOTS], ".force_measured.x[0]") == s.force_measured[0, 0]
@@ -447,22 +460,21 @@ def test_foxglove_false_writes_state_channels_only(tmp_path: Path) -> None:
     assert list(summary["topics"]) == list(STATE_TOPICS)
 
 
-def test_non_finite_values_become_null(tmp_path: Path) -> None:
+def test_non_finite_values_round_trip(tmp_path: Path) -> None:
+    """CDR holds NaN and infinities: the state channels keep them exactly; the display
+    channels draw them as 0 (Foxglove cannot place a NaN)."""
     samples = make_samples(3, 3)
     samples[1].force_measured[2, 0] = np.nan
     samples[1].object_omega = math.inf
+    samples[1].robot_position[0, 1] = -math.inf
     path = write_log(tmp_path / "run.mcap", samples, 3)
-
-    def no_constants(name: str) -> None:
-        raise AssertionError(f"invalid JSON constant {name}")
-
-    with open(path, "rb") as f:
-        for _, _, message in make_reader(f).iter_messages():
-            json.loads(message.data, parse_constant=no_constants)
-    log = read_log(path)
+    log = read_log(path, topics=[*STATE_TOPICS, TOPIC_SCENE])
     assert np.isnan(log.robots["force_measured"][1, 2, 0])
-    assert np.isnan(log.object["omega"][1])
+    assert log.object["omega"][1] == math.inf and log.robots["position"][1, 0, 1] == -math.inf
     assert np.isfinite(log.robots["force_measured"][[0, 2]]).all()
+    robot_1 = log.extra[TOPIC_SCENE][1]["entities"][1]
+    assert robot_1["cylinders"][0]["pose"]["position"]["y"] == 0.0
+    assert all(math.isfinite(v) for v in robot_1["arrows"][0]["pose"]["position"].values())
 
 
 def test_write_rejects_bad_samples_without_writing(tmp_path: Path) -> None:
@@ -572,10 +584,10 @@ def test_cut_before_first_chunk_and_garbage_raise_log_error(tmp_path: Path) -> N
 
 
 def test_unsupported_format_version(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(logmod, "FORMAT_VERSION", "2")
+    monkeypatch.setattr(logmod, "FORMAT_VERSION", "3")
     path = write_log(tmp_path / "run.mcap", make_samples(3, 2), 3)
     monkeypatch.undo()
-    with pytest.raises(LogError, match="version '2'"):
+    with pytest.raises(LogError, match="version '3'"):
         read_log(path)
 
 
@@ -584,31 +596,31 @@ def test_log_summary_matches_counts(tmp_path: Path) -> None:
     path = write_log(tmp_path / "run.mcap", samples, 5)
     summary = log_summary(path)
     assert summary["complete"] is True
-    assert summary["format_version"] == "1"
+    assert summary["format_version"] == "2"
     assert summary["topics"] == {
         TOPIC_OBJECT: {
-            "schema": "coop_manip.ObjectState",
-            "message_encoding": "json",
+            "schema": "coop_manip/ObjectState",
+            "message_encoding": "cdr",
             "message_count": 40,
         },
         TOPIC_ROBOTS: {
-            "schema": "coop_manip.RobotsState",
-            "message_encoding": "json",
+            "schema": "coop_manip/RobotsState",
+            "message_encoding": "cdr",
             "message_count": 40,
         },
         TOPIC_REFERENCE: {
-            "schema": "coop_manip.LeaderReference",
-            "message_encoding": "json",
+            "schema": "coop_manip/LeaderReference",
+            "message_encoding": "cdr",
             "message_count": 40,
         },
         TOPIC_TF: {
-            "schema": "foxglove.FrameTransforms",
-            "message_encoding": "json",
+            "schema": "foxglove_msgs/FrameTransforms",
+            "message_encoding": "cdr",
             "message_count": 40,
         },
         TOPIC_SCENE: {
-            "schema": "foxglove.SceneUpdate",
-            "message_encoding": "json",
+            "schema": "foxglove_msgs/SceneUpdate",
+            "message_encoding": "cdr",
             "message_count": 40,
         },
     }

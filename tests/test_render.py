@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
 
 from coop_manip import render
+from coop_manip.log import messages as log_messages
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
 from coop_manip.simulation import simulate
@@ -443,9 +443,8 @@ def test_cli_usage_errors(option, capsys):
 
 def _first_messages(path: Path) -> dict[str, dict]:
     first: dict[str, dict] = {}
-    with open(path, "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages():
-            first.setdefault(channel.topic, json.loads(message.data))
+    for topic, _, message in log_messages(path):
+        first.setdefault(topic, message)
     return first
 
 

@@ -1,0 +1,266 @@
+"""An MCAP writer that takes a chunk's message records already built.
+
+The `mcap` library's writer costs several microseconds of Python per message; the log writes
+its messages a block at a time with numpy (`coop_manip.cdr`), so it needs a writer that takes
+a whole chunk of prebuilt message records at once. The records around them (header, schemas,
+channels, metadata, attachments, indexes, statistics, summary, footer) are the library's own
+record classes, so the file layout is the library's; only the chunk's contents are built
+here. The result is a standard indexed MCAP file (spec: https://mcap.dev/spec), read back by
+the library's readers, Foxglove and `coop_manip.log.read_log`.
+
+    out = ChunkWriter(open("run.mcap", "wb"), library="coop_manip")
+    schema = out.register_schema("pkg/Type", "ros2msg", text.encode())
+    channel = out.register_channel("/topic", "cdr", schema)
+    out.add_chunk([record_bytes, ...], [(channel, log_time_ns), ...])   # one entry a record
+    out.finish()
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Mapping, Sequence
+from typing import IO
+
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+MAGIC = b"\x89MCAP0\r\n"
+
+
+def _message_index(channel: int, items: list[tuple[int, int]]) -> bytes:
+    """A MessageIndex record: (log time, offset in the chunk) of each message of a channel
+    (the layout of `mcap.records.MessageIndex`, packed in one call)."""
+    size = 16 * len(items)
+    return struct.pack(
+        f"<BQHI{2 * len(items)}Q",
+        Opcode.MESSAGE_INDEX,
+        2 + 4 + size,
+        channel,
+        size,
+        *(value for item in items for value in item),
+    )
+
+
+class ChunkWriter:
+    """Writes an indexed MCAP file whose chunks arrive whole (see the module docstring)."""
+
+    def __init__(self, stream: IO[bytes], *, library: str, profile: str = "", level: int = 1):
+        self._stream = stream
+        self._compressor = zstandard.ZstdCompressor(level=level)
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: dict[int, int] = {}
+        self._message_count = 0
+        self._start = self._end = 0
+        self._position = 0
+        self._crc = 0
+        self._finished = False
+        self._write(MAGIC)
+        self._record(Header(profile=profile, library=library))
+
+    def _write(self, data: bytes | memoryview) -> None:
+        self._stream.write(data)
+        self._crc = zlib.crc32(data, self._crc)
+        self._position += len(data)
+
+    def _record(self, record) -> int:
+        """Write one record; returns its length."""
+        builder = RecordBuilder()
+        record.write(builder)
+        data = builder.end()
+        self._write(data)
+        return len(data)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas.append(schema)
+        self._record(schema)
+        return schema.id
+
+    def register_channel(
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_id: int,
+        metadata: Mapping[str, str] | None = None,
+    ) -> int:
+        channel = Channel(
+            id=len(self._channels) + 1,
+            topic=topic,
+            message_encoding=message_encoding,
+            schema_id=schema_id,
+            metadata=dict(metadata or {}),
+        )
+        self._channels.append(channel)
+        self._counts[channel.id] = 0
+        self._record(channel)
+        return channel.id
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        offset = self._position
+        length = self._record(Metadata(name=name, metadata=dict(data)))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+
+    def add_attachment(
+        self, name: str, media_type: str, data: bytes, *, log_time: int = 0, create_time: int = 0
+    ) -> None:
+        offset = self._position
+        length = self._record(
+            Attachment(
+                create_time=create_time,
+                log_time=log_time,
+                name=name,
+                media_type=media_type,
+                data=data,
+            )
+        )
+        self._attachment_indexes.append(
+            AttachmentIndex(
+                offset=offset,
+                length=length,
+                log_time=log_time,
+                create_time=create_time,
+                data_size=len(data),
+                name=name,
+                media_type=media_type,
+            )
+        )
+
+    def add_chunk(
+        self, records: Sequence[bytes | memoryview], entries: Sequence[tuple[int, int]]
+    ) -> None:
+        """Write one chunk of Message records; `entries[k]` is (channel id, log time) of
+        `records[k]`. The chunk's message indexes follow it, as the spec's writers do."""
+        if len(records) != len(entries):
+            raise ValueError(f"{len(records)} records but {len(entries)} index entries")
+        if not records:
+            return
+        indexes: dict[int, list[tuple[int, int]]] = {}
+        offset = 0
+        for record, (channel, log_time) in zip(records, entries, strict=True):
+            indexes.setdefault(channel, []).append((log_time, offset))
+            offset += len(record)
+        body = b"".join(records)
+        times = [log_time for _, log_time in entries]
+        start, end = min(times), max(times)
+        chunk_start = self._position
+        chunk_length = self._record(
+            Chunk(
+                compression="zstd",
+                data=self._compressor.compress(body),
+                message_start_time=start,
+                message_end_time=end,
+                uncompressed_crc=zlib.crc32(body),
+                uncompressed_size=len(body),
+            )
+        )
+        index_offsets = {}
+        index_start = self._position
+        for channel, items in indexes.items():
+            index_offsets[channel] = self._position
+            self._write(_message_index(channel, items))
+            self._counts[channel] += len(items)
+        compressed = chunk_length - (9 + 8 * 4 + 4 + 4 + len("zstd"))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=start,
+                message_end_time=end,
+                chunk_start_offset=chunk_start,
+                chunk_length=chunk_length,
+                message_index_offsets=index_offsets,
+                message_index_length=self._position - index_start,
+                compression="zstd",
+                compressed_size=compressed,
+                uncompressed_size=len(body),
+            )
+        )
+        if self._message_count == 0:
+            self._start, self._end = start, end
+        else:
+            self._start, self._end = min(self._start, start), max(self._end, end)
+        self._message_count += len(records)
+
+    def flush(self) -> None:
+        """Hand what is written to the OS."""
+        self._stream.flush()
+
+    def finish(self) -> None:
+        """Write the data end, summary section and footer. Idempotent."""
+        if self._finished:
+            return
+        self._finished = True
+        self._record(DataEnd(data_section_crc=self._crc))
+        summary_start = self._position
+        builder = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+        statistics = Statistics(
+            attachment_count=len(self._attachment_indexes),
+            channel_count=len(self._channels),
+            channel_message_counts=dict(self._counts),
+            chunk_count=len(self._chunk_indexes),
+            message_count=self._message_count,
+            message_end_time=self._end,
+            message_start_time=self._start,
+            metadata_count=len(self._metadata_indexes),
+            schema_count=len(self._schemas),
+        )
+        groups = [
+            (Opcode.SCHEMA, self._schemas),
+            (Opcode.CHANNEL, self._channels),
+            (Opcode.STATISTICS, [statistics]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ]
+        for opcode, records in groups:
+            if not records:
+                continue
+            group_start = builder.count
+            for record in records:
+                record.write(builder)
+            offsets.append(
+                SummaryOffset(
+                    group_opcode=opcode,
+                    group_start=summary_start + group_start,
+                    group_length=builder.count - group_start,
+                )
+            )
+        summary_offset_start = summary_start + builder.count
+        for offset in offsets:
+            offset.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(
+            struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start),
+            crc,
+        )
+        self._write(summary)
+        self._record(
+            Footer(
+                summary_start=summary_start,
+                summary_offset_start=summary_offset_start,
+                summary_crc=crc,
+            )
+        )
+        self._write(MAGIC)
+        self._stream.flush()
