@@ -19,6 +19,7 @@ Slots hold float64, int32 or uint32 values. A slot name used k times in the temp
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -138,6 +139,7 @@ _PRIMITIVES = {
     "float32": "f",
     "float64": "d",
 }
+_PACKERS = {kind: struct.Struct("<" + fmt) for kind, fmt in _PRIMITIVES.items()}
 _SLOT_KINDS = {"float64": "<f8", "int32": "<i4", "uint32": "<u4"}
 
 
@@ -148,7 +150,8 @@ class Slot:
     name: str
 
 
-def fields(type_name: str) -> list[tuple[str, str]]:
+@functools.cache
+def fields(type_name: str) -> tuple[tuple[str, str], ...]:
     """(type, name) of every field of a message type, constants and comments left out."""
     try:
         text = DEFINITIONS[type_name]
@@ -161,9 +164,10 @@ def fields(type_name: str) -> list[tuple[str, str]]:
             continue
         kind, name = line.split()
         out.append((kind, name))
-    return out
+    return tuple(out)
 
 
+@functools.cache
 def _element(kind: str) -> tuple[str, int | None]:
     """'T[]' -> (T, -1), 'T[k]' -> (T, k), 'T' -> (T, None)."""
     if kind.endswith("]"):
@@ -201,9 +205,8 @@ class _Builder:
         self.buf += bytes(-len(self.buf) % size)
 
     def primitive(self, kind: str, value: Any) -> None:
-        fmt = _PRIMITIVES[kind]
-        size = struct.calcsize(fmt)
-        self.align(size)
+        packer = _PACKERS[kind]
+        self.align(packer.size)
         if isinstance(value, Slot):
             if kind not in _SLOT_KINDS:
                 raise TypeError(f"slot {value.name!r}: a {kind} cannot be a slot")
@@ -212,7 +215,7 @@ class _Builder:
                 raise TypeError(f"slot {value.name!r} is used with two types")
             places.append(len(self.buf))
             value = 0
-        self.buf += struct.pack("<" + fmt, value)
+        self.buf += packer.pack(value)
 
     def string(self, value: str) -> None:
         data = value.encode()
@@ -293,12 +296,18 @@ class Layout:
             itemsize = np.dtype(kind).itemsize
             self.slots[name] = (kind, (lead + np.array(places, np.int64)) // itemsize)
 
-    def encode(self, values: Mapping[str, Any], rows: int) -> np.ndarray:
-        """(rows, stride) uint8: the template with every slot set from `values`."""
+    def encode(
+        self, values: Mapping[str, Any], rows: int, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(rows, stride) uint8: the template with every slot set from `values`; written
+        into `out` (C-contiguous, that shape) when given, to reuse its memory."""
         missing = set(self.slots) - set(values)
         if missing:
             raise KeyError(f"{self.type_name}: no values for slot(s) {sorted(missing)}")
-        out = np.empty((rows, self.stride), np.uint8)
+        if out is None:
+            out = np.empty((rows, self.stride), np.uint8)
+        elif out.shape != (rows, self.stride) or not out.flags.c_contiguous:
+            raise ValueError(f"out must be C-contiguous ({rows}, {self.stride}), got {out.shape}")
         out[:] = self.template
         for name, (kind, index) in self.slots.items():
             view = out.view(kind)

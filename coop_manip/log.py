@@ -446,8 +446,10 @@ class LogWriter:
         capacity = int(min(max(chunk_size // tick_bytes, 1), 4096))
         self._buffer = {name: np.empty((capacity, *shape)) for name, shape in self._shapes.items()}
         self._buffer |= {name: np.empty(capacity) for name in _SCALARS}
+        self._columns = [(name, self._shapes[name], self._buffer[name]) for name in self._shapes]
         self._ns = np.empty(capacity, np.int64)
         self._fill = 0
+        self._scratch_buffers: dict[str, np.ndarray] = {}
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         try:
             self._out = ChunkWriter(self._file, library=f"coop_manip/{__version__}")
@@ -494,30 +496,28 @@ class LogWriter:
         """Log one tick: one message on every channel, stamped with ``sample.t``."""
         if self._closed:
             raise ValueError(f"LogWriter for {self.path} is closed")
-        roles = tuple(sample.roles)
-        if roles != self._roles and (
-            len(roles) != self._n or not all(isinstance(r, str) for r in roles)
-        ):
-            raise ValueError(f"LogSample.roles must be {self._n} strings, got {roles!r}")
-        # every value is checked before the first is kept: a failed write adds nothing
-        values = {
-            name: _vec(getattr(sample, name), shape, name) for name, shape in self._shapes.items()
-        }
-        scalars = [float(getattr(sample, name)) for name in _SCALARS]
-        ns = _time_ns(scalars[0])
+        t = sample.t
+        ns = _time_ns(float(t))
         if ns < self._last_ns:
-            raise ValueError(
-                f"LogSample.t went backwards: {scalars[0]!r} after {self._last_ns / 1e9!r}"
-            )
+            raise ValueError(f"LogSample.t went backwards: {t!r} after {self._last_ns / 1e9!r}")
+        roles = tuple(sample.roles)
         if roles != self._roles:
+            if len(roles) != self._n or not all(isinstance(r, str) for r in roles):
+                raise ValueError(f"LogSample.roles must be {self._n} strings, got {roles!r}")
             self._end_block()
             self._roles = roles
+        # The values go straight into row `i`, each checked first; the row counts only once
+        # all are in, so a failed write adds nothing.
         i = self._fill
+        for name, shape, column in self._columns:
+            value = getattr(sample, name)
+            if type(value) is not np.ndarray or value.shape != shape or value.dtype != np.float64:
+                value = _vec(value, shape, name)
+            column[i] = value
         buffer = self._buffer
-        for name, value in values.items():
-            buffer[name][i] = value
-        for name, value in zip(_SCALARS, scalars, strict=True):
-            buffer[name][i] = value
+        buffer["t"][i] = t
+        buffer["object_yaw"][i] = float(sample.object_yaw)
+        buffer["object_omega"][i] = float(sample.object_omega)
         self._ns[i] = ns
         self._fill = i + 1
         self._last_ns = ns
@@ -538,7 +538,8 @@ class LogWriter:
         b = {name: array[:rows] for name, array in self._buffer.items()}
         ns = self._ns[:rows]
         encoded = {
-            TOPIC_OBJECT: self._layouts[TOPIC_OBJECT].encode(
+            TOPIC_OBJECT: self._encode(
+                TOPIC_OBJECT,
                 {
                     "t": b["t"],
                     "position_x": b["object_position"][:, 0],
@@ -551,7 +552,8 @@ class LogWriter:
                 rows,
             ),
             TOPIC_ROBOTS: self._robots_rows(b, rows),
-            TOPIC_REFERENCE: self._layouts[TOPIC_REFERENCE].encode(
+            TOPIC_REFERENCE: self._encode(
+                TOPIC_REFERENCE,
                 {
                     "t": b["t"],
                     "position_x": b["reference_position"][:, 0],
@@ -565,15 +567,12 @@ class LogWriter:
         fox = np.flatnonzero((first + np.arange(rows)) % self._foxglove_every == 0)
         if TOPIC_SCENE in self._layouts and len(fox):
             encoded |= self._foxglove_rows(b, ns, fox)
-        # stamp the record headers, then interleave the records tick by tick
+        # stamp the record headers, then lay the records out tick by tick
         sequence = (first + np.arange(rows)) & 0xFFFFFFFF
-        tick_of: dict[str, np.ndarray] = {}
-        records: dict[str, tuple[memoryview, int, int]] = {}
+        lengths = {}
         for topic, block in encoded.items():
-            ticks = fox if topic in (TOPIC_TF, TOPIC_SCENE) else np.arange(rows)
-            layout = (
-                self._robot_layouts[self._roles] if topic == TOPIC_ROBOTS else self._layouts[topic]
-            )
+            ticks = fox if topic in (TOPIC_TF, TOPIC_SCENE) else slice(None)
+            layout = self._layout(topic)
             header = block.view(_record_header(layout.stride))[:, 0]
             header["opcode"] = 0x05
             header["length"] = 22 + layout.size
@@ -581,29 +580,59 @@ class LogWriter:
             header["sequence"] = sequence[ticks]
             header["log_time"] = ns[ticks]
             header["publish_time"] = ns[ticks]
-            tick_of[topic] = ticks
-            records[topic] = (memoryview(block.reshape(-1)), layout.stride, 31 + layout.size)
-        parts: list[memoryview] = []
-        entries: list[tuple[int, int]] = []
-        cursor = dict.fromkeys(encoded, 0)
-        has_fox = np.zeros(rows, bool)
-        has_fox[fox] = True
-        times = ns.tolist()
-        for row in range(rows):
-            for topic in encoded:
-                if topic in (TOPIC_TF, TOPIC_SCENE) and not has_fox[row]:
-                    continue
-                view, stride, length = records[topic]
-                start = cursor[topic] * stride + _RECORD_START
-                parts.append(view[start : start + length])
-                entries.append((self._channel[topic], times[row]))
-                cursor[topic] += 1
-        self._out.add_chunk(parts, entries)
+            lengths[topic] = 31 + layout.size
+        index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        if all(len(block) == rows for block in encoded.values()):  # every tick, every channel
+            tick_bytes = sum(lengths.values())
+            body = self._scratch("body", rows * tick_bytes)
+            grid = body.reshape(rows, tick_bytes)
+            column = 0
+            for topic, block in encoded.items():
+                length = lengths[topic]
+                grid[:, column : column + length] = block[:, _RECORD_START : _RECORD_START + length]
+                index[self._channel[topic]] = (ns, np.arange(rows) * tick_bytes + column)
+                column += length
+        else:  # the Foxglove channels on some ticks only
+            total = sum(lengths[topic] * len(block) for topic, block in encoded.items())
+            body = self._scratch("body", total)
+            has_fox = np.zeros(rows, bool)
+            has_fox[fox] = True
+            offsets: dict[str, list[int]] = {topic: [] for topic in encoded}
+            position = 0
+            for row in range(rows):
+                for topic, block in encoded.items():
+                    if topic in (TOPIC_TF, TOPIC_SCENE) and not has_fox[row]:
+                        continue
+                    length = lengths[topic]
+                    k = len(offsets[topic])
+                    body[position : position + length] = block[
+                        k, _RECORD_START : _RECORD_START + length
+                    ]
+                    offsets[topic].append(position)
+                    position += length
+            for topic, places in offsets.items():
+                times = ns[fox] if topic in (TOPIC_TF, TOPIC_SCENE) else ns
+                index[self._channel[topic]] = (times, np.array(places, np.int64))
+        self._out.add_chunk(body, index)
         self._ticks += rows
         self._fill = 0
 
+    def _scratch(self, name: str, size: int, width: int = 1) -> np.ndarray:
+        """A reused uint8 buffer of at least `size` * `width` bytes, shaped (size, width):
+        fresh memory on every block costs page faults."""
+        buffer = self._scratch_buffers.get(name)
+        if buffer is None or buffer.size < size * width:
+            buffer = np.empty(size * width, np.uint8)
+            self._scratch_buffers[name] = buffer
+        view = buffer[: size * width]
+        return view if width == 1 else view.reshape(size, width)
+
     def _layout(self, topic: str) -> Layout:
         return self._robot_layouts[self._roles] if topic == TOPIC_ROBOTS else self._layouts[topic]
+
+    def _encode(self, topic: str, values: Mapping[str, Any], rows: int) -> np.ndarray:
+        layout = self._layout(topic)
+        return layout.encode(values, rows, self._scratch(topic, rows, layout.stride))
 
     def _robots_rows(self, b: dict[str, np.ndarray], rows: int) -> np.ndarray:
         layout = self._robot_layouts.get(self._roles)
@@ -620,7 +649,7 @@ class LogWriter:
         for name in ("force_command", "force_measured", "contact_velocity"):
             values[name + "_x"] = b[name][:, :, 0]
             values[name + "_y"] = b[name][:, :, 1]
-        return layout.encode(values, rows)
+        return self._encode(TOPIC_ROBOTS, values, rows)
 
     def _foxglove_rows(
         self, b: dict[str, np.ndarray], ns: np.ndarray, fox: np.ndarray
@@ -666,8 +695,8 @@ class LogWriter:
             }
         )
         return {
-            TOPIC_TF: self._layouts[TOPIC_TF].encode(common, rows),
-            TOPIC_SCENE: self._layouts[TOPIC_SCENE].encode(scene, rows),
+            TOPIC_TF: self._encode(TOPIC_TF, common, rows),
+            TOPIC_SCENE: self._encode(TOPIC_SCENE, scene, rows),
         }
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:

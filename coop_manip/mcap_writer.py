@@ -11,7 +11,7 @@ the library's readers, Foxglove and `coop_manip.log.read_log`.
     out = ChunkWriter(open("run.mcap", "wb"), library="coop_manip")
     schema = out.register_schema("pkg/Type", "ros2msg", text.encode())
     channel = out.register_channel("/topic", "cdr", schema)
-    out.add_chunk([record_bytes, ...], [(channel, log_time_ns), ...])   # one entry a record
+    out.add_chunk(records, {channel: (log_times_ns, offsets_in_records)})
     out.finish()
 """
 
@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Mapping, Sequence
-from typing import IO
+from collections.abc import Mapping
+from typing import IO, Any
 
+import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -44,18 +45,12 @@ from mcap.records import (
 MAGIC = b"\x89MCAP0\r\n"
 
 
-def _message_index(channel: int, items: list[tuple[int, int]]) -> bytes:
+def _message_index(channel: int, times: Any, offsets: Any) -> bytes:
     """A MessageIndex record: (log time, offset in the chunk) of each message of a channel
-    (the layout of `mcap.records.MessageIndex`, packed in one call)."""
-    size = 16 * len(items)
-    return struct.pack(
-        f"<BQHI{2 * len(items)}Q",
-        Opcode.MESSAGE_INDEX,
-        2 + 4 + size,
-        channel,
-        size,
-        *(value for item in items for value in item),
-    )
+    (the layout of `mcap.records.MessageIndex`)."""
+    pairs = np.column_stack([np.asarray(times), np.asarray(offsets)]).astype("<u8")
+    head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + pairs.nbytes, channel, pairs.nbytes)
+    return head + pairs.tobytes()
 
 
 class ChunkWriter:
@@ -73,14 +68,12 @@ class ChunkWriter:
         self._message_count = 0
         self._start = self._end = 0
         self._position = 0
-        self._crc = 0
         self._finished = False
         self._write(MAGIC)
         self._record(Header(profile=profile, library=library))
 
     def _write(self, data: bytes | memoryview) -> None:
         self._stream.write(data)
-        self._crc = zlib.crc32(data, self._crc)
         self._position += len(data)
 
     def _record(self, record) -> int:
@@ -147,39 +140,35 @@ class ChunkWriter:
         )
 
     def add_chunk(
-        self, records: Sequence[bytes | memoryview], entries: Sequence[tuple[int, int]]
+        self, body: bytes | memoryview | np.ndarray, index: Mapping[int, tuple[Any, Any]]
     ) -> None:
-        """Write one chunk of Message records; `entries[k]` is (channel id, log time) of
-        `records[k]`. The chunk's message indexes follow it, as the spec's writers do."""
-        if len(records) != len(entries):
-            raise ValueError(f"{len(records)} records but {len(entries)} index entries")
-        if not records:
+        """Write one chunk: `body` is its Message records end to end; `index[channel]` is
+        (log times, byte offsets in `body`) of that channel's records, in time order. The
+        chunk's message indexes follow it, as the spec's writers do."""
+        counts = {channel: len(times) for channel, (times, _) in index.items()}
+        total = sum(counts.values())
+        if total == 0:
             return
-        indexes: dict[int, list[tuple[int, int]]] = {}
-        offset = 0
-        for record, (channel, log_time) in zip(records, entries, strict=True):
-            indexes.setdefault(channel, []).append((log_time, offset))
-            offset += len(record)
-        body = b"".join(records)
-        times = [log_time for _, log_time in entries]
-        start, end = min(times), max(times)
+        all_times = np.concatenate([np.asarray(t, np.int64) for t, _ in index.values()])
+        start, end = int(all_times.min()), int(all_times.max())
+        data = memoryview(body).cast("B")
         chunk_start = self._position
         chunk_length = self._record(
             Chunk(
                 compression="zstd",
-                data=self._compressor.compress(body),
+                data=self._compressor.compress(data),
                 message_start_time=start,
                 message_end_time=end,
-                uncompressed_crc=zlib.crc32(body),
-                uncompressed_size=len(body),
+                uncompressed_crc=zlib.crc32(data),
+                uncompressed_size=len(data),
             )
         )
         index_offsets = {}
         index_start = self._position
-        for channel, items in indexes.items():
+        for channel, (times, offsets) in index.items():
             index_offsets[channel] = self._position
-            self._write(_message_index(channel, items))
-            self._counts[channel] += len(items)
+            self._write(_message_index(channel, times, offsets))
+            self._counts[channel] += counts[channel]
         compressed = chunk_length - (9 + 8 * 4 + 4 + 4 + len("zstd"))
         self._chunk_indexes.append(
             ChunkIndex(
@@ -191,14 +180,14 @@ class ChunkWriter:
                 message_index_length=self._position - index_start,
                 compression="zstd",
                 compressed_size=compressed,
-                uncompressed_size=len(body),
+                uncompressed_size=len(data),
             )
         )
         if self._message_count == 0:
             self._start, self._end = start, end
         else:
             self._start, self._end = min(self._start, start), max(self._end, end)
-        self._message_count += len(records)
+        self._message_count += total
 
     def flush(self) -> None:
         """Hand what is written to the OS."""
@@ -209,7 +198,7 @@ class ChunkWriter:
         if self._finished:
             return
         self._finished = True
-        self._record(DataEnd(data_section_crc=self._crc))
+        self._record(DataEnd(data_section_crc=0))  # 0: not computed (the library's default)
         summary_start = self._position
         builder = RecordBuilder()
         offsets: list[SummaryOffset] = []
