@@ -1,17 +1,21 @@
 """Closed-loop cost per physics step against bare mj_step on the same compiled model.
 
-    python tools/bench.py                      # N = 4, 16, 64: ratios, no log and with log
-    python tools/bench.py --counts 4 --duration 20 --markdown
+    python tools/bench.py                      # N = 4, 16, 64
+    python tools/bench.py --counts 4,1000 --duration 4 --markdown    # the README's table
 
-For each robot count it builds the CB-ANTS scene once, then in this one process times:
+For each robot count it builds the CB-ANTS scene once (a piano large enough for the team
+beyond 16 robots), then in this one process times:
   bare      mj_step alone on that model, replaying the motor commands that the closed loop
             produced (recorded in an untimed run first), so that the physics does the same
             work as in the loop (the object slides, the same contacts); the replay's only
             extra is one `data.ctrl[:] = u` per step;
   loop      the full loop (sense -> control -> actuate -> mj_step), no log;
-  loop+log  the same with the MCAP log at the scenario's log rate (50 Hz), Foxglove on.
-It prints microseconds per step and the ratios to bare, plus the scene build time. Machines are
-noisy: each figure is the best of --repeats runs. Not a test: nothing is asserted.
+  log 50    the same with the MCAP log at the default rate (50 Hz), Foxglove channels on;
+  log 100   the same at 100 Hz.
+It prints microseconds per step, the ratios to bare, what the 100 Hz log adds to the loop, the
+real-time factor (simulated time / wall time, 2 ms step) and the scene build time. Machines
+are noisy: the four are timed in turn, --repeats rounds, and each figure is the best of its
+rounds. Not a test: nothing is asserted.
 """
 
 from __future__ import annotations
@@ -81,43 +85,50 @@ def main() -> None:
         )
         print()
         print(
-            "| N | build (s) | bare mj_step (us) | loop (us) | loop / bare | loop + log (us) "
-            "| (loop + log) / bare | real time (loop + log) |"
+            "| N | build (s) | bare mj_step (us) | loop (us) | loop / bare | loop + log 50 Hz "
+            "/ bare | loop + log 100 Hz / bare | 100 Hz log adds | real time, bare | "
+            "real time, loop + log 50 Hz |"
         )
-        print("|---|---|---|---|---|---|---|---|", flush=True)
+        print("|---|---|---|---|---|---|---|---|---|---|", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "bench.mcap"
         for count in (int(c) for c in args.counts.split(",")):
             overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
             if count > 16:  # a piano large enough for them (Wang & Schwager's piano)
                 overrides += piano_for(count, 0.02)
             scenario = load_scenario(args.scenario, overrides)
+            fast_log = scenario.with_overrides({"log.rate": 100.0})
             started = time.perf_counter()
             scene = build_scene(scenario)
             build = time.perf_counter() - started
             steps = round(scenario.sim.duration / scenario.sim.timestep)
             controls = recorded_controls(scenario, scene)
-            bare = min(
-                bare_step_seconds(scene.model, scene.reset, controls) for _ in range(args.repeats)
-            )
-            loop = min(loop_step_seconds(scenario, scene, steps, None) for _ in range(args.repeats))
-            out = Path(tmp) / "bench.mcap"
-            logged = min(
-                loop_step_seconds(scenario, scene, steps, out) for _ in range(args.repeats)
-            )
-            real_time = scenario.sim.timestep / logged
+            best = dict.fromkeys(("bare", "loop", "log50", "log100"), float("inf"))
+            for _ in range(args.repeats):
+                timings = {
+                    "bare": bare_step_seconds(scene.model, scene.reset, controls),
+                    "loop": loop_step_seconds(scenario, scene, steps, None),
+                    "log50": loop_step_seconds(scenario, scene, steps, out),
+                    "log100": loop_step_seconds(fast_log, scene, steps, out),
+                }
+                best = {key: min(best[key], value) for key, value in timings.items()}
+            bare, loop = best["bare"], best["loop"]
+            adds = best["log100"] / loop - 1.0
+            dt = scenario.sim.timestep
             if args.markdown:
                 print(
                     f"| {count} | {build:.3f} | {bare * 1e6:.1f} | {loop * 1e6:.1f} | "
-                    f"{loop / bare:.2f}x | {logged * 1e6:.1f} | {logged / bare:.2f}x | "
-                    f"{real_time:.2f}x |",
+                    f"{loop / bare:.2f}x | {best['log50'] / bare:.2f}x | "
+                    f"{best['log100'] / bare:.2f}x | {adds:+.0%} | {dt / bare:.2f}x | "
+                    f"{dt / best['log50']:.2f}x |",
                     flush=True,
                 )
             else:
                 print(
                     f"N={count:5d}  build {build:6.3f} s  bare {bare * 1e6:8.1f} us  "
-                    f"loop {loop * 1e6:8.1f} us ({loop / bare:5.2f}x)  "
-                    f"loop+log {logged * 1e6:8.1f} us ({logged / bare:5.2f}x)  "
-                    f"real-time {real_time:6.2f}x",
+                    f"loop {loop / bare:5.2f}x  log50 {best['log50'] / bare:5.2f}x  "
+                    f"log100 {best['log100'] / bare:5.2f}x (adds {adds:+.1%})  "
+                    f"real time {dt / bare:5.2f}x bare, {dt / best['log50']:5.2f}x log50",
                     flush=True,
                 )
 
