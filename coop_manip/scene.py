@@ -74,6 +74,15 @@ class SceneIndices:
             object.__setattr__(self, "_sensors", cached)
         return cached
 
+    def sensor_view(self, data: mujoco.MjData) -> np.ndarray | None:
+        """data.sensordata as an (N, 16) view laid out as `sensors` (it follows the physics
+        step by step), or None when the robots' sensors are not one contiguous block."""
+        rows = self.sensors
+        start = int(rows[0, 0])
+        if not np.array_equal(rows.ravel(), np.arange(start, start + rows.size)):
+            return None
+        return data.sensordata[start : start + rows.size].reshape(rows.shape)
+
 
 @dataclass(frozen=True)
 class Scene:

@@ -81,6 +81,32 @@ def measurements_from(block: np.ndarray) -> Measurements:
     )
 
 
+class SensorReader:
+    """`sense` for the loop: the same measurements, read every physics step from one `data`.
+
+    Where the robots' sensors are one contiguous block of data.sensordata, `read()` hands out
+    one `Measurements` of views into it (no copy; valid until the next mj_step, so the loop
+    must not keep it); `read(fresh=True)`, or any other layout, gives `sense`'s own copy, which
+    stays (for the log, and for a `SensorPipeline` that changes or keeps readings).
+    """
+
+    def __init__(self, scene: Scene, data: mujoco.MjData) -> None:
+        self.scene = scene
+        self.data = data
+        block = scene.indices.sensor_view(data)
+        self.live = None if block is None else measurements_from(block)
+        self.flat = None if block is None else block.reshape(-1)  # a view: the load's input
+
+    def read(self, fresh: bool = False) -> Measurements:
+        """This step's measurements (see the class: `fresh` for a copy)."""
+        live = self.live
+        if fresh or live is None:
+            return sense(self.scene, self.data)
+        flat = self.flat
+        live.load = float(flat @ flat)  # as `measurements_from`
+        return live
+
+
 def object_state(scene: Scene, data: mujoco.MjData) -> ObjectState:
     """The object's true state from its joints (position and velocity of the outline's
     centroid, the body's origin; see `com_velocity` for the centre of mass)."""

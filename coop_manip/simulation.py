@@ -25,7 +25,13 @@ from coop_manip import analysis
 from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
 from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
-from coop_manip.sensing import SensorPipeline, com_velocity, object_state, robot_pose, sense
+from coop_manip.sensing import (
+    SensorPipeline,
+    SensorReader,
+    com_velocity,
+    object_state,
+    robot_pose,
+)
 from coop_manip.team import Team
 
 # A weld force this many times the largest force the physics should carry (motors plus the
@@ -199,6 +205,10 @@ def simulate(
     mujoco_warnings: list[str] = []  # MuJoCo's own warnings, kept for the cause, not printed
     previous_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(mujoco_warnings.append)
+    sensors = SensorReader(scene, data)
+    filtering = pipeline.active  # False: the pipeline would hand the readings through
+    oracle = team.oracle
+    com_offset = scenario.object.com_offset
     try:
         for step in range(steps + 1):
             t = data.time
@@ -206,19 +216,21 @@ def simulate(
                 team.apply_events(t, data)
                 for row in team.stuck_rows:
                     pipeline.freeze(row)
-            measured = sense(scene, data)
+                filtering = pipeline.active
+            logging = writer is not None and step % log_every == 0
+            # Views into sensordata, or a copy that may be kept (logged, filtered).
+            measured = sensors.read(fresh=logging or filtering)
             # Blow-up checks, every step: MuJoCo resets the state (time back to 0) on a bad
             # acceleration; NaN or exploding weld forces show in the sensors' sum of squares.
             if not measured.load < force_limit_squared or t < previous_t:
                 raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
             previous_t = t
-            logging = writer is not None and step % log_every == 0
-            truth = object_state(scene, data) if logging or team.oracle else None
+            truth = object_state(scene, data) if logging or oracle else None
             if step % control_every == 0:  # between updates the commands are held
                 force, torque = team.control(
                     t,
-                    pipeline(measured),
-                    com_velocity(truth, scenario.object.com_offset) if team.oracle else None,
+                    pipeline(measured) if filtering else measured,
+                    com_velocity(truth, com_offset) if oracle else None,
                 )
             if logging:
                 writer.write(_sample(scene, data, team, measured, truth, t))
