@@ -16,8 +16,8 @@ kept for comparison with the local law (eq. 16).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -55,26 +55,50 @@ def motion_direction(velocity: np.ndarray, speed_epsilon: float) -> np.ndarray:
     return _scaled_direction(np.asarray(velocity, dtype=float), 1.0, speed_epsilon)
 
 
-def _scaled_direction(velocity: np.ndarray, magnitude: float, speed_epsilon: float) -> np.ndarray:
-    # Few numpy calls: this runs every physics step on a handful of rows.
+# Up to this many rows the laws run on plain floats: numpy's per-call overhead would dominate
+# (a handful of followers, every physics step). Both paths do the same IEEE operations.
+FEW_ROWS = 8
+
+
+def _scaled_direction(
+    velocity: np.ndarray, magnitude: float, speed_epsilon: float, out: np.ndarray | None = None
+) -> np.ndarray:
     if not isinstance(velocity, np.ndarray) or velocity.dtype != np.float64:
         velocity = np.asarray(velocity, dtype=float)
-    speed = np.hypot(velocity[..., 0], velocity[..., 1])
+    speed = np.hypot(velocity[..., 0], velocity[..., 1])  # numpy's hypot on either path
+    shape = velocity.shape
+    if len(shape) == 2 and shape[0] <= FEW_ROWS and speed_epsilon > 0.0:
+        speeds = speed.tolist()
+        if math.isfinite(sum(speeds)):
+            force = np.empty(shape) if out is None else out
+            for i, ((vx, vy), v) in enumerate(zip(velocity.tolist(), speeds, strict=True)):
+                scale = magnitude / (v if v > speed_epsilon else speed_epsilon)
+                force[i, 0] = vx * scale
+                force[i, 1] = vy * scale
+            return force
     if not math.isfinite(speed.sum()):  # a broken sensor somewhere: zero its rows
         broken = ~np.isfinite(speed)
         velocity = np.where(broken[..., None], 0.0, velocity)
         speed = np.where(broken, 0.0, speed)
-    return velocity * (magnitude / np.maximum(speed, speed_epsilon))[..., None]
+    scale = (magnitude / np.maximum(speed, speed_epsilon))[..., None]
+    if out is None:
+        return velocity * scale
+    return np.multiply(velocity, scale, out=out)
 
 
 def cb_ants_local(
-    contact_velocity: np.ndarray, constants: SharedConstants, *, speed_epsilon: float
+    contact_velocity: np.ndarray,
+    constants: SharedConstants,
+    *,
+    speed_epsilon: float,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """CB-ANTS with local measurements (eq. 16): F_i = (mu_k*M*g/N) v_i/|v_i|.
 
-    `contact_velocity` is (F, 2): each follower's measured velocity at its own contact point.
+    `contact_velocity` is (F, 2): each follower's measured velocity at its own contact point;
+    the forces go to `out` (F, 2) when given.
     """
-    return _scaled_direction(contact_velocity, constants.boost, speed_epsilon)
+    return _scaled_direction(contact_velocity, constants.boost, speed_epsilon, out)
 
 
 def cb_ants_com(
@@ -90,19 +114,37 @@ def cb_ants_com(
     return np.repeat(force, follower_count, axis=0)
 
 
-def p_ants(contact_velocity: np.ndarray, *, gain: float) -> np.ndarray:
+def p_ants(
+    contact_velocity: np.ndarray, *, gain: float, out: np.ndarray | None = None
+) -> np.ndarray:
     """P-ANTS: each follower pushes with K times its own measured contact velocity.
 
     A row whose command is not finite (a broken sensor reading NaN, inf or an absurd value)
-    gives zero."""
-    force = gain * np.asarray(contact_velocity, dtype=float)
-    if not math.isfinite(force.sum()):
+    gives zero. The forces go to `out` (F, 2) when given."""
+    velocity = np.asarray(contact_velocity, dtype=float)
+    shape = velocity.shape
+    if len(shape) == 2 and shape[0] <= FEW_ROWS and shape[1] == 2:
+        force = np.empty(shape) if out is None else out
+        total = 0.0
+        for i, (vx, vy) in enumerate(velocity.tolist()):
+            fx, fy = gain * vx, gain * vy
+            force[i, 0] = fx
+            force[i, 1] = fy
+            total += fx + fy
+        finite = math.isfinite(total)
+    else:
+        force = gain * velocity if out is None else np.multiply(gain, velocity, out=out)
+        finite = math.isfinite(force.sum())
+    if not finite:
         force[~np.all(np.isfinite(force), axis=-1)] = 0.0
     return force
 
 
-# Local follower laws by scenario name: measurements of the followers -> (F, 2) commands.
-FollowerLaw = Callable[[np.ndarray], np.ndarray]
+class FollowerLaw(Protocol):
+    """A local follower law: the followers' own contact velocities (F, 2) -> their forces
+    (F, 2), row by row (into `out` when given)."""
+
+    def __call__(self, velocity: np.ndarray, out: np.ndarray | None = None) -> np.ndarray: ...
 
 
 def follower_law(
@@ -110,14 +152,25 @@ def follower_law(
 ) -> FollowerLaw:
     """The local law `name` bound to its constants: contact velocities (F, 2) -> forces."""
     if name == "cb-ants":
-        return lambda v: cb_ants_local(v, constants, speed_epsilon=speed_epsilon)
+        boost = constants.boost
+
+        def cb_ants(velocity: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+            return _scaled_direction(velocity, boost, speed_epsilon, out)  # `cb_ants_local`
+
+        return cb_ants
     if name == "p-ants":
-        return lambda v: p_ants(v, gain=gain)
+
+        def pushing(velocity: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+            return p_ants(velocity, gain=gain, out=out)
+
+        return pushing
     raise ValueError(f"{name!r} is not a local follower law")
 
 
-@dataclass
+@dataclass(slots=True)
 class LeaderCommand:
+    """A leader's command (made every physics step: slots, built positionally)."""
+
     force: tuple[float, float]  # N, world frame
     torque: float  # N m
     desired_velocity: tuple[float, float]  # v_d, m/s
@@ -236,14 +289,17 @@ class Leader:
             fy = self.gain * ey + self.integral_gain * iy
             if abs(fx) < limit and abs(fy) < limit:  # conditional integration (anti-windup)
                 self.integral = (ix + ex * self.timestep, iy + ey * self.timestep)
-        fx, fy = min(max(fx, -limit), limit), min(max(fy, -limit), limit)
+        # Clamped to the motors' range (conditionals: what min(max(x, -l), l) gives, cheaper).
+        fx = -limit if fx < -limit else (limit if fx > limit else fx)
+        fy = -limit if fy < -limit else (limit if fy > limit else fy)
         yaw_reference = (
             self.trajectory.heading_at(t) if self.yaw_mode == "path" else self.yaw_reference
         )
         yaw_error = math.remainder(yaw_reference - yaw, 2.0 * math.pi)
         torque = self.yaw_gain * yaw_error - self.omega_gain * angular_velocity
-        torque = min(max(torque, -self.max_torque), self.max_torque)
-        return LeaderCommand(force=(fx, fy), torque=torque, desired_velocity=(dx, dy))
+        limit = self.max_torque
+        torque = -limit if torque < -limit else (limit if torque > limit else torque)
+        return LeaderCommand((fx, fy), torque, (dx, dy))
 
     def _break_away(self) -> None:
         """The object just started to move: from rest the leader alone had to overcome the

@@ -110,9 +110,11 @@ class Team:
         self.events = sorted(events, key=lambda e: e[0])  # stable: hand-overs first at a tie
         self.force = np.zeros((count, 2))
         self.torque = np.zeros(count)
-        # Rows that apply the follower law: a slice while the team is intact (cheaper).
+        # Rows that apply the follower law: a slice while the team is intact (cheaper), whose
+        # forces the law then writes in place.
         self._pushing: slice | np.ndarray = slice(1, count)
         self._intact = True
+        self._follower_force = self.force[1:]  # a view of the followers' rows of `force`
         self.stuck_rows: list[int] = []  # for the sensor pipeline
 
     @property
@@ -187,32 +189,34 @@ class Team:
 
         `object_velocity` (ground truth) is used only by the `cb-ants-com` oracle."""
         lead = self.leader_index
+        force, intact = self.force, self._intact
         if self.human is not None:
             command = self.human.command(t)
-        else:
-            vx, vy = measured.contact_velocity[lead].tolist()
-            px, py = measured.position[lead].tolist()
+        else:  # the leader's own row of measurements, as plain floats
+            velocity, position = measured.contact_velocity, measured.position
             command = self.leader.command(
                 t,
-                contact_velocity=(vx, vy),
-                position=(px, py),
-                yaw=measured.yaw[lead].item(),
-                angular_velocity=measured.angular_velocity[lead].item(),
+                contact_velocity=(velocity.item(lead, 0), velocity.item(lead, 1)),
+                position=(position.item(lead, 0), position.item(lead, 1)),
+                yaw=measured.yaw.item(lead),
+                angular_velocity=measured.angular_velocity.item(lead),
             )
-        if not self._intact:
-            self.force[:] = 0.0
+        if not intact:
+            force[:] = 0.0
             self.torque[:] = 0.0
-        if self._intact or self.roles[lead] in ("leader", "human"):
+        if intact or self.roles[lead] in ("leader", "human"):
             fx, fy = command.force
-            force = self.force
             force[lead, 0] = fx
             force[lead, 1] = fy
             self.torque[lead] = command.torque
         rows = self._pushing
-        if self._intact or len(rows):
+        if intact or len(rows):
             if self.follower_law is not None:
                 # Each follower sees its own row of measurements, nothing else.
-                self.force[rows] = self.follower_law(measured.contact_velocity[rows])
+                if intact:
+                    self.follower_law(measured.contact_velocity[rows], self._follower_force)
+                else:
+                    force[rows] = self.follower_law(measured.contact_velocity[rows])
             elif self.channel is not None:
                 self.channel.send(t, self.force[lead])
                 self.force[rows] = self.channel.receive(t)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from coop_manip.controllers import (
+    FEW_ROWS,
     SharedConstants,
     cb_ants_com,
     cb_ants_local,
@@ -53,6 +54,25 @@ def test_a_follower_alone_computes_the_same_command(name: str) -> None:
     together = law(velocity)
     for i in range(len(velocity)):
         np.testing.assert_array_equal(law(velocity[i : i + 1])[0], together[i])
+
+
+@pytest.mark.parametrize("name", LOCAL_LAWS)
+def test_few_rows_and_many_rows_give_the_same_bits(name: str) -> None:
+    """The laws run on plain floats for a few rows and on numpy for many: the same commands
+    to the bit, also with broken and huge readings and when written into `out`."""
+    rng = np.random.default_rng(3)
+    scales = np.array([0.0, 1e-6, 1e-3, 5e-3, 0.02, 0.3, 3.0, 1e6, 1e200])
+    velocity = rng.normal(size=(64, 2)) * rng.choice(scales, size=(64, 1))
+    velocity[[5, 21, 40], [0, 1, 0]] = [math.nan, math.inf, -math.inf]
+    law = _law(name)
+    many = law(velocity)
+    assert len(velocity) > FEW_ROWS >= 4
+    few = np.vstack([law(velocity[i : i + 4]) for i in range(0, len(velocity), 4)])
+    into = np.zeros((len(velocity) + 1, 2))
+    for i in range(0, len(velocity), 4):
+        law(velocity[i : i + 4], into[i + 1 : i + 5])
+    for got in (few, into[1:]):
+        np.testing.assert_array_equal(got.view(np.uint64), many.view(np.uint64))
 
 
 def test_the_loop_hands_each_follower_only_its_own_measurements() -> None:
