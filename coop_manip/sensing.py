@@ -71,7 +71,7 @@ def measurements_from(block: np.ndarray) -> Measurements:
     """Measurements from a fresh (N, 16) sensor block (see `SceneIndices.sensors`)."""
     flat = block.ravel()
     return Measurements(
-        load=float(flat @ flat),
+        load=float(flat.dot(flat)),
         force_site=block[:, 0:2],
         torque=block[:, 5],
         contact_velocity=block[:, 6:8],
@@ -103,7 +103,7 @@ class SensorReader:
         if fresh or live is None:
             return sense(self.scene, self.data)
         flat = self.flat
-        live.load = float(flat @ flat)  # as `measurements_from`
+        live.load = float(flat.dot(flat))  # as `measurements_from`
         return live
 
 
