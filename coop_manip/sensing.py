@@ -71,7 +71,7 @@ def measurements_from(block: np.ndarray) -> Measurements:
     """Measurements from a fresh (N, 16) sensor block (see `SceneIndices.sensors`)."""
     flat = block.ravel()
     return Measurements(
-        load=float(flat.dot(flat)),
+        load=sensor_load(flat),
         force_site=block[:, 0:2],
         torque=block[:, 5],
         contact_velocity=block[:, 6:8],
@@ -103,8 +103,23 @@ class SensorReader:
         if fresh or live is None:
             return sense(self.scene, self.data)
         flat = self.flat
-        live.load = float(flat.dot(flat))  # as `measurements_from`
+        live.load = sensor_load(flat)
         return live
+
+
+SMALL_BLOCK = 1024  # sensor values (64 robots) up to which `sensor_load` uses the BLAS dot
+
+
+def sensor_load(flat: np.ndarray) -> float:
+    """The sum of squares of every reading (`Measurements.load`, the blow-up check).
+
+    A few robots: ndarray.dot (BLAS, the least call overhead). More: einsum, which never
+    starts threads (OpenBLAS runs its dot on threads above 10^4 values, which on a busy
+    machine stalls each physics step for milliseconds and competes with MuJoCo for the cores).
+    """
+    if flat.size <= SMALL_BLOCK:
+        return float(flat.dot(flat))
+    return float(np.einsum("i,i->", flat, flat))
 
 
 def object_state(scene: Scene, data: mujoco.MjData) -> ObjectState:
