@@ -217,15 +217,15 @@ def simulate(
                 for row in team.stuck_rows:
                     pipeline.freeze(row)
                 filtering = pipeline.active
-            logging = writer is not None and step % log_every == 0
-            # Views into sensordata, or a copy that may be kept (logged, filtered).
-            measured = sensors.read(fresh=logging or filtering)
+            # Views into sensordata, or a copy that may be kept (by the pipeline or the log).
+            measured = sensors.read(fresh=filtering or writer is not None)
             # Blow-up checks, every step: MuJoCo resets the state (time back to 0) on a bad
             # acceleration; NaN or exploding weld forces show in the sensors' sum of squares.
             if not measured.load < force_limit_squared or t < previous_t:
                 raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
             previous_t = t
-            truth = object_state(scene, data) if logging or oracle else None
+            logging = writer is not None and step % log_every == 0
+            truth = object_state(scene, data) if logging or team.oracle else None
             if step % control_every == 0:  # between updates the commands are held
                 force, torque = team.control(
                     t,
