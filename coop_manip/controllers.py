@@ -297,8 +297,8 @@ class Leader:
         )
         yaw_error = math.remainder(yaw_reference - yaw, 2.0 * math.pi)
         torque = self.yaw_gain * yaw_error - self.omega_gain * angular_velocity
-        limit = self.max_torque
-        torque = -limit if torque < -limit else (limit if torque > limit else torque)
+        most = self.max_torque
+        torque = -most if torque < -most else (most if torque > most else torque)
         return LeaderCommand((fx, fy), torque, (dx, dy))
 
     def _break_away(self) -> None:
