@@ -71,7 +71,7 @@ def measurements_from(block: np.ndarray) -> Measurements:
     """Measurements from a fresh (N, 16) sensor block (see `SceneIndices.sensors`)."""
     flat = block.ravel()
     return Measurements(
-        load=float(flat @ flat),
+        load=sensor_load(flat),
         force_site=block[:, 0:2],
         torque=block[:, 5],
         contact_velocity=block[:, 6:8],
@@ -79,6 +79,47 @@ def measurements_from(block: np.ndarray) -> Measurements:
         position=block[:, 12:14],
         yaw=block[:, 15],
     )
+
+
+class SensorReader:
+    """`sense` for the loop: the same measurements, read every physics step from one `data`.
+
+    Where the robots' sensors are one contiguous block of data.sensordata, `read()` hands out
+    one `Measurements` of views into it (no copy; valid until the next mj_step, so the loop
+    must not keep it); `read(fresh=True)`, or any other layout, gives `sense`'s own copy, which
+    stays (for the log, and for a `SensorPipeline` that changes or keeps readings).
+    """
+
+    def __init__(self, scene: Scene, data: mujoco.MjData) -> None:
+        self.scene = scene
+        self.data = data
+        block = scene.indices.sensor_view(data)
+        self.live = None if block is None else measurements_from(block)
+        self.flat = None if block is None else block.reshape(-1)  # a view: the load's input
+
+    def read(self, fresh: bool = False) -> Measurements:
+        """This step's measurements (see the class: `fresh` for a copy)."""
+        live = self.live
+        if fresh or live is None:
+            return sense(self.scene, self.data)
+        flat = self.flat
+        live.load = sensor_load(flat)
+        return live
+
+
+SMALL_BLOCK = 1024  # sensor values (64 robots) up to which `sensor_load` uses the BLAS dot
+
+
+def sensor_load(flat: np.ndarray) -> float:
+    """The sum of squares of every reading (`Measurements.load`, the blow-up check).
+
+    A few robots: ndarray.dot (BLAS, the least call overhead). More: einsum, which never
+    starts threads (OpenBLAS runs its dot on threads above 10^4 values, which on a busy
+    machine stalls each physics step for milliseconds and competes with MuJoCo for the cores).
+    """
+    if flat.size <= SMALL_BLOCK:
+        return float(flat.dot(flat))
+    return float(np.einsum("i,i->", flat, flat))
 
 
 def object_state(scene: Scene, data: mujoco.MjData) -> ObjectState:
