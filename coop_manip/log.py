@@ -246,14 +246,15 @@ def _scene_layout(g: SceneGeometry, lead: int) -> Layout:
     half = g.thickness / 2
     outline = counter_clockwise(g.outline)
     k = len(outline)
-    top = [_xyz(x, y, half) for x, y in outline.tolist()]
-    bottom = [_xyz(x, y, -half) for x, y in outline.tolist()]
-    points: list[dict[str, float]] = []
+    # vertices 0..k-1 on the top face, k..2k-1 below them; triangles by index
+    points = [_xyz(x, y, half) for x, y in outline.tolist()]
+    points += [_xyz(x, y, -half) for x, y in outline.tolist()]
+    indices: list[int] = []
     for a, b, c in triangulate(outline).tolist():
-        points += [top[a], top[b], top[c], bottom[a], bottom[c], bottom[b]]
+        indices += [a, b, c, k + a, k + c, k + b]
     for i in range(k):  # side walls, outward facing
         j = (i + 1) % k
-        points += [bottom[i], bottom[j], top[j], bottom[i], top[j], top[i]]
+        indices += [k + i, k + j, j, k + i, j, i]
     edge = [_xyz(x, y, half + 0.001) for x, y in outline.tolist()]
     slab = {
         "timestamp": _time_value(),
@@ -270,7 +271,12 @@ def _scene_layout(g: SceneGeometry, lead: int) -> Layout:
             }
         ],
         "triangles": [
-            {"pose": _yaw_pose("object", g.height), "points": points, "color": _rgba(_SLAB_RGBA)}
+            {
+                "pose": _yaw_pose("object", g.height),
+                "points": points,
+                "color": _rgba(_SLAB_RGBA),
+                "indices": indices,
+            }
         ],
     }
     arrow_z = g.height + half + 0.005  # just above the slab top
@@ -364,6 +370,7 @@ def _tick_shapes(n: int) -> dict[str, tuple[int, ...]]:
 
 
 _SCALARS = ("t", "object_yaw", "object_omega")
+_F64 = np.dtype(np.float64)
 
 # The MCAP Message record header (opcode, length, channel, sequence, log and publish times)
 # fills the 31 bytes before the CDR header of a layout row whose lead is 40.
@@ -371,6 +378,7 @@ _LEAD = 40
 _RECORD_START = _LEAD - 4 - 31
 
 
+@functools.cache
 def _record_header(stride: int) -> np.dtype:
     return np.dtype(
         {
@@ -493,7 +501,8 @@ class LogWriter:
         return self._closed
 
     def write(self, sample: LogSample) -> None:
-        """Log one tick: one message on every channel, stamped with ``sample.t``."""
+        """Log one tick: one message on every channel, stamped with ``sample.t``. The
+        sample's values are copied at once: its arrays may change after the call."""
         if self._closed:
             raise ValueError(f"LogWriter for {self.path} is closed")
         t = sample.t
@@ -511,7 +520,7 @@ class LogWriter:
         i = self._fill
         for name, shape, column in self._columns:
             value = getattr(sample, name)
-            if type(value) is not np.ndarray or value.shape != shape or value.dtype != np.float64:
+            if type(value) is not np.ndarray or value.dtype is not _F64 or value.shape != shape:
                 value = _vec(value, shape, name)
             column[i] = value
         buffer = self._buffer

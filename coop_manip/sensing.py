@@ -13,12 +13,14 @@ The object's true state is read separately (`object_state`) for logging, analysi
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, fields
 
 import mujoco
 import numpy as np
 
+from coop_manip.controllers import FEW_ROWS
 from coop_manip.scene import Scene
 
 
@@ -40,6 +42,12 @@ class Measurements:
     def force(self) -> np.ndarray:
         """(N, 2) force each robot applies to the object, in the world frame: its wrist
         reading turned by its own heading (computed on use; the laws do not need it)."""
+        if len(self.yaw) <= FEW_ROWS:  # plain floats: the same operations, less overhead
+            rows = []
+            for (fx, fy), yaw in zip(self.force_site.tolist(), self.yaw.tolist(), strict=True):
+                c, s = math.cos(yaw), math.sin(yaw)
+                rows.append((c * fx - s * fy, s * fx + c * fy))
+            return np.array(rows).reshape(-1, 2)
         c, s = np.cos(self.yaw), np.sin(self.yaw)
         fx, fy = self.force_site[:, 0], self.force_site[:, 1]
         return np.column_stack([c * fx - s * fy, s * fx + c * fy])

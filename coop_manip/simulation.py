@@ -217,8 +217,9 @@ def simulate(
                 for row in team.stuck_rows:
                     pipeline.freeze(row)
                 filtering = pipeline.active
-            # Views into sensordata, or a copy that may be kept (by the pipeline or the log).
-            measured = sensors.read(fresh=filtering or writer is not None)
+            # Views into sensordata, or a copy that the pipeline may keep (the log copies what
+            # it is given at once, before the next mj_step).
+            measured = sensors.read(fresh=filtering)
             # Blow-up checks, every step: MuJoCo resets the state (time back to 0) on a bad
             # acceleration; NaN or exploding weld forces show in the sensors' sum of squares.
             if not measured.load < force_limit_squared or t < previous_t:
@@ -296,10 +297,10 @@ def _sample(scene, data, team, measured, truth, t: float) -> LogSample:
         reference_position=reference_position,
         reference_velocity=reference_velocity,
         roles=team.role_list(),
-        force_command=team.force.copy(),
+        force_command=team.force,  # LogWriter.write copies every array at once
         force_measured=measured.force,
         contact_velocity=measured.contact_velocity,
-        torque_command=team.torque.copy(),
+        torque_command=team.torque,
         robot_position=base,
         robot_yaw=yaw,
     )

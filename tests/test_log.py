@@ -398,7 +398,14 @@ def test_scene_and_tf_content(tmp_path: Path) -> None:
         assert [e["id"] for e in entities] == ["object"] + [f"robot_{i}" for i in range(1, n + 1)]
         assert all(e["frame_id"] in frames and e["timestamp"] == stamp for e in entities)
         slab = entities[0]
-        assert slab["triangles"] and slab["lines"] and len(slab["triangles"][0]["points"]) % 3 == 0
+        (faces,) = slab["triangles"]
+        points = np.array([[p["x"], p["y"], p["z"]] for p in faces["points"]])
+        triangles = np.array(faces["indices"]).reshape(-1, 3)
+        assert triangles.max() < len(points) and slab["lines"]
+        # a closed surface facing outward: its signed volume is the slab's (1 m x 0.6 m x 4 cm)
+        a, b, c = points[triangles[:, 0]], points[triangles[:, 1]], points[triangles[:, 2]]
+        volume = np.einsum("ij,ij->", a, np.cross(b, c)) / 6
+        assert volume == pytest.approx(1.0 * 0.6 * geometry.thickness, rel=1e-12)
         assert slab["lines"][0]["type"] == 1  # LINE_LOOP
         c, s = math.cos(sample.object_yaw), math.sin(sample.object_yaw)
         colors = set()
@@ -655,9 +662,15 @@ def test_corrupt_chunk_reads_the_chunks_before_it(tmp_path: Path) -> None:
     samples = make_samples(3, 100)
     path = write_log(tmp_path / "run.mcap", samples, 3, chunk_size=4096)
     data = bytearray(path.read_bytes())
+    with open(path, "rb") as f:
+        chunks = sorted(
+            make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
+    assert len(chunks) > 5
     for fraction in (0.2, 0.4, 0.6):
         corrupt = bytearray(data)
-        corrupt[int(len(data) * fraction)] ^= 0xFF
+        chunk = chunks[int(len(chunks) * fraction)]
+        corrupt[chunk.chunk_start_offset + chunk.chunk_length - 10] ^= 0xFF  # compressed data
         bad = tmp_path / f"corrupt_{fraction}.mcap"
         bad.write_bytes(bytes(corrupt))
         log = read_log(bad)
