@@ -3,7 +3,10 @@
 <mujoco model="p_ants_scene">
   <include file="platform.xml"/>
 
-  <option timestep="0.002" gravity="0 0 -9.81" cone="elliptic" integrator="implicitfast" impratio="10"/>
+  <option timestep="0.002" gravity="0 0 -9.81" cone="elliptic" integrator="implicitfast" impratio="10">
+    <!-- one island (everything is welded to the object): discovering it costs time -->
+    <flag island="disable"/>
+  </option>
 
   <visual>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
