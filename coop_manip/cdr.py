@@ -292,6 +292,7 @@ class Layout:
         template[lead : lead + len(payload)] = np.frombuffer(payload, np.uint8)
         self.template = template
         self.slots: dict[str, tuple[str, np.ndarray]] = {}
+        self._kinds = sorted({kind for kind, _ in builder.slots.values()})
         for name, (kind, places) in builder.slots.items():
             itemsize = np.dtype(kind).itemsize
             self.slots[name] = (kind, (lead + np.array(places, np.int64)) // itemsize)
@@ -309,10 +310,12 @@ class Layout:
         elif out.shape != (rows, self.stride) or not out.flags.c_contiguous:
             raise ValueError(f"out must be C-contiguous ({rows}, {self.stride}), got {out.shape}")
         out[:] = self.template
+        views = {kind: out.view(kind) for kind in self._kinds}
         for name, (kind, index) in self.slots.items():
-            view = out.view(kind)
-            block = np.asarray(values[name]).reshape(rows, -1)
-            view[:, index] = block
+            value = np.asarray(values[name])
+            if value.ndim == 1:
+                value = value[:, None]  # one value a row, to every place of the slot
+            views[kind][:, index] = value
         return out
 
     def decode(self, rows: np.ndarray) -> dict[str, np.ndarray]:

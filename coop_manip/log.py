@@ -30,6 +30,7 @@ import json
 import math
 import os
 import struct
+import threading
 import zlib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -378,6 +379,14 @@ _LEAD = 40
 _RECORD_START = _LEAD - 4 - 31
 
 
+def _stamp_record(layout: Layout, channel: int) -> None:
+    """Put a Message record's constant fields (opcode, length, channel) into the template."""
+    constant = struct.pack("<BQH", 0x05, 22 + layout.size, channel)
+    layout.template[_RECORD_START : _RECORD_START + len(constant)] = np.frombuffer(
+        constant, np.uint8
+    )
+
+
 @functools.cache
 def _record_header(stride: int) -> np.dtype:
     return np.dtype(
@@ -408,10 +417,13 @@ class LogWriter:
 
     The ticks are kept in arrays and encoded a block at a time (`coop_manip.cdr`): a block
     ends, and becomes one chunk of the file, when it reaches ``chunk_size`` bytes, when the
-    roles change, and every ``flush_interval`` seconds of log time, when the chunk is also
-    handed to the OS; so a process killed outright (``kill -9``) loses at most that much and
-    the rest reads back through ``read_log`` (``complete=False``). ``foxglove_every = k``
-    writes ``/scene`` and ``/tf`` on every k-th tick only.
+    roles change, and every ``flush_interval`` seconds of log time, when the file is also
+    handed to the OS. With ``background`` (the default) the chunks are compressed and
+    written on a thread of their own, in order (the same bytes), while the caller goes on;
+    at each flush the writer waits until the previous flush is done. So a process killed
+    outright (``kill -9``) loses at most two flush intervals (1 s by default), and the rest
+    reads back through ``read_log`` (``complete=False``). ``foxglove_every = k`` writes
+    ``/scene`` and ``/tf`` on every k-th tick only.
     """
 
     def __init__(
@@ -424,8 +436,9 @@ class LogWriter:
         foxglove: bool = True,
         chunk_size: int = 4 * 1024 * 1024,
         force_arrow_scale: float = DEFAULT_FORCE_ARROW_SCALE,
-        flush_interval: float = 1.0,
+        flush_interval: float = 0.5,
         foxglove_every: int = 1,
+        background: bool = True,
     ) -> None:
         import mujoco  # imported here: readers of logs need not load MuJoCo
 
@@ -438,6 +451,7 @@ class LogWriter:
         self._last_ns = -1
         self._flush_interval_ns = round(flush_interval * 1e9)
         self._last_flush_ns = 0
+        self._flushed: threading.Event | None = None
         self._foxglove_every = max(int(foxglove_every), 1)
         self._scale = float(force_arrow_scale)
         self._roles: tuple[str, ...] | None = None
@@ -460,7 +474,9 @@ class LogWriter:
         self._scratch_buffers: dict[str, np.ndarray] = {}
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         try:
-            self._out = ChunkWriter(self._file, library=f"coop_manip/{__version__}")
+            self._out = ChunkWriter(
+                self._file, library=f"coop_manip/{__version__}", background=background
+            )
             topics = [*STATE_TOPICS, TOPIC_TF, TOPIC_SCENE] if foxglove else list(STATE_TOPICS)
             self._channel: dict[str, int] = {}
             for topic in topics:
@@ -474,6 +490,8 @@ class LogWriter:
                 self._channel[topic] = self._out.register_channel(
                     topic, _MESSAGE_ENCODING, schema_id, meta
                 )
+            for topic, layout in self._layouts.items():
+                _stamp_record(layout, self._channel[topic])
             self._out.add_metadata("scenario", dict(sorted(scenario_map.items())))
             self._out.add_metadata(
                 "coop_manip",
@@ -531,9 +549,14 @@ class LogWriter:
         self._fill = i + 1
         self._last_ns = ns
         if ns - self._last_flush_ns >= self._flush_interval_ns:
-            # Write the chunk and hand it to the OS: a killed run loses at most this much.
+            # Write the chunk and hand it to the OS. Waiting for the previous flush to be
+            # done (the writer thread lags by at most one interval) bounds what a killed run
+            # loses to two intervals.
             self._end_block()
-            self._out.flush()
+            flushed = self._out.flush()
+            if self._flushed is not None:
+                self._flushed.wait()
+            self._flushed = flushed
             self._last_flush_ns = ns
         elif self._fill == len(self._ns):
             self._end_block()
@@ -582,10 +605,7 @@ class LogWriter:
         for topic, block in encoded.items():
             ticks = fox if topic in (TOPIC_TF, TOPIC_SCENE) else slice(None)
             layout = self._layout(topic)
-            header = block.view(_record_header(layout.stride))[:, 0]
-            header["opcode"] = 0x05
-            header["length"] = 22 + layout.size
-            header["channel"] = self._channel[topic]
+            header = block.view(_record_header(layout.stride))[:, 0]  # opcode etc.: in the template
             header["sequence"] = sequence[ticks]
             header["log_time"] = ns[ticks]
             header["publish_time"] = ns[ticks]
@@ -647,6 +667,7 @@ class LogWriter:
         layout = self._robot_layouts.get(self._roles)
         if layout is None:
             layout = _robots_layout(self._n, self.geometry.robot_ids, self._roles, _LEAD)
+            _stamp_record(layout, self._channel[TOPIC_ROBOTS])
             self._robot_layouts[self._roles] = layout
         values = {
             "t": b["t"],

@@ -8,6 +8,10 @@ record classes, so the file layout is the library's; only the chunk's contents a
 here. The result is a standard indexed MCAP file (spec: https://mcap.dev/spec), read back by
 the library's readers, Foxglove and `coop_manip.log.read_log`.
 
+With `background=True` the writing (compression, checksums, file writes: C code that releases
+the GIL) runs in order on a thread of its own, so that it overlaps the caller's work, e.g.
+MuJoCo's step; the bytes are the same.
+
     out = ChunkWriter(open("run.mcap", "wb"), library="coop_manip")
     schema = out.register_schema("pkg/Type", "ros2msg", text.encode())
     channel = out.register_channel("/topic", "cdr", schema)
@@ -17,9 +21,11 @@ the library's readers, Foxglove and `coop_manip.log.read_log`.
 
 from __future__ import annotations
 
+import queue
 import struct
+import threading
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import IO, Any
 
 import numpy as np
@@ -56,7 +62,15 @@ def _message_index(channel: int, times: Any, offsets: Any) -> bytes:
 class ChunkWriter:
     """Writes an indexed MCAP file whose chunks arrive whole (see the module docstring)."""
 
-    def __init__(self, stream: IO[bytes], *, library: str, profile: str = "", level: int = 1):
+    def __init__(
+        self,
+        stream: IO[bytes],
+        *,
+        library: str,
+        profile: str = "",
+        level: int = 1,
+        background: bool = False,
+    ) -> None:
         self._stream = stream
         self._compressor = zstandard.ZstdCompressor(level=level)
         self._schemas: list[Schema] = []
@@ -69,8 +83,46 @@ class ChunkWriter:
         self._start = self._end = 0
         self._position = 0
         self._finished = False
+        self._failure: BaseException | None = None
+        self._queue: queue.Queue | None = None
+        self._thread: threading.Thread | None = None
         self._write(MAGIC)
         self._record(Header(profile=profile, library=library))
+        if background:
+            self._queue = queue.Queue(maxsize=4)  # bounds the chunks waiting in memory
+            self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
+            self._thread.start()
+
+    def _submit(
+        self, function: Callable[..., Any], *args: Any, done: threading.Event | None = None
+    ) -> None:
+        """Run `function(*args)` now, or in order on the writer thread; `done` is set after
+        it ran (also when it was skipped after an earlier failure)."""
+        if self._failure is not None:
+            raise RuntimeError(f"the MCAP writer thread failed: {self._failure!r}")
+        if self._queue is None:
+            try:
+                function(*args)
+            finally:
+                if done is not None:
+                    done.set()
+        else:
+            self._queue.put((function, args, done))
+
+    def _work(self) -> None:
+        assert self._queue is not None
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            function, args, done = item
+            if self._failure is None:
+                try:
+                    function(*args)
+                except BaseException as error:  # reported to the caller's next call
+                    self._failure = error
+            if done is not None:
+                done.set()
 
     def _write(self, data: bytes | memoryview) -> None:
         self._stream.write(data)
@@ -87,7 +139,7 @@ class ChunkWriter:
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
-        self._record(schema)
+        self._submit(self._record, schema)
         return schema.id
 
     def register_channel(
@@ -106,16 +158,24 @@ class ChunkWriter:
         )
         self._channels.append(channel)
         self._counts[channel.id] = 0
-        self._record(channel)
+        self._submit(self._record, channel)
         return channel.id
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        self._submit(self._add_metadata, name, dict(data))
+
+    def _add_metadata(self, name: str, data: dict[str, str]) -> None:
         offset = self._position
         length = self._record(Metadata(name=name, metadata=dict(data)))
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
 
     def add_attachment(
         self, name: str, media_type: str, data: bytes, *, log_time: int = 0, create_time: int = 0
+    ) -> None:
+        self._submit(self._add_attachment, name, media_type, bytes(data), log_time, create_time)
+
+    def _add_attachment(
+        self, name: str, media_type: str, data: bytes, log_time: int, create_time: int
     ) -> None:
         offset = self._position
         length = self._record(
@@ -144,14 +204,25 @@ class ChunkWriter:
     ) -> None:
         """Write one chunk: `body` is its Message records end to end; `index[channel]` is
         (log times, byte offsets in `body`) of that channel's records, in time order. The
-        chunk's message indexes follow it, as the spec's writers do."""
+        chunk's message indexes follow it, as the spec's writers do. Both are copied: the
+        caller may reuse its buffers at once."""
+        copied = {
+            channel: (np.array(times, np.int64), np.array(offsets, np.int64))
+            for channel, (times, offsets) in index.items()
+        }
+        if self._queue is None:
+            self._add_chunk(memoryview(body).cast("B"), copied)
+        else:
+            self._submit(self._add_chunk, bytes(memoryview(body).cast("B")), copied)
+
+    def _add_chunk(self, body: bytes | memoryview, index: dict[int, tuple[Any, Any]]) -> None:
         counts = {channel: len(times) for channel, (times, _) in index.items()}
         total = sum(counts.values())
         if total == 0:
             return
         all_times = np.concatenate([np.asarray(t, np.int64) for t, _ in index.values()])
         start, end = int(all_times.min()), int(all_times.max())
-        data = memoryview(body).cast("B")
+        data = memoryview(body)
         chunk_start = self._position
         chunk_length = self._record(
             Chunk(
@@ -189,15 +260,29 @@ class ChunkWriter:
             self._start, self._end = min(self._start, start), max(self._end, end)
         self._message_count += total
 
-    def flush(self) -> None:
-        """Hand what is written to the OS."""
-        self._stream.flush()
+    def flush(self) -> threading.Event:
+        """Hand all that was given before to the OS; the event is set once it is there (at
+        once without the writer thread)."""
+        done = threading.Event()
+        self._submit(self._stream.flush, done=done)
+        return done
 
     def finish(self) -> None:
-        """Write the data end, summary section and footer. Idempotent."""
+        """Write the data end, summary section and footer (after everything given before),
+        and stop the writer thread. Idempotent."""
         if self._finished:
             return
         self._finished = True
+        try:
+            self._submit(self._finish)
+        finally:
+            if self._queue is not None and self._thread is not None:
+                self._queue.put(None)
+                self._thread.join()
+        if self._failure is not None:
+            raise RuntimeError(f"the MCAP writer thread failed: {self._failure!r}")
+
+    def _finish(self) -> None:
         self._record(DataEnd(data_section_crc=0))  # 0: not computed (the library's default)
         summary_start = self._position
         builder = RecordBuilder()

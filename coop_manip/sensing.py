@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -53,8 +54,7 @@ class Measurements:
         return np.column_stack([c * fx - s * fy, s * fx + c * fy])
 
 
-@dataclass(frozen=True)
-class ObjectState:
+class ObjectState(NamedTuple):
     """True planar state of the object's centre (ground truth, not a robot's measurement)."""
 
     position: np.ndarray  # (2,)
@@ -130,20 +130,37 @@ def sensor_load(flat: np.ndarray) -> float:
     return float(np.einsum("i,i->", flat, flat))
 
 
+class StateReader:
+    """The object's true state and the robots' poses, read from one `data` (for logging, the
+    analysis and the `cb-ants-com` oracle; never for the local laws). It keeps views of
+    data.qpos, qvel and xpos: an MjData attribute makes a new array on every access, which
+    costs more than the read itself every log tick."""
+
+    def __init__(self, scene: Scene, data: mujoco.MjData) -> None:
+        ix = scene.indices
+        self.qpos, self.qvel, self.xpos = data.qpos, data.qvel, data.xpos
+        self.object_qpos, self.object_qvel = ix.object_qpos, ix.object_qvel
+        self.robot_body, self.robot_yaw = ix.robot_body, ix.robot_qpos[:, 2]
+
+    def object(self) -> ObjectState:
+        """Position and velocity of the outline's centroid (the body's origin; see
+        `com_velocity` for the centre of mass), from the object's joints."""
+        q, v = self.qpos[self.object_qpos], self.qvel[self.object_qvel]  # copies
+        return ObjectState(position=q[:2], yaw=float(q[3]), velocity=v[:2], omega=float(v[3]))
+
+    def robots(self) -> tuple[np.ndarray, np.ndarray]:
+        """Robot base centres (N, 2) and headings (N,), world frame (copies)."""
+        return self.xpos[self.robot_body, :2], self.qpos[self.robot_yaw]
+
+
 def object_state(scene: Scene, data: mujoco.MjData) -> ObjectState:
-    """The object's true state from its joints (position and velocity of the outline's
-    centroid, the body's origin; see `com_velocity` for the centre of mass)."""
-    q, v = data.qpos[scene.indices.object_qpos], data.qvel[scene.indices.object_qvel]
-    return ObjectState(
-        position=q[:2].copy(), yaw=float(q[3]), velocity=v[:2].copy(), omega=float(v[3])
-    )
+    """The object's true state (`StateReader.object`)."""
+    return StateReader(scene, data).object()
 
 
 def robot_pose(scene: Scene, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
     """Robot base centres (N, 2) and headings (N,) in the world frame, for logging."""
-    base = np.asarray(data.xpos[scene.indices.robot_body, :2]).copy()
-    yaw = data.qpos[scene.indices.robot_qpos[:, 2]].copy()
-    return base, yaw
+    return StateReader(scene, data).robots()
 
 
 _ROW_FIELDS = tuple(f for f in fields(Measurements) if f.name != "load")

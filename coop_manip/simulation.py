@@ -25,13 +25,7 @@ from coop_manip import analysis
 from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
 from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
-from coop_manip.sensing import (
-    SensorPipeline,
-    SensorReader,
-    com_velocity,
-    object_state,
-    robot_pose,
-)
+from coop_manip.sensing import SensorPipeline, SensorReader, StateReader, com_velocity
 from coop_manip.team import Team
 
 # A weld force this many times the largest force the physics should carry (motors plus the
@@ -206,6 +200,7 @@ def simulate(
     previous_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(mujoco_warnings.append)
     sensors = SensorReader(scene, data)
+    state = StateReader(scene, data)
     filtering = pipeline.active  # False: the pipeline would hand the readings through
     oracle = team.oracle
     com_offset = scenario.object.com_offset
@@ -226,7 +221,7 @@ def simulate(
                 raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
             previous_t = t
             logging = writer is not None and step % log_every == 0
-            truth = object_state(scene, data) if logging or team.oracle else None
+            truth = state.object() if logging or oracle else None
             if step % control_every == 0:  # between updates the commands are held
                 force, torque = team.control(
                     t,
@@ -234,7 +229,7 @@ def simulate(
                     com_velocity(truth, com_offset) if oracle else None,
                 )
             if logging:
-                writer.write(_sample(scene, data, team, measured, truth, t))
+                writer.write(_sample(state, team, measured, truth, t))
             if progress is not None and step % progress_every == 0:
                 progress(t, scenario.sim.duration)
             if stop is not None and stop.signal_number:
@@ -283,11 +278,11 @@ def simulate(
     return result
 
 
-def _sample(scene, data, team, measured, truth, t: float) -> LogSample:
+def _sample(state: StateReader, team: Team, measured, truth, t: float) -> LogSample:
     """One log tick. The measurements are the sensors' true readings (what the physics
     produced); noise, bias, delay and stuck sensors are what the controllers see."""
     reference_position, reference_velocity = team.trajectory.reference(t)
-    base, yaw = robot_pose(scene, data)
+    base, yaw = state.robots()
     return LogSample(
         t=t,
         object_position=truth.position,

@@ -656,6 +656,27 @@ def test_same_samples_give_identical_bytes(tmp_path: Path) -> None:
     a = write_log(tmp_path / "a.mcap", samples, 4, chunk_size=8192)
     b = write_log(tmp_path / "b.mcap", samples, 4, chunk_size=8192)
     assert a.read_bytes() == b.read_bytes()
+    # on the writer thread or not, the same bytes
+    c = write_log(tmp_path / "c.mcap", samples, 4, chunk_size=8192, background=False)
+    assert a.read_bytes() == c.read_bytes()
+
+
+def test_a_failing_writer_thread_is_reported(tmp_path: Path) -> None:
+    """A write that fails on the writer thread (here: the file is closed under it) surfaces
+    in the caller, at a later write or at close, instead of being lost."""
+    samples = make_samples(3, 200)
+    writer = LogWriter(
+        tmp_path / "run.mcap",
+        scenario={},
+        model_xml=MODEL_XML,
+        geometry=make_geometry(3),
+        chunk_size=4096,
+    )
+    writer._file.close()
+    with pytest.raises(RuntimeError, match="writer thread failed"):
+        for sample in samples:
+            writer.write(sample)
+        writer.close()
 
 
 def test_corrupt_chunk_reads_the_chunks_before_it(tmp_path: Path) -> None:
