@@ -371,6 +371,7 @@ def _tick_shapes(n: int) -> dict[str, tuple[int, ...]]:
 
 
 _SCALARS = ("t", "object_yaw", "object_omega")
+BACKGROUND_TICK_BYTES = 16 * 1024  # LogWriter's default: a writer thread from this tick size
 _F64 = np.dtype(np.float64)
 
 # The MCAP Message record header (opcode, length, channel, sequence, log and publish times)
@@ -418,12 +419,14 @@ class LogWriter:
     The ticks are kept in arrays and encoded a block at a time (`coop_manip.cdr`): a block
     ends, and becomes one chunk of the file, when it reaches ``chunk_size`` bytes, when the
     roles change, and every ``flush_interval`` seconds of log time, when the file is also
-    handed to the OS. With ``background`` (the default) the chunks are compressed and
-    written on a thread of their own, in order (the same bytes), while the caller goes on;
-    at each flush the writer waits until the previous flush is done. So a process killed
-    outright (``kill -9``) loses at most two flush intervals (1 s by default), and the rest
-    reads back through ``read_log`` (``complete=False``). ``foxglove_every = k`` writes
-    ``/scene`` and ``/tf`` on every k-th tick only.
+    handed to the OS. With ``background`` the chunks are compressed and written on a thread
+    of their own, in order (the same bytes), while the caller goes on (MuJoCo's step
+    releases the GIL); at each flush the writer waits until the previous flush is done. The
+    default (None) uses the thread when a tick is at least ``BACKGROUND_TICK_BYTES`` (about
+    30 robots): below that the GIL hand-overs cost more than the compression it moves. So a
+    process killed outright (``kill -9``) loses at most two flush intervals (1 s by
+    default), and the rest reads back through ``read_log`` (``complete=False``).
+    ``foxglove_every = k`` writes ``/scene`` and ``/tf`` on every k-th tick only.
     """
 
     def __init__(
@@ -438,7 +441,7 @@ class LogWriter:
         force_arrow_scale: float = DEFAULT_FORCE_ARROW_SCALE,
         flush_interval: float = 0.5,
         foxglove_every: int = 1,
-        background: bool = True,
+        background: bool | None = None,
     ) -> None:
         import mujoco  # imported here: readers of logs need not load MuJoCo
 
@@ -474,6 +477,8 @@ class LogWriter:
         self._scratch_buffers: dict[str, np.ndarray] = {}
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         try:
+            if background is None:  # a thread pays off only for big chunks (GIL hand-overs)
+                background = tick_bytes >= BACKGROUND_TICK_BYTES
             self._out = ChunkWriter(
                 self._file, library=f"coop_manip/{__version__}", background=background
             )

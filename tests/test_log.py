@@ -657,8 +657,27 @@ def test_same_samples_give_identical_bytes(tmp_path: Path) -> None:
     b = write_log(tmp_path / "b.mcap", samples, 4, chunk_size=8192)
     assert a.read_bytes() == b.read_bytes()
     # on the writer thread or not, the same bytes
-    c = write_log(tmp_path / "c.mcap", samples, 4, chunk_size=8192, background=False)
+    c = write_log(tmp_path / "c.mcap", samples, 4, chunk_size=8192, background=True)
     assert a.read_bytes() == c.read_bytes()
+
+
+def test_writer_thread_lags_by_at_most_one_flush(tmp_path: Path) -> None:
+    """With the writer thread, what was flushed one interval before the last flush is on the
+    OS (kill -9 loses at most two intervals): the unfinished file reads back that far."""
+    samples = make_samples(3, 100)  # 50 Hz, 2 s
+    path = tmp_path / "run.mcap"
+    with LogWriter(
+        path,
+        scenario={},
+        model_xml=MODEL_XML,
+        geometry=make_geometry(3),
+        background=True,
+        flush_interval=0.5,
+    ) as writer:
+        for sample in samples[:51]:  # t = 1.0 flushes, after the flush at t = 0.5 is done
+            writer.write(sample)
+        log = read_log(path)
+        assert not log.complete and log.robots["t"][-1] >= 0.5 - 1e-9
 
 
 def test_a_failing_writer_thread_is_reported(tmp_path: Path) -> None:
@@ -671,6 +690,7 @@ def test_a_failing_writer_thread_is_reported(tmp_path: Path) -> None:
         model_xml=MODEL_XML,
         geometry=make_geometry(3),
         chunk_size=4096,
+        background=True,
     )
     writer._file.close()
     with pytest.raises(RuntimeError, match="writer thread failed"):
