@@ -423,9 +423,10 @@ class LogWriter:
     of their own, in order (the same bytes), while the caller goes on (MuJoCo's step
     releases the GIL); at each flush the writer waits until the previous flush is done. The
     default (None) uses the thread when a tick is at least ``BACKGROUND_TICK_BYTES`` (about
-    30 robots): below that the GIL hand-overs cost more than the compression it moves. So a
-    process killed outright (``kill -9``) loses at most two flush intervals (1 s by
-    default), and the rest reads back through ``read_log`` (``complete=False``).
+    30 robots): below that the GIL hand-overs cost more than the compression it moves. A
+    process killed outright (``kill -9``) loses at most one flush interval without the
+    thread and two with it; the default interval (1 s, 0.5 s with the thread) bounds that to
+    1 s. The rest reads back through ``read_log`` (``complete=False``).
     ``foxglove_every = k`` writes ``/scene`` and ``/tf`` on every k-th tick only.
     """
 
@@ -439,7 +440,7 @@ class LogWriter:
         foxglove: bool = True,
         chunk_size: int = 4 * 1024 * 1024,
         force_arrow_scale: float = DEFAULT_FORCE_ARROW_SCALE,
-        flush_interval: float = 0.5,
+        flush_interval: float | None = None,
         foxglove_every: int = 1,
         background: bool | None = None,
     ) -> None:
@@ -452,7 +453,6 @@ class LogWriter:
         self._closed = False
         self._ticks = 0  # ticks written, all blocks
         self._last_ns = -1
-        self._flush_interval_ns = round(flush_interval * 1e9)
         self._last_flush_ns = 0
         self._flushed: threading.Event | None = None
         self._foxglove_every = max(int(foxglove_every), 1)
@@ -479,6 +479,9 @@ class LogWriter:
         try:
             if background is None:  # a thread pays off only for big chunks (GIL hand-overs)
                 background = tick_bytes >= BACKGROUND_TICK_BYTES
+            if flush_interval is None:  # either way, a killed run loses at most 1 s
+                flush_interval = 0.5 if background else 1.0
+            self._flush_interval_ns = round(flush_interval * 1e9)
             self._out = ChunkWriter(
                 self._file, library=f"coop_manip/{__version__}", background=background
             )
