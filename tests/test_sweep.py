@@ -315,7 +315,8 @@ def test_failed_runs_are_rows_and_the_others_complete(tmp_path: Path, capsys) ->
     assert stable["status"] == "ok"
     for key in [("4", "3.0", "100000.0"), ("4", "0.001", "30.0"), ("4", "0.001", "100000.0")]:
         assert rows[key]["status"].startswith("diverged: simulation diverged at t=")
-        assert "QACC" in rows[key]["status"]
+        # the likely cause: MuJoCo's own warning (its state reset) or the wrist forces
+        assert "QACC" in rows[key]["status"] or "exploding wrist forces" in rows[key]["status"]
     # the stable run shared its batch with runs that blew up: still exactly simulate's figures
     run = next(r for r in sw.expand(spec) if r.run_id == stable["run_id"])
     for name, value in reference_metrics(run.scenario, tmp_path).items():

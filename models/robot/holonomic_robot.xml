@@ -1,12 +1,18 @@
 <!-- Holonomic mobile robot with a force/torque-sensing wrist.
 
-  base   : planar base on slide x, slide y and hinge yaw (motors on all three), plus a passive
-           slide z so that the robot never carries the object's weight through the weld.
+  base   : planar base on slide x, slide y and hinge yaw (motors on all three).
            Gravity-compensated and collision-free: an ideal omnidirectional base whose wheels
            neither slip nor resist (the paper's robots are pure force sources).
-  wrist  : jointless body at the attachment point, carrying the site `attachment` with the
-           force/torque sensors. The composer places the wrist at the object's perimeter and
-           welds the site to a site on the object (weld site1/site2, see README).
+  wrist  : the body at the attachment point, on a passive slide z (so that the robot never
+           carries the object's weight through the weld), carrying the site `attachment` with
+           the force/torque sensors. The slide is on the wrist, not the base: the object's
+           small vertical motions on its soft supports then move a 10 g wrist with 0.1 kg of
+           armature (the inertia of a light vertical carriage), not the 3 kg base. With the
+           slide on the base, 1000 robots put 3000 kg into a 2 kg slab's vertical mode: it
+           bounces, the floor's normal force swings between 0.27 and 2.4 Mg. Much less
+           armature lets the attachment points jitter on a slab held by static friction.
+           The composer places the wrist at the object's perimeter and welds the site to a
+           site on the object (weld site1/site2, see README).
 
   Sensors (all at the attachment site, the robot's own measurements):
     force, torque     the wrench the robot exerts on the object (site frame)
@@ -33,10 +39,10 @@
     <body name="base" childclass="robot" gravcomp="1">
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>
-      <joint name="z" type="slide" axis="0 0 1"/>
       <joint name="yaw" type="hinge" axis="0 0 1"/>
       <geom name="chassis" type="cylinder" size="0.1 0.04" mass="3" rgba="0.2 0.45 0.8 1"/>
       <body name="wrist" gravcomp="1">
+        <joint name="z" type="slide" axis="0 0 1" armature="0.1"/>
         <geom name="wrist" type="sphere" size="0.015" mass="0.01" rgba="0.9 0.9 0.9 1"/>
         <site name="attachment" size="0.01"/>
       </body>
