@@ -181,7 +181,13 @@ _SCHEMA_ENCODING = "ros2msg"
 
 def schemas() -> dict[str, tuple[str, str]]:
     """Topic -> (schema name, ros2msg schema text) for every channel of the format."""
-    return {topic: (name, schema_text(name)) for topic, name in _CHANNELS.items()}
+    return {topic: (_schema_name(name), schema_text(name)) for topic, name in _CHANNELS.items()}
+
+
+def _schema_name(type_name: str) -> str:
+    """The ROS 2 name of a type, `package/msg/Type` (the name Foxglove looks for)."""
+    package, name = type_name.split("/")
+    return f"{package}/msg/{name}"
 
 
 def _xy(name: str, count: int | None = None) -> dict[str, Any]:
@@ -490,7 +496,9 @@ class LogWriter:
             for topic in topics:
                 name = _CHANNELS[topic]
                 schema_id = self._out.register_schema(
-                    name=name, encoding=_SCHEMA_ENCODING, data=schema_text(name).encode()
+                    name=_schema_name(name),
+                    encoding=_SCHEMA_ENCODING,
+                    data=schema_text(name).encode(),
                 )
                 meta = {}
                 if topic == TOPIC_SCENE:
@@ -1275,7 +1283,9 @@ def _decode_display(topic: str, messages: list[bytes]) -> list[dict[str, Any]]:
     from mcap_ros2.decoder import DecoderFactory
 
     name = _CHANNELS[topic]
-    schema = Schema(id=1, name=name, encoding=_SCHEMA_ENCODING, data=schema_text(name).encode())
+    schema = Schema(
+        id=1, name=_schema_name(name), encoding=_SCHEMA_ENCODING, data=schema_text(name).encode()
+    )
     decode = DecoderFactory().decoder_for(_MESSAGE_ENCODING, schema)
     return [_as_dict(decode(message)) for message in messages]
 

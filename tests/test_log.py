@@ -231,11 +231,11 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
         summary = reader.get_summary()
         assert summary is not None and summary.statistics is not None
         expected = {
-            TOPIC_OBJECT: "coop_manip/ObjectState",
-            TOPIC_ROBOTS: "coop_manip/RobotsState",
-            TOPIC_REFERENCE: "coop_manip/LeaderReference",
-            TOPIC_SCENE: "foxglove_msgs/SceneUpdate",
-            TOPIC_TF: "foxglove_msgs/FrameTransforms",
+            TOPIC_OBJECT: "coop_manip/msg/ObjectState",
+            TOPIC_ROBOTS: "coop_manip/msg/RobotsState",
+            TOPIC_REFERENCE: "coop_manip/msg/LeaderReference",
+            TOPIC_SCENE: "foxglove_msgs/msg/SceneUpdate",
+            TOPIC_TF: "foxglove_msgs/msg/FrameTransforms",
         }
         channels = {ch.topic: ch for ch in summary.channels.values()}
         assert set(channels) == set(expected)
@@ -354,11 +354,11 @@ def test_schemas_are_the_published_definitions() -> None:
 
     registered = logmod.schemas()
     assert {name for name, _ in registered.values()} == {
-        "coop_manip/ObjectState",
-        "coop_manip/RobotsState",
-        "coop_manip/LeaderReference",
-        "foxglove_msgs/SceneUpdate",
-        "foxglove_msgs/FrameTransforms",
+        "coop_manip/msg/ObjectState",
+        "coop_manip/msg/RobotsState",
+        "coop_manip/msg/LeaderReference",
+        "foxglove_msgs/msg/SceneUpdate",
+        "foxglove_msgs/msg/FrameTransforms",
     }
     for topic, (name, text) in registered.items():
         types = generate_dynamic(name, text)
@@ -606,27 +606,27 @@ def test_log_summary_matches_counts(tmp_path: Path) -> None:
     assert summary["format_version"] == "2"
     assert summary["topics"] == {
         TOPIC_OBJECT: {
-            "schema": "coop_manip/ObjectState",
+            "schema": "coop_manip/msg/ObjectState",
             "message_encoding": "cdr",
             "message_count": 40,
         },
         TOPIC_ROBOTS: {
-            "schema": "coop_manip/RobotsState",
+            "schema": "coop_manip/msg/RobotsState",
             "message_encoding": "cdr",
             "message_count": 40,
         },
         TOPIC_REFERENCE: {
-            "schema": "coop_manip/LeaderReference",
+            "schema": "coop_manip/msg/LeaderReference",
             "message_encoding": "cdr",
             "message_count": 40,
         },
         TOPIC_TF: {
-            "schema": "foxglove_msgs/FrameTransforms",
+            "schema": "foxglove_msgs/msg/FrameTransforms",
             "message_encoding": "cdr",
             "message_count": 40,
         },
         TOPIC_SCENE: {
-            "schema": "foxglove_msgs/SceneUpdate",
+            "schema": "foxglove_msgs/msg/SceneUpdate",
             "message_encoding": "cdr",
             "message_count": 40,
         },
