@@ -543,12 +543,7 @@ class LogWriter:
         ns = _time_ns(float(t))
         if ns < self._last_ns:
             raise ValueError(f"LogSample.t went backwards: {t!r} after {self._last_ns / 1e9!r}")
-        roles = tuple(sample.roles)
-        if roles != self._roles:
-            if len(roles) != self._n or not all(isinstance(r, str) for r in roles):
-                raise ValueError(f"LogSample.roles must be {self._n} strings, got {roles!r}")
-            self._end_block()
-            self._roles = roles
+        self._use_roles(sample.roles)
         # The values go straight into row `i`, each checked first; the row counts only once
         # all are in, so a failed write adds nothing.
         i = self._fill
@@ -564,6 +559,68 @@ class LogWriter:
         self._ns[i] = ns
         self._fill = i + 1
         self._last_ns = ns
+        self._rows_added(ns)
+
+    def write_block(self, t: Any, roles: Sequence[str], **values: Any) -> None:
+        """Log T ticks at once (the same as T calls of ``write``, the same bytes): `t` is
+        (T,), `roles` hold for all T ticks, and every `LogSample` field is given as an
+        array with the tick axis first (``force_measured`` (T, N, 2), ``object_yaw`` (T,),
+        ...). The values are copied at once."""
+        if self._closed:
+            raise ValueError(f"LogWriter for {self.path} is closed")
+        t = np.asarray(t, dtype=np.float64)
+        if t.ndim != 1:
+            raise ValueError(f"t must have shape (T,), got {t.shape}")
+        count = len(t)
+        expected = set(self._shapes) | {"object_yaw", "object_omega"}
+        if set(values) != expected:
+            raise TypeError(
+                f"write_block needs exactly {sorted(expected)}; missing "
+                f"{sorted(expected - set(values))}, unknown {sorted(set(values) - expected)}"
+            )
+        arrays = {
+            name: _vec(values[name], (count, *self._shapes[name]), name) for name in self._shapes
+        }
+        arrays["object_yaw"] = _vec(values["object_yaw"], (count,), "object_yaw")
+        arrays["object_omega"] = _vec(values["object_omega"], (count,), "object_omega")
+        if count == 0:
+            return
+        ns = np.array([_time_ns(x) for x in t.tolist()], dtype=np.int64)
+        if ns[0] < self._last_ns or (np.diff(ns) < 0).any():
+            raise ValueError(f"t went backwards (after {self._last_ns / 1e9!r} s)")
+        self._use_roles(roles)
+        arrays["t"] = t
+        i = 0
+        while i < count:
+            # up to the block's end, or up to and including the next tick due for a flush
+            room = len(self._ns) - self._fill
+            due = np.flatnonzero(ns[i : i + room] - self._last_flush_ns >= self._flush_interval_ns)
+            j = i + (int(due[0]) + 1 if len(due) else min(room, count - i))
+            f, k = self._fill, self._fill + j - i
+            for name, array in arrays.items():
+                self._buffer[name][f:k] = array[i:j]
+            self._ns[f:k] = ns[i:j]
+            self._fill = k
+            self._last_ns = int(ns[j - 1])
+            self._rows_added(self._last_ns)
+            i = j
+
+    def flush_due(self, t: float) -> bool:
+        """Whether a tick at time `t` would end a flush interval (the block is then written
+        and handed to the OS): a caller that collects ticks itself hands them over then."""
+        return _time_ns(t) - self._last_flush_ns >= self._flush_interval_ns
+
+    def _use_roles(self, roles: Sequence[str]) -> None:
+        """The roles of the next ticks; new roles end the block (a block has one set)."""
+        roles = tuple(roles)
+        if roles != self._roles:
+            if len(roles) != self._n or not all(isinstance(r, str) for r in roles):
+                raise ValueError(f"LogSample.roles must be {self._n} strings, got {roles!r}")
+            self._end_block()
+            self._roles = roles
+
+    def _rows_added(self, ns: int) -> None:
+        """After rows up to log time `ns` are in: end the block when it is full, or flush."""
         if ns - self._last_flush_ns >= self._flush_interval_ns:
             # Write the chunk and hand it to the OS. Waiting for the previous flush to be
             # done (the writer thread lags by at most one interval) bounds what a killed run

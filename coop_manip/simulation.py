@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from coop_manip import analysis
-from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
+from coop_manip.log import LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
 from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
 from coop_manip.sensing import SensorPipeline, SensorReader, StateReader, com_velocity
@@ -201,6 +201,9 @@ def simulate(
     mujoco.set_mju_user_warning(mujoco_warnings.append)
     sensors = SensorReader(scene, data)
     state = StateReader(scene, data)
+    # about a second of ticks, at most ~1 MB of them
+    capacity = max(2, min(round(scenario.log.rate) + 1, 2**17 // (10 * scene.robot_count)))
+    recorder = _LogRecorder(writer, state, team, capacity) if writer is not None else None
     filtering = pipeline.active  # False: the pipeline would hand the readings through
     oracle = team.oracle
     com_offset = scenario.object.com_offset
@@ -221,7 +224,7 @@ def simulate(
                 raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
             previous_t = t
             logging = writer is not None and step % log_every == 0
-            truth = state.object() if logging or oracle else None
+            truth = state.object() if oracle else None
             if step % control_every == 0:  # between updates the commands are held
                 force, torque = team.control(
                     t,
@@ -229,7 +232,7 @@ def simulate(
                     com_velocity(truth, com_offset) if oracle else None,
                 )
             if logging:
-                writer.write(_sample(state, team, measured, truth, t))
+                recorder.add(t, measured)
             if progress is not None and step % progress_every == 0:
                 progress(t, scenario.sim.duration)
             if stop is not None and stop.signal_number:
@@ -259,14 +262,21 @@ def simulate(
     finally:
         mujoco.set_mju_user_warning(previous_handler)
         if writer is not None:
-            summary = {"status": status, "steps": str(step), "sim_time": repr(step * dt)} | summary
-            if len(obstacles):
-                summary |= {
-                    "obstacle_collisions": str(collisions),
-                    "obstacle_contact_time": repr(contact_steps * dt),
-                }
-            writer.add_metadata("summary", summary)
-            writer.close()
+            try:
+                recorder.hand_over()  # the last ticks: nothing recorded is lost
+            finally:
+                summary = {
+                    "status": status,
+                    "steps": str(step),
+                    "sim_time": repr(step * dt),
+                } | summary
+                if len(obstacles):
+                    summary |= {
+                        "obstacle_collisions": str(collisions),
+                        "obstacle_contact_time": repr(contact_steps * dt),
+                    }
+                writer.add_metadata("summary", summary)
+                writer.close()
     result = RunResult(
         path=Path(out) if out is not None else None,
         steps=step,
@@ -278,24 +288,67 @@ def simulate(
     return result
 
 
-def _sample(state: StateReader, team: Team, measured, truth, t: float) -> LogSample:
-    """One log tick. The measurements are the sensors' true readings (what the physics
+class _LogRecorder:
+    """The log's ticks, collected in arrays and handed to the writer a block at a time
+    (`LogWriter.write_block`): at the ticks where the writer flushes, when the roles change,
+    when full, and at the end; the same file as one `LogWriter.write` per tick, with less
+    Python per tick. The measurements are the sensors' true readings (what the physics
     produced); noise, bias, delay and stuck sensors are what the controllers see."""
-    reference_position, reference_velocity = team.trajectory.reference(t)
-    base, yaw = state.robots()
-    return LogSample(
-        t=t,
-        object_position=truth.position,
-        object_yaw=truth.yaw,
-        object_velocity=truth.velocity,
-        object_omega=truth.omega,
-        reference_position=reference_position,
-        reference_velocity=reference_velocity,
-        roles=team.role_list(),
-        force_command=team.force,  # LogWriter.write copies every array at once
-        force_measured=measured.force,
-        contact_velocity=measured.contact_velocity,
-        torque_command=team.torque,
-        robot_position=base,
-        robot_yaw=yaw,
-    )
+
+    def __init__(self, writer: LogWriter, state: StateReader, team: Team, capacity: int) -> None:
+        n = len(team.roles)
+        self.writer, self.state, self.team = writer, state, team
+        self.roles = list(team.roles)
+        self.count = 0
+        self.t = np.empty(capacity)
+        self.object_q = np.empty((capacity, 4))  # x, y, z, yaw
+        self.object_v = np.empty((capacity, 4))
+        self.reference = np.empty((capacity, 4))  # x, y, vx, vy
+        self.force_command = np.empty((capacity, n, 2))
+        self.torque_command = np.empty((capacity, n))
+        self.force_measured = np.empty((capacity, n, 2))
+        self.contact_velocity = np.empty((capacity, n, 2))
+        self.robot_position = np.empty((capacity, n, 2))
+        self.robot_yaw = np.empty((capacity, n))
+
+    def add(self, t: float, measured) -> None:
+        """Record the tick at time t (this step's raw sensor readings `measured`)."""
+        team, state = self.team, self.state
+        if team.roles != self.roles:
+            self.hand_over()
+            self.roles = list(team.roles)
+        i = self.count
+        self.t[i] = t
+        np.take(state.qpos, state.object_qpos, out=self.object_q[i])
+        np.take(state.qvel, state.object_qvel, out=self.object_v[i])
+        self.reference[i] = team.trajectory.reference_xy(t)
+        self.force_command[i] = team.force
+        self.torque_command[i] = team.torque
+        self.force_measured[i] = measured.force
+        self.contact_velocity[i] = measured.contact_velocity
+        self.robot_position[i] = state.xpos[state.robot_body, :2]
+        np.take(state.qpos, state.robot_yaw, out=self.robot_yaw[i])
+        self.count = i + 1
+        if self.count == len(self.t) or self.writer.flush_due(t):
+            self.hand_over()
+
+    def hand_over(self) -> None:
+        """Give the recorded ticks to the writer."""
+        k, self.count = self.count, 0
+        if k:
+            self.writer.write_block(
+                self.t[:k],
+                self.roles,
+                object_position=self.object_q[:k, :2],
+                object_yaw=self.object_q[:k, 3],
+                object_velocity=self.object_v[:k, :2],
+                object_omega=self.object_v[:k, 3],
+                reference_position=self.reference[:k, :2],
+                reference_velocity=self.reference[:k, 2:],
+                force_command=self.force_command[:k],
+                force_measured=self.force_measured[:k],
+                contact_velocity=self.contact_velocity[:k],
+                torque_command=self.torque_command[:k],
+                robot_position=self.robot_position[:k],
+                robot_yaw=self.robot_yaw[:k],
+            )

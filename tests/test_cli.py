@@ -327,7 +327,10 @@ def test_inspect_json(logs, capsys):
     data = json.loads(captured.out)
     assert captured.err == ""
     assert data["path"] == str(logs["p-ants"]) and data["complete"] is True
-    assert data["channels"]["/robots/state"] == {"schema": "coop_manip/msg/RobotsState", "count": 51}
+    assert data["channels"]["/robots/state"] == {
+        "schema": "coop_manip/msg/RobotsState",
+        "count": 51,
+    }
     assert all(c["count"] > 0 for c in data["channels"].values())
     assert data["duration"] == pytest.approx(1.0)
     assert data["versions"]["format_version"] == "2"

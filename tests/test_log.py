@@ -661,6 +661,52 @@ def test_same_samples_give_identical_bytes(tmp_path: Path) -> None:
     assert a.read_bytes() == c.read_bytes()
 
 
+def test_write_block_gives_the_bytes_of_single_writes(tmp_path: Path) -> None:
+    """Ticks handed over in blocks of any size (across flushes, full blocks and a change of
+    roles) give the file that one `write` per tick gives."""
+    n = 3
+    samples = make_samples(n, 130, dt=0.02)
+    for s in samples[70:]:
+        s.roles = ["detached", "leader", "follower"]
+    one = write_log(tmp_path / "one.mcap", samples, n, chunk_size=8192)
+    path = tmp_path / "blocks.mcap"
+    with LogWriter(
+        path, scenario=SCENARIO, model_xml=MODEL_XML, geometry=make_geometry(n), chunk_size=8192
+    ) as writer:
+        for start, stop in [(0, 1), (1, 37), (37, 70), (70, 71), (71, 130)]:
+            part = samples[start:stop]
+            writer.write_block(
+                [s.t for s in part],
+                part[0].roles,
+                **{
+                    name: stack(part, name)
+                    for name in (
+                        "object_position",
+                        "object_yaw",
+                        "object_velocity",
+                        "object_omega",
+                        "reference_position",
+                        "reference_velocity",
+                        "force_command",
+                        "force_measured",
+                        "contact_velocity",
+                        "torque_command",
+                        "robot_position",
+                        "robot_yaw",
+                    )
+                },
+            )
+        writer.add_metadata("summary", {"success": "true", "ticks": str(len(samples))})
+    assert path.read_bytes() == one.read_bytes()
+    with (
+        pytest.raises(TypeError, match="missing"),
+        LogWriter(
+            tmp_path / "bad.mcap", scenario={}, model_xml=MODEL_XML, geometry=make_geometry(n)
+        ) as writer,
+    ):
+        writer.write_block([0.0], samples[0].roles, object_yaw=[0.0])
+
+
 def test_writer_thread_lags_by_at_most_one_flush(tmp_path: Path) -> None:
     """With the writer thread, what was flushed one interval before the last flush is on the
     OS (kill -9 loses at most two intervals): the unfinished file reads back that far."""
