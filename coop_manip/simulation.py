@@ -7,8 +7,9 @@
 Each physics step the loop reads every robot's own sensors (`sensing.sense`), computes the
 leader's command from its measurements and the followers' commands from theirs
 (`controllers`), writes the commands to the motors and steps MuJoCo; every 1/log.rate seconds
-it writes one sample to the MCAP log (`log.LogWriter`). The log is always finished, also on an
-error or Ctrl-C, and the result's metrics are computed from the log (`analysis`).
+it records one tick, and hands the recorded ticks to the MCAP log (`log.LogWriter`) a block
+at a time. The log is always finished, also on an error or Ctrl-C, and the result's metrics
+are computed from the log (`analysis`).
 """
 
 from __future__ import annotations
