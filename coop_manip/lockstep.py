@@ -79,6 +79,7 @@ _ANY_VALUE = frozenset(
         "robots.max_force",
         "robots.max_torque",
         "object.shape",
+        "object.skid_spacing",
         "object.size",
         "object.sides",
         "object.vertices",

@@ -347,6 +347,16 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             ge=0,
             le=1000000,
         ),
+        "object.skid_spacing": _key(
+            FLOAT,
+            0.25,
+            "Grid spacing of the skids under a dragged slab (support = floor). Coarser is "
+            "faster for large objects (the 15 m piano: 2183 skids at 0.25 m, 121 at 1 m) and "
+            "keeps the sliding friction, but the yaw friction drifts (about -4 % at 1 m).",
+            "m",
+            gt=0,
+            le=100,
+        ),
         "object.support": _key(
             STR,
             "floor",
@@ -601,6 +611,7 @@ class ObjectConfig:
     mass: float
     mu_k: float
     mu_v: float
+    skid_spacing: float
     support: str
     yaw: float
 

@@ -32,7 +32,6 @@ SCENE_FILES = {
 ROBOT_FILE = MODELS / "robot" / "holonomic_robot.xml"
 
 WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the default 2 ms
-SKID_SPACING = 0.25  # m, grid spacing of the floor skids under a dragged slab (12 on the default)
 GAP = 0.02  # m, clearance between a robot's chassis and the object's edge
 OBSTACLE_BIT = 2  # collision bit shared by obstacles (conaffinity) and what hits them (contype)
 OBSTACLE_HEIGHT = 0.3  # m
@@ -227,7 +226,8 @@ def _add_supports(spec, body, obj, outline, props) -> float:
         skid = spec.find_default("skid")
         radius = float(skid.geom.size[0])
         inset = max(radius, 0.02)
-        points = shapes.interior_grid(outline, min(SKID_SPACING, _span(outline) / 2.0), inset)
+        spacing = min(obj.skid_spacing, _span(outline) / 2.0)  # 12 skids on the default slab
+        points = shapes.interior_grid(outline, spacing, inset)
         if len(points) < 3:  # a small object: one skid at the centre (roll and pitch are locked)
             points = np.array([[0.0, 0.0]])
         z = -obj.thickness / 2.0

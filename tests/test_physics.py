@@ -16,6 +16,7 @@ from coop_manip import analysis
 from coop_manip.calibration import drive_object
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
+from coop_manip.scene import build_scene
 from coop_manip.simulation import simulate
 
 
@@ -38,6 +39,23 @@ def test_floor_friction_is_independent_of_speed() -> None:
     for speed in (0.05, 0.5):
         friction, _ = drive_object(scenario, np.array([speed, 0.0]))
         assert friction == pytest.approx(expected, rel=0.02)
+
+
+@pytest.mark.parametrize("spacing", [0.25, 1.0])
+def test_floor_friction_does_not_depend_on_the_skid_spacing(spacing: float) -> None:
+    """object.skid_spacing changes how many skids carry a 3 m x 2 m slab (96 or 6), not its
+    Coulomb friction mu_k*M*g (2 %) or its weight on the floor (1 %)."""
+    scenario = load_scenario(
+        "cb-ants",
+        ["object.size=[3.0, 2.0]", "robots.radius=0.05", f"object.skid_spacing={spacing}"],
+    )
+    model = build_scene(scenario).model
+    skids = sum(model.geom(i).name.startswith("skid") for i in range(model.ngeom))
+    assert skids == {0.25: 96, 1.0: 6}[spacing]
+    mass, mu_k, g = scenario.object.mass, scenario.object.mu_k, scenario.sim.gravity
+    friction, normal = drive_object(scenario, np.array([0.2, 0.0]))
+    assert friction == pytest.approx(mu_k * mass * g, rel=0.02)
+    assert normal == pytest.approx(mass * g, rel=0.01)
 
 
 def test_platform_resistance_is_viscous_mu_v() -> None:
