@@ -2,6 +2,7 @@
 
     python tools/bench.py                      # N = 4, 16, 64
     python tools/bench.py --counts 4,1000 --duration 4 --markdown    # the README's table
+    python tools/bench.py --counts 1000 --set object.skid_spacing=1.0  # any scenario override
 
 For each robot count it builds the CB-ANTS scene once (a piano large enough for the team
 beyond 16 robots), then in this one process times:
@@ -75,6 +76,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--scenario", default="cb-ants")
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override"
+    )
     args = parser.parse_args()
 
     if args.markdown:
@@ -96,7 +100,7 @@ def main() -> None:
             overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
             if count > 16:  # a piano large enough for them (Wang & Schwager's piano)
                 overrides += piano_for(count, 0.02)
-            scenario = load_scenario(args.scenario, overrides)
+            scenario = load_scenario(args.scenario, overrides + args.set)
             fast_log = scenario.with_overrides({"log.rate": 100.0})
             started = time.perf_counter()
             scene = build_scene(scenario)
