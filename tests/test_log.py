@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -679,21 +680,9 @@ def test_write_block_gives_the_bytes_of_single_writes(tmp_path: Path) -> None:
                 [s.t for s in part],
                 part[0].roles,
                 **{
-                    name: stack(part, name)
-                    for name in (
-                        "object_position",
-                        "object_yaw",
-                        "object_velocity",
-                        "object_omega",
-                        "reference_position",
-                        "reference_velocity",
-                        "force_command",
-                        "force_measured",
-                        "contact_velocity",
-                        "torque_command",
-                        "robot_position",
-                        "robot_yaw",
-                    )
+                    f.name: stack(part, f.name)
+                    for f in dataclasses.fields(LogSample)
+                    if f.name not in ("t", "roles")
                 },
             )
         writer.add_metadata("summary", {"success": "true", "ticks": str(len(samples))})
