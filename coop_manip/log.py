@@ -1278,6 +1278,14 @@ def _cdr_robots(path: str, messages: list[bytes], n: int) -> dict[str, np.ndarra
     layout = _robots_layout(n, None, [], 8)
     numbers = layout.offsets["role"]  # every number comes before the roles
     r = _slots(path, TOPIC_ROBOTS, layout, messages, numbers)
+    count = len(messages)
+    for name in (
+        "id",
+        "torque_command",
+        "yaw",
+        *(f"{v}_{c}" for v in _ROBOT_VECTORS for c in "xy"),
+    ):
+        r.setdefault(name, np.zeros((count, 0)))  # a team of no robots has no such slots
     ids = r["id"].astype(np.int64)
     if (ids != ids[0]).any():
         k = int(np.flatnonzero((ids != ids[0]).any(axis=1))[0])
@@ -1297,7 +1305,7 @@ def _cdr_robots(path: str, messages: list[bytes], n: int) -> dict[str, np.ndarra
     robots = {
         "t": r["t"][:, 0],
         "id": ids[0],
-        "role": np.array(roles, dtype=str),
+        "role": np.array(roles, dtype=str).reshape(count, n),
         "torque_command": r["torque_command"],
         "yaw": r["yaw"],
     }

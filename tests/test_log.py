@@ -324,6 +324,37 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
         np.testing.assert_array_equal(r[key], expected_values, err_msg=key)
 
 
+@pytest.mark.parametrize("n", [0, 1])
+def test_tiny_teams_round_trip(tmp_path: Path, n: int) -> None:
+    """No robot (only the object's channels carry numbers) and a single one read back."""
+    samples = make_samples(max(n, 1), 5)
+    if n == 0:
+        for s in samples:
+            s.roles = []
+            for name in ("force_command", "force_measured", "contact_velocity", "robot_position"):
+                setattr(s, name, np.zeros((0, 2)))
+            s.torque_command, s.robot_yaw = np.zeros(0), np.zeros(0)
+    geometry = make_geometry(max(n, 1))
+    if n == 0:
+        geometry = SceneGeometry(
+            outline=geometry.outline,
+            thickness=geometry.thickness,
+            height=geometry.height,
+            contact_points=np.zeros((0, 2)),
+            robot_radius=geometry.robot_radius,
+            robot_ids=(),
+        )
+    path = tmp_path / "run.mcap"
+    with LogWriter(path, scenario={}, model_xml=MODEL_XML, geometry=geometry) as writer:
+        for sample in samples:
+            writer.write(sample)
+    log = read_log(path)
+    assert log.robots["role"].shape == (5, n) and log.robots["force_measured"].shape == (5, n, 2)
+    np.testing.assert_array_equal(log.robots["t"], stack(samples, "t"))
+    np.testing.assert_array_equal(log.robots["yaw"], stack(samples, "robot_yaw").reshape(5, n))
+    np.testing.assert_array_equal(log.object["position"], stack(samples, "object_position"))
+
+
 def test_format_1_logs_still_read(tmp_path: Path) -> None:
     """A log written by format 1 (JSON channels; tests/data, a 0.4 s hand-over run) reads
     back to the arrays it gave when it was written."""
