@@ -42,6 +42,18 @@ from pathlib import Path
 from typing import IO, Any, NoReturn
 
 from coop_manip import __version__
+from coop_manip.console import (
+    DEBUG_ENV,
+    EXIT_BAD_INPUT,
+    EXIT_DIVERGED,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    PROG,
+)
+from coop_manip.console import error as _error
+from coop_manip.console import one_line as _one_line
 from coop_manip.scenario import ScenarioError
 
 __all__ = [
@@ -54,10 +66,6 @@ __all__ = [
     "Progress",
     "main",
 ]
-
-PROG = "coop-manip"
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-EXIT_TERMINATED = 143  # 128 + SIGTERM
 
 
 @contextlib.contextmanager
@@ -80,7 +88,6 @@ def _signals_stop(stop: Any) -> Iterator[None]:
 DEFAULT_SCENARIO = "cb-ants"
 RUNS_DIR = "runs"
 PROGRESS_MIN_DURATION = 5.0  # s of simulated time; shorter runs show no progress line
-DEBUG_ENV = "COOP_MANIP_DEBUG"
 
 # Scenario keys `inspect` shows as text (all of them are in --json), in this order.
 KEY_SETTINGS = (
@@ -109,14 +116,6 @@ class BadInput(Exception):
 
 # --------------------------------------------------------------------------------------------
 # Output helpers
-
-
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
-
-
-def _error(message: object) -> None:
-    print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr, flush=True)
 
 
 def _describe(exc: BaseException) -> str:

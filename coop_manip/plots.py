@@ -32,7 +32,6 @@ import argparse
 import json
 import math
 import os
-import sys
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -49,6 +48,7 @@ from coop_manip.analysis import (
     fit_exponential_rate,
     predictions,
 )
+from coop_manip.console import error as _fail
 from coop_manip.log import Log, LogError, read_log
 from coop_manip.shapes import shape_outline
 
@@ -125,11 +125,6 @@ def run(args: argparse.Namespace) -> int:
     for path in written:
         print(path)
     return 0
-
-
-def _fail(message: object) -> int:
-    print(f"coop-manip: error: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
-    return 2
 
 
 # --------------------------------------------------------------------------------------------

@@ -49,6 +49,16 @@ from typing import IO, Any
 
 import numpy as np
 
+from coop_manip.console import (
+    DEBUG_ENV,
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    PROG,
+)
+from coop_manip.console import error as _error
+from coop_manip.console import one_line as _one_line
 from coop_manip.log import DEFAULT_FORCE_ARROW_SCALE, Log, LogError, read_log
 from coop_manip.scenario import ScenarioError
 
@@ -73,9 +83,6 @@ __all__ = [
     "write_png",
 ]
 
-PROG = "coop-manip"
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-DEBUG_ENV = "COOP_MANIP_DEBUG"
 
 BACKENDS = ("egl", "osmesa")  # tried in this order when MUJOCO_GL is not set
 NO_BACKEND_MESSAGE = (
@@ -116,10 +123,6 @@ class RenderInputError(ValueError):
 
 class RenderWarning(UserWarning):
     """Something the user should know, e.g. PNG frames were written instead of an MP4."""
-
-
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
 
 
 def _describe(exc: BaseException) -> str:
@@ -911,10 +914,6 @@ class _Progress:
             self.stream.write("\r" + " " * 40 + "\r")
             self.stream.flush()
             self.shown = False
-
-
-def _error(message: object) -> None:
-    print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -62,6 +62,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from coop_manip.console import EXIT_INTERRUPTED, EXIT_OK, PROG
+from coop_manip.console import error as _error
 from coop_manip.scenario import SCHEMA, Scenario, ScenarioError, load_scenario
 
 __all__ = [
@@ -83,7 +85,6 @@ __all__ = [
     "sweep",
 ]
 
-PROG = "coop-manip"
 BACKENDS = ("local", "ray")
 DEFAULT_OUT = Path("runs") / "sweeps"
 RUNS = "runs"  # DIR/runs/<run_id>.json
@@ -119,8 +120,6 @@ _SPEC_KEYS = ("base", "description", "set", "seeds", "repeats", "grid", "random"
 _OUTPUT_KEYS = ("mcap",)
 _ID_LENGTH = 12
 _FIXED_COLUMNS = ("run_id", "seed", "status", "wall_time")
-
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 
 
 class SweepError(ValueError):
@@ -1045,11 +1044,6 @@ def add_parser(subparsers: Any) -> None:
         help="a metric to plot (repeatable; default: the main errors)",
     )  # fmt: skip
     plot.set_defaults(func=run_plot)
-
-
-def _error(message: object) -> int:
-    print(f"{PROG}: error: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
-    return EXIT_BAD_INPUT
 
 
 def run(args: argparse.Namespace) -> int:
