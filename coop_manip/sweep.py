@@ -772,29 +772,13 @@ def _run_ray(
             ray.shutdown()
 
 
-def run_sweep(
-    spec_path: str | os.PathLike[str] | SweepSpec,
-    *,
-    workers: int = 1,
-    backend: str = "local",
-    address: str | None = None,
-    out_dir: str | os.PathLike[str] | None = None,
-    retry_failed: bool = False,
-    progress: IO[str] | None = None,
-) -> Path:
+def run_sweep(spec_path: str | os.PathLike[str] | SweepSpec, **options: Any) -> Path:
     """Run every run of the spec that has no result yet; returns the results directory.
 
+    The options are `sweep`'s (workers, backend, address, out_dir, retry_failed, progress).
     `out_dir` defaults to runs/sweeps/<spec stem>. Raises SweepError for a bad spec, backend
     or output directory; a run that fails is a row with its error, never an exception."""
-    return sweep(
-        spec_path,
-        workers=workers,
-        backend=backend,
-        address=address,
-        out_dir=out_dir,
-        retry_failed=retry_failed,
-        progress=progress,
-    ).out_dir
+    return sweep(spec_path, **options).out_dir
 
 
 def sweep(
