@@ -246,25 +246,21 @@ class _Builder:
         if unknown:
             raise KeyError(f"{type_name} has no field(s) {sorted(unknown)}")
         for kind, name in known:
-            if top:
-                base, size = _element(kind)
-                first = 4 if size == -1 or base == "string" else None
-                if first is None:
-                    first = _alignment(base)
-                self.align(first)
+            if top:  # where the field starts: after the padding its first value needs
+                self.align(_alignment(kind))
                 self.offsets[name] = len(self.buf)
             self.value(kind, value.get(name))
 
 
-def _alignment(type_name: str) -> int:
-    """CDR alignment of the first byte of a (non-sequence) field of this type."""
-    if type_name in _PRIMITIVES:
-        return struct.calcsize(_PRIMITIVES[type_name])
-    if type_name == "string":
-        return 4
-    kind, _ = fields(type_name)[0]
+def _alignment(kind: str) -> int:
+    """CDR alignment of the first byte of a field of this type (a sequence's count and a
+    string's length are uint32s; a struct starts with its first field)."""
     base, size = _element(kind)
-    return 4 if size == -1 or base == "string" else _alignment(base)
+    if size == -1 or base == "string":
+        return 4
+    if base in _PRIMITIVES:
+        return _PACKERS[base].size
+    return _alignment(fields(base)[0][0])
 
 
 class Layout:

@@ -398,9 +398,9 @@ def _stamp_record(layout: Layout, channel: int) -> None:
 def _record_header(stride: int) -> np.dtype:
     return np.dtype(
         {
-            "names": ["opcode", "length", "channel", "sequence", "log_time", "publish_time"],
-            "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"],
-            "offsets": [_RECORD_START + k for k in (0, 1, 9, 11, 15, 23)],
+            "names": ["sequence", "log_time", "publish_time"],  # the rest is in the template
+            "formats": ["<u4", "<u8", "<u8"],
+            "offsets": [_RECORD_START + k for k in (11, 15, 23)],
             "itemsize": stride,
         }
     )

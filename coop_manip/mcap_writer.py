@@ -206,14 +206,14 @@ class ChunkWriter:
         (log times, byte offsets in `body`) of that channel's records, in time order. The
         chunk's message indexes follow it, as the spec's writers do. Both are copied: the
         caller may reuse its buffers at once."""
+        if self._queue is None:  # written before the call returns: nothing to copy
+            self._add_chunk(memoryview(body).cast("B"), index)
+            return
         copied = {
             channel: (np.array(times, np.int64), np.array(offsets, np.int64))
             for channel, (times, offsets) in index.items()
         }
-        if self._queue is None:
-            self._add_chunk(memoryview(body).cast("B"), copied)
-        else:
-            self._submit(self._add_chunk, bytes(memoryview(body).cast("B")), copied)
+        self._submit(self._add_chunk, bytes(memoryview(body).cast("B")), copied)
 
     def _add_chunk(self, body: bytes | memoryview, index: dict[int, tuple[Any, Any]]) -> None:
         counts = {channel: len(times) for channel, (times, _) in index.items()}

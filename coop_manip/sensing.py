@@ -158,11 +158,6 @@ def object_state(scene: Scene, data: mujoco.MjData) -> ObjectState:
     return StateReader(scene, data).object()
 
 
-def robot_pose(scene: Scene, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-    """Robot base centres (N, 2) and headings (N,) in the world frame, for logging."""
-    return StateReader(scene, data).robots()
-
-
 _ROW_FIELDS = tuple(f for f in fields(Measurements) if f.name != "load")
 
 
