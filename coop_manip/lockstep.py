@@ -30,6 +30,7 @@ two bit for bit, so a change of `simulate` that the loop does not follow fails t
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -429,31 +430,11 @@ class _Samples:
 
 
 class _Recording:
-    """One simulation's log samples, as the arrays `read_log` would return."""
+    """One simulation's log samples, as the arrays `read_log` would return (copies cut to the
+    samples taken, so contiguous; format 2 keeps non-finite values as they are)."""
 
-    _FLOATS = (
-        "t",
-        "object_position",
-        "object_yaw",
-        "object_velocity",
-        "object_omega",
-        "reference_position",
-        "reference_velocity",
-        "force_command",
-        "force_measured",
-        "contact_velocity",
-        "torque_command",
-        "robot_position",
-        "robot_yaw",
-    )
-
-    def finish(self) -> None:
-        """Cut to the samples taken; non-finite values read back from a log as NaN."""
-        for name in self._FLOATS:
-            a = np.ascontiguousarray(getattr(self, name))
-            if not np.isfinite(a).all():
-                a = np.where(np.isfinite(a), a, np.nan)
-            setattr(self, name, a)
+    # every LogSample field but the roles, in its order
+    _FLOATS = tuple(f.name for f in dataclasses.fields(LogSample) if f.name != "roles")
 
     def log(self, scenario: Scenario, scene: Scene, roles: list[str], summary) -> Log:
         n = scene.robot_count
@@ -496,24 +477,10 @@ class _Recording:
             message_counts={topic: self.count for topic in topics},
         )
 
-    def samples(self, roles: list[str]):
-        for j in range(self.count):
-            yield LogSample(
-                t=float(self.t[j]),
-                object_position=self.object_position[j],
-                object_yaw=float(self.object_yaw[j]),
-                object_velocity=self.object_velocity[j],
-                object_omega=float(self.object_omega[j]),
-                reference_position=self.reference_position[j],
-                reference_velocity=self.reference_velocity[j],
-                roles=roles,
-                force_command=self.force_command[j],
-                force_measured=self.force_measured[j],
-                contact_velocity=self.contact_velocity[j],
-                torque_command=self.torque_command[j],
-                robot_position=self.robot_position[j],
-                robot_yaw=self.robot_yaw[j],
-            )
+    def write_to(self, writer: LogWriter, roles: list[str]) -> None:
+        """Write the samples to an MCAP log (as `simulate` would have)."""
+        values = {name: getattr(self, name) for name in self._FLOATS if name != "t"}
+        writer.write_block(self.t, roles, **values)
 
 
 class _Group:
@@ -760,7 +727,6 @@ class _Group:
 
     def _finish(self, k: int, step: int, t: float, recording: _Recording, roles) -> Outcome:
         scenario, scene = self.scenarios[k], self.scenes[k]
-        recording.finish()
         dt = scene.model.opt.timestep
         summary = {"status": "completed", "steps": str(step), "sim_time": repr(step * dt)}
         try:
@@ -774,8 +740,7 @@ class _Group:
                     geometry=scene_geometry(scene),
                     foxglove=scenario.log.foxglove,
                 ) as writer:
-                    for sample in recording.samples(roles):
-                        writer.write(sample)
+                    recording.write_to(writer, roles)
                     writer.add_metadata("summary", summary)
         except KeyboardInterrupt:
             raise
