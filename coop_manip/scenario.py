@@ -350,9 +350,11 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         "object.skid_spacing": _key(
             FLOAT,
             0.25,
-            "Grid spacing of the skids under a dragged slab (support = floor). Coarser is "
-            "faster for large objects (the 15 m piano: 2183 skids at 0.25 m, 121 at 1 m) and "
-            "keeps the sliding friction, but the yaw friction drifts (about -4 % at 1 m).",
+            "About one skid per spacing^2 of a dragged slab's area (support = floor): a power "
+            "of two, at least 8, one in each of as many equal-area cells, placed so that "
+            "sliding and spinning meet a uniform contact's friction. Coarser is faster for "
+            "large objects (the 15 m piano: 2048 skids at 0.25 m, 128 at 1 m) at the same "
+            "friction.",
             "m",
             gt=0,
             le=100,

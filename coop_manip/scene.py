@@ -225,11 +225,7 @@ def _add_supports(spec, body, obj, outline, props) -> float:
     if obj.support == "floor":
         skid = spec.find_default("skid")
         radius = float(skid.geom.size[0])
-        inset = max(radius, 0.02)
-        spacing = min(obj.skid_spacing, _span(outline) / 2.0)  # 12 skids on the default slab
-        points = shapes.interior_grid(outline, spacing, inset)
-        if len(points) < 3:  # a small object: one skid at the centre (roll and pitch are locked)
-            points = np.array([[0.0, 0.0]])
+        points = shapes.support_points(outline, obj.skid_spacing)
         z = -obj.thickness / 2.0
         for k, p in enumerate(points):
             body.add_geom(
@@ -282,6 +278,9 @@ def piano_for(count: int, radius: float) -> list[str]:
     return [
         "object.shape=piano",
         f"object.size=[{length:.4g}, {0.933 * length:.4g}]",
+        # About 128 skids however large: the friction of a uniform contact all the same
+        # (shapes.support_points), and the 15 m piano of 1000 robots steps 2x faster.
+        f"object.skid_spacing={max(0.25, length / 15.0):.4g}",
         "robots.placement=uniform",
         f"robots.radius={radius:g}",
         f"robots.count={count}",
@@ -305,10 +304,6 @@ def _refuse_overlaps(bases: np.ndarray, radius: float, outline: np.ndarray) -> N
         f"robot {i + 1} overlaps the object: its base is {clearance:.3g} m from the outline, "
         f"less than robots.radius = {radius:.3g} m (move robots.points or change the shape)"
     )
-
-
-def _span(outline: np.ndarray) -> float:
-    return float(np.min(outline.max(axis=0) - outline.min(axis=0)))
 
 
 # Attributes of the robot model that name an element of the robot (prefixed per copy).

@@ -10,6 +10,7 @@ uniform slab), so that Assumption 3 reads sum(r_i) = 0.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -338,16 +339,82 @@ def _arc_length_ahead(outline: np.ndarray, edges: np.ndarray, cumulative: np.nda
     return 0.0
 
 
-def interior_grid(outline: np.ndarray, spacing: float, inset: float) -> np.ndarray:
-    """Points of a square grid inside the outline, at least `inset` from its boundary."""
-    lo, hi = outline.min(axis=0) + inset, outline.max(axis=0) - inset
-    nx = max(int(np.floor((hi[0] - lo[0]) / spacing)) + 1, 1)
-    ny = max(int(np.floor((hi[1] - lo[1]) / spacing)) + 1, 1)
-    xs = np.linspace(lo[0], hi[0], nx) if nx > 1 else np.array([0.5 * (lo[0] + hi[0])])
-    ys = np.linspace(lo[1], hi[1], ny) if ny > 1 else np.array([0.5 * (lo[1] + hi[1])])
-    grid = np.array([[x, y] for x in xs for y in ys])
-    inside = point_in_polygon(grid, outline) & (_distance_to_boundary(grid, outline) >= inset)
+SUPPORT_MINIMUM = 8  # skids under the smallest slab
+SUPPORT_MAXIMUM = 16384  # more would make every physics step slow for no gain in accuracy
+
+
+def support_points(
+    outline: np.ndarray, spacing: float, *, minimum: int = SUPPORT_MINIMUM
+) -> np.ndarray:
+    """Points (K, 2) that stand for a slab pressed uniformly onto the floor, one per K
+    equal-area cells, about one per spacing^2 of area.
+
+    K is the power of two nearest area/spacing^2 (at least `minimum`), so that a symmetric
+    outline gets a symmetric layout. The cells come from splitting the slab's area in halves
+    along its longer extent, again and again. Each point starts at its cell's centroid; all
+    are then scaled about the slab's centroid by one factor, so that
+    - their mean is the centroid (a slide makes no torque), and
+    - their mean distance from it is the slab's own mean distance (a spin in place meets the
+      friction torque of the uniform contact, mu*M*g times the mean |r|).
+    With equal loads on the points the sliding friction is exact for any layout; the cells
+    make the friction of any other motion a quadrature of the uniform contact's."""
+    area = polygon_area(outline)
+    if area <= 0:
+        raise ValueError("the outline must be counter-clockwise with positive area")
+    count = max(minimum, 2 ** max(0, round(math.log2(area / spacing**2))))
+    if count > SUPPORT_MAXIMUM:
+        raise ValueError(
+            f"a spacing of {spacing:g} m puts {count} skids under this {area:.3g} m^2 object, "
+            f"more than {SUPPORT_MAXIMUM} (use a larger object.skid_spacing)"
+        )
+    pitch = min(math.sqrt(area) / 300.0, math.sqrt(area / count) / 6.0)
+    samples = _area_samples(outline, pitch)
+    cells: list[np.ndarray] = []
+    _bisect(samples, count, cells)
+    centroid = polygon_centroid(outline)
+    centres = np.array([cell.mean(axis=0) for cell in cells])
+    mean_distance = np.array([np.linalg.norm(cell - centroid, axis=1).mean() for cell in cells])
+    offsets = centres - centres.mean(axis=0)
+    spread = float(np.sum(np.linalg.norm(offsets, axis=1)))
+    scale = float(np.sum(mean_distance)) / spread if spread > 0 else 1.0
+    return centroid + scale * offsets
+
+
+def rectangle_mean_distance(length: float, width: float) -> float:
+    """Mean distance of a length x width rectangle's points from its centre (closed form):
+    a uniform contact's spin friction is mu*M*g times it."""
+    a, b = length / 2.0, width / 2.0
+    d = math.hypot(a, b)
+    integral = 2 * a * b * d + a**3 * math.log((b + d) / a) + b**3 * math.log((a + d) / b)
+    return integral / (6.0 * a * b)
+
+
+def _area_samples(outline: np.ndarray, pitch: float) -> np.ndarray:
+    """The centres, inside the outline, of a grid of cells at most `pitch` wide that fills the
+    outline's bounding box (the midpoint rule over the slab's area)."""
+    lo, hi = outline.min(axis=0), outline.max(axis=0)
+    n = np.maximum(np.ceil((hi - lo) / pitch).astype(int), 1)
+    axes = [lo[k] + (np.arange(n[k]) + 0.5) * (hi[k] - lo[k]) / n[k] for k in (0, 1)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
+    block = max(1, 2_000_000 // len(outline))  # bounds point_in_polygon's (M, K) temporaries
+    inside = np.concatenate(
+        [point_in_polygon(grid[k : k + block], outline) for k in range(0, len(grid), block)]
+    )
     return grid[inside]
+
+
+def _bisect(points: np.ndarray, count: int, cells: list[np.ndarray]) -> None:
+    """Split `points` into `count` groups of equal size (to one point), appended to `cells`:
+    in halves along the longer extent, recursively."""
+    if count == 1:
+        cells.append(points)
+        return
+    axis = int(np.argmax(np.ptp(points, axis=0)))
+    first = count // 2
+    n = round(len(points) * first / count)
+    order = np.argpartition(points[:, axis], n)
+    _bisect(points[order[:n]], first, cells)
+    _bisect(points[order[n:]], count - first, cells)
 
 
 def _closest_on_edges(points: np.ndarray, outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

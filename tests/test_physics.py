@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from coop_manip import analysis
-from coop_manip.calibration import drive_object
+from coop_manip import analysis, shapes
+from coop_manip.calibration import drive_object, spin_object
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene
@@ -43,18 +43,61 @@ def test_floor_friction_is_independent_of_speed() -> None:
 
 @pytest.mark.parametrize("spacing", [0.25, 1.0])
 def test_floor_friction_does_not_depend_on_the_skid_spacing(spacing: float) -> None:
-    """object.skid_spacing changes how many skids carry a 3 m x 2 m slab (96 or 6), not its
-    Coulomb friction mu_k*M*g (2 %) or its weight on the floor (1 %)."""
+    """object.skid_spacing changes how many skids carry a 3 m x 2 m slab (128 or 8: the power
+    of two nearest area/spacing^2), not its Coulomb friction mu_k*M*g (2 %) or its weight on the
+    floor (1 %)."""
     scenario = load_scenario(
         "cb-ants",
         ["object.size=[3.0, 2.0]", "robots.radius=0.05", f"object.skid_spacing={spacing}"],
     )
     model = build_scene(scenario).model
     skids = sum(model.geom(i).name.startswith("skid") for i in range(model.ngeom))
-    assert skids == {0.25: 96, 1.0: 6}[spacing]
+    assert skids == {0.25: 128, 1.0: 8}[spacing]
     mass, mu_k, g = scenario.object.mass, scenario.object.mu_k, scenario.sim.gravity
     friction, normal = drive_object(scenario, np.array([0.2, 0.0]))
     assert friction == pytest.approx(mu_k * mass * g, rel=0.02)
+    assert normal == pytest.approx(mass * g, rel=0.01)
+
+
+@pytest.mark.parametrize(
+    ("shape", "size", "spacing"),
+    [("rectangle", (1.0, 0.6), 0.25), ("rectangle", (3.0, 2.0), 1.0), ("piano", (15.3, 14.3), 1.0)],
+)
+def test_skids_stand_for_a_uniform_contact(shape: str, size: tuple, spacing: float) -> None:
+    """The skids' mean is the slab's centroid (a slide makes no torque) and their mean distance
+    from it is the uniform contact's (a spin meets mu_k*M*g*mean|r|): the closed form for a
+    rectangle, 10^6 random points for the piano, within 0.2 %."""
+    outline = shapes.shape_outline(shape, size)
+    points = shapes.support_points(outline, spacing)
+    extent = float(np.max(np.ptp(outline, axis=0)))
+    assert np.abs(points.mean(axis=0)).max() < 1e-9 * extent
+    if shape == "rectangle":
+        expected = shapes.rectangle_mean_distance(*size)
+    else:
+        rng = np.random.default_rng(0)
+        lo, hi = outline.min(axis=0), outline.max(axis=0)
+        samples = rng.uniform(lo, hi, size=(1_000_000, 2))
+        inside = np.concatenate(
+            [shapes.point_in_polygon(chunk, outline) for chunk in np.array_split(samples, 50)]
+        )
+        expected = float(np.linalg.norm(samples[inside], axis=1).mean())
+    assert np.linalg.norm(points, axis=1).mean() == pytest.approx(expected, rel=0.002)
+
+
+def test_spin_friction_is_the_uniform_contacts() -> None:
+    """Spinning in place at 0.05 rad/s, the slab's friction torque is mu_k*M*g times the mean
+    distance of a uniform contact from its centre, within 5 %.
+
+    The bound is not the sliding friction's 2 %: MuJoCo's soft contacts load the faster-sliding
+    outer skids more (3.05 N against 1.85 N on the inner ones at 0.2 rad/s, with the same
+    penetration), which adds about 3 % at 0.05 rad/s and 12 % at 1 rad/s (README, Known
+    limits). The torque still falls short of a layout that only rounds it up: the skids of a
+    grid reaching to the edges gave +35 %."""
+    scenario = load_scenario("cb-ants")
+    mass, mu_k, g = scenario.object.mass, scenario.object.mu_k, scenario.sim.gravity
+    torque, normal = spin_object(scenario, 0.05, seconds=6.0)
+    expected = mu_k * mass * g * shapes.rectangle_mean_distance(*scenario.object.size)
+    assert torque == pytest.approx(expected, rel=0.05)
     assert normal == pytest.approx(mass * g, rel=0.01)
 
 
@@ -67,6 +110,17 @@ def test_platform_resistance_is_viscous_mu_v() -> None:
         resistance, normal = drive_object(scenario, np.array([speed, 0.0]), seconds=6.0)
         assert resistance == pytest.approx(mu_v * speed, rel=0.05)
     assert normal == pytest.approx(scenario.object.mass * scenario.sim.gravity, rel=0.02)
+
+
+def test_platform_yaw_resistance_is_proposition_1() -> None:
+    """Spinning in place, the platform resists with Proposition 1's torque (mu_v/M)*J*omega
+    within 5 % (the platform's bound), from the casters placed at mean |p|^2 = J/M."""
+    scenario = load_scenario("p-ants")
+    scene = build_scene(scenario)
+    for rate in (0.1, 0.3):
+        torque, _ = spin_object(scenario, rate, seconds=6.0)
+        expected = scenario.object.mu_v / scene.mass * scene.inertia * rate
+        assert torque == pytest.approx(expected, rel=0.05)
 
 
 @pytest.fixture(scope="module")

@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_manip import analysis
-from coop_manip.calibration import drive_object
+from coop_manip import analysis, shapes
+from coop_manip.calibration import drive_object, spin_object
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
+from coop_manip.scene import build_scene
 from coop_manip.simulation import simulate
 
 
@@ -50,6 +51,21 @@ def main() -> None:
         expected = pa.object.mu_v * speed
         rows.append(row(f"platform resistance at {speed} m/s", f"mu_v*v = {expected:.3f} N",
                         f"{measured:.3f} N", measured / expected - 1))  # fmt: skip
+
+    scene = build_scene(pa)
+    rate = 0.3
+    expected = pa.object.mu_v / scene.mass * scene.inertia * rate
+    measured, _ = spin_object(pa, rate, seconds=6.0)
+    rows.append(row(f"platform yaw resistance at {rate} rad/s (Proposition 1)",
+                    f"(mu_v/M)*J*omega = {expected:.4f} N m", f"{measured:.4f} N m",
+                    measured / expected - 1))  # fmt: skip
+    mean_distance = shapes.rectangle_mean_distance(*cb.object.size)  # the default slab
+    for rate in (0.05, 0.5):
+        expected = friction * mean_distance
+        measured, _ = spin_object(cb, rate, seconds=6.0)
+        rows.append(row(f"floor spin friction at {rate} rad/s (uniform contact)",
+                        f"mu_k*M*g*mean\\|r\\| = {expected:.4f} N m", f"{measured:.4f} N m",
+                        measured / expected - 1))  # fmt: skip
 
     with tempfile.TemporaryDirectory() as tmp:
         figures = simulate(cb, out=Path(tmp) / "cb.mcap").metrics
