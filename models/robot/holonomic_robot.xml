@@ -1,14 +1,16 @@
 <!-- Holonomic mobile robot with a force/torque-sensing wrist.
 
   base   : planar base on slide x, slide y and hinge yaw (motors on all three).
-           Gravity-compensated and collision-free: an ideal omnidirectional base whose wheels
-           neither slip nor resist (the paper's robots are pure force sources).
+           Collision-free: an ideal omnidirectional base whose wheels neither slip nor resist
+           (the paper's robots are pure force sources). None of its joints moves it
+           vertically, so gravity does no work on it (no gravcomp needed: it would add exact
+           zeros, and cost 0.1 ms a step at N=1000).
   wrist  : the body at the attachment point, on a passive slide z (so that the robot never
            carries the object's weight through the weld), carrying the site `attachment` with
            the force/torque sensors. The slide is on the wrist, not the base: the object's
            small vertical motions on its soft supports then move a 10 g wrist with 0.1 kg of
-           armature (the inertia of a light vertical carriage), not the 3 kg base. With the
-           slide on the base, 1000 robots put 3000 kg into a 2 kg slab's vertical mode: it
+           armature (the inertia of a light vertical carriage), not the 3 kg base. The wrist
+           is gravity-compensated. With the slide on the base, 1000 robots put 3000 kg into a 2 kg slab's vertical mode: it
            bounces, the floor's normal force swings between 0.27 and 2.4 Mg. Much less
            armature lets the attachment points jitter on a slab held by static friction.
            The composer places the wrist at the object's perimeter and welds the site to a
@@ -36,7 +38,7 @@
   </default>
 
   <worldbody>
-    <body name="base" childclass="robot" gravcomp="1">
+    <body name="base" childclass="robot">
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>
       <joint name="yaw" type="hinge" axis="0 0 1"/>
