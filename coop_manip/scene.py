@@ -87,8 +87,8 @@ class SceneIndices:
 class Scene:
     """A compiled scene and everything the loop needs to know about it."""
 
-    model: mujoco.MjModel
-    xml: str
+    model: mujoco.MjModel  # `xml` compiled without its textures (only rendering reads them)
+    xml: str  # the MJCF, textures included (the log's model.xml)
     indices: SceneIndices
     outline: np.ndarray  # (K, 2) object outline, object frame (origin at the centre of mass)
     contact_points: np.ndarray  # (N, 2) r_i, object frame
@@ -155,10 +155,11 @@ def build_scene(scenario: Scenario) -> Scene:
         _add_obstacles(spec, obstacles)
     for i, r in enumerate(contact_points, start=1):
         body.add_site(name=f"contact{i}", pos=[r[0], r[1], 0.0], size=[0.01, 0.0, 0.0])
-    xml = _attach_robots(
-        spec.to_xml(), robots, contact_points, bases, height, collide=bool(obstacles)
+    root = _attach_robots(
+        _spec_xml(spec), robots, contact_points, bases, height, collide=bool(obstacles)
     )
-    model = mujoco.MjModel.from_xml_string(xml)
+    xml = ET.tostring(root, encoding="unicode")
+    model = mujoco.MjModel.from_xml_string(_untextured(root))
     indices = _indices(model, robots.count)
     if not np.array_equal(indices.actuator.ravel(), np.arange(model.nu)):
         raise AssertionError("the robots' motors must be the model's actuators, in order")
@@ -315,22 +316,57 @@ def _span(outline: np.ndarray) -> float:
 _NAME_ATTRIBUTES = {"name", "joint", "site", "objname", "body", "target"}
 
 
+def _spec_xml(spec: mujoco.MjSpec) -> ET.Element:
+    """`spec.to_xml()`, parsed, without generating the textures' pixels.
+
+    to_xml compiles the spec, and the scene files' 512x3072 skybox is most of a compile
+    (17 of 18 ms): the textures are compiled at 1x1 and their sizes written into the tree.
+    """
+    textures = list(spec.textures)
+    sizes = [(texture.width, texture.height) for texture in textures]
+    for texture in textures:
+        texture.width = texture.height = 1
+    try:
+        root = ET.fromstring(spec.to_xml())
+    finally:
+        for texture, (width, height) in zip(textures, sizes, strict=True):
+            texture.width, texture.height = width, height
+    for element, (width, height) in zip(root.iter("texture"), sizes, strict=True):
+        element.set("width", str(width))
+        element.set("height", str(height))
+    return root
+
+
+def _untextured(root: ET.Element) -> str:
+    """The scene's MJCF without its textures, for `Scene.model` (modifies `root`).
+
+    Nothing but rendering reads textures, and rendering compiles the log's model.xml, which
+    keeps them; the model is otherwise the one `Scene.xml` compiles to, field for field.
+    """
+    for parent in root.iter("asset"):
+        for texture in parent.findall("texture"):
+            parent.remove(texture)
+        for material in parent.iter("material"):
+            material.attrib.pop("texture", None)
+    return ET.tostring(root, encoding="unicode")
+
+
 def _attach_robots(
-    scene_xml: str,
+    root: ET.Element,
     robots,
     contact_points: np.ndarray,
     bases: np.ndarray,
     height: float,
     *,
     collide: bool = False,
-) -> str:
-    """Insert N copies of the robot model into the scene and weld each wrist to its contact.
+) -> ET.Element:
+    """Insert N copies of the robot model into the scene (`root`, the parsed MJCF) and weld
+    each wrist to its contact; returns `root`, indented.
 
     This works on the MJCF text (ElementTree): attaching 1000 robots with MjSpec.attach and
     writing the result back with MjSpec.to_xml grows quadratically (minutes at N=1000), while
     the text route builds and compiles a 1000-robot scene in about a second.
     """
-    root = ET.fromstring(scene_xml)
     robot = ET.parse(ROBOT_FILE).getroot()
     defaults = root.find("default")
     if defaults is None:
@@ -373,7 +409,7 @@ def _attach_robots(
             solref=weld_solref,
         )
     ET.indent(root, space="  ")
-    return ET.tostring(root, encoding="unicode")
+    return root
 
 
 def _section(root: ET.Element, tag: str) -> ET.Element:

@@ -71,6 +71,47 @@ def test_composed_scene_is_at_rest_and_compiles_from_its_xml(overrides: list[str
     assert mujoco.MjModel.from_xml_string(scene.xml).nbody == scene.model.nbody
 
 
+# What compiling without textures changes: the textures, the materials' texture ids, and the
+# name buffer (the textures' names, and the addresses of the names stored after them).
+_TEXTURE_FIELDS = ("ntex", "ntexdata", "mat_texid", "nnames", "nnames_map", "names_map",
+                   "nbuffer", "signature")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("base", "overrides"),
+    [
+        ("cb-ants", []),
+        ("p-ants", []),
+        ("cb-ants", ["object.shape=piano", "robots.placement=uniform"]),
+    ],
+)
+def test_scene_model_is_its_xml_compiled_without_textures(base, overrides) -> None:
+    """`Scene.model` skips the textures' pixels; every other field is the one the log's
+    model.xml compiles to, bit for bit, so a run on either model is the same run."""
+    scene = build_scene(load_scenario(base, overrides))
+    full = mujoco.MjModel.from_xml_string(scene.xml)
+    assert full.ntex > 0 and scene.model.ntex == 0
+    compared = 0
+    for name in dir(full):
+        value = getattr(full, name)
+        if name.startswith(("_", "tex_", "name_")) or name in _TEXTURE_FIELDS:
+            continue
+        if isinstance(value, np.ndarray):
+            mine = getattr(scene.model, name)
+            assert value.shape == mine.shape and value.tobytes() == mine.tobytes(), name
+            compared += 1
+        elif isinstance(value, (int, float)):
+            assert value == getattr(scene.model, name), name
+    assert compared > 100
+    for kind, count in (("BODY", "nbody"), ("JOINT", "njnt"), ("GEOM", "ngeom"),
+                        ("SITE", "nsite"), ("ACTUATOR", "nu"), ("SENSOR", "nsensor"),
+                        ("EQUALITY", "neq")):  # fmt: skip
+        objtype = getattr(mujoco.mjtObj, f"mjOBJ_{kind}")
+        for i in range(getattr(full, count)):
+            name = mujoco.mj_id2name(full, objtype, i)
+            assert mujoco.mj_id2name(scene.model, objtype, i) == name
+
+
 def test_centrosymmetric_placement_satisfies_assumption_3() -> None:
     for shape, count in (("rectangle", 4), ("rectangle", 10), ("disc", 5), ("disc", 8)):
         scene = build_scene(
