@@ -43,7 +43,8 @@ def main() -> None:
     camera = mujoco.MjvCamera()
     camera.lookat[:] = [*data.qpos[scene.indices.object_qpos[:2]], 0.0]
     camera.distance, camera.azimuth, camera.elevation = 2.4, 125.0, -32.0
-    with mujoco.Renderer(model, height, width) as renderer:
+    textured = mujoco.MjModel.from_xml_string(scene.xml)  # Scene.model has no textures
+    with mujoco.Renderer(textured, height, width) as renderer:
         renderer.update_scene(data, camera)
         image = renderer.render()
     args.out.parent.mkdir(parents=True, exist_ok=True)
