@@ -13,7 +13,6 @@ The object's true state is read separately (`object_state`) for logging, analysi
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass, fields
 from typing import NamedTuple
@@ -21,7 +20,6 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from coop_manip.controllers import FEW_ROWS
 from coop_manip.scene import Scene
 
 
@@ -41,17 +39,17 @@ class Measurements:
 
     @property
     def force(self) -> np.ndarray:
-        """(N, 2) force each robot applies to the object, in the world frame: its wrist
-        reading turned by its own heading (computed on use; the laws do not need it)."""
-        if len(self.yaw) <= FEW_ROWS:  # plain floats: the same operations, less overhead
-            rows = []
-            for (fx, fy), yaw in zip(self.force_site.tolist(), self.yaw.tolist(), strict=True):
-                c, s = math.cos(yaw), math.sin(yaw)
-                rows.append((c * fx - s * fy, s * fx + c * fy))
-            return np.array(rows).reshape(-1, 2)
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
-        fx, fy = self.force_site[:, 0], self.force_site[:, 1]
-        return np.column_stack([c * fx - s * fy, s * fx + c * fy])
+        """(N, 2) force each robot applies to the object, in the world frame (`world_force`;
+        computed on use: the laws do not need it)."""
+        return world_force(self.force_site, self.yaw)
+
+
+def world_force(force_site: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Wrist readings (..., N, 2) turned by their robots' headings (..., N) into the world
+    frame: what each robot knows from its own sensor and encoder (any number of ticks)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    fx, fy = force_site[..., 0], force_site[..., 1]
+    return np.stack([c * fx - s * fy, s * fx + c * fy], axis=-1)
 
 
 class ObjectState(NamedTuple):

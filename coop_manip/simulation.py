@@ -26,7 +26,14 @@ from coop_manip import analysis
 from coop_manip.log import LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
 from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
-from coop_manip.sensing import SensorPipeline, SensorReader, StateReader, com_velocity
+from coop_manip.sensing import (
+    Measurements,
+    SensorPipeline,
+    SensorReader,
+    StateReader,
+    com_velocity,
+    world_force,
+)
 from coop_manip.team import Team
 
 # A weld force this many times the largest force the physics should carry (motors plus the
@@ -293,42 +300,48 @@ class _LogRecorder:
     """The log's ticks, collected in arrays and handed to the writer a block at a time
     (`LogWriter.write_block`): at the ticks where the writer flushes, when the roles change,
     when full, and at the end; the same file as one `LogWriter.write` per tick, with less
-    Python per tick. The measurements are the sensors' true readings (what the physics
-    produced); noise, bias, delay and stuck sensors are what the controllers see."""
+    Python per tick. A tick only copies (one gather each from qpos, qvel and xpos, the wrist
+    readings, the commands); what follows from them (the wrist forces in the world frame,
+    the leader's reference) is computed a block at a time, after MuJoCo's step has left the
+    caches. The measurements are the sensors' true readings (what the physics produced);
+    noise, bias, delay and stuck sensors are what the controllers see."""
 
     def __init__(self, writer: LogWriter, state: StateReader, team: Team, capacity: int) -> None:
         n = len(team.roles)
-        self.writer, self.state, self.team = writer, state, team
+        self.writer, self.team = writer, team
         self.roles = list(team.roles)
         self.count = 0
+        self.qpos, self.qvel = state.qpos, state.qvel
+        self.xpos = state.xpos.reshape(-1)  # a view: (body, axis) at 3 * body + axis
+        self.qpos_index = np.concatenate([state.object_qpos, state.robot_yaw])
+        self.qvel_index = state.object_qvel
+        self.xpos_index = (3 * state.robot_body[:, None] + np.arange(2)).ravel()
         self.t = np.empty(capacity)
-        self.object_q = np.empty((capacity, 4))  # x, y, z, yaw
+        self.q = np.empty((capacity, 4 + n))  # object x, y, z, yaw, then the robots' yaws
         self.object_v = np.empty((capacity, 4))
-        self.reference = np.empty((capacity, 4))  # x, y, vx, vy
+        self.robot_position = np.empty((capacity, 2 * n))  # x, y of each robot
         self.force_command = np.empty((capacity, n, 2))
         self.torque_command = np.empty((capacity, n))
-        self.force_measured = np.empty((capacity, n, 2))
+        self.force_site = np.empty((capacity, n, 2))  # wrist frame
+        self.heading = np.empty((capacity, n))  # what the wrist reading is turned by
         self.contact_velocity = np.empty((capacity, n, 2))
-        self.robot_position = np.empty((capacity, n, 2))
-        self.robot_yaw = np.empty((capacity, n))
 
-    def add(self, t: float, measured) -> None:
+    def add(self, t: float, measured: Measurements) -> None:
         """Record the tick at time t (this step's raw sensor readings `measured`)."""
-        team, state = self.team, self.state
+        team = self.team
         if team.roles != self.roles:
             self.hand_over()
             self.roles = list(team.roles)
         i = self.count
         self.t[i] = t
-        np.take(state.qpos, state.object_qpos, out=self.object_q[i])
-        np.take(state.qvel, state.object_qvel, out=self.object_v[i])
-        self.reference[i] = team.trajectory.reference_xy(t)
+        self.qpos.take(self.qpos_index, out=self.q[i], mode="clip")
+        self.qvel.take(self.qvel_index, out=self.object_v[i], mode="clip")
+        self.xpos.take(self.xpos_index, out=self.robot_position[i], mode="clip")
         self.force_command[i] = team.force
         self.torque_command[i] = team.torque
-        self.force_measured[i] = measured.force
+        self.force_site[i] = measured.force_site
+        self.heading[i] = measured.yaw
         self.contact_velocity[i] = measured.contact_velocity
-        self.robot_position[i] = state.xpos[state.robot_body, :2]
-        np.take(state.qpos, state.robot_yaw, out=self.robot_yaw[i])
         self.count = i + 1
         if self.count == len(self.t) or self.writer.flush_due(t):
             self.hand_over()
@@ -337,19 +350,21 @@ class _LogRecorder:
         """Give the recorded ticks to the writer."""
         k, self.count = self.count, 0
         if k:
+            t, q, v = self.t[:k], self.q[:k], self.object_v[:k]
+            reference = np.array([self.team.trajectory.reference_xy(x) for x in t.tolist()])
             self.writer.write_block(
-                self.t[:k],
+                t,
                 self.roles,
-                object_position=self.object_q[:k, :2],
-                object_yaw=self.object_q[:k, 3],
-                object_velocity=self.object_v[:k, :2],
-                object_omega=self.object_v[:k, 3],
-                reference_position=self.reference[:k, :2],
-                reference_velocity=self.reference[:k, 2:],
+                object_position=q[:, :2],
+                object_yaw=q[:, 3],
+                object_velocity=v[:, :2],
+                object_omega=v[:, 3],
+                reference_position=reference[:, :2],
+                reference_velocity=reference[:, 2:],
                 force_command=self.force_command[:k],
-                force_measured=self.force_measured[:k],
+                force_measured=world_force(self.force_site[:k], self.heading[:k]),
                 contact_velocity=self.contact_velocity[:k],
                 torque_command=self.torque_command[:k],
-                robot_position=self.robot_position[:k],
-                robot_yaw=self.robot_yaw[:k],
+                robot_position=self.robot_position[:k].reshape(k, -1, 2),
+                robot_yaw=q[:, 4:],
             )
