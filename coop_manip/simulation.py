@@ -15,7 +15,7 @@ are computed from the log (`analysis`).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -211,7 +211,7 @@ def simulate(
     state = StateReader(scene, data)
     # about a second of ticks, at most ~1 MB of them
     capacity = max(2, min(round(scenario.log.rate) + 1, 2**17 // (10 * scene.robot_count)))
-    recorder = _LogRecorder(writer, state, team, capacity) if writer is not None else None
+    recorder = _LogRecorder(writer, state, sensors, team, capacity) if writer is not None else None
     filtering = pipeline.active  # False: the pipeline would hand the readings through
     oracle = team.oracle
     com_offset = scenario.object.com_offset
@@ -300,31 +300,42 @@ class _LogRecorder:
     """The log's ticks, collected in arrays and handed to the writer a block at a time
     (`LogWriter.write_block`): at the ticks where the writer flushes, when the roles change,
     when full, and at the end; the same file as one `LogWriter.write` per tick, with less
-    Python per tick. A tick only copies (one gather each from qpos, qvel and xpos, the wrist
-    readings, the commands); what follows from them (the wrist forces in the world frame,
-    the leader's reference) is computed a block at a time, after MuJoCo's step has left the
-    caches. The measurements are the sensors' true readings (what the physics produced);
-    noise, bias, delay and stuck sensors are what the controllers see."""
+    Python per tick. A tick is three copies: one gather of every MuJoCo value (the object's
+    joints, the robots' poses and wrist readings, see `_joint_view`) and the two commands;
+    what follows from them (the wrist forces in the world frame, the leader's reference) is
+    computed a block at a time, after MuJoCo's step has left the caches. The measurements
+    are the sensors' true readings (what the physics produced); noise, bias, delay and
+    stuck sensors are what the controllers see."""
 
-    def __init__(self, writer: LogWriter, state: StateReader, team: Team, capacity: int) -> None:
+    def __init__(
+        self,
+        writer: LogWriter,
+        state: StateReader,
+        sensors: SensorReader,
+        team: Team,
+        capacity: int,
+    ) -> None:
         n = len(team.roles)
-        self.writer, self.team = writer, team
+        ix = sensors.scene.indices
+        self.writer, self.team, self.live = writer, team, sensors.live
         self.roles = list(team.roles)
         self.count = 0
-        self.qpos, self.qvel = state.qpos, state.qvel
-        self.xpos = state.xpos.reshape(-1)  # a view: (body, axis) at 3 * body + axis
-        self.qpos_index = np.concatenate([state.object_qpos, state.robot_yaw])
-        self.qvel_index = state.object_qvel
-        self.xpos_index = (3 * state.robot_body[:, None] + np.arange(2)).ravel()
+        sources = (state.qpos, state.qvel, state.xpos.reshape(-1), sensors.data.sensordata)
+        self.source, (qpos, qvel, xpos, sensordata) = _joint_view(sources)
+        # a row: object x, y, z, yaw, robot yaws | object velocities | robot base x, y |
+        # wrist readings (site frame) x, y | contact velocities x, y | robot headings
+        state_index = [
+            qpos + np.concatenate([state.object_qpos, state.robot_yaw]),
+            qvel + state.object_qvel,
+            xpos + (3 * state.robot_body[:, None] + np.arange(2)).ravel(),
+        ]
+        sensor_index = [ix.force[:, :2].ravel(), ix.contact_velocity[:, :2].ravel(), ix.yaw]
+        self.index = np.concatenate(state_index + [sensordata + i for i in sensor_index])
+        self.state_width = 8 + 3 * n  # the rest of a row: from `measured` when not live
+        self.rows = np.empty((capacity, 8 + 8 * n))
         self.t = np.empty(capacity)
-        self.q = np.empty((capacity, 4 + n))  # object x, y, z, yaw, then the robots' yaws
-        self.object_v = np.empty((capacity, 4))
-        self.robot_position = np.empty((capacity, 2 * n))  # x, y of each robot
         self.force_command = np.empty((capacity, n, 2))
         self.torque_command = np.empty((capacity, n))
-        self.force_site = np.empty((capacity, n, 2))  # wrist frame
-        self.heading = np.empty((capacity, n))  # what the wrist reading is turned by
-        self.contact_velocity = np.empty((capacity, n, 2))
 
     def add(self, t: float, measured: Measurements) -> None:
         """Record the tick at time t (this step's raw sensor readings `measured`)."""
@@ -334,14 +345,17 @@ class _LogRecorder:
             self.roles = list(team.roles)
         i = self.count
         self.t[i] = t
-        self.qpos.take(self.qpos_index, out=self.q[i], mode="clip")
-        self.qvel.take(self.qvel_index, out=self.object_v[i], mode="clip")
-        self.xpos.take(self.xpos_index, out=self.robot_position[i], mode="clip")
+        if measured is self.live:  # the readings are views of sensordata: one gather
+            self.source.take(self.index, out=self.rows[i], mode="clip")
+        else:  # a copy, which the sensor pipeline may have changed
+            w, n = self.state_width, len(self.torque_command[0])
+            row = self.rows[i]
+            self.source.take(self.index[:w], out=row[:w], mode="clip")
+            row[w : w + 2 * n] = measured.force_site.ravel()
+            row[w + 2 * n : w + 4 * n] = measured.contact_velocity.ravel()
+            row[w + 4 * n :] = measured.yaw
         self.force_command[i] = team.force
         self.torque_command[i] = team.torque
-        self.force_site[i] = measured.force_site
-        self.heading[i] = measured.yaw
-        self.contact_velocity[i] = measured.contact_velocity
         self.count = i + 1
         if self.count == len(self.t) or self.writer.flush_due(t):
             self.hand_over()
@@ -349,22 +363,40 @@ class _LogRecorder:
     def hand_over(self) -> None:
         """Give the recorded ticks to the writer."""
         k, self.count = self.count, 0
-        if k:
-            t, q, v = self.t[:k], self.q[:k], self.object_v[:k]
-            reference = np.array([self.team.trajectory.reference_xy(x) for x in t.tolist()])
-            self.writer.write_block(
-                t,
-                self.roles,
-                object_position=q[:, :2],
-                object_yaw=q[:, 3],
-                object_velocity=v[:, :2],
-                object_omega=v[:, 3],
-                reference_position=reference[:, :2],
-                reference_velocity=reference[:, 2:],
-                force_command=self.force_command[:k],
-                force_measured=world_force(self.force_site[:k], self.heading[:k]),
-                contact_velocity=self.contact_velocity[:k],
-                torque_command=self.torque_command[:k],
-                robot_position=self.robot_position[:k].reshape(k, -1, 2),
-                robot_yaw=q[:, 4:],
-            )
+        if not k:
+            return
+        n = len(self.roles)
+        t, rows = self.t[:k], self.rows[:k]
+        reference = np.array([self.team.trajectory.reference_xy(x) for x in t.tolist()])
+        q, v, xy, sensed = np.split(rows, [4 + n, 8 + n, 8 + 3 * n], axis=1)
+        site, contact_velocity, heading = np.split(sensed, [2 * n, 4 * n], axis=1)
+        self.writer.write_block(
+            t,
+            self.roles,
+            object_position=q[:, :2],
+            object_yaw=q[:, 3],
+            object_velocity=v[:, :2],
+            object_omega=v[:, 3],
+            reference_position=reference[:, :2],
+            reference_velocity=reference[:, 2:],
+            force_command=self.force_command[:k],
+            force_measured=world_force(site.reshape(k, n, 2), heading),
+            contact_velocity=contact_velocity.reshape(k, n, 2),
+            torque_command=self.torque_command[:k],
+            robot_position=xy.reshape(k, n, 2),
+            robot_yaw=q[:, 4:],
+        )
+
+
+def _joint_view(arrays: Sequence[np.ndarray]) -> tuple[np.ndarray, list[int]]:
+    """One float64 view from the lowest to the highest of the C-contiguous float64 `arrays`
+    and the offset of each one's first element in it, so that one `take` gathers elements
+    of all of them (MjData keeps its arrays in one allocation, a few kB apart for a small
+    scene). Only the arrays' own elements are read through it."""
+    starts = [a.__array_interface__["data"][0] for a in arrays]
+    low, high = min(starts), max(start + a.nbytes for start, a in zip(starts, arrays, strict=True))
+    if any((start - low) % 8 for start in starts):
+        raise ValueError("the arrays are not 8-byte aligned with each other")
+    lowest = arrays[starts.index(low)].reshape(-1)
+    view = np.lib.stride_tricks.as_strided(lowest, ((high - low) // 8,), (8,), writeable=False)
+    return view, [(start - low) // 8 for start in starts]
