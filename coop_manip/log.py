@@ -353,6 +353,16 @@ def _time_ns(t: float) -> int:
     return round(t * 1e9)
 
 
+def _times_ns(t: np.ndarray) -> np.ndarray:
+    """`_time_ns` of every time (T,), as int64: the same integers (t * 1e9 rounded half to
+    even), the same error on the first bad time."""
+    with np.errstate(over="ignore"):
+        ns = np.rint(t * 1e9)
+    if not (np.isfinite(ns).all() and (t >= 0).all() and ns.max(initial=0.0) < 2.0**62):
+        return np.array([_time_ns(x) for x in t.tolist()], dtype=np.int64)
+    return ns.astype(np.int64)
+
+
 def _string_map(name: str, data: Mapping[str, str]) -> dict[str, str]:
     bad = [k for k, v in data.items() if not isinstance(k, str) or not isinstance(v, str)]
     if bad:
@@ -585,7 +595,7 @@ class LogWriter:
         arrays["object_omega"] = _vec(values["object_omega"], (count,), "object_omega")
         if count == 0:
             return
-        ns = np.array([_time_ns(x) for x in t.tolist()], dtype=np.int64)
+        ns = _times_ns(t)
         if ns[0] < self._last_ns or (np.diff(ns) < 0).any():
             raise ValueError(f"t went backwards (after {self._last_ns / 1e9!r} s)")
         self._use_roles(roles)
