@@ -14,7 +14,7 @@ The object's true state is read separately (`object_state`) for logging, analysi
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import mujoco
@@ -196,27 +196,34 @@ class SensorPipeline:
         self.frozen.setdefault(row, ())
 
     def __call__(self, measured: Measurements) -> Measurements:
+        """What the controllers see this step. `measured` (the sensors' true readings, which
+        the log keeps) is left as it is: every stage writes into arrays of its own."""
         if not self.active:
             return measured
+        seen = replace(measured)
         if self.noisy:
             n = len(measured.yaw)
-            measured.contact_velocity = measured.contact_velocity + self.bias
+            seen.contact_velocity = measured.contact_velocity + self.bias
             if self.velocity_noise > 0:
-                measured.contact_velocity += self.rng.normal(0.0, self.velocity_noise, (n, 2))
+                seen.contact_velocity += self.rng.normal(0.0, self.velocity_noise, (n, 2))
             if self.force_noise > 0:
-                measured.force_site = measured.force_site + self.rng.normal(
+                seen.force_site = measured.force_site + self.rng.normal(
                     0.0, self.force_noise, (n, 2)
                 )
+        if self.frozen:
+            for f in _ROW_FIELDS:
+                if getattr(seen, f.name) is getattr(measured, f.name):
+                    setattr(seen, f.name, getattr(measured, f.name).copy())
         for row, values in self.frozen.items():
             if not values:  # first reading after sticking: remember it
                 self.frozen[row] = values = tuple(
-                    np.array(getattr(measured, f.name)[row]) for f in _ROW_FIELDS
+                    np.array(getattr(seen, f.name)[row]) for f in _ROW_FIELDS
                 )
             for f, value in zip(_ROW_FIELDS, values, strict=True):
-                getattr(measured, f.name)[row] = value  # rows of this step's own copy
+                getattr(seen, f.name)[row] = value  # rows of this step's own copy
         if self.delay == 0:
-            return measured
-        self.history.append(measured)
+            return seen
+        self.history.append(seen)
         return self.history[0]
 
 

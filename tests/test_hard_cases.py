@@ -4,12 +4,15 @@ communication baseline."""
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 import pytest
 
 from coop_manip import analysis
 from coop_manip.log import read_log
 from coop_manip.scenario import builtin_scenarios, load_scenario
+from coop_manip.sensing import Measurements, SensorPipeline
 from coop_manip.simulation import simulate
 
 
@@ -189,3 +192,30 @@ def test_a_robot_that_detaches_can_attach_again(tmp_path_factory) -> None:
     boost = analysis.predictions(log.scenario)["boost"]
     late = np.linalg.norm(log.robots["force_measured"][t > 12.0, 1], axis=1)
     assert late.mean() == pytest.approx(boost, rel=0.03)
+
+
+def test_the_sensor_pipeline_leaves_the_true_readings_to_the_log() -> None:
+    """Bias, noise, a stuck row and delay change what the controllers see, never the readings
+    the pipeline was given (which the log records as the sensors' true readings)."""
+    rng = np.random.default_rng(3)
+    pipeline = SensorPipeline(
+        force_noise=0.2, velocity_noise=0.01, bias=(0.01, 0.0), latency=0.004, timestep=0.002,
+        seed=0,
+    )  # fmt: skip
+    pipeline.freeze(1)
+    for _ in range(5):
+        n = 4
+        measured = Measurements(
+            force_site=rng.normal(size=(n, 2)),
+            torque=rng.normal(size=n),
+            contact_velocity=rng.normal(size=(n, 2)),
+            angular_velocity=rng.normal(size=n),
+            position=rng.normal(size=(n, 2)),
+            yaw=rng.normal(size=n),
+        )
+        truth = {f.name: np.copy(getattr(measured, f.name)) for f in fields(Measurements)}
+        seen = pipeline(measured)
+        for name, value in truth.items():
+            np.testing.assert_array_equal(getattr(measured, name), value)
+        assert not np.array_equal(seen.force_site, measured.force_site)
+        assert not np.array_equal(seen.contact_velocity, measured.contact_velocity)
