@@ -370,7 +370,7 @@ def support_points(
     pitch = min(math.sqrt(area) / 300.0, math.sqrt(area / count) / 6.0)
     samples = _area_samples(outline, pitch)
     cells: list[np.ndarray] = []
-    _bisect(samples, count, cells)
+    _bisect(samples, count, cells, 2.0 * pitch)
     centroid = polygon_centroid(outline)
     centres = np.array([cell.mean(axis=0) for cell in cells])
     mean_distance = np.array([np.linalg.norm(cell - centroid, axis=1).mean() for cell in cells])
@@ -403,18 +403,20 @@ def _area_samples(outline: np.ndarray, pitch: float) -> np.ndarray:
     return grid[inside]
 
 
-def _bisect(points: np.ndarray, count: int, cells: list[np.ndarray]) -> None:
+def _bisect(points: np.ndarray, count: int, cells: list[np.ndarray], tie: float) -> None:
     """Split `points` into `count` groups of equal size (to one point), appended to `cells`:
-    in halves along the longer extent, recursively."""
+    in halves along the longer extent, recursively. Extents within `tie` of each other split
+    along x, so that mirror images of a cell split alike (sampling noise does not decide)."""
     if count == 1:
         cells.append(points)
         return
-    axis = int(np.argmax(np.ptp(points, axis=0)))
+    extent = np.ptp(points, axis=0)
+    axis = 1 if extent[1] > extent[0] + tie else 0
     first = count // 2
     n = round(len(points) * first / count)
     order = np.argpartition(points[:, axis], n)
-    _bisect(points[order[:n]], first, cells)
-    _bisect(points[order[n:]], count - first, cells)
+    _bisect(points[order[:n]], first, cells, tie)
+    _bisect(points[order[n:]], count - first, cells, tie)
 
 
 def _closest_on_edges(points: np.ndarray, outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

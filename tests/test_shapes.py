@@ -61,3 +61,29 @@ def test_triangulation_of_a_concave_outline() -> None:
     assert sum(area(*tri) for tri in tris) == pytest.approx(3.0)
     clockwise = counter_clockwise(l_shape[::-1])
     np.testing.assert_array_equal(clockwise, l_shape[::-1][::-1])
+
+
+@pytest.mark.parametrize("shape", ["rectangle", "disc", "piano", "polygon", "l-shape"])
+def test_skids_are_a_power_of_two_of_equal_cells_inside_the_outline(shape: str) -> None:
+    """About one skid per spacing^2 (a power of two, at least 8), each inside the outline;
+    a mirror-symmetric outline gets a mirror-symmetric layout (to 1 % of its size)."""
+    outline = shapes.shape_outline(
+        shape, {"disc": (0.5,), "polygon": (0.5,)}.get(shape, (1.2, 0.9))
+    )
+    for spacing in (0.05, 0.2, 10.0):
+        points = shapes.support_points(outline, spacing)
+        area = shapes.polygon_area(outline)
+        expected = max(8, 2 ** round(math.log2(area / spacing**2)))
+        assert len(points) == expected
+        assert shapes.point_in_polygon(points, outline).all()
+        if shape in ("rectangle", "disc"):  # mirror-symmetric in x and y
+            extent = float(np.max(np.ptp(outline, axis=0)))
+            for mirror in ([-1.0, 1.0], [1.0, -1.0]):
+                gaps = np.linalg.norm(points[:, None] * mirror - points[None], axis=2).min(1)
+                assert gaps.max() < 0.01 * extent
+
+
+def test_too_many_skids_are_refused() -> None:
+    outline = shapes.shape_outline("rectangle", (1.0, 0.6))
+    with pytest.raises(ValueError, match=r"use a larger object\.skid_spacing"):
+        shapes.support_points(outline, 0.001)
