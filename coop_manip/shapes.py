@@ -10,6 +10,7 @@ uniform slab), so that Assumption 3 reads sum(r_i) = 0.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -349,15 +350,26 @@ def support_points(
     """Points (K, 2) that stand for a slab pressed uniformly onto the floor, one per K
     equal-area cells, about one per spacing^2 of area.
 
-    K is the power of two nearest area/spacing^2 (at least `minimum`), so that a symmetric
-    outline gets a symmetric layout. The cells come from splitting the slab's area in halves
+    K is the power of two nearest area/spacing^2 (at least `minimum`), so that a rectangle
+    gets a symmetric layout. The cells come from splitting the slab's area in halves
     along its longer extent, again and again. Each point starts at its cell's centroid; all
     are then scaled about the slab's centroid by one factor, so that
     - their mean is the centroid (a slide makes no torque), and
     - their mean distance from it is the slab's own mean distance (a spin in place meets the
       friction torque of the uniform contact, mu*M*g times the mean |r|).
     With equal loads on the points the sliding friction is exact for any layout; the cells
-    make the friction of any other motion a quadrature of the uniform contact's."""
+    make the friction of any other motion a quadrature of the uniform contact's. Layouts are
+    cached: a sweep builds the same outline many times."""
+    outline = np.ascontiguousarray(outline, dtype=float)
+    points = _support_points(outline.tobytes(), len(outline), float(spacing), int(minimum))
+    return points.copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _support_points(
+    outline_bytes: bytes, vertices: int, spacing: float, minimum: int
+) -> np.ndarray:
+    outline = np.frombuffer(outline_bytes, dtype=float).reshape(vertices, 2)
     area = polygon_area(outline)
     if area <= 0:
         raise ValueError("the outline must be counter-clockwise with positive area")
@@ -367,8 +379,11 @@ def support_points(
             f"a spacing of {spacing:g} m puts {count} skids under this {area:.3g} m^2 object, "
             f"more than {SUPPORT_MAXIMUM} (use a larger object.skid_spacing)"
         )
-    pitch = min(math.sqrt(area) / 300.0, math.sqrt(area / count) / 6.0)
-    samples = _area_samples(outline, pitch)
+    # the midpoint rule to about 0.02 % of the mean distance (10^4 samples), 36 a cell at least
+    pitch = min(math.sqrt(area) / 100.0, math.sqrt(area / count) / 6.0)
+    # halving a box of samples then splits between columns or rows, not inside one: a
+    # rectangle's layout comes out mirror-symmetric (up to 64 cells)
+    samples = _area_samples(outline, pitch, min(count, 64))
     cells: list[np.ndarray] = []
     _bisect(samples, count, cells, 2.0 * pitch)
     centroid = polygon_centroid(outline)
@@ -389,11 +404,12 @@ def rectangle_mean_distance(length: float, width: float) -> float:
     return integral / (6.0 * a * b)
 
 
-def _area_samples(outline: np.ndarray, pitch: float) -> np.ndarray:
+def _area_samples(outline: np.ndarray, pitch: float, multiple: int = 1) -> np.ndarray:
     """The centres, inside the outline, of a grid of cells at most `pitch` wide that fills the
-    outline's bounding box (the midpoint rule over the slab's area)."""
+    outline's bounding box (the midpoint rule over the slab's area), a `multiple` of cells
+    along each side."""
     lo, hi = outline.min(axis=0), outline.max(axis=0)
-    n = np.maximum(np.ceil((hi - lo) / pitch).astype(int), 1)
+    n = np.maximum(np.ceil((hi - lo) / (pitch * multiple)).astype(int), 1) * multiple
     axes = [lo[k] + (np.arange(n[k]) + 0.5) * (hi[k] - lo[k]) / n[k] for k in (0, 1)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
     block = max(1, 2_000_000 // len(outline))  # bounds point_in_polygon's (M, K) temporaries

@@ -29,12 +29,12 @@
       <inertial pos="0 0 0" mass="2" diaginertia="0.0603 0.1669 0.2267"/>
       <geom name="slab" type="box" size="0.5 0.3 0.02" mass="0"/>
       <geom name="skid0" class="skid" pos="-0.3904 -0.1562 -0.02"/>
-      <geom name="skid1" class="skid" pos="-0.1302 -0.1562 -0.02"/>
+      <geom name="skid1" class="skid" pos="-0.1301 -0.1562 -0.02"/>
       <geom name="skid2" class="skid" pos="-0.3904 0.1562 -0.02"/>
-      <geom name="skid3" class="skid" pos="-0.1302 0.1562 -0.02"/>
-      <geom name="skid4" class="skid" pos="0.1302 -0.1562 -0.02"/>
+      <geom name="skid3" class="skid" pos="-0.1301 0.1562 -0.02"/>
+      <geom name="skid4" class="skid" pos="0.1301 -0.1562 -0.02"/>
       <geom name="skid5" class="skid" pos="0.3904 -0.1562 -0.02"/>
-      <geom name="skid6" class="skid" pos="0.1302 0.1562 -0.02"/>
+      <geom name="skid6" class="skid" pos="0.1301 0.1562 -0.02"/>
       <geom name="skid7" class="skid" pos="0.3904 0.1562 -0.02"/>
       <site name="center" size="0.01"/>
     </body>
