@@ -16,7 +16,7 @@ from coop_manip import analysis, shapes
 from coop_manip.calibration import drive_object, spin_object
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
+from coop_manip.scene import build_scene, piano_for
 from coop_manip.simulation import simulate
 
 
@@ -233,3 +233,13 @@ def test_paper_law_without_integral_lags_by_its_share(tmp_path) -> None:
     speed = np.linalg.norm(log.object["velocity"][t >= t[-1] / 2], axis=1).mean()
     expected = scenario.leader.speed - predicted["boost"] / scenario.leader.gain
     assert speed == pytest.approx(expected, rel=0.03)
+
+
+@pytest.mark.parametrize("count", [200, 1000, 3000])
+def test_large_pianos_slide_on_128_skids(count: int) -> None:
+    """`scene.piano_for` scales the skid spacing with the piano, so that a large team's piano
+    slides on 128 skids at any size (the friction of a uniform contact all the same, see
+    test_skids_stand_for_a_uniform_contact); the physics step does not grow with its area."""
+    scenario = load_scenario("cb-ants", piano_for(count, 0.02))
+    outline = shapes.shape_outline(scenario.object.shape, scenario.object.size)
+    assert len(shapes.support_points(outline, scenario.object.skid_spacing)) == 128
