@@ -53,6 +53,7 @@ __all__ = [
     "SimConfig",
     "builtin_scenarios",
     "load_scenario",
+    "parse_toml",
     "schema_markdown",
 ]
 
@@ -853,7 +854,7 @@ def _source_layers(source: str | os.PathLike[str], chain: tuple[str, ...]) -> li
         if text not in _builtin_names():
             raise ScenarioError(_no_scenario(text))
         label = f"built-in scenario '{text}'"
-        data = _parse_toml(label, (_builtin_dir() / f"{text}.toml").read_bytes())
+        data = parse_toml(label, (_builtin_dir() / f"{text}.toml").read_bytes())
         folder = str(_builtin_dir())
     layers: list[dict[str, Any]] = []
     base = data.pop("base", None)
@@ -884,10 +885,12 @@ def _read_path(path: str) -> dict[str, Any]:
         if isinstance(e, FileNotFoundError) and stem in _builtin_names():
             reason += f" (for the built-in, use '{stem}')"
         raise ScenarioError(f"cannot read '{path}': {reason}") from e
-    return _parse_toml(path, raw)
+    return parse_toml(path, raw)
 
 
-def _parse_toml(label: str, raw: bytes) -> dict[str, Any]:
+def parse_toml(label: str, raw: bytes) -> dict[str, Any]:
+    """A TOML document's table; a one-line ScenarioError naming `label` if it is not UTF-8
+    or not TOML."""
     try:
         return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as e:

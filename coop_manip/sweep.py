@@ -57,14 +57,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 from coop_manip.console import EXIT_INTERRUPTED, EXIT_OK, PROG
 from coop_manip.console import error as _error
-from coop_manip.scenario import SCHEMA, Scenario, ScenarioError, load_scenario
+from coop_manip.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
 
 __all__ = [
     "BACKENDS",
@@ -222,11 +217,9 @@ def _read_spec(path: Path) -> dict[str, Any]:
     except OSError as error:
         raise SweepError(f"cannot read spec {path}: {error.strerror or error}") from None
     try:
-        return tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as error:
-        raise SweepError(f"{path}: invalid TOML: not UTF-8 (byte {error.start})") from None
-    except tomllib.TOMLDecodeError as error:
-        raise SweepError(f"{path}: invalid TOML: {error}") from None
+        return parse_toml(str(path), raw)
+    except ScenarioError as error:
+        raise SweepError(str(error)) from None
 
 
 def _base_source(base: Any, root: Path) -> str:
