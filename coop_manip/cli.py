@@ -52,6 +52,8 @@ from coop_manip.console import (
     EXIT_TERMINATED,
     PROG,
 )
+from coop_manip.console import clock as _clock
+from coop_manip.console import describe as _describe
 from coop_manip.console import error as _error
 from coop_manip.console import one_line as _one_line
 from coop_manip.scenario import ScenarioError
@@ -118,27 +120,12 @@ class BadInput(Exception):
 # Output helpers
 
 
-def _describe(exc: BaseException) -> str:
-    text = _one_line(exc)
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
 def _os_reason(exc: OSError) -> str:
     return exc.strerror or _one_line(exc) or type(exc).__name__
 
 
 def _debug() -> bool:
     return os.environ.get(DEBUG_ENV, "") not in ("", "0")
-
-
-def _clock(seconds: float) -> str:
-    """A wall-clock duration for humans: ``42 s``, ``3 min 05 s``, ``1 h 02 min``."""
-    s = max(round(seconds), 0)
-    if s < 60:
-        return f"{s} s"
-    if s < 3600:
-        return f"{s // 60} min {s % 60:02d} s"
-    return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
 class Progress:

@@ -16,6 +16,22 @@ def one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 
+def describe(exc: BaseException) -> str:
+    """An exception on one line: `Type: message`, or `Type` when it has no message."""
+    text = one_line(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def clock(seconds: float) -> str:
+    """A wall-clock duration for humans: ``42 s``, ``3 min 05 s``, ``1 h 02 min``."""
+    s = max(round(seconds), 0)
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
 def error(message: object) -> int:
     """Print `coop-manip: error: <message>` on one line of stderr; returns EXIT_BAD_INPUT."""
     print(f"{PROG}: error: {one_line(message)}", file=sys.stderr, flush=True)

@@ -45,6 +45,8 @@ import mujoco.batch
 import numpy as np
 
 from coop_manip import __version__, analysis
+from coop_manip.console import describe as _describe
+from coop_manip.console import one_line as _one_line
 from coop_manip.log import (
     FORMAT_VERSION,
     STATE_TOPICS,
@@ -140,15 +142,6 @@ class Outcome:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
-
-
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
-
-
-def _describe(error: BaseException) -> str:
-    text = _one_line(error)
-    return f"{type(error).__name__}: {text}" if text else type(error).__name__
 
 
 def build(scenario: Scenario) -> Scene | Outcome:

@@ -57,6 +57,7 @@ from coop_manip.console import (
     EXIT_OK,
     PROG,
 )
+from coop_manip.console import describe as _describe
 from coop_manip.console import error as _error
 from coop_manip.console import one_line as _one_line
 from coop_manip.log import DEFAULT_FORCE_ARROW_SCALE, Log, LogError, read_log
@@ -123,11 +124,6 @@ class RenderInputError(ValueError):
 
 class RenderWarning(UserWarning):
     """Something the user should know, e.g. PNG frames were written instead of an MP4."""
-
-
-def _describe(exc: BaseException) -> str:
-    text = _one_line(exc)
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 # --------------------------------------------------------------------------------------------

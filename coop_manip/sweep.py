@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from coop_manip.console import EXIT_INTERRUPTED, EXIT_OK, PROG
+from coop_manip.console import EXIT_INTERRUPTED, EXIT_OK, PROG, clock, describe
 from coop_manip.console import error as _error
 from coop_manip.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
 
@@ -569,7 +569,7 @@ class Progress:
         elapsed = time.perf_counter() - self.started
         ran = self.done - self.first
         left = self.total - self.done
-        eta = _clock(elapsed / ran * left) if ran else "?"
+        eta = clock(elapsed / ran * left) if ran else "?"
         line = f"sweep: {self.done}/{self.total} runs"
         line += f", {self.failed} failed" if self.failed else ""
         line += f", ETA {eta}" if left else ""
@@ -582,15 +582,6 @@ class Progress:
             self.stream.write("\r" + " " * self.width + "\r")
             self.stream.flush()
             self.width = 0
-
-
-def _clock(seconds: float) -> str:
-    s = max(round(seconds), 0)
-    if s < 60:
-        return f"{s} s"
-    if s < 3600:
-        return f"{s // 60} min {s % 60:02d} s"
-    return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
 @dataclass
@@ -620,7 +611,7 @@ def _run_task(task: _Task, nthread: int = 1) -> list[dict[str, Any]]:
     except KeyboardInterrupt:
         raise
     except Exception as error:  # a bug in the loop itself: every run of the task failed
-        status = f"error: lockstep failed: {type(error).__name__}: {' '.join(str(error).split())}"
+        status = f"error: lockstep failed: {describe(error)}"
         outcomes = [Outcome(status=status) for _ in task]
     return [_row(run, outcome) for (run, _), outcome in zip(task, outcomes, strict=True)]
 
@@ -688,7 +679,7 @@ def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -
                 try:
                     rows = future.result()
                 except Exception as error:  # the worker process died
-                    reason = " ".join(f"{type(error).__name__}: {error}".split())
+                    reason = describe(error)
                     rows = [
                         _row(run, _failed(f"error: worker failed: {reason}")) for run, _ in task
                     ]
@@ -753,7 +744,7 @@ def _run_ray(
                 try:
                     row = ray.get(ref)
                 except Exception as error:
-                    reason = " ".join(f"{type(error).__name__}: {error}".split())[:500]
+                    reason = describe(error)[:500]
                     row = _row(run, _failed(f"error: ray task failed: {reason}"))
                 done(row)
     except BaseException:
