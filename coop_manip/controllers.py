@@ -152,10 +152,9 @@ def follower_law(
 ) -> FollowerLaw:
     """The local law `name` bound to its constants: contact velocities (F, 2) -> forces."""
     if name == "cb-ants":
-        boost = constants.boost
 
         def cb_ants(velocity: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-            return _scaled_direction(velocity, boost, speed_epsilon, out)  # `cb_ants_local`
+            return cb_ants_local(velocity, constants, speed_epsilon=speed_epsilon, out=out)
 
         return cb_ants
     if name == "p-ants":

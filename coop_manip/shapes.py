@@ -344,13 +344,11 @@ SUPPORT_MINIMUM = 8  # skids under the smallest slab
 SUPPORT_MAXIMUM = 16384  # more would make every physics step slow for no gain in accuracy
 
 
-def support_points(
-    outline: np.ndarray, spacing: float, *, minimum: int = SUPPORT_MINIMUM
-) -> np.ndarray:
+def support_points(outline: np.ndarray, spacing: float) -> np.ndarray:
     """Points (K, 2) that stand for a slab pressed uniformly onto the floor, one per K
     equal-area cells, about one per spacing^2 of area.
 
-    K is the power of two nearest area/spacing^2 (at least `minimum`), so that a rectangle
+    K is the power of two nearest area/spacing^2 (at least SUPPORT_MINIMUM), so that a rectangle
     gets a symmetric layout. The cells come from splitting the slab's area in halves
     along its longer extent, again and again. Each point starts at its cell's centroid; all
     are then scaled about the slab's centroid by one factor, so that
@@ -361,19 +359,16 @@ def support_points(
     make the friction of any other motion a quadrature of the uniform contact's. Layouts are
     cached: a sweep builds the same outline many times."""
     outline = np.ascontiguousarray(outline, dtype=float)
-    points = _support_points(outline.tobytes(), len(outline), float(spacing), int(minimum))
-    return points.copy()
+    return _support_points(outline.tobytes(), float(spacing)).copy()
 
 
 @functools.lru_cache(maxsize=64)
-def _support_points(
-    outline_bytes: bytes, vertices: int, spacing: float, minimum: int
-) -> np.ndarray:
-    outline = np.frombuffer(outline_bytes, dtype=float).reshape(vertices, 2)
+def _support_points(outline_bytes: bytes, spacing: float) -> np.ndarray:
+    outline = np.frombuffer(outline_bytes, dtype=float).reshape(-1, 2)
     area = polygon_area(outline)
     if area <= 0:
         raise ValueError("the outline must be counter-clockwise with positive area")
-    count = max(minimum, 2 ** max(0, round(math.log2(area / spacing**2))))
+    count = max(SUPPORT_MINIMUM, 2 ** max(0, round(math.log2(area / spacing**2))))
     if count > SUPPORT_MAXIMUM:
         raise ValueError(
             f"a spacing of {spacing:g} m puts {count} skids under this {area:.3g} m^2 object, "
@@ -404,7 +399,7 @@ def rectangle_mean_distance(length: float, width: float) -> float:
     return integral / (6.0 * a * b)
 
 
-def _area_samples(outline: np.ndarray, pitch: float, multiple: int = 1) -> np.ndarray:
+def _area_samples(outline: np.ndarray, pitch: float, multiple: int) -> np.ndarray:
     """The centres, inside the outline, of a grid of cells at most `pitch` wide that fills the
     outline's bounding box (the midpoint rule over the slab's area), a `multiple` of cells
     along each side."""
