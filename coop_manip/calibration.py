@@ -16,38 +16,48 @@ import mujoco
 import numpy as np
 
 from coop_manip.scenario import Scenario
-from coop_manip.scene import build_scene
+from coop_manip.scene import Scene, build_scene
 
 SERVO_GAINS = (400.0, 4000.0)  # proportional N s/m, integral N/m: stiff enough for 50 kg
 
 
 def drive_object(
-    scenario: Scenario, velocity: np.ndarray, *, seconds: float = 4.0
+    scenario: Scenario,
+    velocity: np.ndarray,
+    *,
+    seconds: float = 4.0,
+    scene: Scene | None = None,
 ) -> tuple[float, float]:
     """Mean magnitude of the force that drives the object at `velocity` (2,), and the mean
-    total contact normal force, both over the last half of `seconds`."""
-    wrench, normal = _servo(scenario, np.asarray(velocity, dtype=float), 0.0, seconds)
+    total contact normal force, both over the last half of `seconds`. `scene`: the
+    scenario's scene if already built (it is only read)."""
+    wrench, normal = _servo(scenario, np.asarray(velocity, dtype=float), 0.0, seconds, scene)
     return float(np.linalg.norm(wrench[:2])), normal
 
 
 def spin_object(
-    scenario: Scenario, yaw_rate: float, *, seconds: float = 4.0
+    scenario: Scenario, yaw_rate: float, *, seconds: float = 4.0, scene: Scene | None = None
 ) -> tuple[float, float]:
     """Mean magnitude of the torque that spins the object in place at `yaw_rate` (rad/s) about
     its centre of mass, and the mean total contact normal force, over the last half of
     `seconds`. On the floor it is mu_k*M*g times the mean distance of the contact from the
-    centre of mass; on the platform, Proposition 1's (mu_v/M)*J*omega."""
-    wrench, normal = _servo(scenario, np.zeros(2), float(yaw_rate), seconds)
+    centre of mass; on the platform, Proposition 1's (mu_v/M)*J*omega. `scene` as for
+    `drive_object`."""
+    wrench, normal = _servo(scenario, np.zeros(2), float(yaw_rate), seconds, scene)
     return float(abs(wrench[2])), normal
 
 
 def _servo(
-    scenario: Scenario, velocity: np.ndarray, yaw_rate: float, seconds: float
+    scenario: Scenario,
+    velocity: np.ndarray,
+    yaw_rate: float,
+    seconds: float,
+    scene: Scene | None,
 ) -> tuple[np.ndarray, float]:
     """Servo the object at (velocity, yaw_rate) with an external force and torque at its
     centre of mass; their mean (fx, fy, tz) and the mean total normal force over the last half
     of `seconds`. The torque's gains are the force's scaled by J/M: the same time constants."""
-    scene = build_scene(scenario)
+    scene = build_scene(scenario) if scene is None else scene
     model, data = scene.model, mujoco.MjData(scene.model)
     scene.reset(data)
     body, qvel = model.body("object").id, scene.indices.object_qvel[[0, 1, 3]]

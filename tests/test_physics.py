@@ -118,7 +118,7 @@ def test_platform_yaw_resistance_is_proposition_1() -> None:
     scenario = load_scenario("p-ants")
     scene = build_scene(scenario)
     for rate in (0.1, 0.3):
-        torque, _ = spin_object(scenario, rate, seconds=6.0)
+        torque, _ = spin_object(scenario, rate, seconds=6.0, scene=scene)
         expected = scenario.object.mu_v / scene.mass * scene.inertia * rate
         assert torque == pytest.approx(expected, rel=0.05)
 

@@ -31,12 +31,13 @@ def row(what: str, predicted: str, measured: str, error: float) -> str:
 def main() -> None:
     rows = []
     cb = load_scenario("cb-ants")
+    cb_scene = build_scene(cb)
     friction = cb.object.mu_k * cb.object.mass * cb.sim.gravity
     worst, normal = 0.0, 0.0
     for heading in (0, 90, 225):
         for speed in (0.05, 0.5):
             u = np.array([math.cos(math.radians(heading)), math.sin(math.radians(heading))])
-            measured, normal = drive_object(cb, speed * u)
+            measured, normal = drive_object(cb, speed * u, scene=cb_scene)
             worst = max(worst, abs(measured / friction - 1), key=abs)
     rows.append(
         row("floor friction, 3 directions, 0.05 and 0.5 m/s (worst)",
@@ -46,23 +47,23 @@ def main() -> None:
     rows.append(row("floor normal force", f"M*g = {weight:.2f} N", f"{normal:.2f} N",
                     normal / weight - 1))  # fmt: skip
     pa = load_scenario("p-ants")
+    pa_scene = build_scene(pa)
     for speed in (0.1, 0.3):
-        measured, _ = drive_object(pa, np.array([speed, 0.0]), seconds=6.0)
+        measured, _ = drive_object(pa, np.array([speed, 0.0]), seconds=6.0, scene=pa_scene)
         expected = pa.object.mu_v * speed
         rows.append(row(f"platform resistance at {speed} m/s", f"mu_v*v = {expected:.3f} N",
                         f"{measured:.3f} N", measured / expected - 1))  # fmt: skip
 
-    scene = build_scene(pa)
     rate = 0.3
-    expected = pa.object.mu_v / scene.mass * scene.inertia * rate
-    measured, _ = spin_object(pa, rate, seconds=6.0)
+    expected = pa.object.mu_v / pa_scene.mass * pa_scene.inertia * rate
+    measured, _ = spin_object(pa, rate, seconds=6.0, scene=pa_scene)
     rows.append(row(f"platform yaw resistance at {rate} rad/s (Proposition 1)",
                     f"(mu_v/M)*J*omega = {expected:.4f} N m", f"{measured:.4f} N m",
                     measured / expected - 1))  # fmt: skip
     mean_distance = shapes.rectangle_mean_distance(*cb.object.size)  # the default slab
     for rate in (0.05, 0.5):
         expected = friction * mean_distance
-        measured, _ = spin_object(cb, rate, seconds=6.0)
+        measured, _ = spin_object(cb, rate, seconds=6.0, scene=cb_scene)
         rows.append(row(f"floor spin friction at {rate} rad/s (uniform contact)",
                         f"mu_k*M*g*mean\\|r\\| = {expected:.4f} N m", f"{measured:.4f} N m",
                         measured / expected - 1))  # fmt: skip
