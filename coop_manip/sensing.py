@@ -92,8 +92,8 @@ class SensorReader:
 
     Where the robots' sensors are one contiguous block of data.sensordata, `read()` hands out
     one `Measurements` of views into it (no copy; valid until the next mj_step, so the loop
-    must not keep it); `read(fresh=True)`, or any other layout, gives `sense`'s own copy, which
-    stays (for the log, and for a `SensorPipeline` that changes or keeps readings).
+    must not keep it; a `SensorPipeline` keeps copies of its own); any other layout gives
+    `sense`'s own copy.
     """
 
     def __init__(self, scene: Scene, data: mujoco.MjData) -> None:
@@ -103,10 +103,10 @@ class SensorReader:
         self.live = None if block is None else measurements_from(block)
         self.flat = None if block is None else block.reshape(-1)  # a view: the load's input
 
-    def read(self, fresh: bool = False) -> Measurements:
-        """This step's measurements (see the class: `fresh` for a copy)."""
+    def read(self) -> Measurements:
+        """This step's measurements (see the class)."""
         live = self.live
-        if fresh or live is None:
+        if live is None:
             return sense(self.scene, self.data)
         flat = self.flat
         live.load = sensor_load(flat)
@@ -197,7 +197,8 @@ class SensorPipeline:
 
     def __call__(self, measured: Measurements) -> Measurements:
         """What the controllers see this step. `measured` (the sensors' true readings, which
-        the log keeps) is left as it is: every stage writes into arrays of its own."""
+        the log keeps; possibly views valid for this step only) is left as it is: every stage
+        writes into arrays of its own, and what the delay keeps is copied."""
         if not self.active:
             return measured
         seen = replace(measured)
@@ -210,7 +211,7 @@ class SensorPipeline:
                 seen.force_site = measured.force_site + self.rng.normal(
                     0.0, self.force_noise, (n, 2)
                 )
-        if self.frozen:
+        if self.frozen or self.delay:
             for f in _ROW_FIELDS:
                 if getattr(seen, f.name) is getattr(measured, f.name):
                     setattr(seen, f.name, getattr(measured, f.name).copy())

@@ -27,7 +27,6 @@ from coop_manip.log import LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
 from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
 from coop_manip.sensing import (
-    Measurements,
     SensorPipeline,
     SensorReader,
     StateReader,
@@ -223,9 +222,8 @@ def simulate(
                 for row in team.stuck_rows:
                     pipeline.freeze(row)
                 filtering = pipeline.active
-            # Views into sensordata, or a copy that the pipeline may keep (the log copies what
-            # it is given at once, before the next mj_step).
-            measured = sensors.read(fresh=filtering)
+            # Views into sensordata (the pipeline and the log copy what they keep).
+            measured = sensors.read()
             # Blow-up checks, every step: MuJoCo resets the state (time back to 0) on a bad
             # acceleration; NaN or exploding weld forces show in the sensors' sum of squares.
             if not measured.load < force_limit_squared or t < previous_t:
@@ -240,7 +238,7 @@ def simulate(
                     com_velocity(truth, com_offset) if oracle else None,
                 )
             if logging:
-                recorder.add(t, measured)
+                recorder.add(t)
             if progress is not None and step % progress_every == 0:
                 progress(t, scenario.sim.duration)
             if stop is not None and stop.signal_number:
@@ -317,7 +315,7 @@ class _LogRecorder:
     ) -> None:
         n = len(team.roles)
         ix = sensors.scene.indices
-        self.writer, self.team, self.live = writer, team, sensors.live
+        self.writer, self.team = writer, team
         self.roles = list(team.roles)
         self.count = 0
         sources = (state.qpos, state.qvel, state.xpos.reshape(-1), sensors.data.sensordata)
@@ -331,29 +329,20 @@ class _LogRecorder:
         ]
         sensor_index = [ix.force[:, :2].ravel(), ix.contact_velocity[:, :2].ravel(), ix.yaw]
         self.index = np.concatenate(state_index + [sensordata + i for i in sensor_index])
-        self.state_width = 8 + 3 * n  # the rest of a row: from `measured` when not live
         self.rows = np.empty((capacity, 8 + 8 * n))
         self.t = np.empty(capacity)
         self.force_command = np.empty((capacity, n, 2))
         self.torque_command = np.empty((capacity, n))
 
-    def add(self, t: float, measured: Measurements) -> None:
-        """Record the tick at time t (this step's raw sensor readings `measured`)."""
+    def add(self, t: float) -> None:
+        """Record the tick at time t (the state and the sensors' readings before this step)."""
         team = self.team
         if team.roles != self.roles:
             self.hand_over()
             self.roles = list(team.roles)
         i = self.count
         self.t[i] = t
-        if measured is self.live:  # the readings are views of sensordata: one gather
-            self.source.take(self.index, out=self.rows[i], mode="clip")
-        else:  # a copy, which the sensor pipeline may have changed
-            w, n = self.state_width, len(self.torque_command[0])
-            row = self.rows[i]
-            self.source.take(self.index[:w], out=row[:w], mode="clip")
-            row[w : w + 2 * n] = measured.force_site.ravel()
-            row[w + 2 * n : w + 4 * n] = measured.contact_velocity.ravel()
-            row[w + 4 * n :] = measured.yaw
+        self.source.take(self.index, out=self.rows[i], mode="clip")
         self.force_command[i] = team.force
         self.torque_command[i] = team.torque
         self.count = i + 1
