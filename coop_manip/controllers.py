@@ -276,7 +276,11 @@ class Leader:
             desired_speed = math.hypot(dx, dy)
             magnitude = self.gain * max(desired_speed - math.hypot(vx, vy), 0.0)
             scale = magnitude / desired_speed if desired_speed > 0.0 else 0.0
-            fx, fy = scale * dx, scale * dy
+            if scale < math.inf:
+                fx, fy = scale * dx, scale * dy
+            else:  # an error past the float range: full push along v_d (inf * 0 would be NaN)
+                fx = math.copysign(limit, dx) if dx else 0.0
+                fy = math.copysign(limit, dy) if dy else 0.0
         else:
             ex, ey = dx - cvx, dy - cvy
             moving = math.hypot(cvx, cvy) > self.speed_epsilon

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from coop_manip import shapes
@@ -116,6 +116,7 @@ def test_follower_laws_give_finite_commands(rows) -> None:
     t=st.floats(0, 1e6),
     law=st.sampled_from(["paper", "pi"]),
 )
+@example(values=(0.0, 0.0, 5.992310449541053e306, 0.0, 0.0, 0.0), t=0.0, law="paper")
 def test_leader_gives_finite_bounded_commands(values, t: float, law: str) -> None:
     leader = Leader(
         law=law,
