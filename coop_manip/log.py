@@ -44,6 +44,7 @@ from mcap.stream_reader import StreamReader
 
 from . import __version__
 from .cdr import CDR_LE_HEADER, Layout, Slot, read_strings, schema_text
+from .mcap_writer import MAGIC as _MAGIC
 from .mcap_writer import ChunkWriter
 from .shapes import counter_clockwise, triangulate
 
@@ -82,7 +83,6 @@ OBJECT_FRAME = "object"
 MODEL_ATTACHMENT = "model.xml"
 DEFAULT_FORCE_ARROW_SCALE = 0.05  # m of arrow per N of measured force
 
-_MAGIC = b"\x89MCAP0\r\n"
 _OPCODE_FOOTER = 0x02
 _OPCODE_MESSAGE = 0x05
 _OPCODE_CHUNK = 0x06

@@ -146,10 +146,6 @@ class StateReader:
         q, v = self.qpos[self.object_qpos], self.qvel[self.object_qvel]  # copies
         return ObjectState(position=q[:2], yaw=float(q[3]), velocity=v[:2], omega=float(v[3]))
 
-    def robots(self) -> tuple[np.ndarray, np.ndarray]:
-        """Robot base centres (N, 2) and headings (N,), world frame (copies)."""
-        return self.xpos[self.robot_body, :2], self.qpos[self.robot_yaw]
-
 
 def object_state(scene: Scene, data: mujoco.MjData) -> ObjectState:
     """The object's true state (`StateReader.object`)."""

@@ -230,12 +230,11 @@ def simulate(
                 raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
             previous_t = t
             logging = writer is not None and step % log_every == 0
-            truth = state.object() if oracle else None
             if step % control_every == 0:  # between updates the commands are held
                 force, torque = team.control(
                     t,
                     pipeline(measured) if filtering else measured,
-                    com_velocity(truth, com_offset) if oracle else None,
+                    com_velocity(state.object(), com_offset) if oracle else None,
                 )
             if logging:
                 recorder.add(t)
