@@ -601,13 +601,13 @@ class SweepSummary:
 _Task = list[tuple[RunSpec, str | None]]
 
 
-def _run_task(task: _Task, nthread: int = 1) -> list[dict[str, Any]]:
+def _run_task(task: _Task) -> list[dict[str, Any]]:
     """Run a task's runs (lockstep where their models share a structure); their rows."""
     from coop_manip.lockstep import Outcome, run_lockstep
 
     scenarios = [run.scenario for run, _ in task]
     try:
-        outcomes = run_lockstep(scenarios, nthread=nthread, mcap_paths=[p for _, p in task])
+        outcomes = run_lockstep(scenarios, mcap_paths=[p for _, p in task])
     except KeyboardInterrupt:
         raise
     except Exception as error:  # a bug in the loop itself: every run of the task failed
@@ -664,7 +664,7 @@ def _process_pool(workers: int):
 def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -> None:
     if workers <= 1 or len(tasks) <= 1:
         for task in tasks:
-            for row in _run_task(task, nthread=1):
+            for row in _run_task(task):
                 done(row)
         return
     from concurrent.futures import FIRST_COMPLETED, wait
@@ -1025,7 +1025,7 @@ def run(args: argparse.Namespace) -> int:
             backend=args.backend,
             address=args.address,
             out_dir=args.out,
-            retry_failed=getattr(args, "retry_failed", False),
+            retry_failed=args.retry_failed,
         )
     except SweepError as error:
         return _error(error)
