@@ -36,7 +36,7 @@ import math
 import os
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -58,9 +58,20 @@ from coop_manip.log import (
 )
 from coop_manip.scenario import SCHEMA, Scenario, load_scenario
 from coop_manip.scene import Scene, build_scene
-from coop_manip.sensing import com_velocity, measurements_from, object_state, sense
+from coop_manip.sensing import (
+    ANGULAR_VELOCITY,
+    CONTACT_VELOCITY,
+    FORCE_SITE,
+    HEADING,
+    POSITION,
+    com_velocity,
+    measurements_from,
+    object_state,
+    world_force,
+)
 from coop_manip.simulation import EXPLODED_FORCE_FACTOR, Diverged, scene_geometry, simulate
 from coop_manip.team import Team
+from coop_manip.trajectory import Trajectory
 
 __all__ = ["Outcome", "run_lockstep", "run_one", "structure_key", "unsupported"]
 
@@ -120,8 +131,10 @@ _ANY_VALUE = frozenset(
 _LAWS = ("cb-ants", "p-ants", "cb-ants-com")
 
 # Sensor row layout of `SceneIndices.sensors` (see coop_manip.sensing.sense).
-_VELOCITY = slice(6, 8)
-_OMEGA, _PX, _PY, _YAW = 11, 12, 13, 15
+# a leader's readings in its row of the sensor block
+_VX, _VY = CONTACT_VELOCITY.start, CONTACT_VELOCITY.start + 1
+_PX, _PY = POSITION.start, POSITION.start + 1
+_OMEGA, _YAW = ANGULAR_VELOCITY, HEADING
 
 
 @dataclass
@@ -249,13 +262,12 @@ def run_lockstep(
     scenes: Sequence[Scene | Outcome | None] | None = None,
     nthread: int = 1,
     mcap_paths: Sequence[str | os.PathLike[str] | None] | None = None,
-    on_outcome: Callable[[int, Outcome], None] | None = None,
 ) -> list[Outcome]:
     """Run `scenarios` (any mix), in lockstep wherever their models share a structure.
 
     `scenes` may give prebuilt scenes (or error Outcomes, or None to build). `nthread` is the
     batch's thread count. `mcap_paths[i]`, when given, also writes run i's MCAP log, the same
-    as `simulate(out=...)` writes. `on_outcome(i, outcome)` is called as runs finish.
+    as `simulate(out=...)` writes.
     Exceptions in a run become its Outcome; only KeyboardInterrupt propagates.
     """
     count = len(scenarios)
@@ -272,18 +284,13 @@ def run_lockstep(
         if isinstance(scene, Outcome):
             scene.wall_time = time.perf_counter() - started
             outcomes[i] = scene
-            if on_outcome is not None:
-                on_outcome(i, scene)
         elif unsupported(scenarios[i]) is not None:
             alone.append(i)
         else:
             groups.setdefault(structure_key(scene), []).append(i)
     build_share = (time.perf_counter() - started) / max(count, 1)
     for i in alone:
-        outcome = run_one(scenarios[i], scene=built[i], mcap=paths[i])
-        outcomes[i] = outcome
-        if on_outcome is not None:
-            on_outcome(i, outcome)
+        outcomes[i] = run_one(scenarios[i], scene=built[i], mcap=paths[i])
     for members in groups.values():
         group = _Group(
             [scenarios[i] for i in members],
@@ -294,8 +301,6 @@ def run_lockstep(
         for k, outcome in enumerate(group.run()):
             outcome.wall_time += build_share
             outcomes[members[k]] = outcome
-            if on_outcome is not None:
-                on_outcome(members[k], outcome)
     return [o for o in outcomes if o is not None]
 
 
@@ -327,7 +332,9 @@ def _probe_blocks(count: int, robots: int, rng: np.random.Generator) -> np.ndarr
     above the speed ramp, huge, and broken (NaN, inf) readings."""
     scales = np.array([0.0, 1e-6, 1e-3, 5e-3, 0.02, 0.3, 3.0, 1e6])
     block = rng.normal(size=(count, robots, 16))
-    block[..., _VELOCITY] *= scales[rng.integers(0, len(scales), size=(count, robots))][..., None]
+    block[..., CONTACT_VELOCITY] *= scales[rng.integers(0, len(scales), size=(count, robots))][
+        ..., None
+    ]
     if count > 2 and robots > 1:
         block[1, 1, 6] = np.nan
         block[2, -1, 7] = np.inf
@@ -343,10 +350,10 @@ def _stacked_law_matches(law: str, teams: list[Team], params: np.ndarray) -> boo
     probes = max(len(teams), 4)
     block = _probe_blocks(probes, robots, rng)
     picks = [k % len(teams) for k in range(probes)]
-    stacked = _stacked_forces(law, block[:, 1:, _VELOCITY], params[picks])
+    stacked = _stacked_forces(law, block[:, 1:, CONTACT_VELOCITY], params[picks])
     for j, k in enumerate(picks):
         own = block[j].copy()  # a fresh (N, 16) block, as `sense` makes
-        expected = np.ascontiguousarray(teams[k].follower_law(own[:, _VELOCITY][1:]))
+        expected = np.ascontiguousarray(teams[k].follower_law(own[:, CONTACT_VELOCITY][1:]))
         got = np.ascontiguousarray(stacked[j])
         if expected.shape != got.shape or expected.dtype != got.dtype:
             return False
@@ -386,39 +393,47 @@ class _Samples:
         self.object_yaw = np.zeros((count, ticks))
         self.object_velocity = np.zeros((count, ticks, 2))
         self.object_omega = np.zeros((count, ticks))
-        self.reference_position = np.zeros((count, ticks, 2))
-        self.reference_velocity = np.zeros((count, ticks, 2))
         self.force_command = np.zeros((count, ticks, robots, 2))
-        self.force_measured = np.zeros((count, ticks, robots, 2))
+        self.force_site = np.zeros((count, ticks, robots, 2))  # wrist frame
+        self.heading = np.zeros((count, ticks, robots))  # what the wrist reading is turned by
         self.contact_velocity = np.zeros((count, ticks, robots, 2))
         self.torque_command = np.zeros((count, ticks, robots))
         self.robot_position = np.zeros((count, ticks, robots, 2))
         self.robot_yaw = np.zeros((count, ticks, robots))
 
-    def add(self, ids, t, q, v, reference, command, measured, contact, position, yaw) -> None:
+    def add(self, ids, t, q, v, command, site, heading, contact, position, yaw) -> None:
         """One tick of the simulations `ids`: what `simulate` logs, gathered for all of them
-        (plain copies of the batch's values; the measured forces computed per simulation)."""
+        (plain copies of the batch's values; what follows from them is computed once a run,
+        in `recording`, as `simulate`'s recorder does once a block)."""
         j = self.count[ids]
         self.t[ids, j] = t
         self.object_position[ids, j] = q[:, :2]
         self.object_yaw[ids, j] = q[:, 3]
         self.object_velocity[ids, j] = v[:, :2]
         self.object_omega[ids, j] = v[:, 3]
-        self.reference_position[ids, j] = reference[:, 0]
-        self.reference_velocity[ids, j] = reference[:, 1]
         self.force_command[ids, j] = command[:, :, :2]
-        self.force_measured[ids, j] = measured
+        self.force_site[ids, j] = site
+        self.heading[ids, j] = heading
         self.contact_velocity[ids, j] = contact
         self.torque_command[ids, j] = command[:, :, 2]
         self.robot_position[ids, j] = position
         self.robot_yaw[ids, j] = yaw
         self.count[ids] = j + 1
 
-    def recording(self, k: int) -> _Recording:
+    def recording(self, k: int, trajectory: Trajectory) -> _Recording:
+        """Simulation k's samples; the wrist forces turned into the world frame and the
+        leader's reference at each tick."""
         recording = _Recording()
-        recording.count = int(self.count[k])
+        count = recording.count = int(self.count[k])
+        derived = ("force_measured", "reference_position", "reference_velocity")
         for name in _Recording._FLOATS:
-            setattr(recording, name, getattr(self, name)[k, : recording.count].copy())
+            if name not in derived:
+                setattr(recording, name, getattr(self, name)[k, :count].copy())
+        recording.force_measured = world_force(self.force_site[k, :count], self.heading[k, :count])
+        reference = np.array([trajectory.reference_xy(x) for x in recording.t.tolist()])
+        reference = reference.reshape(count, 4)
+        recording.reference_position = reference[:, :2]
+        recording.reference_velocity = reference[:, 2:]
         return recording
 
 
@@ -433,15 +448,16 @@ class _Recording:
         n = scene.robot_count
         foxglove = scenario.log.foxglove
         topics = [*STATE_TOPICS, TOPIC_TF, TOPIC_SCENE] if foxglove else list(STATE_TOPICS)
+        flat = dict(sorted(scenario.flat().items()))
         return Log(
-            scenario=dict(sorted(scenario.flat().items())),
+            scenario=flat,
             versions={
                 "format_version": FORMAT_VERSION,
                 "coop_manip": __version__,
                 "mujoco": mujoco.__version__,
                 "numpy": np.__version__,
             },
-            metadata={"scenario": dict(sorted(scenario.flat().items())), "summary": summary},
+            metadata={"scenario": flat, "summary": summary},
             model_xml=scene.xml,
             object={
                 "t": self.t,
@@ -498,9 +514,7 @@ class _Group:
         mode = f"lockstep:{len(self.scenarios)}"
         for k, outcome in enumerate(outcomes):
             if outcome is None:  # dropped from the batch: rerun alone for the exact message
-                outcome = run_one(self.scenarios[k], scene=self.scenes[k], mcap=self.paths[k])
-                outcome.mode = "single"
-                outcomes[k] = outcome
+                outcomes[k] = run_one(self.scenarios[k], scene=self.scenes[k], mcap=self.paths[k])
             else:
                 outcome.wall_time = share
                 outcome.mode = mode
@@ -549,7 +563,12 @@ class _Group:
         ticks = max(int(steps[k]) // log_every[k] + 1 for k in range(n))
         samples = _Samples(n, ticks, robots)
         ix = first.indices
-        contact_rows = ix.sensors[:, _VELOCITY][None]  # (1, N, 2) sensordata addresses
+        # (1, N, 2) and (1, N) sensordata addresses: wrist readings, contact velocities, headings
+        site_rows, contact_rows = (
+            ix.sensors[:, FORCE_SITE][None],
+            ix.sensors[:, CONTACT_VELOCITY][None],
+        )
+        heading_rows = ix.sensors[:, HEADING][None]
         views = [_DataView(qpos[k], qvel[k], xpos[k], sensordata[k]) for k in range(n)]
         previous_t = np.zeros(n)
 
@@ -609,7 +628,7 @@ class _Group:
             if len(due):
                 self._control(
                     due, due_block, due_t, command, teams, leaders, laws, params, fast_list,
-                    all_fast, views,
+                    fast, all_fast, views,
                 )  # fmt: skip
             ids = active.tolist()
             # The samples `simulate` would log, computed per simulation the same way.
@@ -625,14 +644,9 @@ class _Group:
                     t_log,
                     qpos[np.ix_(who, ix.object_qpos)],
                     qvel[np.ix_(who, ix.object_qvel)],
-                    np.array(
-                        [
-                            teams[k].trajectory.reference(tk)
-                            for k, tk in zip(logging, t_log.tolist(), strict=True)
-                        ]
-                    ),
                     command[who],
-                    np.array([sense(scenes[k], views[k]).force for k in logging]),
+                    sensordata[who[:, None, None], site_rows],
+                    sensordata[who[:, None], heading_rows],
                     sensordata[who[:, None, None], contact_rows],
                     xpos[np.ix_(who, ix.robot_body)][:, :, :2],
                     qpos[np.ix_(who, ix.robot_qpos[:, 2])],
@@ -643,7 +657,7 @@ class _Group:
                 for k in active[finished].tolist():
                     roles = list(teams[k].role_list())
                     outcomes[k] = self._finish(
-                        k, step, float(clock[k]), samples.recording(k), roles
+                        k, step, float(clock[k]), samples.recording(k, teams[k].trajectory), roles
                     )
                 active = active[~finished]
                 everyone = False
@@ -663,7 +677,19 @@ class _Group:
         return outcomes
 
     def _control(
-        self, due, block, t, command, teams, leaders, laws, params, fast, all_fast, views
+        self,
+        due,
+        block,
+        t,
+        command,
+        teams,
+        leaders,
+        laws,
+        params,
+        fast,
+        fast_mask,
+        all_fast,
+        views,
     ) -> None:
         """Commands of the simulations `due` into `command` (S, N, 3): [fx, fy, torque]."""
         times = t.tolist()
@@ -678,7 +704,7 @@ class _Group:
                 continue
             result = leaders[k].command(
                 t_k,
-                contact_velocity=(r[6], r[7]),
+                contact_velocity=(r[_VX], r[_VY]),
                 position=(r[_PX], r[_PY]),
                 yaw=r[_YAW],
                 angular_velocity=r[_OMEGA],
@@ -689,20 +715,22 @@ class _Group:
             if all_fast and everyone:
                 lead = slice(None)
             else:
-                lead = due if all_fast else due[np.array([fast[k] for k in ids])]
+                lead = due if all_fast else due[fast_mask[due]]
             command[lead, LEADER, :2] = leader_force
             command[lead, LEADER, 2] = leader_torque
         # The followers, stacked: their laws are row-local, so all simulations at once.
         for law, mask in laws.items():
             if everyone and len(laws) == 1 and all_fast:  # the common case: no indexing
-                command[:, 1:, :2] = _stacked_forces(law, block[:, 1:, _VELOCITY], params)
+                command[:, 1:, :2] = _stacked_forces(law, block[:, 1:, CONTACT_VELOCITY], params)
                 continue
             selected = mask[due]
             if not selected.any():
                 continue
             sims = due[selected]
             rows_of = block if selected.all() else block[selected]
-            command[sims, 1:, :2] = _stacked_forces(law, rows_of[:, 1:, _VELOCITY], params[sims])
+            command[sims, 1:, :2] = _stacked_forces(
+                law, rows_of[:, 1:, CONTACT_VELOCITY], params[sims]
+            )
         # Anything else (the cb-ants-com oracle, a law that is not stacked): its own Team.
         if not all_fast:
             for j, k in enumerate(ids):

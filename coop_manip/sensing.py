@@ -73,17 +73,24 @@ def sense(scene: Scene, data: mujoco.MjData) -> Measurements:
     return measurements_from(data.sensordata[scene.indices.sensors])  # one gather, (N, 16)
 
 
+# Columns of a robot's row of the (N, 16) sensor block (`SceneIndices.sensors`) that the
+# measurements use: force x, y (wrist frame), torque z, contact velocity x, y, angular
+# velocity z, position x, y, heading.
+FORCE_SITE, TORQUE, CONTACT_VELOCITY = slice(0, 2), 5, slice(6, 8)
+ANGULAR_VELOCITY, POSITION, HEADING = 11, slice(12, 14), 15
+
+
 def measurements_from(block: np.ndarray) -> Measurements:
     """Measurements from a fresh (N, 16) sensor block (see `SceneIndices.sensors`)."""
     flat = block.ravel()
     return Measurements(
         load=sensor_load(flat),
-        force_site=block[:, 0:2],
-        torque=block[:, 5],
-        contact_velocity=block[:, 6:8],
-        angular_velocity=block[:, 11],
-        position=block[:, 12:14],
-        yaw=block[:, 15],
+        force_site=block[:, FORCE_SITE],
+        torque=block[:, TORQUE],
+        contact_velocity=block[:, CONTACT_VELOCITY],
+        angular_velocity=block[:, ANGULAR_VELOCITY],
+        position=block[:, POSITION],
+        yaw=block[:, HEADING],
     )
 
 
