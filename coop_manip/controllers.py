@@ -33,6 +33,10 @@ class SharedConstants:
     mu_v: float  # viscous resistance, N s/m
     gravity: float  # g, m/s^2
     robot_count: int  # N, leader included
+    # J, kg m^2: the object's yaw inertia about its centre of mass. Eq. 4-6 give the object
+    # J; like M, every robot is told it (an extension of Assumption 1, used only to size the
+    # leader's yaw gains and the followers' rotation damping).
+    inertia: float = 0.0
 
     @property
     def boost(self) -> float:
@@ -140,6 +144,46 @@ def p_ants(
     return force
 
 
+# `auto` rotation damping of a CB-ANTS follower: its push b along its own motion v_i feeds a
+# turn with about b |r_i|^2 / |v_i| (eq. 16-17); b J/M / OMEGA_SPEED cancels that feed, for a
+# grip about as far out as the object's radius of gyration, at speeds down to OMEGA_SPEED.
+OMEGA_SPEED = 0.33  # m/s
+
+
+def follower_damping(constants: SharedConstants, law: str, gain: float) -> float:
+    """The `auto` rotation damping of each follower (N m s/rad), from the shared constants.
+
+    - CB-ANTS: b (J/M) / OMEGA_SPEED, b = mu_k*M*g/N: each follower cancels about the turn
+      feed of its own push (eq. 16-17), b |r_i|^2/|v_i|, with |r_i|^2 taken as J/M.
+    - P-ANTS: K J/M, the feed of its own push K v_i for the same grip.
+    - Anything else (the oracle, the radio baseline): 0.
+    """
+    rho_squared = constants.inertia / constants.mass
+    if law == "cb-ants":
+        return constants.boost * rho_squared / OMEGA_SPEED
+    if law == "p-ants":
+        return gain * rho_squared
+    return 0.0
+
+
+def wrist_loop(
+    desired: np.ndarray, wrist: np.ndarray, motor: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
+    """Motor commands that make the wrist deliver `desired`, row by row.
+
+    A robot's base sits between its motors and the object: the wrist reads the motors'
+    force minus what the base's own inertia (and its weld) took, `motor - wrist`. Adding
+    that to the law's force makes the object receive the law's force from the next step on,
+    so that each robot carries its own base and the object feels the laws alone. Works for
+    (F, 2) forces and (F,) torques alike; every input is the robot's own reading.
+    """
+    if out is None:
+        return desired + (motor - wrist)
+    np.subtract(motor, wrist, out=out)
+    out += desired
+    return out
+
+
 class FollowerLaw(Protocol):
     """A local follower law: the followers' own contact velocities (F, 2) -> their forces
     (F, 2), row by row (into `out` when given)."""
@@ -173,6 +217,45 @@ class LeaderCommand:
     force: tuple[float, float]  # N, world frame
     torque: float  # N m
     desired_velocity: tuple[float, float]  # v_d, m/s
+    damping: float = 0.0  # N m s/rad asked of the yaw motor's velocity servo
+
+
+# `leader.tuning = "auto"`: the closed loops' bandwidths (docs/control.md). The speed loop is a
+# PI on the object's mass M, critically damped; the yaw loop a PD on its inertia J.
+SPEED_BANDWIDTH = 2.0  # rad/s
+YAW_BANDWIDTH = 8.0  # rad/s
+# `leader.tuning = "fixed"`: the first release's gains, tuned for 4 robots and a 2 kg slab.
+FIXED_GAINS = {
+    "gain": 30.0,
+    "integral_gain": 20.0,
+    "position_gain": 1.0,
+    "yaw_gain": 20.0,
+    "omega_gain": 5.0,
+}
+
+
+def leader_gains(constants: SharedConstants, tuning: str) -> dict[str, float]:
+    """The leader's gains from what it knows (Assumption 1: M, and J; docs/control.md).
+
+    `auto`: with every robot carrying its own base (the wrist loop), the leader drives the
+    object alone: mass M, yaw inertia J, whatever N, the robots' mass and the scheme. The
+    speed PI K_p = 2 lambda M, K_i = lambda^2 M puts both poles at -lambda; the path gain
+    lambda/3 keeps the outer loop three times slower; the yaw PD K_yaw = lambda_y^2 J,
+    K_omega = 2 lambda_y J is critically damped at lambda_y. `fixed`: FIXED_GAINS.
+    """
+    if tuning == "fixed":
+        return dict(FIXED_GAINS)
+    if tuning != "auto":
+        raise ValueError(f"unknown leader tuning {tuning!r}")
+    mass, inertia = constants.mass, constants.inertia
+    speed, yaw = SPEED_BANDWIDTH, YAW_BANDWIDTH
+    return {
+        "gain": 2.0 * speed * mass,
+        "integral_gain": speed**2 * mass,
+        "position_gain": speed / 3.0,
+        "yaw_gain": yaw**2 * inertia,
+        "omega_gain": 2.0 * yaw * inertia,
+    }
 
 
 class Leader:
@@ -190,6 +273,12 @@ class Leader:
       so the steady speed is the desired one);
     - torque T_1 = K_yaw (yaw_ref - yaw) - K_omega omega (Assumption 2), yaw_ref the initial
       yaw (`hold`) or the path's direction (`path`);
+    - with `feedforward` (automatic tuning, law pi), F_1 also carries M a_ref (the
+      reference's acceleration) and, on the floor, its share mu_k*M*g/N along v_ref: the
+      integral then corrects only what the model misses (on a circle it would otherwise lag
+      while turning the share around);
+    - with `servo_damping`, the -K_omega omega part of T_1 is asked of the yaw motor's
+      velocity servo (`LeaderCommand.damping`) instead of computed from the last reading;
     - at break-away (the object starts to move) the integral is capped at the leader's share
       mu_k*M*g/N of the friction (Assumption 1), which the followers cannot supply at rest;
     - once a path with an end (`waypoints`) has ended and the centre is within
@@ -216,6 +305,10 @@ class Leader:
         max_force: float,
         max_torque: float,
         timestep: float,
+        mass: float = 0.0,
+        count: int = 1,
+        feedforward: bool = False,
+        servo_damping: bool = False,
     ) -> None:
         if law not in ("paper", "pi"):
             raise ValueError(f"unknown leader law {law!r}")
@@ -238,6 +331,10 @@ class Leader:
         self.max_torque = max_torque
         self.timestep = timestep
         self.integral = (0.0, 0.0)
+        self.mass = mass
+        self.count = count
+        self.feedforward = feedforward and law == "pi"
+        self.servo_damping = servo_damping
 
     def command(
         self,
@@ -290,6 +387,8 @@ class Leader:
             ix, iy = self.integral
             fx = self.gain * ex + self.integral_gain * ix
             fy = self.gain * ey + self.integral_gain * iy
+            if self.feedforward:
+                fx, fy = self._feedforward(t, pvx, pvy, math.hypot(cvx, cvy), fx, fy)
             if abs(fx) < limit and abs(fy) < limit:  # conditional integration (anti-windup)
                 self.integral = (ix + ex * self.timestep, iy + ey * self.timestep)
         # Clamped to the motors' range (conditionals: what min(max(x, -l), l) gives, cheaper).
@@ -299,10 +398,33 @@ class Leader:
             self.trajectory.heading_at(t) if self.yaw_mode == "path" else self.yaw_reference
         )
         yaw_error = math.remainder(yaw_reference - yaw, 2.0 * math.pi)
-        torque = self.yaw_gain * yaw_error - self.omega_gain * angular_velocity
+        torque = self.yaw_gain * yaw_error
+        if not self.servo_damping:
+            torque -= self.omega_gain * angular_velocity
         most = self.max_torque
         torque = -most if torque < -most else (most if torque > most else torque)
-        return LeaderCommand((fx, fy), torque, (dx, dy))
+        damping = self.omega_gain if self.servo_damping else 0.0
+        return LeaderCommand((fx, fy), torque, (dx, dy), damping)
+
+    def _feedforward(
+        self, t: float, pvx: float, pvy: float, speed: float, fx: float, fy: float
+    ) -> tuple[float, float]:
+        """F_1 plus M a_ref plus, on the floor, the friction the followers do not push along
+        v_ref: its share b = mu_k*M*g/N while the object moves, and what the followers'
+        ramp below speed_epsilon leaves (all of mu_k*M*g at rest, where they push nothing:
+        the leader breaks the object away). `speed` is the centre's estimated speed."""
+        _, _, qvx, qvy = self.trajectory.reference_xy(t + self.timestep)
+        inertia = self.mass / self.timestep
+        fx += inertia * (qvx - pvx)
+        fy += inertia * (qvy - pvy)
+        reference = math.hypot(pvx, pvy)
+        if self.share > 0.0 and reference > 0.0:
+            resting = max(1.0 - speed / self.speed_epsilon, 0.0)  # the followers' ramp
+            friction = self.share * (1.0 + (self.count - 1) * resting)
+            scale = friction * min(reference / self.speed_epsilon, 1.0) / reference
+            fx += scale * pvx
+            fy += scale * pvy
+        return fx, fy
 
     def _break_away(self) -> None:
         """The object just started to move: from rest the leader alone had to overcome the

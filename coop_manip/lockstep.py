@@ -64,6 +64,7 @@ from coop_manip.sensing import (
     FORCE_SITE,
     HEADING,
     POSITION,
+    SENSOR_WIDTH,
     com_velocity,
     measurements_from,
     object_state,
@@ -331,7 +332,7 @@ def _probe_blocks(count: int, robots: int, rng: np.random.Generator) -> np.ndarr
     """Sensor blocks (P, N, 16) whose velocities cover the laws' branches: rest, below and
     above the speed ramp, huge, and broken (NaN, inf) readings."""
     scales = np.array([0.0, 1e-6, 1e-3, 5e-3, 0.02, 0.3, 3.0, 1e6])
-    block = rng.normal(size=(count, robots, 16))
+    block = rng.normal(size=(count, robots, SENSOR_WIDTH))
     block[..., CONTACT_VELOCITY] *= scales[rng.integers(0, len(scales), size=(count, robots))][
         ..., None
     ]
@@ -604,10 +605,10 @@ class _Group:
         while len(active):
             everyone = len(active) == n
             if everyone:
-                block = sensordata[:, gather].reshape(n, robots, 16)
+                block = sensordata[:, gather].reshape(n, robots, SENSOR_WIDTH)
                 t = clock.copy()
             else:
-                block = sensordata[np.ix_(active, gather)].reshape(len(active), robots, 16)
+                block = sensordata[np.ix_(active, gather)].reshape(len(active), robots, SENSOR_WIDTH)
                 t = clock[active]
             # Blow-up checks, as in `simulate`: exploding or NaN wrist forces, a MuJoCo reset.
             # (`Measurements.load`: the sum of squares of every reading)

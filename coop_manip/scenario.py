@@ -136,6 +136,8 @@ def _toml_str(s: str) -> str:
 
 INT, FLOAT, STR, BOOL, FLOATS, POINTS = "int", "float", "str", "bool", "list[float]", "list[[x, y]]"
 TABLES = "list[table]"
+AUTO = "auto"
+AUTO_FLOAT = "float or auto"  # a number, or "auto": derived from the rest of the scenario
 
 
 class Table(Mapping):
@@ -206,6 +208,8 @@ class Key:
             parts.append(", ".join(f"`{c}`" for c in self.choices))
         if self.type == BOOL:
             parts.append("`true`, `false`")
+        if self.type == AUTO_FLOAT:
+            parts.append("`auto` or a number")
         bounds = []
         if self.min is not None:
             bounds.append(f"{'>' if self.min_open else '>='} {_bound(self.min)}")
@@ -294,7 +298,16 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "m",
             note="one per robot",
         ),
-        "robots.mass": _key(FLOAT, 3.0, "Mass of each robot base.", "kg", gt=0),
+        "robots.mass": _key(
+            AUTO_FLOAT,
+            AUTO,
+            "Mass of each robot base. `auto`: robots.radius sets it by a density "
+            "(scene.ROBOT_DENSITY, 1194 kg/m^3: a cylinder of radius r and height 0.8 r, 3 kg "
+            "at r = 0.1 m), so that robot mass and size scale together; the chassis' height "
+            "and inertia follow the radius either way.",
+            "kg",
+            gt=0,
+        ),
         "robots.radius": _key(FLOAT, 0.1, "Robot base radius.", "m", gt=0, le=5),
         "robots.max_force": _key(FLOAT, 100.0, "Actuator force limit per axis.", "N", gt=0),
         "robots.max_torque": _key(FLOAT, 20.0, "Yaw actuator torque limit.", "N m", gt=0),
@@ -387,24 +400,36 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "Leader force law: eq. 10 exactly (`paper`) or eq. 10 with integral action (`pi`).",
             choices=("paper", "pi"),
         ),
+        "leader.tuning": _key(
+            STR,
+            "auto",
+            "How the leader's gains that are left at `auto` are set: `auto` derives them from "
+            "what the leader knows (M, J, N, the scheme; docs/control.md) for the same "
+            "bandwidth and damping at any scale; `fixed` takes the first release's fixed "
+            "gains (30, 20, 1, 20, 5), tuned for 4 robots and a 2 kg slab.",
+            choices=("auto", "fixed"),
+        ),
         "leader.gain": _key(
-            FLOAT,
-            30.0,
+            AUTO_FLOAT,
+            AUTO,
             "K_p of eq. 10 (the paper's scripts use 6 for massless robots).",
             "N s/m",
             gt=0,
         ),
-        "leader.integral_gain": _key(FLOAT, 20.0, "Integral gain (law = pi).", "N/m", ge=0),
+        "leader.integral_gain": _key(
+            AUTO_FLOAT, AUTO, "Integral gain (law = pi).", "N/m", ge=0
+        ),
         "leader.position_gain": _key(
-            FLOAT, 1.0, "Path correction added to the desired velocity.", "1/s", ge=0
+            AUTO_FLOAT, AUTO, "Path correction added to the desired velocity.", "1/s", ge=0
         ),
         "leader.yaw_gain": _key(
-            FLOAT, 20.0, "Yaw hold stiffness for the torque T_1.", "N m/rad", ge=0
+            AUTO_FLOAT, AUTO, "Yaw hold stiffness for the torque T_1.", "N m/rad", ge=0
         ),
         "leader.omega_gain": _key(
-            FLOAT,
-            5.0,
-            "Angular-velocity damping for T_1 (Assumption 2).",
+            AUTO_FLOAT,
+            AUTO,
+            "Angular-velocity damping for T_1 (Assumption 2), applied by the leader's yaw "
+            "motor's velocity servo.",
             "N m s/rad",
             ge=0,
         ),
@@ -478,6 +503,16 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             choices=("cb-ants", "cb-ants-com", "p-ants", "comm"),
         ),
         "followers.gain": _key(FLOAT, 4.0, "K of P-ANTS (law = p-ants).", "N s/m", ge=0),
+        "followers.omega_gain": _key(
+            AUTO_FLOAT,
+            AUTO,
+            "Each follower's rotation damping: its yaw motor's velocity servo resists the "
+            "angular velocity of its own wrist with this damping, so that the followers' "
+            "pushes along their own motion (eq. 16-17) do not feed a turn. `auto`: "
+            "controllers.follower_damping (docs/control.md).",
+            "N m s/rad",
+            ge=0,
+        ),
         "followers.speed_epsilon": _key(
             FLOAT,
             0.01,
@@ -558,6 +593,14 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             ge=0,
             le=10,
         ),
+        "control.wrist_loop": _key(
+            BOOL,
+            True,
+            "Each robot's motors close a loop on its own wrist force/torque reading, so that "
+            "the object receives the force and torque its law asks for, whatever the robot's "
+            "own base does (its inertia, its weld); off: the law's force goes to the motors "
+            "as it is (the first release).",
+        ),
         "control.rate": _key(
             FLOAT,
             0.0,
@@ -595,7 +638,7 @@ class RobotsConfig:
     count: int
     placement: str
     points: tuple[tuple[float, float], ...]
-    mass: float
+    mass: float | str  # kg, or "auto"
     radius: float
     max_force: float
     max_torque: float
@@ -629,11 +672,12 @@ class LeaderConfig:
     radius: float
     waypoints: tuple[tuple[float, float], ...]
     law: str
-    gain: float
-    integral_gain: float
-    position_gain: float
-    yaw_gain: float
-    omega_gain: float
+    tuning: str
+    gain: float | str  # or "auto"
+    integral_gain: float | str  # or "auto"
+    position_gain: float | str  # or "auto"
+    yaw_gain: float | str  # or "auto"
+    omega_gain: float | str  # or "auto"
     yaw_mode: str
     acceleration: float
     arrival_tolerance: float
@@ -651,6 +695,7 @@ class FollowersConfig:
     law: str
     gain: float
     speed_epsilon: float
+    omega_gain: float | str  # or "auto"
 
 
 @dataclass(frozen=True)
@@ -699,6 +744,7 @@ class SensingConfig:
 class ControlConfig:
     """``[control]``: when the controllers run."""
 
+    wrist_loop: bool
     rate: float
 
 
@@ -1071,7 +1117,11 @@ def _check(key: str, spec: Key, value: Any) -> Any:
         value = int(value)
         _check_range(key, spec, value)
         return value
-    if spec.type == FLOAT:
+    if spec.type == AUTO_FLOAT and value == AUTO:
+        return AUTO
+    if spec.type in (FLOAT, AUTO_FLOAT):
+        if isinstance(value, str):
+            raise ScenarioError(f"{key}: expected a number or \"auto\", got {_show(value)}")
         x = _number(key, value)
         _check_range(key, spec, x, value)
         return x

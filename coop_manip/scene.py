@@ -35,7 +35,22 @@ WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the d
 GAP = 0.02  # m, clearance between a robot's chassis and the object's edge
 OBSTACLE_BIT = 2  # collision bit shared by obstacles (conaffinity) and what hits them (contype)
 OBSTACLE_HEIGHT = 0.3  # m
-RANDOM_ATTEMPTS = 100  # draws of a random placement before giving up on overlaps
+RANDOM_ATTEMPTS = 100
+# robots.mass = "auto": a robot base is a cylinder of radius r and height 0.8 r of this density
+# (3 kg at r = 0.1 m, about a plastic-bodied robot's), so mass and size scale together.
+ROBOT_DENSITY = 3.0 / (math.pi * 0.1**2 * 0.08)  # kg/m^3
+CHASSIS_HALF_HEIGHT = 0.4  # the chassis' half-height over its radius
+
+
+def robot_mass(robots) -> float:
+    """Each robot base's mass: robots.mass, or for "auto" the ROBOT_DENSITY cylinder."""
+    if robots.mass != "auto":
+        return float(robots.mass)
+    r = robots.radius
+    return ROBOT_DENSITY * math.pi * r**2 * (2.0 * CHASSIS_HALF_HEIGHT * r)
+# Each robot's actuators, in order: the motors' forces x, y and torque, then the dampers of
+# the motors' velocity servos (force = -ctrl * joint velocity, ctrl the damping, >= 0).
+ACTUATORS = ("x", "y", "yaw", "damp_x", "damp_y", "damp_yaw")  # draws of a random placement before giving up on overlaps
 
 
 @dataclass(frozen=True)
@@ -46,35 +61,36 @@ class SceneIndices:
     object_qvel: np.ndarray  # (4,)
     robot_qpos: np.ndarray  # (N, 3) x, y, yaw
     robot_body: np.ndarray  # (N,) body ids of the robot bases
-    actuator: np.ndarray  # (N, 3) x, y, yaw motors
+    actuator: np.ndarray  # (N, 6) motors x, y, yaw, then their dampers (ACTUATORS)
     force: np.ndarray  # (N, 3) sensordata rows of the wrist force sensor (site frame)
     torque: np.ndarray  # (N, 3)
     contact_velocity: np.ndarray  # (N, 3) world frame
     angular_velocity: np.ndarray  # (N, 3) world frame
     position: np.ndarray  # (N, 3) world frame
     yaw: np.ndarray  # (N,)
+    motor: np.ndarray  # (N, 3) what the base's motors apply: force x, y (world), torque z
     weld: np.ndarray  # (N,) equality ids
 
     def ctrl_view(self, data: mujoco.MjData) -> np.ndarray:
         """data.ctrl as an (N, 3) view [fx, fy, torque] per robot (the robots' motors are the
         model's only actuators, in robot order)."""
-        return data.ctrl.reshape(len(self.actuator), 3)
+        return data.ctrl.reshape(len(self.actuator), 6)
 
     @property
     def sensors(self) -> np.ndarray:
-        """(N, 16) sensordata rows per robot: force 3, torque 3, contact velocity 3, angular
-        velocity 3, position 3, yaw 1 (one gather reads every robot's sensors)."""
+        """(N, 19) sensordata rows per robot: force 3, torque 3, contact velocity 3, angular
+        velocity 3, position 3, yaw 1, motor 3 (one gather reads every robot's sensors)."""
         cached = self.__dict__.get("_sensors")
         if cached is None:
             cached = np.hstack(
                 [self.force, self.torque, self.contact_velocity, self.angular_velocity,
-                 self.position, self.yaw[:, None]]
+                 self.position, self.yaw[:, None], self.motor]
             )  # fmt: skip
             object.__setattr__(self, "_sensors", cached)
         return cached
 
     def sensor_view(self, data: mujoco.MjData) -> np.ndarray | None:
-        """data.sensordata as an (N, 16) view laid out as `sensors` (it follows the physics
+        """data.sensordata as an (N, 19) view laid out as `sensors` (it follows the physics
         step by step), or None when the robots' sensors are not one contiguous block."""
         rows = self.sensors
         start = int(rows[0, 0])
@@ -374,11 +390,14 @@ def _attach_robots(
     equalities = _section(root, "equality")
 
     template = robot.find("worldbody/body")
-    template.find("geom[@name='chassis']").set("size", f"{robots.radius:.9g} 0.04")
-    template.find("geom[@name='chassis']").set("mass", f"{robots.mass:.9g}")
+    half_height = CHASSIS_HALF_HEIGHT * robots.radius
+    template.find("geom[@name='chassis']").set("size", f"{robots.radius:.9g} {half_height:.9g}")
+    template.find("geom[@name='chassis']").set("mass", f"{robot_mass(robots):.9g}")
     if collide:  # the chassis hits obstacles (and nothing else: see OBSTACLE_BIT)
         template.find("geom[@name='chassis']").set("contype", str(OBSTACLE_BIT))
     for motor in robot.find("actuator"):
+        if motor.tag != "motor":
+            continue
         limit = robots.max_torque if motor.get("joint") == "yaw" else robots.max_force
         motor.set("ctrlrange", f"{-limit:.9g} {limit:.9g}")
     weld_solref = f"{WELD_SOLREF[0]:.9g} {WELD_SOLREF[1]:.9g}"
@@ -437,13 +456,18 @@ def _indices(model: mujoco.MjModel, count: int) -> SceneIndices:
         object_qvel=np.array([joint_dof(n) for n in ("x", "y", "z", "yaw")]),
         robot_qpos=np.array([[joint_qpos(p + n) for n in ("x", "y", "yaw")] for p in robots]),
         robot_body=np.array([model.body(p + "base").id for p in robots]),
-        actuator=np.array([[model.actuator(p + n).id for n in ("x", "y", "yaw")] for p in robots]),
+        actuator=np.array(
+            [[model.actuator(p + n).id for n in ACTUATORS] for p in robots]
+        ),
         force=np.array([sensor(p + "force", 3) for p in robots]),
         torque=np.array([sensor(p + "torque", 3) for p in robots]),
         contact_velocity=np.array([sensor(p + "contact_velocity", 3) for p in robots]),
         angular_velocity=np.array([sensor(p + "angular_velocity", 3) for p in robots]),
         position=np.array([sensor(p + "position", 3) for p in robots]),
         yaw=np.array([sensor(p + "yaw", 1)[0] for p in robots]),
+        motor=np.array(
+            [[sensor(p + n, 1)[0] for n in ("motor_x", "motor_y", "motor_yaw")] for p in robots]
+        ),
         weld=np.array([model.equality(f"weld{i}").id for i in range(1, count + 1)]),
     )
 

@@ -35,6 +35,7 @@ class Measurements:
     angular_velocity: np.ndarray  # (N,) about z
     position: np.ndarray  # (N, 2) attachment point, world frame
     yaw: np.ndarray  # (N,) heading of the robot's base
+    motor: np.ndarray  # (N, 3) what the base's own motors applied: force x, y (world), torque z
     load: float = 0.0
 
     @property
@@ -70,18 +71,20 @@ def sense(scene: Scene, data: mujoco.MjData) -> Measurements:
     with the robot's heading, which the robot knows from its encoder; `Measurements.force`
     rotates by it into the world frame.
     """
-    return measurements_from(data.sensordata[scene.indices.sensors])  # one gather, (N, 16)
+    return measurements_from(data.sensordata[scene.indices.sensors])  # one gather, (N, SENSOR_WIDTH)
 
 
-# Columns of a robot's row of the (N, 16) sensor block (`SceneIndices.sensors`) that the
+# Columns of a robot's row of the (N, SENSOR_WIDTH) sensor block (`SceneIndices.sensors`) that the
 # measurements use: force x, y (wrist frame), torque z, contact velocity x, y, angular
-# velocity z, position x, y, heading.
+# velocity z, position x, y, heading, motor force x, y and torque z.
 FORCE_SITE, TORQUE, CONTACT_VELOCITY = slice(0, 2), 5, slice(6, 8)
 ANGULAR_VELOCITY, POSITION, HEADING = 11, slice(12, 14), 15
+MOTOR = slice(16, 19)
+SENSOR_WIDTH = 19
 
 
 def measurements_from(block: np.ndarray) -> Measurements:
-    """Measurements from a fresh (N, 16) sensor block (see `SceneIndices.sensors`)."""
+    """Measurements from a fresh (N, SENSOR_WIDTH) sensor block (see `SceneIndices.sensors`)."""
     flat = block.ravel()
     return Measurements(
         load=sensor_load(flat),
@@ -91,6 +94,7 @@ def measurements_from(block: np.ndarray) -> Measurements:
         angular_velocity=block[:, ANGULAR_VELOCITY],
         position=block[:, POSITION],
         yaw=block[:, HEADING],
+        motor=block[:, MOTOR],
     )
 
 

@@ -120,11 +120,10 @@ class RunResult:
     metrics: dict[str, float] = field(default_factory=dict)
 
 
-def actuate(scene: Scene, data: mujoco.MjData, force: np.ndarray, torque: np.ndarray) -> None:
-    """Write the force and torque commands to the robots' motors (clamped to their range)."""
-    ctrl = scene.indices.ctrl_view(data)
-    ctrl[:, :2] = force
-    ctrl[:, 2] = torque
+def actuate(scene: Scene, data: mujoco.MjData, command: np.ndarray) -> None:
+    """Write the motor commands (N, 6) to the robots' actuators (MuJoCo clamps them to
+    their ranges)."""
+    scene.indices.ctrl_view(data)[:] = command
 
 
 def scene_geometry(scene: Scene) -> SceneGeometry:
@@ -231,7 +230,7 @@ def simulate(
             previous_t = t
             logging = writer is not None and step % log_every == 0
             if step % control_every == 0:  # between updates the commands are held
-                force, torque = team.control(
+                command = team.control(
                     t,
                     pipeline(measured) if filtering else measured,
                     com_velocity(state.object(), com_offset) if oracle else None,
@@ -244,7 +243,7 @@ def simulate(
                 raise Interrupted(stop.signal_number)
             if step == steps:
                 break
-            actuate(scene, data, force, torque)
+            actuate(scene, data, command)
             mujoco.mj_step(model, data)
             if len(obstacles) and data.ncon:
                 hit = bool(np.isin(data.contact.geom[: data.ncon], obstacles).any())

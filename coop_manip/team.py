@@ -2,7 +2,13 @@
 
     team = Team(scenario, scene)
     team.apply_events(t, data)                     # hand-overs and faults due by time t
-    force, torque = team.control(t, measured)      # (N, 2), (N,) commands
+    command = team.control(t, measured)            # (N, 6) motor commands
+    team.force, team.torque                        # (N, 2), (N,) the laws' wrist wrench
+
+Each robot's command is made of its own readings alone: its law's force and torque for the
+object, its rotation damping (asked of its yaw motor's velocity servo), and, with
+`control.wrist_loop`, the wrist loop that makes its wrist deliver the law's force whatever its
+own base does (`controllers.wrist_loop`).
 
 Roles, one per robot and logged every tick: `leader` (tracks the path; by Assumption 2 it
 also knows the object's angular velocity), `human` (robot 1's place taken by a person pushing
@@ -30,26 +36,41 @@ from coop_manip.controllers import (
     Leader,
     SharedConstants,
     cb_ants_com,
+    follower_damping,
     follower_law,
+    leader_gains,
 )
 from coop_manip.scenario import Scenario
 from coop_manip.scene import Scene
-from coop_manip.sensing import Measurements
+from coop_manip.sensing import Measurements, world_force
 from coop_manip.trajectory import make_trajectory
 
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
 
 
-def shared_constants(scenario: Scenario) -> SharedConstants:
-    """The constants of Assumption 1 for this scenario."""
+def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstants:
+    """The constants of Assumption 1 for this scenario (and the object's yaw inertia J,
+    `Scene.inertia`, when given)."""
     return SharedConstants(
         mass=scenario.object.mass,
         mu_k=scenario.object.mu_k,
         mu_v=scenario.object.mu_v,
         gravity=scenario.sim.gravity,
         robot_count=scenario.robots.count,
+        inertia=inertia,
     )
+
+
+def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, float]:
+    """The leader's gains: each `leader.*` gain key as set, or for `auto` from
+    `controllers.leader_gains` (leader.tuning)."""
+    derived = leader_gains(constants, scenario.leader.tuning)
+    return {
+        name: derived[name] if getattr(scenario.leader, name) == "auto"
+        else float(getattr(scenario.leader, name))
+        for name in derived
+    }  # fmt: skip
 
 
 class Team:
@@ -58,7 +79,8 @@ class Team:
     def __init__(self, scenario: Scenario, scene: Scene) -> None:
         self.scenario = scenario
         self.scene = scene
-        self.constants = shared_constants(scenario)
+        self.constants = shared_constants(scenario, scene.inertia)
+        self.gains = resolved_gains(scenario, self.constants)
         count = scene.robot_count
         lead, followers = scenario.leader, scenario.followers
         self.trajectory = make_trajectory(
@@ -108,8 +130,17 @@ class Team:
         events = [(h.t, "handover", h.to) for h in lead.handover]
         events += [(e.t, e.kind, e.robot) for e in scenario.faults.events]
         self.events = sorted(events, key=lambda e: e[0])  # stable: hand-overs first at a tie
-        self.force = np.zeros((count, 2))
-        self.torque = np.zeros(count)
+        self.force = np.zeros((count, 2))  # the laws' wrist forces (world frame)
+        self.torque = np.zeros(count)  # the laws' wrist torques
+        self.command = np.zeros((count, 6))  # motors: fx, fy, torque, dampers x, y, yaw
+        self.wrist_loop = scenario.control.wrist_loop
+        omega = followers.omega_gain
+        self.follower_damping = (
+            follower_damping(self.constants, followers.law, followers.gain)
+            if omega == "auto"
+            else float(omega)
+        )
+
         # Rows that apply the follower law: a slice while the team is intact (cheaper), whose
         # forces the law then writes in place.
         self._pushing: slice | np.ndarray = slice(1, count)
@@ -124,13 +155,14 @@ class Team:
 
     def _make_leader(self, index: int) -> Leader:
         lead, scenario = self.scenario.leader, self.scenario
+        automatic = lead.tuning == "auto"
         return Leader(
+            **self.gains,
             law=lead.law,
-            gain=lead.gain,
-            integral_gain=lead.integral_gain,
-            position_gain=lead.position_gain,
-            yaw_gain=lead.yaw_gain,
-            omega_gain=lead.omega_gain,
+            mass=self.constants.mass,
+            count=self.constants.robot_count,
+            feedforward=automatic,
+            servo_damping=automatic,
             arrival_tolerance=lead.arrival_tolerance,
             share=self.constants.boost if scenario.object.support == "floor" else 0.0,
             speed_epsilon=scenario.followers.speed_epsilon,
@@ -184,10 +216,13 @@ class Team:
 
     def control(
         self, t: float, measured: Measurements, object_velocity: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Commands (N, 2) forces and (N,) torques from the measurements at time t.
+    ) -> np.ndarray:
+        """Motor commands (N, 6) from the measurements at time t: force x, y, torque, and
+        the dampings asked of the x, y and yaw velocity servos.
 
-        `object_velocity` (ground truth) is used only by the `cb-ants-com` oracle."""
+        `self.force` (N, 2) and `self.torque` (N,) then hold the laws' wrist force and torque
+        (what the object should receive). `object_velocity` (ground truth) is used only by
+        the `cb-ants-com` oracle."""
         lead = self.leader_index
         force, intact = self.force, self._intact
         if self.human is not None:
@@ -204,7 +239,8 @@ class Team:
         if not intact:
             force[:] = 0.0
             self.torque[:] = 0.0
-        if intact or self.roles[lead] in ("leader", "human"):
+        leading = intact or self.roles[lead] in ("leader", "human")
+        if leading:
             fx, fy = command.force
             force[lead, 0] = fx
             force[lead, 1] = fy
@@ -213,10 +249,11 @@ class Team:
         if intact or len(rows):
             if self.follower_law is not None:
                 # Each follower sees its own row of measurements, nothing else.
+                velocity = measured.contact_velocity[rows]
                 if intact:
-                    self.follower_law(measured.contact_velocity[rows], self._follower_force)
+                    self.follower_law(velocity, self._follower_force)
                 else:
-                    force[rows] = self.follower_law(measured.contact_velocity[rows])
+                    force[rows] = self.follower_law(velocity)
             elif self.channel is not None:
                 self.channel.send(t, self.force[lead])
                 self.force[rows] = self.channel.receive(t)
@@ -227,7 +264,27 @@ class Team:
                     self.constants,
                     speed_epsilon=self.speed_epsilon,
                 )
-        return self.force, self.torque
+        return self._motors(measured, command.damping if leading else 0.0)
+
+    def _motors(self, measured: Measurements, leader_damping: float) -> np.ndarray:
+        """The motor commands that deliver `self.force` and `self.torque`: each robot's law,
+        its servo damping, and its own wrist loop (`controllers.wrist_loop`)."""
+        motors = self.command
+        motors[:, :2] = self.force
+        motors[:, 2] = self.torque
+        motors[:, 3:] = 0.0
+        lead, rows = self.leader_index, self._pushing
+        motors[rows, 5] = self.follower_damping
+        if self.roles[lead] == "leader":
+            motors[lead, 5] = leader_damping
+        if self.wrist_loop:
+            looped = np.array(
+                [r in ("leader", "follower", "stuck") for r in self.roles], dtype=bool
+            ) if not self._intact else slice(0 if self.human is None else 1, None)
+            wrist = world_force(measured.force_site[looped], measured.yaw[looped])
+            motors[looped, :2] += measured.motor[looped, :2] - wrist
+            motors[looped, 2] += measured.motor[looped, 2] - measured.torque[looped]
+        return motors
 
     def role_list(self) -> Sequence[str]:
         return list(self.roles)

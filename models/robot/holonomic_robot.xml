@@ -22,6 +22,15 @@
     angular_velocity  angular velocity of the wrist (world frame)
     position          position of the attachment point (world frame)
     yaw               the base's heading (joint encoder)
+    motor_x, _y, _yaw what the base's own motors apply (motor plus its velocity servo's
+                      damping; world-frame force, torque about z): the robot's motor currents
+
+  Actuators: the motors x, y, yaw (force and torque commands), then a damper on each of the
+  same joints (force = -ctrl * joint velocity, ctrl >= 0 the damping the controller asks
+  of the motor's velocity servo). A motor driver closes its velocity loop far faster than
+  the controller's 500 Hz; MuJoCo's implicitfast integrator treats the dampers implicitly,
+  which models that fast loop: any damping is stable, where the same damping computed by the
+  controller from the last reading makes a light base chatter against its weld.
 -->
 <mujoco model="holonomic_robot">
   <compiler angle="radian" autolimits="true"/>
@@ -55,6 +64,9 @@
     <motor name="x" class="robot" joint="x"/>
     <motor name="y" class="robot" joint="y"/>
     <motor name="yaw" class="robot_yaw" joint="yaw"/>
+    <damper name="damp_x" class="robot" joint="x" kv="1" ctrlrange="0 1e9"/>
+    <damper name="damp_y" class="robot" joint="y" kv="1" ctrlrange="0 1e9"/>
+    <damper name="damp_yaw" class="robot" joint="yaw" kv="1" ctrlrange="0 1e9"/>
   </actuator>
 
   <sensor>
@@ -64,5 +76,8 @@
     <frameangvel name="angular_velocity" objtype="site" objname="attachment"/>
     <framepos name="position" objtype="site" objname="attachment"/>
     <jointpos name="yaw" joint="yaw"/>
+    <jointactuatorfrc name="motor_x" joint="x"/>
+    <jointactuatorfrc name="motor_y" joint="y"/>
+    <jointactuatorfrc name="motor_yaw" joint="yaw"/>
   </sensor>
 </mujoco>
