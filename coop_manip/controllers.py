@@ -147,7 +147,7 @@ def p_ants(
 # `auto` rotation damping of a CB-ANTS follower: its push b along its own motion v_i feeds a
 # turn with about b |r_i|^2 / |v_i| (eq. 16-17); b J/M / OMEGA_SPEED cancels that feed, for a
 # grip about as far out as the object's radius of gyration, at speeds down to OMEGA_SPEED.
-OMEGA_SPEED = 0.33  # m/s
+OMEGA_SPEED = 0.1  # m/s
 
 
 def follower_damping(constants: SharedConstants, law: str, gain: float) -> float:

@@ -8,19 +8,17 @@ Runs whose compiled models have the same structure (the same sizes of everything
 and the same sensor/motor layout) share one `mujoco.batch.Batch`, each simulation on its own
 model (`Batch.set_models`) when the runs' parameters (object mass, friction, caster damping,
 robot mass, ...) differ. Every physics step the loop reads all simulations' sensors with one
-gather, evaluates the followers' local law for all of them at once on the stacked rows (the
-laws are row-local: row i of the output depends on row i of the input alone), calls each
-simulation's own `Leader`, writes all motor commands and steps the batch. The samples that
+gather, calls each simulation's own `Team.control` (the laws, the leader, the wrist loops
+and the servo dampings), writes all motor commands and steps the batch. The samples that
 `simulate` would log (every 1/log.rate s) are kept in memory and turned into a
 `coop_manip.log.Log` for `analysis.metrics`, so no MCAP is written unless asked for.
 
 Exactness: the same floating-point operations run on the same values as in `simulate`
 (`mujoco.batch` is bit-identical to a serial loop; the per-tick samples are plain copies of
 the batch's values, the measured forces computed per simulation with `sensing.sense` exactly
-as `simulate` does; the stacked follower law is checked bit for bit against the library's
-own law when a group starts, and the library's law is used per simulation if the check
-fails). A run that diverges, or that MuJoCo refuses mid-batch, is dropped from the batch and
-rerun alone with `simulate`, so its error message is exactly the one `simulate` raises.
+as `simulate` does, and the commands come from the same `Team.control`). A run that
+diverges, or that MuJoCo refuses mid-batch, is dropped from the batch and rerun alone with
+`simulate`, so its error message is exactly the one `simulate` raises.
 
 The loop mirrors `simulation.simulate` for what it covers; everything else (a human leader,
 hand-overs, faults, sensor noise, obstacles, any key it does not know at a non-default value:
@@ -32,7 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import os
 import tempfile
 import time
@@ -76,7 +73,6 @@ from coop_manip.trajectory import Trajectory
 
 __all__ = ["Outcome", "run_lockstep", "run_one", "structure_key", "unsupported"]
 
-LEADER = 0  # the leader's row while no hand-over happens (lockstep runs have none)
 
 # Keys the lockstep loop handles with any value. Every other scenario key must keep its
 # default (hand-overs, faults, sensor noise/bias/latency, a human leader, the comm baseline,
@@ -117,6 +113,7 @@ _ANY_VALUE = frozenset(
         "leader.radius",
         "leader.waypoints",
         "leader.law",
+        "leader.tuning",
         "leader.gain",
         "leader.integral_gain",
         "leader.position_gain",
@@ -126,6 +123,8 @@ _ANY_VALUE = frozenset(
         "leader.arrival_tolerance",
         "followers.gain",
         "followers.speed_epsilon",
+        "followers.omega_gain",
+        "control.wrist_loop",
         "control.rate",
     }
 )
@@ -309,72 +308,6 @@ def run_lockstep(
 # Followers' laws on stacked rows
 
 
-def _stacked_cb_ants(velocity: np.ndarray, boost: np.ndarray, epsilon: np.ndarray) -> np.ndarray:
-    """CB-ANTS (eq. 16) for (S, F, 2) velocities, per-simulation boost and epsilon (S,):
-    the same operations as `controllers.cb_ants_local`, row by row."""
-    speed = np.hypot(velocity[..., 0], velocity[..., 1])
-    if not math.isfinite(speed.sum()):
-        broken = ~np.isfinite(speed)
-        velocity = np.where(broken[..., None], 0.0, velocity)
-        speed = np.where(broken, 0.0, speed)
-    return velocity * (boost[:, None] / np.maximum(speed, epsilon[:, None]))[..., None]
-
-
-def _stacked_p_ants(velocity: np.ndarray, gain: np.ndarray) -> np.ndarray:
-    """P-ANTS for (S, F, 2) velocities and per-simulation gains (S,)."""
-    force = gain[:, None, None] * velocity
-    if not math.isfinite(force.sum()):
-        force[~np.all(np.isfinite(force), axis=-1)] = 0.0
-    return force
-
-
-def _probe_blocks(count: int, robots: int, rng: np.random.Generator) -> np.ndarray:
-    """Sensor blocks (P, N, 16) whose velocities cover the laws' branches: rest, below and
-    above the speed ramp, huge, and broken (NaN, inf) readings."""
-    scales = np.array([0.0, 1e-6, 1e-3, 5e-3, 0.02, 0.3, 3.0, 1e6])
-    block = rng.normal(size=(count, robots, SENSOR_WIDTH))
-    block[..., CONTACT_VELOCITY] *= scales[rng.integers(0, len(scales), size=(count, robots))][
-        ..., None
-    ]
-    if count > 2 and robots > 1:
-        block[1, 1, 6] = np.nan
-        block[2, -1, 7] = np.inf
-    return block
-
-
-def _stacked_law_matches(law: str, teams: list[Team], params: np.ndarray) -> bool:
-    """Whether the stacked law gives exactly each simulation's own law (`Team.
-    follower_law`) on probe inputs laid out as the loop lays them out. The library's law may
-    change; when it no longer matches, the loop calls it per simulation instead."""
-    rng = np.random.default_rng(12345)
-    robots = len(teams[0].force)
-    probes = max(len(teams), 4)
-    block = _probe_blocks(probes, robots, rng)
-    picks = [k % len(teams) for k in range(probes)]
-    stacked = _stacked_forces(law, block[:, 1:, CONTACT_VELOCITY], params[picks])
-    for j, k in enumerate(picks):
-        own = block[j].copy()  # a fresh (N, 16) block, as `sense` makes
-        expected = np.ascontiguousarray(teams[k].follower_law(own[:, CONTACT_VELOCITY][1:]))
-        got = np.ascontiguousarray(stacked[j])
-        if expected.shape != got.shape or expected.dtype != got.dtype:
-            return False
-        if not np.array_equal(expected.view(np.uint64), got.view(np.uint64)):
-            return False
-    return True
-
-
-def _stacked_forces(law: str, velocity: np.ndarray, params: np.ndarray) -> np.ndarray:
-    """The followers' forces (S, F, 2) of `law` from velocities (S, F, 2); `params` is (S, 3):
-    boost, speed epsilon, gain per simulation."""
-    if law == "cb-ants":
-        return _stacked_cb_ants(velocity, params[:, 0], params[:, 1])
-    return _stacked_p_ants(velocity, params[:, 2])
-
-
-# --------------------------------------------------------------------------------------------
-# The lockstep loop
-
-
 class _DataView:
     """The parts of one simulation's MjData that `sensing` reads, as views of the batch."""
 
@@ -532,7 +465,7 @@ class _Group:
         # Outputs are refreshed by the calls after they are bound: bind before the first.
         sensordata, xpos = batch.bind("sensordata"), batch.bind("xpos")
         qpos, qvel, clock = batch.bind("qpos"), batch.bind("qvel"), batch.bind("time")
-        ctrl = batch.bind("ctrl").reshape(n, robots, 3)
+        ctrl = batch.bind("ctrl").reshape(n, robots, 6)
         if not np.shares_memory(ctrl, batch.state):
             raise AssertionError("the batch's ctrl must be a view of its state rows")
         batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)  # as Scene.reset: defaults, qpos, forward
@@ -573,34 +506,12 @@ class _Group:
         views = [_DataView(qpos[k], qvel[k], xpos[k], sensordata[k]) for k in range(n)]
         previous_t = np.zeros(n)
 
-        # Followers: one stacked evaluation per local law, where it matches the library's law.
-        params = np.array(
-            [[team.constants.boost, team.speed_epsilon, sc.followers.gain]
-             for team, sc in zip(teams, scenarios, strict=True)]
-        )  # fmt: skip
-        laws: dict[str, np.ndarray] = {}
-        for law in ("cb-ants", "p-ants"):
-            mask = np.array(
-                [
-                    team.follower_law is not None and sc.followers.law == law
-                    for team, sc in zip(teams, scenarios, strict=True)
-                ]
-            )
-            members = [teams[k] for k in np.flatnonzero(mask)]
-            if robots > 1 and members and _stacked_law_matches(law, members, params[mask]):
-                laws[law] = mask
-        fast = np.zeros(n, dtype=bool)
-        for mask in laws.values():
-            fast |= mask
-        all_fast = bool(fast.all())
-        fast_list = fast.tolist()
-        leaders = [team.leader for team in teams]
         uniform_log = len(set(log_every)) == 1
         every_step = bool((control_every == 1).all())
-
         outcomes: list[Outcome | None] = [None] * n
         active = np.arange(n)
-        command = np.zeros((n, robots, 3))
+        command = np.zeros((n, robots, 6))  # the motors' commands (Team.control)
+        logged = np.zeros((n, robots, 3))  # the laws' wrist force and torque, as simulate logs
         step = 0
         while len(active):
             everyone = len(active) == n
@@ -608,7 +519,8 @@ class _Group:
                 block = sensordata[:, gather].reshape(n, robots, SENSOR_WIDTH)
                 t = clock.copy()
             else:
-                block = sensordata[np.ix_(active, gather)].reshape(len(active), robots, SENSOR_WIDTH)
+                block = sensordata[np.ix_(active, gather)]
+                block = block.reshape(len(active), robots, SENSOR_WIDTH)
                 t = clock[active]
             # Blow-up checks, as in `simulate`: exploding or NaN wrist forces, a MuJoCo reset.
             # (`Measurements.load`: the sum of squares of every reading)
@@ -627,10 +539,7 @@ class _Group:
                 on = step % control_every[active] == 0
                 due, due_block, due_t = active[on], block[on], t[on]
             if len(due):
-                self._control(
-                    due, due_block, due_t, command, teams, leaders, laws, params, fast_list,
-                    fast, all_fast, views,
-                )  # fmt: skip
+                self._control(due, due_block, due_t, command, logged, teams, views)
             ids = active.tolist()
             # The samples `simulate` would log, computed per simulation the same way.
             if uniform_log:
@@ -645,7 +554,7 @@ class _Group:
                     t_log,
                     qpos[np.ix_(who, ix.object_qpos)],
                     qvel[np.ix_(who, ix.object_qvel)],
-                    command[who],
+                    logged[who],
                     sensordata[who[:, None, None], site_rows],
                     sensordata[who[:, None], heading_rows],
                     sensordata[who[:, None, None], contact_rows],
@@ -677,75 +586,20 @@ class _Group:
             step += 1
         return outcomes
 
-    def _control(
-        self,
-        due,
-        block,
-        t,
-        command,
-        teams,
-        leaders,
-        laws,
-        params,
-        fast,
-        fast_mask,
-        all_fast,
-        views,
-    ) -> None:
-        """Commands of the simulations `due` into `command` (S, N, 3): [fx, fy, torque]."""
-        times = t.tolist()
-        ids = due.tolist()
-        everyone = len(ids) == len(leaders)
-        # The leaders, each from its own measurements (plain floats, as `Team.control`).
-        rows = block[:, LEADER, :].tolist()
-        leader_force, leader_torque = [], []
-        force_append, torque_append = leader_force.append, leader_torque.append
-        for k, r, t_k in zip(ids, rows, times, strict=True):
-            if not all_fast and not fast[k]:
-                continue
-            result = leaders[k].command(
-                t_k,
-                contact_velocity=(r[_VX], r[_VY]),
-                position=(r[_PX], r[_PY]),
-                yaw=r[_YAW],
-                angular_velocity=r[_OMEGA],
-            )
-            force_append(result.force)
-            torque_append(result.torque)
-        if leader_force:
-            if all_fast and everyone:
-                lead = slice(None)
-            else:
-                lead = due if all_fast else due[fast_mask[due]]
-            command[lead, LEADER, :2] = leader_force
-            command[lead, LEADER, 2] = leader_torque
-        # The followers, stacked: their laws are row-local, so all simulations at once.
-        for law, mask in laws.items():
-            if everyone and len(laws) == 1 and all_fast:  # the common case: no indexing
-                command[:, 1:, :2] = _stacked_forces(law, block[:, 1:, CONTACT_VELOCITY], params)
-                continue
-            selected = mask[due]
-            if not selected.any():
-                continue
-            sims = due[selected]
-            rows_of = block if selected.all() else block[selected]
-            command[sims, 1:, :2] = _stacked_forces(
-                law, rows_of[:, 1:, CONTACT_VELOCITY], params[sims]
-            )
-        # Anything else (the cb-ants-com oracle, a law that is not stacked): its own Team.
-        if not all_fast:
-            for j, k in enumerate(ids):
-                if fast[k]:
-                    continue
-                team = teams[k]
-                measured = measurements_from(block[j].copy())
-                velocity = None
-                if team.oracle:
-                    truth = object_state(team.scene, views[k])
-                    velocity = com_velocity(truth, team.scenario.object.com_offset)
-                force, torque = team.control(times[j], measured, velocity)
-                command[k, :, :2] = force
-                command[k, :, 2] = torque
+    def _control(self, due, block, t, command, logged, teams, views) -> None:
+        """Commands of the simulations `due` into `command` (S, N, 6), each from its own
+        `Team.control` (the one place of the laws), and the laws' wrist force and torque
+        into `logged` (S, N, 3)."""
+        for j, (k, t_k) in enumerate(zip(due.tolist(), t.tolist(), strict=True)):
+            team = teams[k]
+            measured = measurements_from(block[j].copy())
+            velocity = None
+            if team.oracle:
+                truth = object_state(team.scene, views[k])
+                velocity = com_velocity(truth, team.scenario.object.com_offset)
+            command[k] = team.control(t_k, measured, velocity)
+            logged[k, :, :2] = team.force
+            logged[k, :, 2] = team.torque
 
     def _finish(self, k: int, step: int, t: float, recording: _Recording, roles) -> Outcome:
         scenario, scene = self.scenarios[k], self.scenes[k]

@@ -416,9 +416,7 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "N s/m",
             gt=0,
         ),
-        "leader.integral_gain": _key(
-            AUTO_FLOAT, AUTO, "Integral gain (law = pi).", "N/m", ge=0
-        ),
+        "leader.integral_gain": _key(AUTO_FLOAT, AUTO, "Integral gain (law = pi).", "N/m", ge=0),
         "leader.position_gain": _key(
             AUTO_FLOAT, AUTO, "Path correction added to the desired velocity.", "1/s", ge=0
         ),
@@ -1120,8 +1118,8 @@ def _check(key: str, spec: Key, value: Any) -> Any:
     if spec.type == AUTO_FLOAT and value == AUTO:
         return AUTO
     if spec.type in (FLOAT, AUTO_FLOAT):
-        if isinstance(value, str):
-            raise ScenarioError(f"{key}: expected a number or \"auto\", got {_show(value)}")
+        if isinstance(value, str) and spec.type == AUTO_FLOAT:
+            raise ScenarioError(f'{key}: expected a number or "auto", got {_show(value)}')
         x = _number(key, value)
         _check_range(key, spec, x, value)
         return x

@@ -48,9 +48,18 @@ def robot_mass(robots) -> float:
         return float(robots.mass)
     r = robots.radius
     return ROBOT_DENSITY * math.pi * r**2 * (2.0 * CHASSIS_HALF_HEIGHT * r)
+
+
 # Each robot's actuators, in order: the motors' forces x, y and torque, then the dampers of
 # the motors' velocity servos (force = -ctrl * joint velocity, ctrl the damping, >= 0).
-ACTUATORS = ("x", "y", "yaw", "damp_x", "damp_y", "damp_yaw")  # draws of a random placement before giving up on overlaps
+ACTUATORS = (
+    "x",
+    "y",
+    "yaw",
+    "damp_x",
+    "damp_y",
+    "damp_yaw",
+)  # draws of a random placement before giving up on overlaps
 
 
 @dataclass(frozen=True)
@@ -456,9 +465,7 @@ def _indices(model: mujoco.MjModel, count: int) -> SceneIndices:
         object_qvel=np.array([joint_dof(n) for n in ("x", "y", "z", "yaw")]),
         robot_qpos=np.array([[joint_qpos(p + n) for n in ("x", "y", "yaw")] for p in robots]),
         robot_body=np.array([model.body(p + "base").id for p in robots]),
-        actuator=np.array(
-            [[model.actuator(p + n).id for n in ACTUATORS] for p in robots]
-        ),
+        actuator=np.array([[model.actuator(p + n).id for n in ACTUATORS] for p in robots]),
         force=np.array([sensor(p + "force", 3) for p in robots]),
         torque=np.array([sensor(p + "torque", 3) for p in robots]),
         contact_velocity=np.array([sensor(p + "contact_velocity", 3) for p in robots]),

@@ -71,7 +71,7 @@ def sense(scene: Scene, data: mujoco.MjData) -> Measurements:
     with the robot's heading, which the robot knows from its encoder; `Measurements.force`
     rotates by it into the world frame.
     """
-    return measurements_from(data.sensordata[scene.indices.sensors])  # one gather, (N, SENSOR_WIDTH)
+    return measurements_from(data.sensordata[scene.indices.sensors])  # one gather
 
 
 # Columns of a robot's row of the (N, SENSOR_WIDTH) sensor block (`SceneIndices.sensors`) that the

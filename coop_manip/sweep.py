@@ -312,7 +312,7 @@ def _validate(path: Path | None, data: dict[str, Any], root: Path) -> SweepSpec:
         if key in fixed_keys or key in grid:
             where = "set" if key in fixed_keys else "grid"
             raise SweepError(f"random.{key}: the key is also in {where}")
-        if SCHEMA[key].type not in ("int", "float"):
+        if SCHEMA[key].type not in ("int", "float", "float or auto"):
             raise SweepError(f"random.{key}: only int and float keys can be drawn at random")
         if not isinstance(bounds, list) or len(bounds) != 2:
             raise SweepError(f"random.{key}: expected [lo, hi], got {_show(bounds)}")

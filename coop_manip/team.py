@@ -278,9 +278,11 @@ class Team:
         if self.roles[lead] == "leader":
             motors[lead, 5] = leader_damping
         if self.wrist_loop:
-            looped = np.array(
-                [r in ("leader", "follower", "stuck") for r in self.roles], dtype=bool
-            ) if not self._intact else slice(0 if self.human is None else 1, None)
+            looped = (
+                np.array([r in ("leader", "follower", "stuck") for r in self.roles], dtype=bool)
+                if not self._intact
+                else slice(0 if self.human is None else 1, None)
+            )
             wrist = world_force(measured.force_site[looped], measured.yaw[looped])
             motors[looped, :2] += measured.motor[looped, :2] - wrist
             motors[looped, 2] += measured.motor[looped, 2] - measured.torque[looped]

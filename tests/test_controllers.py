@@ -75,10 +75,13 @@ def test_few_rows_and_many_rows_give_the_same_bits(name: str) -> None:
         np.testing.assert_array_equal(got.view(np.uint64), many.view(np.uint64))
 
 
-def test_the_loop_hands_each_follower_only_its_own_measurements() -> None:
+@pytest.mark.parametrize("law", ["cb-ants", "p-ants"])
+def test_the_loop_hands_each_follower_only_its_own_measurements(law: str) -> None:
     """In the running loop: perturbing every measurement of robot j (force, torque, velocity,
-    position, heading, gyro) leaves every other follower's command unchanged."""
-    scenario = load_scenario("cb-ants", ["robots.count=6"])
+    position, heading, gyro, its motors' readings) leaves every other follower's whole motor
+    command unchanged: the law's force, the wrist loop's correction and the rotation
+    damping asked of its servo (all six actuators)."""
+    scenario = load_scenario("cb-ants", ["robots.count=6", f"followers.law={law}"])
     scene = build_scene(scenario)
     rng = np.random.default_rng(2)
     n = scene.robot_count
@@ -91,20 +94,26 @@ def test_the_loop_hands_each_follower_only_its_own_measurements() -> None:
             angular_velocity=rng.normal(scale=0.1, size=n),
             position=rng.normal(size=(n, 2)),
             yaw=rng.normal(size=n),
+            motor=rng.normal(size=(n, 3)),
         )
 
     base = measurements()
     object_velocity = np.array([0.2, 0.0])
-    reference, _ = Team(scenario, scene).control(0.0, base, object_velocity)
-    reference = reference.copy()
+    team = Team(scenario, scene)
+    assert team.wrist_loop and team.follower_damping > 0
+    reference = team.control(0.0, base, object_velocity).copy()
+    assert reference.shape == (n, 6)
     for j in range(1, n):
         noise = measurements()
         fields = {f: getattr(base, f).copy() for f in ("force_site", "torque", "contact_velocity")}
-        fields |= {f: getattr(base, f).copy() for f in ("angular_velocity", "position", "yaw")}
+        fields |= {
+            f: getattr(base, f).copy() for f in ("angular_velocity", "position", "yaw", "motor")
+        }
         for name, value in fields.items():
             value[j] = getattr(noise, name)[j]
         perturbed = dataclasses.replace(base, **fields)
-        command, _ = Team(scenario, scene).control(0.0, perturbed, object_velocity)
+        command = Team(scenario, scene).control(0.0, perturbed, object_velocity)
+        assert not np.array_equal(command[j], reference[j])  # the perturbation reached it
         followers = [i for i in range(1, n) if i != j]
         np.testing.assert_array_equal(command[followers], reference[followers])
 

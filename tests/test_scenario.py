@@ -51,7 +51,7 @@ def test_defaults_load_from_an_empty_file(tmp_path):
             assert s._values()[key] == spec.default, key
     assert s.object.size == (1.0, 0.6)  # rectangle default
     assert s.leader.waypoints == ((1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0))
-    assert isinstance(s.robots.mass, float) and isinstance(s.robots.count, int)
+    assert s.robots.mass == "auto" and isinstance(s.robots.count, int)
 
 
 def test_default_source_is_cb_ants():
@@ -101,6 +101,7 @@ def test_schema_defaults_are_valid_and_constraints_consistent():
             "list[float]",
             "list[[x, y]]",
             "list[table]",
+            "float or auto",
         }
         if spec.choices:
             assert spec.default in spec.choices, key
@@ -166,7 +167,7 @@ def test_precedence_defaults_base_file_set_seed(tmp_path):
     assert s.object.mass == 50.0  # base built-in over default
     assert s.robots.count == 6  # file over base
     assert s.sim.duration == 5.0  # file over base (30)
-    assert s.robots.mass == 3.0  # default
+    assert s.robots.mass == "auto"  # default
     assert s.seed == 1
     s = load_scenario(path, ["robots.count=7", "seed=2"])
     assert (s.robots.count, s.seed) == (7, 2)  # --set over file

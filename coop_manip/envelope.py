@@ -1,0 +1,166 @@
+"""The envelope: teams of any size on the paper's paths, and the figures that judge them.
+
+    overrides = cell_overrides(20, "rectangle", "square")     # scenario keys of one cell
+    result = simulate(load_scenario("cb-ants", overrides), out="runs/cell.mcap")
+    figures = envelope_figures(read_log("runs/cell.mcap"))   # after settling, steady legs
+
+A cell is a robot count N, a path (`line`, `circle`, the paper's `square`) and a shape. Its
+object grows with the team: its outline is scaled so that N robots fit around its rim (2.6
+robot radii apart), and its mass follows its area at the default slab's areal density (2 kg
+on 0.6 m^2), never below the default 2 kg. The robots shrink as N grows, r = min(0.1,
+0.6/sqrt(N)) m, and their mass follows their size (`robots.mass = "auto"`). `tools/envelope.py`
+runs the grid and prints the table; tests/test_envelope.py asserts the targets on the small
+cells.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from coop_manip.log import Log
+
+PATHS = ("line", "circle", "square")
+SHAPES = ("rectangle", "disc", "piano", "l-shape")
+# The seed's MATLAB CB-ANTS path: four legs at (+-0.2, +-0.2) m/s, as waypoints at 0.283 m/s.
+SQUARE_WAYPOINTS = "[[-1.5, 1.5], [0.0, 3.0], [1.5, 1.5], [0.0, 0.0]]"
+SQUARE_SPEED = 0.283  # m/s, |(0.2, 0.2)|
+DURATIONS = {"line": 20.0, "circle": 32.0, "square": 42.0}  # s: a lap of the 1 m circle
+SETTLE = 5.0  # s: the figures start here
+STEADY = 2.0  # s: a tick is on a steady leg once the reference has cruised this long
+# Each shape's default size and its perimeter at that size (shapes.shape_outline).
+_DEFAULT_SIZE = {
+    "rectangle": (1.0, 0.6),
+    "disc": (0.4,),
+    "piano": (1.5, 1.4),
+    "l-shape": (1.0, 0.8),
+}
+_DEFAULT_AREA = 0.6  # m^2, the default slab's
+_DEFAULT_MASS = 2.0  # kg
+
+
+def robot_radius(count: int) -> float:
+    """The robots' radius in a cell of `count` robots, m."""
+    return min(0.1, 0.6 / math.sqrt(count))
+
+
+def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants") -> list[str]:
+    """Scenario overrides (for `load_scenario(scheme, ...)`) of one envelope cell."""
+    from coop_manip import shapes  # numpy geometry, only when a cell is built
+
+    if shape not in SHAPES:
+        raise ValueError(f"shape must be one of {', '.join(SHAPES)}, got {shape!r}")
+    if path not in PATHS:
+        raise ValueError(f"path must be one of {', '.join(PATHS)}, got {path!r}")
+    if count < 2:
+        raise ValueError(f"a cell needs at least 2 robots, got {count}")
+    radius = robot_radius(count)
+    size = _DEFAULT_SIZE[shape]
+    outline = shapes.shape_outline(shape, size, sides=6, vertices=np.zeros((0, 2)))
+    perimeter = float(np.sum(np.linalg.norm(np.roll(outline, -1, axis=0) - outline, axis=1)))
+    scale = max(1.0, count * 2.6 * radius / perimeter)
+    area = abs(_area(outline)) * scale**2
+    mass = max(_DEFAULT_MASS, _DEFAULT_MASS * area / _DEFAULT_AREA)
+    if scheme == "p-ants":
+        mass *= 25.0  # the P-ANTS slab: 50 kg at the default size
+    extent = scale * max(size)
+    overrides = [
+        f"robots.count={count}",
+        f"robots.radius={radius:.6g}",
+        "robots.placement=uniform",
+        f"object.shape={shape}",
+        f"object.size=[{', '.join(f'{scale * s:.6g}' for s in size)}]",
+        f"object.mass={mass:.6g}",
+        f"object.skid_spacing={max(0.25, extent / 12.0):.6g}",
+        f"sim.duration={DURATIONS[path]:g}",
+        "log.foxglove=false",
+    ]
+    if path == "circle":
+        overrides.append("leader.trajectory=circle")
+    elif path == "square":
+        overrides += [
+            "leader.trajectory=waypoints",
+            f"leader.waypoints={SQUARE_WAYPOINTS}",
+            f"leader.speed={SQUARE_SPEED}",
+        ]
+    return overrides
+
+
+def _area(outline: np.ndarray) -> float:
+    x, y = outline[:, 0], outline[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def steady_mask(log: Log) -> np.ndarray:
+    """Ticks on steady legs: after SETTLE, with the reference cruising at the desired speed
+    for at least STEADY seconds."""
+    t = log.reference["t"]
+    speed = float(log.scenario["leader.speed"])
+    reference = np.hypot(*log.reference["velocity"].T)
+    cruising = np.abs(reference - speed) < 1e-6 * speed
+    since = np.full(len(t), -np.inf)
+    start = None
+    for i, on in enumerate(cruising.tolist()):
+        if not on:
+            start = None
+            continue
+        start = t[i] if start is None else start
+        since[i] = t[i] - start
+    return (t >= SETTLE) & (since >= STEADY)
+
+
+def envelope_figures(log: Log) -> dict[str, float]:
+    """The figures of one cell, from its log.
+
+    - `tracking_rmse`: the centre's distance to the reference after SETTLE, RMS, m;
+    - `share_error`: the worst follower's mean wrist-force magnitude on steady legs against
+      mu_k*M*g/N (relative);
+    - `yaw_drift_deg`: the largest |yaw - initial yaw| after SETTLE;
+    - `internal_force`: the mean of sum |F_i| - |sum F_i| on steady legs over mu_k*M*g;
+    - `final_error`, `rest_after_s`: for a path that stops, the centre's distance to its
+      end at the end of the run, and how long after the reference stopped the object came
+      to rest (below 1 mm/s for good; inf if it never did).
+    """
+    sc = log.scenario
+    mass, mu, g = float(sc["object.mass"]), float(sc["object.mu_k"]), float(sc["sim.gravity"])
+    count = int(sc["robots.count"])
+    friction = mu * mass * g
+    boost = friction / count
+    obj, robots = log.object, log.robots
+    t = obj["t"]
+    after = t >= SETTLE
+    error = np.hypot(*(obj["position"] - log.reference["position"]).T)
+    steady = steady_mask(log)
+    force = robots["force_measured"]  # (T, N, 2)
+    magnitude = np.hypot(force[..., 0], force[..., 1])
+    figures = {
+        "tracking_rmse": float(np.sqrt(np.mean(error[after] ** 2))) if after.any() else math.nan,
+        "yaw_drift_deg": float(np.degrees(np.max(np.abs(obj["yaw"][after] - obj["yaw"][0]))))
+        if after.any()
+        else math.nan,
+    }
+    if steady.any():
+        share = magnitude[steady][:, 1:].mean(axis=0)
+        figures["share_error"] = float(np.max(np.abs(share - boost)) / boost)
+        internal = magnitude[steady].sum(axis=1) - np.hypot(*force[steady].sum(axis=1).T)
+        figures["internal_force"] = float(internal.mean() / friction)
+    else:
+        figures["share_error"] = figures["internal_force"] = math.nan
+    if sc.get("leader.trajectory") == "waypoints":
+        figures["final_error"] = float(error[-1])
+        reference_speed = np.hypot(*log.reference["velocity"].T)
+        moving = np.flatnonzero(reference_speed > 0)
+        stopped = t[moving[-1] + 1] if len(moving) and moving[-1] + 1 < len(t) else math.inf
+        speed = np.hypot(*obj["velocity"].T)
+        resting = (t >= stopped) & (speed < 1e-3)
+        # at rest from some tick on, to the end of the run
+        moving_after = np.flatnonzero(~resting & (t >= stopped))
+        if not resting[-1]:
+            rest = math.inf
+        elif len(moving_after):
+            rest = float(t[moving_after[-1] + 1] - stopped)
+        else:
+            rest = 0.0
+        figures["rest_after_s"] = float(rest)
+    return figures

@@ -1,0 +1,66 @@
+"""The closed loop across the small cells of the envelope (coop_manip.envelope): N = 2, 8
+and 20 on the line, the circle and the paper's square, at the default 2 ms step, with the
+automatic tuning and no hand-set gain. Each cell asserts the targets of the scale issue:
+
+- tracking RMSE after settling <= 3 cm;
+- each follower's mean wrist force within 3 % of mu_k*M*g/N on steady legs (on the circle
+  too: the yaw is held, so the motion is a pure translation);
+- yaw drift <= 2 degrees (leader.yaw_mode = hold);
+- mean internal force <= 5 % of mu_k*M*g on steady legs;
+- a stop at the last waypoint within 2 cm, at rest within 3 s of the reference's stop.
+
+The cells that miss a target today are strict xfails naming the measured miss, so that a fix
+shows (the test then fails until the mark goes). tools/envelope.py prints the whole table.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from coop_manip.envelope import cell_overrides, envelope_figures
+from coop_manip.log import read_log
+from coop_manip.scenario import load_scenario
+from coop_manip.simulation import simulate
+
+TARGETS = {
+    "tracking_rmse": 0.03,
+    "share_error": 0.03,
+    "yaw_drift_deg": 2.0,
+    "internal_force": 0.05,
+    "final_error": 0.02,
+    "rest_after_s": 3.0,
+}
+# Measured misses (tools/envelope.py): on the square every leg starts from rest and the yaw
+# hunts at the corners, where the followers' eq. 16 feeds a turn hardest (below
+# followers.speed_epsilon its ramp acts as a stiff viscous push).
+MISSES = {
+    (2, "square"): "yaw drift 9 degrees at the corners",
+    (8, "square"): "yaw drift 7 degrees and RMSE 4.3 cm (the legs' starts)",
+    (20, "square"): "yaw drift 4 degrees and RMSE 4.6 cm (the legs' starts)",
+}
+
+
+def cells():
+    for count in (2, 8, 20):
+        for path in ("line", "circle", "square"):
+            marks = []
+            if (count, path) in MISSES:
+                marks.append(pytest.mark.xfail(reason=MISSES[count, path], strict=True))
+            yield pytest.param(count, path, id=f"N{count}-{path}", marks=marks)
+
+
+@pytest.mark.parametrize(("count", "path"), list(cells()))
+def test_cell_meets_the_targets(count: int, path: str, tmp_path) -> None:
+    scenario = load_scenario("cb-ants", cell_overrides(count, "rectangle", path))
+    out = tmp_path / "cell.mcap"
+    simulate(scenario, out=out, analyse=False)
+    figures = envelope_figures(read_log(out))
+    missed = {
+        name: round(figures[name], 4)
+        for name, target in TARGETS.items()
+        if name in figures and not figures[name] <= target
+    }
+    assert not missed, f"missed targets {TARGETS}: {missed}"
+    assert all(math.isfinite(figures[k]) for k in ("share_error", "internal_force"))

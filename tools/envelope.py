@@ -1,0 +1,102 @@
+"""The envelope table: N x path x shape, each cell one closed-loop run, one Markdown table.
+
+    python tools/envelope.py                                  # the README's grid (long: N = 1000)
+    python tools/envelope.py --counts 2,8,20 --shapes rectangle --paths line,square
+    python tools/envelope.py --set leader.tuning=fixed --set control.wrist_loop=false  # before
+
+Each cell (`coop_manip.envelope.cell_overrides`) runs the `cb-ants` scenario (and `p-ants`
+with --schemes) at the default 2 ms step and prints the figures of
+`coop_manip.envelope.envelope_figures` with the wall time, then the worst cell of each figure.
+Cells run in --workers processes. Not a test: nothing is asserted (tests/test_envelope.py
+asserts the targets on the small cells).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from coop_manip.envelope import PATHS, SHAPES, cell_overrides, envelope_figures
+from coop_manip.log import read_log
+from coop_manip.scenario import load_scenario
+from coop_manip.simulation import Diverged, simulate
+
+COLUMNS = (
+    ("tracking_rmse", "RMSE (cm)", 100.0, "{:.2f}"),
+    ("share_error", "worst share error (%)", 100.0, "{:.2f}"),
+    ("yaw_drift_deg", "yaw drift (deg)", 1.0, "{:.2f}"),
+    ("internal_force", "internal force (% mu_k M g)", 100.0, "{:.2f}"),
+    ("final_error", "stop error (cm)", 100.0, "{:.2f}"),
+    ("rest_after_s", "at rest after (s)", 1.0, "{:.2f}"),
+)
+
+
+def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]]) -> dict:
+    scheme, count, shape, path, extra = cell
+    scenario = load_scenario(
+        scheme, cell_overrides(count, shape, path, scheme=scheme) + list(extra)
+    )
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "cell.mcap"
+        started = time.perf_counter()
+        try:
+            simulate(scenario, out=out, analyse=False)
+            status = "ok"
+        except Diverged as error:
+            status = f"diverged at {error.t:.2f} s"
+        wall = time.perf_counter() - started
+        figures = envelope_figures(read_log(out))
+    return {"cell": cell, "status": status, "wall": wall, **figures}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--counts", default="2,4,8,20,50,100,1000")
+    parser.add_argument("--paths", default=",".join(PATHS))
+    parser.add_argument("--shapes", default=",".join(SHAPES))
+    parser.add_argument("--schemes", default="cb-ants", help="cb-ants and/or p-ants")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args()
+    cells = [
+        (scheme, int(n), shape, path, tuple(args.set))
+        for scheme in args.schemes.split(",")
+        for n in args.counts.split(",")
+        for shape in args.shapes.split(",")
+        for path in args.paths.split(",")
+    ]
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}")
+    print("overrides:", " ".join(args.set) or "none")
+    header = ["scheme", "N", "shape", "path", *(c[1] for c in COLUMNS), "wall (s)", "status"]
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    rows = []
+    with ProcessPoolExecutor(args.workers) as pool:
+        for row in pool.map(run_cell, cells):
+            rows.append(row)
+            scheme, count, shape, path, _ = row["cell"]
+            values = [
+                fmt.format(row[key] * scale) if key in row and math.isfinite(row[key]) else
+                ("inf" if key in row and row[key] == math.inf else "")
+                for key, _, scale, fmt in COLUMNS
+            ]  # fmt: skip
+            cells_text = [scheme, str(count), shape, path, *values, f"{row['wall']:.1f}"]
+            print("| " + " | ".join([*cells_text, row["status"]]) + " |", flush=True)
+    print()
+    for key, label, scale, fmt in COLUMNS:
+        known = [r for r in rows if key in r and not math.isnan(r[key])]
+        if known:
+            worst = max(known, key=lambda r: r[key])
+            scheme, count, shape, path, _ = worst["cell"]
+            value = fmt.format(worst[key] * scale) if math.isfinite(worst[key]) else "inf"
+            print(f"worst {label}: {value} ({scheme}, N = {count}, {shape}, {path})")
+
+
+if __name__ == "__main__":
+    main()
