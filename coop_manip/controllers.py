@@ -166,22 +166,38 @@ def follower_damping(constants: SharedConstants, law: str, gain: float) -> float
     return 0.0
 
 
+def wrist_loop_gain(*, latency: float, control_period: float, timestep: float) -> float:
+    """The gain of a robot's wrist loop per controller update, from its own sensors'
+    latency and its controller's period: 1 (deadbeat) when it reads fresh values every
+    physics step; with a delay D = latency + the hold (control_period - timestep), the
+    correction is smoothed over 2 D so that the loop stays stable on stale readings."""
+    delay = latency + max(control_period - timestep, 0.0)
+    return min(1.0, control_period / (control_period + 2.0 * delay))
+
+
 def wrist_loop(
-    desired: np.ndarray, wrist: np.ndarray, motor: np.ndarray, out: np.ndarray | None = None
+    desired: np.ndarray,
+    wrist: np.ndarray,
+    motor: np.ndarray,
+    correction: np.ndarray,
+    *,
+    gain: float,
 ) -> np.ndarray:
     """Motor commands that make the wrist deliver `desired`, row by row.
 
     A robot's base sits between its motors and the object: the wrist reads the motors'
     force minus what the base's own inertia (and its weld) took, `motor - wrist`. Adding
     that to the law's force makes the object receive the law's force from the next step on,
-    so that each robot carries its own base and the object feels the laws alone. Works for
-    (F, 2) forces and (F,) torques alike; every input is the robot's own reading.
+    so that each robot carries its own base and the object feels the laws alone. The
+    correction moves toward `motor - wrist` by `gain` (`wrist_loop_gain`) each update, in
+    place in `correction`. Works for (F, 2) forces and (F,) torques alike; every input is
+    the robot's own reading or state.
     """
-    if out is None:
-        return desired + (motor - wrist)
-    np.subtract(motor, wrist, out=out)
-    out += desired
-    return out
+    if gain >= 1.0:
+        np.subtract(motor, wrist, out=correction)
+    else:
+        correction += gain * (motor - wrist - correction)
+    return desired + correction
 
 
 class FollowerLaw(Protocol):
@@ -222,8 +238,8 @@ class LeaderCommand:
 
 # `leader.tuning = "auto"`: the closed loops' bandwidths (docs/control.md). The speed loop is a
 # PI on the object's mass M, critically damped; the yaw loop a PD on its inertia J.
-SPEED_BANDWIDTH = 2.0  # rad/s
-YAW_BANDWIDTH = 8.0  # rad/s
+SPEED_BANDWIDTH = 4.0  # rad/s
+YAW_BANDWIDTH = 24.0  # rad/s
 # `leader.tuning = "fixed"`: the first release's gains, tuned for 4 robots and a 2 kg slab.
 FIXED_GAINS = {
     "gain": 30.0,

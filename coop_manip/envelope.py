@@ -65,6 +65,10 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     if scheme == "p-ants":
         mass *= 25.0  # the P-ANTS slab: 50 kg at the default size
     extent = scale * max(size)
+    # From rest the leader alone breaks the object away (a rigid object held by static
+    # friction passes no tug to the followers until it moves): it needs mu_k*M*g along any
+    # one motor axis. A stronger leader, not a different law: the others keep 100 N.
+    force_limit = max(100.0, 1.5 * 0.59 * mass * 9.81)
     overrides = [
         f"robots.count={count}",
         f"robots.radius={radius:.6g}",
@@ -72,6 +76,7 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
         f"object.shape={shape}",
         f"object.size=[{', '.join(f'{scale * s:.6g}' for s in size)}]",
         f"object.mass={mass:.6g}",
+        f"robots.max_force={force_limit:.6g}",
         f"object.skid_spacing={max(0.25, extent / 12.0):.6g}",
         f"sim.duration={DURATIONS[path]:g}",
         "log.foxglove=false",

@@ -39,6 +39,8 @@ from coop_manip.controllers import (
     follower_damping,
     follower_law,
     leader_gains,
+    wrist_loop,
+    wrist_loop_gain,
 )
 from coop_manip.scenario import Scenario
 from coop_manip.scene import Scene
@@ -134,6 +136,14 @@ class Team:
         self.torque = np.zeros(count)  # the laws' wrist torques
         self.command = np.zeros((count, 6))  # motors: fx, fy, torque, dampers x, y, yaw
         self.wrist_loop = scenario.control.wrist_loop
+        dt = scenario.sim.timestep
+        rate = scenario.control.rate
+        self.wrist_gain = wrist_loop_gain(
+            latency=scenario.sensing.latency,
+            control_period=max(round(1.0 / (rate * dt)), 1) * dt if rate > 0 else dt,
+            timestep=dt,
+        )
+        self.correction = np.zeros((count, 3))  # each robot's wrist-loop correction
         omega = followers.omega_gain
         self.follower_damping = (
             follower_damping(self.constants, followers.law, followers.gain)
@@ -284,8 +294,16 @@ class Team:
                 else slice(0 if self.human is None else 1, None)
             )
             wrist = world_force(measured.force_site[looped], measured.yaw[looped])
-            motors[looped, :2] += measured.motor[looped, :2] - wrist
-            motors[looped, 2] += measured.motor[looped, 2] - measured.torque[looped]
+            correction = self.correction[looped]  # a copy where `looped` is a mask
+            gain = self.wrist_gain
+            motors[looped, :2] = wrist_loop(
+                motors[looped, :2], wrist, measured.motor[looped, :2], correction[:, :2], gain=gain
+            )
+            motors[looped, 2] = wrist_loop(
+                motors[looped, 2], measured.torque[looped], measured.motor[looped, 2],
+                correction[:, 2], gain=gain,
+            )  # fmt: skip
+            self.correction[looped] = correction
         return motors
 
     def role_list(self) -> Sequence[str]:
