@@ -234,6 +234,7 @@ class LeaderCommand:
     torque: float  # N m
     desired_velocity: tuple[float, float]  # v_d, m/s
     damping: float = 0.0  # N m s/rad asked of the yaw motor's velocity servo
+    servo: float = 0.0  # N s/m asked of the x and y motors' velocity servos
 
 
 # `leader.tuning = "auto"`: the closed loops' bandwidths (docs/control.md). The speed loop is a
@@ -250,21 +251,24 @@ FIXED_GAINS = {
 }
 
 
-def leader_gains(constants: SharedConstants, tuning: str) -> dict[str, float]:
+def leader_gains(constants: SharedConstants, tuning: str, delay: float = 0.0) -> dict[str, float]:
     """The leader's gains from what it knows (Assumption 1: M, and J; docs/control.md).
 
     `auto`: with every robot carrying its own base (the wrist loop), the leader drives the
     object alone: mass M, yaw inertia J, whatever N, the robots' mass and the scheme. The
     speed PI K_p = 2 lambda M, K_i = lambda^2 M puts both poles at -lambda; the path gain
     lambda/3 keeps the outer loop three times slower; the yaw PD K_yaw = lambda_y^2 J,
-    K_omega = 2 lambda_y J is critically damped at lambda_y. `fixed`: FIXED_GAINS.
+    K_omega = 2 lambda_y J is critically damped at lambda_y. Each bandwidth is capped at
+    1/(4 `delay`), the leader's own loop delay (its sensors' latency plus half its control
+    period), for a phase margin of about 60 degrees. `fixed`: FIXED_GAINS.
     """
     if tuning == "fixed":
         return dict(FIXED_GAINS)
     if tuning != "auto":
         raise ValueError(f"unknown leader tuning {tuning!r}")
     mass, inertia = constants.mass, constants.inertia
-    speed, yaw = SPEED_BANDWIDTH, YAW_BANDWIDTH
+    cap = 1.0 / (4.0 * delay) if delay > 0.0 else math.inf
+    speed, yaw = min(SPEED_BANDWIDTH, cap), min(YAW_BANDWIDTH, cap)
     return {
         "gain": 2.0 * speed * mass,
         "integral_gain": speed**2 * mass,
@@ -294,7 +298,10 @@ class Leader:
       integral then corrects only what the model misses (on a circle it would otherwise lag
       while turning the share around);
     - with `servo_damping`, the -K_omega omega part of T_1 is asked of the yaw motor's
-      velocity servo (`LeaderCommand.damping`) instead of computed from the last reading;
+      velocity servo (`LeaderCommand.damping`) instead of computed from the last reading,
+      and, for law pi, the -K_p v part of F_1 of the x and y servos (`LeaderCommand.servo`,
+      on the base's own velocity v_1 - omega x (r_1 - b_1), b_1 its base centre): a light
+      base on its stiff weld then takes any K_p a heavy object needs;
     - at break-away (the object starts to move) the integral is capped at the leader's share
       mu_k*M*g/N of the friction (Assumption 1), which the followers cannot supply at rest;
     - once a path with an end (`waypoints`) has ended and the centre is within
@@ -316,6 +323,7 @@ class Leader:
         speed_epsilon: float = 0.01,
         trajectory: Trajectory,
         attachment: np.ndarray,
+        base: np.ndarray | None = None,
         yaw_reference: float,
         yaw_mode: str = "hold",
         max_force: float,
@@ -341,6 +349,8 @@ class Leader:
         self.moving = False
         self.trajectory = trajectory
         self.attachment = (float(attachment[0]), float(attachment[1]))
+        centre = self.attachment if base is None else (float(base[0]), float(base[1]))
+        self.wrist_offset = (self.attachment[0] - centre[0], self.attachment[1] - centre[1])
         self.yaw_reference = yaw_reference
         self.yaw_mode = yaw_mode
         self.max_force = max_force
@@ -410,6 +420,12 @@ class Leader:
         # Clamped to the motors' range (conditionals: what min(max(x, -l), l) gives, cheaper).
         fx = -limit if fx < -limit else (limit if fx > limit else fx)
         fy = -limit if fy < -limit else (limit if fy > limit else fy)
+        servo = self.gain if self.servo_damping and self.law == "pi" else 0.0
+        if servo:  # the servo's damping takes -K_p v_base: the motor adds K_p v_base
+            ox, oy = self.wrist_offset
+            wx, wy = c * ox - s * oy, s * ox + c * oy  # wrist offset from the base centre
+            fx += servo * (vx + angular_velocity * wy)
+            fy += servo * (vy - angular_velocity * wx)
         yaw_reference = (
             self.trajectory.heading_at(t) if self.yaw_mode == "path" else self.yaw_reference
         )
@@ -417,10 +433,13 @@ class Leader:
         torque = self.yaw_gain * yaw_error
         if not self.servo_damping:
             torque -= self.omega_gain * angular_velocity
+        elif self.yaw_mode == "path":  # the servo resists omega - omega_ref: add K_omega omega_ref
+            turned = self.trajectory.heading_at(t + self.timestep) - yaw_reference
+            torque += self.omega_gain * math.remainder(turned, 2.0 * math.pi) / self.timestep
         most = self.max_torque
         torque = -most if torque < -most else (most if torque > most else torque)
         damping = self.omega_gain if self.servo_damping else 0.0
-        return LeaderCommand((fx, fy), torque, (dx, dy), damping)
+        return LeaderCommand((fx, fy), torque, (dx, dy), damping, servo)
 
     def _feedforward(
         self, t: float, pvx: float, pvy: float, speed: float, fx: float, fy: float

@@ -6,11 +6,12 @@
 
 A cell is a robot count N, a path (`line`, `circle`, the paper's `square`) and a shape. Its
 object grows with the team: its outline is scaled so that N robots fit around its rim (2.6
-robot radii apart), and its mass follows its area at the default slab's areal density (2 kg
-on 0.6 m^2), never below the default 2 kg. The robots shrink as N grows, r = min(0.1,
-0.6/sqrt(N)) m, and their mass follows their size (`robots.mass = "auto"`). `tools/envelope.py`
-runs the grid and prints the table; tests/test_envelope.py asserts the targets on the small
-cells.
+robot radii apart, 4.2 on the L-shape), and its mass follows its area at the default slab's
+areal density (2 kg on 0.6 m^2), never below the default 2 kg. The robots shrink as N
+grows, r = min(0.1, 0.6/sqrt(N)) m, and their mass follows their size (`robots.mass =
+"auto"`). From rest the leader alone breaks the object away, so its force limit is raised
+to 1.5 mu_k*M*g where 100 N would not do. `tools/envelope.py` runs the grid and prints the
+table; tests/test_envelope.py asserts the targets on the small cells.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ _DEFAULT_SIZE = {
     "piano": (1.5, 1.4),
     "l-shape": (1.0, 0.8),
 }
+# Rim length per robot, in robot radii: the L's inner corner needs more room.
+_SPACING = {"rectangle": 2.6, "disc": 2.6, "piano": 2.6, "l-shape": 4.2}
 _DEFAULT_AREA = 0.6  # m^2, the default slab's
 _DEFAULT_MASS = 2.0  # kg
 
@@ -59,7 +62,7 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     size = _DEFAULT_SIZE[shape]
     outline = shapes.shape_outline(shape, size, sides=6, vertices=np.zeros((0, 2)))
     perimeter = float(np.sum(np.linalg.norm(np.roll(outline, -1, axis=0) - outline, axis=1)))
-    scale = max(1.0, count * 2.6 * radius / perimeter)
+    scale = max(1.0, count * _SPACING[shape] * radius / perimeter)
     area = abs(_area(outline)) * scale**2
     mass = max(_DEFAULT_MASS, _DEFAULT_MASS * area / _DEFAULT_AREA)
     if scheme == "p-ants":

@@ -117,6 +117,7 @@ class Scene:
     indices: SceneIndices
     outline: np.ndarray  # (K, 2) object outline, object frame (origin at the centre of mass)
     contact_points: np.ndarray  # (N, 2) r_i, object frame
+    base_points: np.ndarray  # (N, 2) the robots' base centres, object frame
     robot_radius: float
     thickness: float
     height: float  # z of the object's centre at rest
@@ -195,6 +196,7 @@ def build_scene(scenario: Scenario) -> Scene:
         indices=indices,
         outline=outline,
         contact_points=contact_points,
+        base_points=bases,
         robot_radius=robots.radius,
         thickness=obj.thickness,
         height=height,
@@ -404,11 +406,9 @@ def _attach_robots(
     template.find("geom[@name='chassis']").set("mass", f"{robot_mass(robots):.9g}")
     if collide:  # the chassis hits obstacles (and nothing else: see OBSTACLE_BIT)
         template.find("geom[@name='chassis']").set("contype", str(OBSTACLE_BIT))
-    for motor in robot.find("actuator"):
-        if motor.tag != "motor":
-            continue
-        limit = robots.max_torque if motor.get("joint") == "yaw" else robots.max_force
-        motor.set("ctrlrange", f"{-limit:.9g} {limit:.9g}")
+    for joint in template.findall("joint"):  # the motors' limits, on what they apply together
+        limit = robots.max_torque if joint.get("name") == "yaw" else robots.max_force
+        joint.set("actuatorfrcrange", f"{-limit:.9g} {limit:.9g}")
     weld_solref = f"{WELD_SOLREF[0]:.9g} {WELD_SOLREF[1]:.9g}"
     for i, (r, base) in enumerate(zip(contact_points, bases, strict=True), start=1):
         prefix = f"robot{i}/"

@@ -34,6 +34,7 @@ from coop_manip.comm import CommChannel
 from coop_manip.controllers import (
     HumanLeader,
     Leader,
+    LeaderCommand,
     SharedConstants,
     cb_ants_com,
     follower_damping,
@@ -64,10 +65,19 @@ def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstant
     )
 
 
+def control_period(scenario: Scenario) -> float:
+    """Seconds between two controller updates (whole physics steps; control.rate 0: every
+    step)."""
+    dt, rate = scenario.sim.timestep, scenario.control.rate
+    return max(round(1.0 / (rate * dt)), 1) * dt if rate > 0 else dt
+
+
 def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, float]:
     """The leader's gains: each `leader.*` gain key as set, or for `auto` from
     `controllers.leader_gains` (leader.tuning)."""
-    derived = leader_gains(constants, scenario.leader.tuning)
+    period = control_period(scenario)
+    delay = scenario.sensing.latency + period / 2.0
+    derived = leader_gains(constants, scenario.leader.tuning, delay)
     return {
         name: derived[name] if getattr(scenario.leader, name) == "auto"
         else float(getattr(scenario.leader, name))
@@ -136,12 +146,10 @@ class Team:
         self.torque = np.zeros(count)  # the laws' wrist torques
         self.command = np.zeros((count, 6))  # motors: fx, fy, torque, dampers x, y, yaw
         self.wrist_loop = scenario.control.wrist_loop
-        dt = scenario.sim.timestep
-        rate = scenario.control.rate
         self.wrist_gain = wrist_loop_gain(
             latency=scenario.sensing.latency,
-            control_period=max(round(1.0 / (rate * dt)), 1) * dt if rate > 0 else dt,
-            timestep=dt,
+            control_period=control_period(scenario),
+            timestep=scenario.sim.timestep,
         )
         self.correction = np.zeros((count, 3))  # each robot's wrist-loop correction
         omega = followers.omega_gain
@@ -178,6 +186,7 @@ class Team:
             speed_epsilon=scenario.followers.speed_epsilon,
             trajectory=self.trajectory,
             attachment=self.scene.contact_points[index],
+            base=self.scene.base_points[index],
             yaw_reference=math.radians(scenario.object.yaw),
             yaw_mode=lead.yaw_mode,
             max_force=scenario.robots.max_force,
@@ -274,9 +283,9 @@ class Team:
                     self.constants,
                     speed_epsilon=self.speed_epsilon,
                 )
-        return self._motors(measured, command.damping if leading else 0.0)
+        return self._motors(measured, command if leading else None)
 
-    def _motors(self, measured: Measurements, leader_damping: float) -> np.ndarray:
+    def _motors(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
         """The motor commands that deliver `self.force` and `self.torque`: each robot's law,
         its servo damping, and its own wrist loop (`controllers.wrist_loop`)."""
         motors = self.command
@@ -285,8 +294,9 @@ class Team:
         motors[:, 3:] = 0.0
         lead, rows = self.leader_index, self._pushing
         motors[rows, 5] = self.follower_damping
-        if self.roles[lead] == "leader":
-            motors[lead, 5] = leader_damping
+        if leading is not None and self.roles[lead] == "leader":
+            motors[lead, 3:5] = leading.servo
+            motors[lead, 5] = leading.damping
         if self.wrist_loop:
             looped = (
                 np.array([r in ("leader", "follower", "stuck") for r in self.roles], dtype=bool)

@@ -32,14 +32,8 @@ TARGETS = {
     "final_error": 0.02,
     "rest_after_s": 3.0,
 }
-# Measured misses (tools/envelope.py): on the square every leg starts from rest and the yaw
-# hunts at the corners, where the followers' eq. 16 feeds a turn hardest (below
-# followers.speed_epsilon its ramp acts as a stiff viscous push).
-MISSES = {
-    (2, "square"): "yaw drift 9 degrees at the corners",
-    (8, "square"): "yaw drift 7 degrees and RMSE 4.3 cm (the legs' starts)",
-    (20, "square"): "yaw drift 4 degrees and RMSE 4.6 cm (the legs' starts)",
-}
+# Cells that miss a target today, with the measured miss: none (tools/envelope.py).
+MISSES: dict[tuple[int, str], str] = {}
 
 
 def cells():

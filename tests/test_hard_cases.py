@@ -212,6 +212,7 @@ def test_the_sensor_pipeline_leaves_the_true_readings_to_the_log() -> None:
             angular_velocity=rng.normal(size=n),
             position=rng.normal(size=(n, 2)),
             yaw=rng.normal(size=n),
+            motor=rng.normal(size=(n, 3)),
         )
         truth = {f.name: np.copy(getattr(measured, f.name)) for f in fields(Measurements)}
         seen = pipeline(measured)

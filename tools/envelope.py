@@ -25,6 +25,7 @@ from pathlib import Path
 from coop_manip.envelope import PATHS, SHAPES, cell_overrides, envelope_figures
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
+from coop_manip.scene import build_scene
 from coop_manip.simulation import Diverged, simulate
 
 COLUMNS = (
@@ -42,6 +43,10 @@ def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]]) -> dict:
     scenario = load_scenario(
         scheme, cell_overrides(count, shape, path, scheme=scheme) + list(extra)
     )
+    try:
+        build_scene(scenario)
+    except ValueError as error:  # a layout the builder refuses: a row that says why
+        return {"cell": cell, "status": f"refused: {error}", "wall": 0.0}
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "cell.mcap"
         started = time.perf_counter()

@@ -46,13 +46,20 @@ def delay_limit() -> float:
     M_tot s^2 + C(s) (1 + (N-1) e^{-s tau}) = 0. A root reaches s = j w where
     |M_tot w^2 / C(j w) - 1| = N-1; the smallest such tau is returned."""
     from coop_manip.scenario import load_scenario
+    from coop_manip.scene import build_scene, robot_mass
+    from coop_manip.team import resolved_gains, shared_constants
 
     scenario = load_scenario("comm")
-    lead, count = scenario.leader, scenario.robots.count
-    team_mass = scenario.object.mass + count * scenario.robots.mass
+    count = scenario.robots.count
+    # With the wrist loops every robot carries its own base: the loop drives the object alone.
+    team_mass = scenario.object.mass + (
+        0.0 if scenario.control.wrist_loop else count * robot_mass(scenario.robots)
+    )
+    gains = resolved_gains(scenario, shared_constants(scenario, build_scene(scenario).inertia))
+    kp, ki, k = gains["gain"], gains["integral_gain"], gains["position_gain"]
     w = np.linspace(1e-3, 100.0, 200_001)
     s = 1j * w
-    c = lead.gain * (s + lead.position_gain) + lead.integral_gain * (1 + lead.position_gain / s)
+    c = kp * (s + k) + ki * (1 + k / s)
     g = team_mass * w**2 / c - 1.0
     crossings = np.flatnonzero(np.diff(np.sign(np.abs(g) - (count - 1))))
     taus = [(-np.angle(g[i] / (count - 1))) % (2 * np.pi) / w[i] for i in crossings]

@@ -2,7 +2,11 @@
 
     python tools/report_convergence.py [--quick] [--workers 2] [--out ...report_convergence.png]
 
-Runs the cb-ants scenario (2 kg slab, 1 x 0.6 m, line at 0.2 m/s) with robots.count = N for
+Runs the first release's configuration (leader.tuning = fixed, no wrist loop, 3 kg robots,
+no follower rotation damping: the "stock" and "scaled" series, which the linear model below
+describes) and today's defaults (the "auto" series: automatic tuning, wrist loops, robots
+whose mass follows their size) on the cb-ants scenario (2 kg slab, 1 x 0.6 m, line at
+0.2 m/s) with robots.count = N for
 N in {2, 4, 6, 8, 12, 16} and robots.radius = 0.05 m (so that 16 robots fit on the slab),
 60 s each (the slowest team needs it), and reads the metrics `consensus_rate` (fitted
 exponential decay rate of the worst follower's force-magnitude error |F_i|/boost - 1, from the
@@ -34,6 +38,15 @@ REFERENCE_N = 4  # the scaled gains equal the stock ones here
 BEYOND = 28  # an extra team past the stock loop's stability limit (Routh), full runs only
 
 
+# The first release: fixed gains, the law's force straight to the motors, 3 kg robots.
+FIRST_RELEASE = (
+    "leader.tuning=fixed",
+    "control.wrist_loop=false",
+    "robots.mass=3.0",
+    "followers.omega_gain=0",
+)
+
+
 def team_mass(scenario, count: int) -> float:
     """M + N m: the object and the robots welded to it (the wrists' 10 g left out)."""
     return scenario.object.mass + count * scenario.robots.mass
@@ -41,14 +54,18 @@ def team_mass(scenario, count: int) -> float:
 
 def stability_limit(scenario) -> float:
     """Largest N for which the stock speed loop is stable (Routh: a2 a1 > a3 a0), as a real."""
-    lead, k = scenario.leader, scenario.leader.position_gain
-    heaviest = lead.gain * (lead.gain * k + lead.integral_gain) / (lead.integral_gain * k)
+    from coop_manip.controllers import FIXED_GAINS
+
+    gain, integral, k = (FIXED_GAINS[n] for n in ("gain", "integral_gain", "position_gain"))
+    heaviest = gain * (gain * k + integral) / (integral * k)
     return (heaviest - scenario.object.mass) / scenario.robots.mass
 
 
 def predicted_rates(scenario, count: int, gain: float, integral_gain: float) -> tuple[float, float]:
     """(-Re of the oscillatory pair, -real root) of the linearised speed loop, 1/s."""
-    k = scenario.leader.position_gain
+    from coop_manip.controllers import FIXED_GAINS
+
+    k = FIXED_GAINS["position_gain"]
     roots = np.roots(
         [team_mass(scenario, count), gain, gain * k + integral_gain, integral_gain * k]
     )
@@ -63,14 +80,18 @@ def main(argv=None) -> int:
     args = parse_args(__doc__.splitlines()[0], argv)
     from coop_manip.scenario import load_scenario
 
-    base = load_scenario("cb-ants")
+    base = load_scenario("cb-ants", list(FIRST_RELEASE))
+    from coop_manip.controllers import FIXED_GAINS
+
     counts = (2, 8) if args.quick else (*COUNTS, BEYOND)
     duration, scaled_duration = (30.0, 20.0) if args.quick else (DURATION, SCALED_DURATION)
-    gain, integral = base.leader.gain, base.leader.integral_gain
+    gain, integral = FIXED_GAINS["gain"], FIXED_GAINS["integral_gain"]
     jobs, gains = [], {}
     for n in counts:
         common = (f"robots.count={n}", f"robots.radius={RADIUS:g}")
-        jobs.append(Job(("stock", n), "cb-ants", (*common, f"sim.duration={duration:g}")))
+        stock = (*common, *FIRST_RELEASE)
+        jobs.append(Job(("stock", n), "cb-ants", (*stock, f"sim.duration={duration:g}")))
+        jobs.append(Job(("auto", n), "cb-ants", (*common, f"sim.duration={scaled_duration:g}")))
         scale = team_mass(base, n) / team_mass(base, REFERENCE_N)
         gains[n] = (gain * scale, integral * scale)
         scaled = (
@@ -78,7 +99,7 @@ def main(argv=None) -> int:
             f"leader.integral_gain={gains[n][1]:.6g}",
             f"sim.duration={scaled_duration:g}",
         )
-        jobs.append(Job(("scaled", n), "cb-ants", (*common, *scaled)))
+        jobs.append(Job(("scaled", n), "cb-ants", (*stock, *scaled)))
     runs = run_jobs(jobs, workers=args.workers, label="convergence")
 
     rows, series = [], {"stock": [], "scaled": [], "pair": [], "real": [], "pair_scaled": []}
@@ -106,6 +127,9 @@ def main(argv=None) -> int:
                 pair_scaled,
                 scaled.get("consensus_time"),
                 f"{100 * scaled['speed_error']:+.3f} %",
+                runs[("auto", n)].metrics.get("consensus_rate"),
+                runs[("auto", n)].metrics.get("consensus_time"),
+                f"{100 * runs[('auto', n)].metrics['speed_error']:+.3f} %",
             ]
         )
     print(
@@ -132,6 +156,9 @@ def main(argv=None) -> int:
                 "scaled: predicted",
                 "scaled: consensus_time",
                 "scaled: speed error",
+                "auto: consensus_rate",
+                "auto: consensus_time",
+                "auto: speed error",
             ],
             rows,
         )

@@ -26,7 +26,9 @@
                       damping; world-frame force, torque about z): the robot's motor currents
 
   Actuators: the motors x, y, yaw (force and torque commands), then a damper on each of the
-  same joints (force = -ctrl * joint velocity, ctrl >= 0 the damping the controller asks
+  same joints. What they apply together is limited on each joint (actuatorfrcrange: the
+  motor's force and torque limits, robots.max_force and robots.max_torque), so that a
+  velocity servo's command and its damping may each exceed the limit while their sum cannot (force = -ctrl * joint velocity, ctrl >= 0 the damping the controller asks
   of the motor's velocity servo). A motor driver closes its velocity loop far faster than
   the controller's 500 Hz; MuJoCo's implicitfast integrator treats the dampers implicitly,
   which models that fast loop: any damping is stable, where the same damping computed by the
@@ -39,18 +41,15 @@
     <default class="robot">
       <joint damping="0" armature="0"/>
       <geom contype="0" conaffinity="0" group="1"/>
-      <motor ctrlrange="-100 100"/>
-      <default class="robot_yaw">
-        <motor ctrlrange="-20 20"/>
-      </default>
+      <motor ctrllimited="false"/>
     </default>
   </default>
 
   <worldbody>
     <body name="base" childclass="robot">
-      <joint name="x" type="slide" axis="1 0 0"/>
-      <joint name="y" type="slide" axis="0 1 0"/>
-      <joint name="yaw" type="hinge" axis="0 0 1"/>
+      <joint name="x" type="slide" axis="1 0 0" actuatorfrcrange="-100 100"/>
+      <joint name="y" type="slide" axis="0 1 0" actuatorfrcrange="-100 100"/>
+      <joint name="yaw" type="hinge" axis="0 0 1" actuatorfrcrange="-20 20"/>
       <geom name="chassis" type="cylinder" size="0.1 0.04" mass="3" rgba="0.2 0.45 0.8 1"/>
       <body name="wrist" gravcomp="1">
         <joint name="z" type="slide" axis="0 0 1" armature="0.1"/>
@@ -63,7 +62,7 @@
   <actuator>
     <motor name="x" class="robot" joint="x"/>
     <motor name="y" class="robot" joint="y"/>
-    <motor name="yaw" class="robot_yaw" joint="yaw"/>
+    <motor name="yaw" class="robot" joint="yaw"/>
     <damper name="damp_x" class="robot" joint="x" kv="1" ctrlrange="0 1e9"/>
     <damper name="damp_y" class="robot" joint="y" kv="1" ctrlrange="0 1e9"/>
     <damper name="damp_yaw" class="robot" joint="yaw" kv="1" ctrlrange="0 1e9"/>
