@@ -406,9 +406,6 @@ def _attach_robots(
     template.find("geom[@name='chassis']").set("mass", f"{robot_mass(robots):.9g}")
     if collide:  # the chassis hits obstacles (and nothing else: see OBSTACLE_BIT)
         template.find("geom[@name='chassis']").set("contype", str(OBSTACLE_BIT))
-    for joint in template.findall("joint"):  # the motors' limits, on what they apply together
-        limit = robots.max_torque if joint.get("name") == "yaw" else robots.max_force
-        joint.set("actuatorfrcrange", f"{-limit:.9g} {limit:.9g}")
     weld_solref = f"{WELD_SOLREF[0]:.9g} {WELD_SOLREF[1]:.9g}"
     for i, (r, base) in enumerate(zip(contact_points, bases, strict=True), start=1):
         prefix = f"robot{i}/"

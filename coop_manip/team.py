@@ -146,6 +146,7 @@ class Team:
         self.torque = np.zeros(count)  # the laws' wrist torques
         self.command = np.zeros((count, 6))  # motors: fx, fy, torque, dampers x, y, yaw
         self.wrist_loop = scenario.control.wrist_loop
+        self.max_force, self.max_torque = scenario.robots.max_force, scenario.robots.max_torque
         self.wrist_gain = wrist_loop_gain(
             latency=scenario.sensing.latency,
             control_period=control_period(scenario),
@@ -314,6 +315,24 @@ class Team:
                 correction[:, 2], gain=gain,
             )  # fmt: skip
             self.correction[looped] = correction
+        return self._limited(motors, measured)
+
+    def _limited(self, motors: np.ndarray, measured: Measurements) -> np.ndarray:
+        """Keep what each robot's motor and servo apply together within its limits, from its
+        own readings: the force |ctrl - servo v| <= max_force per axis (the servo's damping
+        is balanced by the command at the desired velocity, so the command alone may exceed
+        the limit), the servo's damping torque |c omega| <= max_torque and the motor's
+        torque within what that leaves."""
+        force, torque = self.max_force, self.max_torque
+        velocity = measured.contact_velocity
+        for axis in (0, 1):
+            servo = motors[:, 3 + axis] * velocity[:, axis]
+            np.clip(motors[:, axis], servo - force, servo + force, out=motors[:, axis])
+        spin = np.abs(measured.angular_velocity)
+        damping = motors[:, 5]
+        np.minimum(damping, torque / np.maximum(spin, 1e-12), out=damping)
+        left = torque - damping * spin
+        np.clip(motors[:, 2], -left, left, out=motors[:, 2])
         return motors
 
     def role_list(self) -> Sequence[str]:

@@ -26,9 +26,10 @@
                       damping; world-frame force, torque about z): the robot's motor currents
 
   Actuators: the motors x, y, yaw (force and torque commands), then a damper on each of the
-  same joints. What they apply together is limited on each joint (actuatorfrcrange: the
-  motor's force and torque limits, robots.max_force and robots.max_torque), so that a
-  velocity servo's command and its damping may each exceed the limit while their sum cannot (force = -ctrl * joint velocity, ctrl >= 0 the damping the controller asks
+  same joints. The controller keeps what they apply together within the motor's limits
+  (robots.max_force, robots.max_torque; coop_manip.team.Team): a clamp in MuJoCo
+  (actuatorfrcrange) would cut the dampers' force but not the implicit integrator's account
+  of it, and a saturated yaw servo was measured to tear a 100-robot team apart (force = -ctrl * joint velocity, ctrl >= 0 the damping the controller asks
   of the motor's velocity servo). A motor driver closes its velocity loop far faster than
   the controller's 500 Hz; MuJoCo's implicitfast integrator treats the dampers implicitly,
   which models that fast loop: any damping is stable, where the same damping computed by the
@@ -47,9 +48,9 @@
 
   <worldbody>
     <body name="base" childclass="robot">
-      <joint name="x" type="slide" axis="1 0 0" actuatorfrcrange="-100 100"/>
-      <joint name="y" type="slide" axis="0 1 0" actuatorfrcrange="-100 100"/>
-      <joint name="yaw" type="hinge" axis="0 0 1" actuatorfrcrange="-20 20"/>
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="y" type="slide" axis="0 1 0"/>
+      <joint name="yaw" type="hinge" axis="0 0 1"/>
       <geom name="chassis" type="cylinder" size="0.1 0.04" mass="3" rgba="0.2 0.45 0.8 1"/>
       <body name="wrist" gravcomp="1">
         <joint name="z" type="slide" axis="0 0 1" armature="0.1"/>
