@@ -145,25 +145,28 @@ def p_ants(
 
 
 # `auto` rotation damping of a CB-ANTS follower: its push b along its own motion v_i feeds a
-# turn with about b |r_i|^2 / |v_i| (eq. 16-17); b J/M / OMEGA_SPEED cancels that feed, for a
-# grip about as far out as the object's radius of gyration, at speeds down to OMEGA_SPEED.
-OMEGA_SPEED = 0.1  # m/s
+# turn with about b |r_i|^2 / |v_i| (eq. 16-17); b J/M / OMEGA_SPEED cancels that feed for a
+# grip on a disc's rim (|r_i|^2 = 2 J/M) at speeds down to 2 OMEGA_SPEED = 0.1 m/s.
+OMEGA_SPEED = 0.06  # m/s
 
 
 def follower_damping(constants: SharedConstants, law: str, gain: float) -> float:
     """The `auto` rotation damping of each follower (N m s/rad), from the shared constants.
 
     - CB-ANTS: b (J/M) / OMEGA_SPEED, b = mu_k*M*g/N: each follower cancels about the turn
-      feed of its own push (eq. 16-17), b |r_i|^2/|v_i|, with |r_i|^2 taken as J/M.
+      feed of its own push (eq. 16-17), b |r_i|^2/|v_i|, with |r_i|^2 taken as 2 J/M (a
+      disc's rim) at speeds down to 2 OMEGA_SPEED.
     - P-ANTS: K J/M, the feed of its own push K v_i for the same grip.
     - Anything else (the oracle, the radio baseline): 0.
     """
     rho_squared = constants.inertia / constants.mass
     if law == "cb-ants":
-        return constants.boost * rho_squared / OMEGA_SPEED
-    if law == "p-ants":
-        return gain * rho_squared
-    return 0.0
+        wanted = constants.boost * rho_squared / OMEGA_SPEED
+    elif law == "p-ants":
+        wanted = gain * rho_squared
+    else:
+        return 0.0
+    return wanted
 
 
 def wrist_loop_gain(*, latency: float, control_period: float, timestep: float) -> float:
@@ -235,12 +238,19 @@ class LeaderCommand:
     desired_velocity: tuple[float, float]  # v_d, m/s
     damping: float = 0.0  # N m s/rad asked of the yaw motor's velocity servo
     servo: float = 0.0  # N s/m asked of the x and y motors' velocity servos
+    # what the motors add to `force` so that, with the servos' damping (-servo v_base),
+    # the object receives `force`: servo * v_base, N
+    servo_bias: tuple[float, float] = (0.0, 0.0)
 
 
 # `leader.tuning = "auto"`: the closed loops' bandwidths (docs/control.md). The speed loop is a
 # PI on the object's mass M, critically damped; the yaw loop a PD on its inertia J.
 SPEED_BANDWIDTH = 4.0  # rad/s
 YAW_BANDWIDTH = 24.0  # rad/s
+# The yaw stiffness K_yaw acts on the leader's own heading, through its light base and its
+# weld: beyond about K_yaw dt^2 / I_base = 50 the base twists against its weld (measured: 100
+# robots on the piano's square hunt in yaw at 217 and hold at 54).
+YAW_STIFFNESS_LIMIT = 50.0
 # `leader.tuning = "fixed"`: the first release's gains, tuned for 4 robots and a 2 kg slab.
 FIXED_GAINS = {
     "gain": 30.0,
@@ -251,7 +261,14 @@ FIXED_GAINS = {
 }
 
 
-def leader_gains(constants: SharedConstants, tuning: str, delay: float = 0.0) -> dict[str, float]:
+def leader_gains(
+    constants: SharedConstants,
+    tuning: str,
+    delay: float = 0.0,
+    *,
+    base_inertia: float = math.inf,
+    timestep: float = 0.002,
+) -> dict[str, float]:
     """The leader's gains from what it knows (Assumption 1: M, and J; docs/control.md).
 
     `auto`: with every robot carrying its own base (the wrist loop), the leader drives the
@@ -260,7 +277,9 @@ def leader_gains(constants: SharedConstants, tuning: str, delay: float = 0.0) ->
     lambda/3 keeps the outer loop three times slower; the yaw PD K_yaw = lambda_y^2 J,
     K_omega = 2 lambda_y J is critically damped at lambda_y. Each bandwidth is capped at
     1/(4 `delay`), the leader's own loop delay (its sensors' latency plus half its control
-    period), for a phase margin of about 60 degrees. `fixed`: FIXED_GAINS.
+    period), for a phase margin of about 60 degrees. The yaw stiffness acts on the leader's
+    own heading, through its base (`base_inertia`, its yaw inertia) and its weld, so it is
+    kept below YAW_STIFFNESS_LIMIT base_inertia / timestep^2. `fixed`: FIXED_GAINS.
     """
     if tuning == "fixed":
         return dict(FIXED_GAINS)
@@ -268,7 +287,8 @@ def leader_gains(constants: SharedConstants, tuning: str, delay: float = 0.0) ->
         raise ValueError(f"unknown leader tuning {tuning!r}")
     mass, inertia = constants.mass, constants.inertia
     cap = 1.0 / (4.0 * delay) if delay > 0.0 else math.inf
-    speed, yaw = min(SPEED_BANDWIDTH, cap), min(YAW_BANDWIDTH, cap)
+    stiffest = math.sqrt(YAW_STIFFNESS_LIMIT * base_inertia / max(inertia, 1e-300)) / timestep
+    speed, yaw = min(SPEED_BANDWIDTH, cap), min(YAW_BANDWIDTH, cap, stiffest)
     return {
         "gain": 2.0 * speed * mass,
         "integral_gain": speed**2 * mass,
@@ -421,11 +441,11 @@ class Leader:
         fx = -limit if fx < -limit else (limit if fx > limit else fx)
         fy = -limit if fy < -limit else (limit if fy > limit else fy)
         servo = self.gain if self.servo_damping and self.law == "pi" else 0.0
+        bias = (0.0, 0.0)
         if servo:  # the servo's damping takes -K_p v_base: the motor adds K_p v_base
             ox, oy = self.wrist_offset
             wx, wy = c * ox - s * oy, s * ox + c * oy  # wrist offset from the base centre
-            fx += servo * (vx + angular_velocity * wy)
-            fy += servo * (vy - angular_velocity * wx)
+            bias = (servo * (vx + angular_velocity * wy), servo * (vy - angular_velocity * wx))
         yaw_reference = (
             self.trajectory.heading_at(t) if self.yaw_mode == "path" else self.yaw_reference
         )
@@ -439,7 +459,7 @@ class Leader:
         most = self.max_torque
         torque = -most if torque < -most else (most if torque > most else torque)
         damping = self.omega_gain if self.servo_damping else 0.0
-        return LeaderCommand((fx, fy), torque, (dx, dy), damping, servo)
+        return LeaderCommand((fx, fy), torque, (dx, dy), damping, servo, bias)
 
     def _feedforward(
         self, t: float, pvx: float, pvy: float, speed: float, fx: float, fy: float

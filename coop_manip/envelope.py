@@ -9,9 +9,11 @@ object grows with the team: its outline is scaled so that N robots fit around it
 robot radii apart, 4.2 on the L-shape), and its mass follows its area at the default slab's
 areal density (2 kg on 0.6 m^2), never below the default 2 kg. The robots shrink as N
 grows, r = min(0.1, 0.6/sqrt(N)) m, and their mass follows their size (`robots.mass =
-"auto"`). From rest the leader alone breaks the object away, so its force limit is raised
-to 1.5 mu_k*M*g where 100 N would not do. `tools/envelope.py` runs the grid and prints the
-table; tests/test_envelope.py asserts the targets on the small cells.
+"auto"`). From rest the leader alone breaks the object away, so its force limit is
+raised to 1.5 mu_k*M*g where 100 N would not do; it alone holds the yaw, so its torque
+limit is raised to 0.1 mu_k*M*g times the object's length where 20 N m would not do.
+`tools/envelope.py` runs the grid and prints the table; tests/test_envelope.py asserts the
+targets on the small cells.
 """
 
 from __future__ import annotations
@@ -72,6 +74,9 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     # friction passes no tug to the followers until it moves): it needs mu_k*M*g along any
     # one motor axis. A stronger leader, not a different law: the others keep 100 N.
     force_limit = max(100.0, 1.5 * 0.59 * mass * 9.81)
+    # and it alone holds the yaw (T_1, Assumption 2) against the grip's and the corners'
+    # torques, which grow with the friction times the object's size.
+    torque_limit = max(20.0, 0.1 * 0.59 * mass * 9.81 * extent)
     overrides = [
         f"robots.count={count}",
         f"robots.radius={radius:.6g}",
@@ -80,6 +85,7 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
         f"object.size=[{', '.join(f'{scale * s:.6g}' for s in size)}]",
         f"object.mass={mass:.6g}",
         f"robots.max_force={force_limit:.6g}",
+        f"robots.max_torque={torque_limit:.6g}",
         f"object.skid_spacing={max(0.25, extent / 12.0):.6g}",
         f"sim.duration={DURATIONS[path]:g}",
         "log.foxglove=false",

@@ -72,12 +72,20 @@ def control_period(scenario: Scenario) -> float:
     return max(round(1.0 / (rate * dt)), 1) * dt if rate > 0 else dt
 
 
-def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, float]:
+def resolved_gains(
+    scenario: Scenario, constants: SharedConstants, base_inertia: float = math.inf
+) -> dict[str, float]:
     """The leader's gains: each `leader.*` gain key as set, or for `auto` from
     `controllers.leader_gains` (leader.tuning)."""
     period = control_period(scenario)
     delay = scenario.sensing.latency + period / 2.0
-    derived = leader_gains(constants, scenario.leader.tuning, delay)
+    derived = leader_gains(
+        constants,
+        scenario.leader.tuning,
+        delay,
+        base_inertia=base_inertia,
+        timestep=period,
+    )
     return {
         name: derived[name] if getattr(scenario.leader, name) == "auto"
         else float(getattr(scenario.leader, name))
@@ -92,7 +100,9 @@ class Team:
         self.scenario = scenario
         self.scene = scene
         self.constants = shared_constants(scenario, scene.inertia)
-        self.gains = resolved_gains(scenario, self.constants)
+        # the leader's own base: its yaw inertia (every robot is built alike)
+        base_inertia = float(scene.model.body_inertia[scene.indices.robot_body[0], 2])
+        self.gains = resolved_gains(scenario, self.constants, base_inertia)
         count = scene.robot_count
         lead, followers = scenario.leader, scenario.followers
         self.trajectory = make_trajectory(
@@ -298,6 +308,9 @@ class Team:
         if leading is not None and self.roles[lead] == "leader":
             motors[lead, 3:5] = leading.servo
             motors[lead, 5] = leading.damping
+            bias_x, bias_y = leading.servo_bias
+            motors[lead, 0] += bias_x
+            motors[lead, 1] += bias_y
         if self.wrist_loop:
             looped = (
                 np.array([r in ("leader", "follower", "stuck") for r in self.roles], dtype=bool)

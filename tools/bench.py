@@ -42,8 +42,8 @@ def recorded_controls(scenario, scene) -> np.ndarray:
     recorded = []
     original = simulation.actuate
 
-    def recording(scene, data, force, torque):
-        original(scene, data, force, torque)
+    def recording(scene, data, command):
+        original(scene, data, command)
         recorded.append(data.ctrl.copy())
 
     simulation.actuate = recording

@@ -36,8 +36,7 @@ def main() -> None:
     scene.reset(data)
     controllers = Team(scenario, scene)
     while data.time < args.at:
-        force, torque = controllers.control(data.time, sense(scene, data))
-        actuate(scene, data, force, torque)
+        actuate(scene, data, controllers.control(data.time, sense(scene, data)))
         mujoco.mj_step(model, data)
     width, height = (int(v) for v in args.size.split("x"))
     camera = mujoco.MjvCamera()
