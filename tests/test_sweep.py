@@ -303,8 +303,8 @@ def test_failed_runs_are_rows_and_the_others_complete(tmp_path: Path, capsys) ->
     out = tmp_path / "out"
     assert sw.main(["sweep", str(spec), "--workers", "2", "--out", str(out)]) == 0
     captured = capsys.readouterr()
-    assert "8 runs: 1 ok, 7 failed" in captured.out
-    assert "7 of 8 runs failed" in captured.err
+    assert "8 runs: 2 ok, 6 failed" in captured.out
+    assert "6 of 8 runs failed" in captured.err
     rows = {(r["robots.count"], r["robots.mass"], r["leader.gain"]): r for r in rows_of(out)}
     assert len(rows) == 8
     for (count, _, _), row in rows.items():
@@ -313,7 +313,9 @@ def test_failed_runs_are_rows_and_the_others_complete(tmp_path: Path, capsys) ->
             assert row["speed"] == ""  # no metrics: empty cells
     stable = rows[("4", "3.0", "30.0")]
     assert stable["status"] == "ok"
-    for key in [("4", "3.0", "100000.0"), ("4", "0.001", "30.0"), ("4", "0.001", "100000.0")]:
+    # 1 g robots no longer blow up at the 20 ms step: their servos take the leader's K_p
+    assert rows[("4", "0.001", "30.0")]["status"] == "ok"
+    for key in [("4", "3.0", "100000.0"), ("4", "0.001", "100000.0")]:
         assert rows[key]["status"].startswith("diverged: simulation diverged at t=")
         # the likely cause: MuJoCo's own warning (its state reset) or the wrist forces
         assert "QACC" in rows[key]["status"] or "exploding wrist forces" in rows[key]["status"]
@@ -322,8 +324,13 @@ def test_failed_runs_are_rows_and_the_others_complete(tmp_path: Path, capsys) ->
     for name, value in reference_metrics(run.scenario, tmp_path).items():
         assert stable[name] == repr(value)
     # and a diverged run's message is exactly simulate's own
-    diverged = next(r for r in sw.expand(spec) if r.overrides["robots.mass"] == 0.001)
-    assert rows[("4", "0.001", "30.0")]["status"] == run_one(diverged.scenario).status
+    diverged = next(
+        r
+        for r in sw.expand(spec)
+        if r.overrides["robots.mass"] == 0.001 and r.overrides["leader.gain"] == 100000.0
+        and r.overrides["robots.count"] == 4
+    )  # fmt: skip
+    assert rows[("4", "0.001", "100000.0")]["status"] == run_one(diverged.scenario).status
 
 
 def test_progress_line_on_a_terminal() -> None:
