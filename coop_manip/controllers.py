@@ -247,10 +247,10 @@ class LeaderCommand:
 # PI on the object's mass M, critically damped; the yaw loop a PD on its inertia J.
 SPEED_BANDWIDTH = 4.0  # rad/s
 YAW_BANDWIDTH = 24.0  # rad/s
-# The yaw stiffness K_yaw acts on the leader's own heading, through its light base and its
-# weld: beyond about K_yaw dt^2 / I_base = 50 the base twists against its weld (measured: 100
-# robots on the piano's square hunt in yaw at 217 and hold at 54).
-YAW_STIFFNESS_LIMIT = 50.0
+YAW_SATURATION = math.radians(2.0)  # the yaw error at which T_1 may reach its limit
+# The leader cancels the moment of its own steady force about the centre with at most this
+# share of its torque limit (the rest holds the yaw).
+MOMENT_SHARE = 0.25
 # `leader.tuning = "fixed"`: the first release's gains, tuned for 4 robots and a 2 kg slab.
 FIXED_GAINS = {
     "gain": 30.0,
@@ -262,12 +262,7 @@ FIXED_GAINS = {
 
 
 def leader_gains(
-    constants: SharedConstants,
-    tuning: str,
-    delay: float = 0.0,
-    *,
-    base_inertia: float = math.inf,
-    timestep: float = 0.002,
+    constants: SharedConstants, tuning: str, delay: float = 0.0, max_torque: float = math.inf
 ) -> dict[str, float]:
     """The leader's gains from what it knows (Assumption 1: M, and J; docs/control.md).
 
@@ -277,9 +272,9 @@ def leader_gains(
     lambda/3 keeps the outer loop three times slower; the yaw PD K_yaw = lambda_y^2 J,
     K_omega = 2 lambda_y J is critically damped at lambda_y. Each bandwidth is capped at
     1/(4 `delay`), the leader's own loop delay (its sensors' latency plus half its control
-    period), for a phase margin of about 60 degrees. The yaw stiffness acts on the leader's
-    own heading, through its base (`base_inertia`, its yaw inertia) and its weld, so it is
-    kept below YAW_STIFFNESS_LIMIT base_inertia / timestep^2. `fixed`: FIXED_GAINS.
+    period), for a phase margin of about 60 degrees, and the yaw's so that T_1 saturates
+    (`max_torque`, the leader's own motor) only beyond YAW_SATURATION of yaw error: a
+    stiffer yaw loop would only flip between its limits. `fixed`: FIXED_GAINS.
     """
     if tuning == "fixed":
         return dict(FIXED_GAINS)
@@ -287,8 +282,8 @@ def leader_gains(
         raise ValueError(f"unknown leader tuning {tuning!r}")
     mass, inertia = constants.mass, constants.inertia
     cap = 1.0 / (4.0 * delay) if delay > 0.0 else math.inf
-    stiffest = math.sqrt(YAW_STIFFNESS_LIMIT * base_inertia / max(inertia, 1e-300)) / timestep
-    speed, yaw = min(SPEED_BANDWIDTH, cap), min(YAW_BANDWIDTH, cap, stiffest)
+    saturating = math.sqrt(max_torque / YAW_SATURATION / inertia) if inertia > 0 else math.inf
+    speed, yaw = min(SPEED_BANDWIDTH, cap), min(YAW_BANDWIDTH, cap, saturating)
     return {
         "gain": 2.0 * speed * mass,
         "integral_gain": speed**2 * mass,
@@ -317,6 +312,10 @@ class Leader:
       reference's acceleration) and, on the floor, its share mu_k*M*g/N along v_ref: the
       integral then corrects only what the model misses (on a circle it would otherwise lag
       while turning the share around);
+    - with `feedforward`, T_1 also cancels the moment r_1 x F_s about the centre of the slow
+      part F_s of its own force (all but the K_p term), up to MOMENT_SHARE of its torque
+      limit, so that carrying its share does not turn the object (the fast K_p part is left
+      to the yaw loop);
     - with `servo_damping`, the -K_omega omega part of T_1 is asked of the yaw motor's
       velocity servo (`LeaderCommand.damping`) instead of computed from the last reading,
       and, for law pi, the -K_p v part of F_1 of the x and y servos (`LeaderCommand.servo`,
@@ -412,6 +411,7 @@ class Leader:
         dx = pvx + self.position_gain * (px - cx)  # desired velocity v_d
         dy = pvy + self.position_gain * (py - cy)
         limit = self.max_force
+        steady = None
         if t >= self.end_time and math.hypot(px - cx, py - cy) < self.arrival_tolerance:
             fx = fy = 0.0  # arrived: let friction hold the object
             self.integral = (0.0, 0.0)
@@ -435,6 +435,8 @@ class Leader:
             fy = self.gain * ey + self.integral_gain * iy
             if self.feedforward:
                 fx, fy = self._feedforward(t, pvx, pvy, math.hypot(cvx, cvy), fx, fy)
+                # the slow part of F_1: all but its K_p term
+                steady = (fx - self.gain * ex, fy - self.gain * ey)
             if abs(fx) < limit and abs(fy) < limit:  # conditional integration (anti-windup)
                 self.integral = (ix + ex * self.timestep, iy + ey * self.timestep)
         # Clamped to the motors' range (conditionals: what min(max(x, -l), l) gives, cheaper).
@@ -451,6 +453,10 @@ class Leader:
         )
         yaw_error = math.remainder(yaw_reference - yaw, 2.0 * math.pi)
         torque = self.yaw_gain * yaw_error
+        if steady is not None:  # cancel the moment of F_1's slow part about the centre
+            moment = rx * steady[1] - ry * steady[0]
+            most = MOMENT_SHARE * self.max_torque
+            torque -= -most if moment < -most else (most if moment > most else moment)
         if not self.servo_damping:
             torque -= self.omega_gain * angular_velocity
         elif self.yaw_mode == "path":  # the servo resists omega - omega_ref: add K_omega omega_ref

@@ -72,20 +72,12 @@ def control_period(scenario: Scenario) -> float:
     return max(round(1.0 / (rate * dt)), 1) * dt if rate > 0 else dt
 
 
-def resolved_gains(
-    scenario: Scenario, constants: SharedConstants, base_inertia: float = math.inf
-) -> dict[str, float]:
+def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, float]:
     """The leader's gains: each `leader.*` gain key as set, or for `auto` from
     `controllers.leader_gains` (leader.tuning)."""
     period = control_period(scenario)
     delay = scenario.sensing.latency + period / 2.0
-    derived = leader_gains(
-        constants,
-        scenario.leader.tuning,
-        delay,
-        base_inertia=base_inertia,
-        timestep=period,
-    )
+    derived = leader_gains(constants, scenario.leader.tuning, delay, scenario.robots.max_torque)
     return {
         name: derived[name] if getattr(scenario.leader, name) == "auto"
         else float(getattr(scenario.leader, name))
@@ -100,9 +92,7 @@ class Team:
         self.scenario = scenario
         self.scene = scene
         self.constants = shared_constants(scenario, scene.inertia)
-        # the leader's own base: its yaw inertia (every robot is built alike)
-        base_inertia = float(scene.model.body_inertia[scene.indices.robot_body[0], 2])
-        self.gains = resolved_gains(scenario, self.constants, base_inertia)
+        self.gains = resolved_gains(scenario, self.constants)
         count = scene.robot_count
         lead, followers = scenario.leader, scenario.followers
         self.trajectory = make_trajectory(

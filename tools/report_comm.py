@@ -55,9 +55,7 @@ def delay_limit() -> float:
     team_mass = scenario.object.mass + (
         0.0 if scenario.control.wrist_loop else count * robot_mass(scenario.robots)
     )
-    scene = build_scene(scenario)
-    base_inertia = float(scene.model.body_inertia[scene.indices.robot_body[0], 2])
-    gains = resolved_gains(scenario, shared_constants(scenario, scene.inertia), base_inertia)
+    gains = resolved_gains(scenario, shared_constants(scenario, build_scene(scenario).inertia))
     kp, ki, k = gains["gain"], gains["integral_gain"], gains["position_gain"]
     w = np.linspace(1e-3, 100.0, 200_001)
     s = 1j * w
