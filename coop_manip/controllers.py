@@ -247,7 +247,6 @@ class LeaderCommand:
 # PI on the object's mass M, critically damped; the yaw loop a PD on its inertia J.
 SPEED_BANDWIDTH = 4.0  # rad/s
 YAW_BANDWIDTH = 24.0  # rad/s
-YAW_SATURATION = math.radians(2.0)  # the yaw error at which T_1 may reach its limit
 # The leader cancels the moment of its own steady force about the centre with at most this
 # share of its torque limit (the rest holds the yaw).
 MOMENT_SHARE = 0.25
@@ -261,9 +260,7 @@ FIXED_GAINS = {
 }
 
 
-def leader_gains(
-    constants: SharedConstants, tuning: str, delay: float = 0.0, max_torque: float = math.inf
-) -> dict[str, float]:
+def leader_gains(constants: SharedConstants, tuning: str, delay: float = 0.0) -> dict[str, float]:
     """The leader's gains from what it knows (Assumption 1: M, and J; docs/control.md).
 
     `auto`: with every robot carrying its own base (the wrist loop), the leader drives the
@@ -272,9 +269,7 @@ def leader_gains(
     lambda/3 keeps the outer loop three times slower; the yaw PD K_yaw = lambda_y^2 J,
     K_omega = 2 lambda_y J is critically damped at lambda_y. Each bandwidth is capped at
     1/(4 `delay`), the leader's own loop delay (its sensors' latency plus half its control
-    period), for a phase margin of about 60 degrees, and the yaw's so that T_1 saturates
-    (`max_torque`, the leader's own motor) only beyond YAW_SATURATION of yaw error: a
-    stiffer yaw loop would only flip between its limits. `fixed`: FIXED_GAINS.
+    period), for a phase margin of about 60 degrees. `fixed`: FIXED_GAINS.
     """
     if tuning == "fixed":
         return dict(FIXED_GAINS)
@@ -282,8 +277,7 @@ def leader_gains(
         raise ValueError(f"unknown leader tuning {tuning!r}")
     mass, inertia = constants.mass, constants.inertia
     cap = 1.0 / (4.0 * delay) if delay > 0.0 else math.inf
-    saturating = math.sqrt(max_torque / YAW_SATURATION / inertia) if inertia > 0 else math.inf
-    speed, yaw = min(SPEED_BANDWIDTH, cap), min(YAW_BANDWIDTH, cap, saturating)
+    speed, yaw = min(SPEED_BANDWIDTH, cap), min(YAW_BANDWIDTH, cap)
     return {
         "gain": 2.0 * speed * mass,
         "integral_gain": speed**2 * mass,

@@ -77,7 +77,7 @@ def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, 
     `controllers.leader_gains` (leader.tuning)."""
     period = control_period(scenario)
     delay = scenario.sensing.latency + period / 2.0
-    derived = leader_gains(constants, scenario.leader.tuning, delay, scenario.robots.max_torque)
+    derived = leader_gains(constants, scenario.leader.tuning, delay)
     return {
         name: derived[name] if getattr(scenario.leader, name) == "auto"
         else float(getattr(scenario.leader, name))
