@@ -217,7 +217,31 @@ def metrics(log: Log) -> dict[str, float]:
             resistance_predicted=mu_v * speed,
             resistance_error=total / (mu_v * speed) - 1.0 if speed > 0 else math.nan,
         )
+    if scenario.get("leader.kind", "robot") == "robot" and law in ("cb-ants", "p-ants"):
+        result.update(_steady_leg_figures(log))
     return result
+
+
+# envelope.envelope_figures -> metrics keys (the envelope's targets, docs/control.md)
+STEADY_LEG_KEYS = {
+    "tracking_rmse": "settled_rmse",
+    "yaw_drift_deg": "yaw_drift_deg",
+    "share_error": "steady_share_error",
+    "internal_force": "steady_internal_force",
+    "final_error": "stop_error",
+    "rest_after_s": "rest_after_stop",
+}
+
+
+def _steady_leg_figures(log: Log) -> dict[str, float]:
+    """The envelope's figures (after settling, on steady legs; `envelope.envelope_figures`),
+    where they are finite: a run too short to settle, or with no steady leg, has none."""
+    from coop_manip.envelope import envelope_figures
+
+    figures = envelope_figures(log)
+    return {
+        STEADY_LEG_KEYS[k]: v for k, v in figures.items() if math.isfinite(v)
+    }  # fmt: skip
 
 
 def _tracking_figures(log: Log, ticks: int) -> dict[str, float]:
@@ -347,4 +371,17 @@ def format_report(figures: dict[str, float]) -> str:
     ):
         if key in figures:
             lines.append(f"{label:22} {figures[key]:10.4f}")
+    steady = [
+        ("RMSE after 5 s (m)", "settled_rmse", 1.0),
+        ("yaw drift (deg)", "yaw_drift_deg", 1.0),
+        ("worst share error (%)", "steady_share_error", 100.0),
+        ("internal, % of mu_k M g", "steady_internal_force", 100.0),
+        ("stop error (m)", "stop_error", 1.0),
+        ("at rest after stop (s)", "rest_after_stop", 1.0),
+    ]
+    if any(key in figures for _, key, _ in steady):
+        lines.append("after settling, on steady legs:")
+        for label, key, scale in steady:
+            if key in figures:
+                lines.append(f"  {label:24} {scale * figures[key]:8.4f}")
     return "\n".join(lines)

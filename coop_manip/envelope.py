@@ -154,7 +154,9 @@ def envelope_figures(log: Log) -> dict[str, float]:
         if after.any()
         else math.nan,
     }
-    if steady.any():
+    if sc.get("followers.law") != "cb-ants":  # the share and the friction are CB-ANTS's
+        figures["share_error"] = figures["internal_force"] = math.nan
+    elif steady.any():
         share = magnitude[steady][:, 1:].mean(axis=0)
         figures["share_error"] = float(np.max(np.abs(share - boost)) / boost)
         internal = magnitude[steady].sum(axis=1) - np.hypot(*force[steady].sum(axis=1).T)
