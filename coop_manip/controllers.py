@@ -248,8 +248,11 @@ class LeaderCommand:
 SPEED_BANDWIDTH = 4.0  # rad/s
 YAW_BANDWIDTH = 24.0  # rad/s
 # The leader cancels the moment of its own steady force about the centre with at most this
-# share of its torque limit (the rest holds the yaw).
+# share of its torque limit (the rest holds the yaw), and at most MOMENT_BASE I / dt^2 (I its
+# own base's yaw inertia): a larger torque twists its light base against its weld (1000
+# robots of 20 g diverged with 0.25 of a 4.2 kN m limit).
 MOMENT_SHARE = 0.25
+MOMENT_BASE = 0.1
 # `leader.tuning = "fixed"`: the first release's gains, tuned for 4 robots and a 2 kg slab.
 FIXED_GAINS = {
     "gain": 30.0,
@@ -308,8 +311,8 @@ class Leader:
       while turning the share around);
     - with `feedforward`, T_1 also cancels the moment r_1 x F_s about the centre of the slow
       part F_s of its own force (all but the K_p term), up to MOMENT_SHARE of its torque
-      limit, so that carrying its share does not turn the object (the fast K_p part is left
-      to the yaw loop);
+      limit and MOMENT_BASE I_base / dt^2, so that carrying its share does not turn the
+      object (the fast K_p part is left to the yaw loop);
     - with `servo_damping`, the -K_omega omega part of T_1 is asked of the yaw motor's
       velocity servo (`LeaderCommand.damping`) instead of computed from the last reading,
       and, for law pi, the -K_p v part of F_1 of the x and y servos (`LeaderCommand.servo`,
@@ -344,6 +347,7 @@ class Leader:
         timestep: float,
         mass: float = 0.0,
         count: int = 1,
+        base_inertia: float = math.inf,
         feedforward: bool = False,
         servo_damping: bool = False,
     ) -> None:
@@ -372,6 +376,7 @@ class Leader:
         self.integral = (0.0, 0.0)
         self.mass = mass
         self.count = count
+        self.moment_limit = min(MOMENT_SHARE * max_torque, MOMENT_BASE * base_inertia / timestep**2)
         self.feedforward = feedforward and law == "pi"
         self.servo_damping = servo_damping
 
@@ -449,7 +454,7 @@ class Leader:
         torque = self.yaw_gain * yaw_error
         if steady is not None:  # cancel the moment of F_1's slow part about the centre
             moment = rx * steady[1] - ry * steady[0]
-            most = MOMENT_SHARE * self.max_torque
+            most = self.moment_limit
             torque -= -most if moment < -most else (most if moment > most else moment)
         if not self.servo_damping:
             torque -= self.omega_gain * angular_velocity

@@ -180,6 +180,9 @@ class Team:
             law=lead.law,
             mass=self.constants.mass,
             count=self.constants.robot_count,
+            base_inertia=float(
+                self.scene.model.body_inertia[self.scene.indices.robot_body[index], 2]
+            ),
             feedforward=automatic,
             servo_damping=automatic,
             arrival_tolerance=lead.arrival_tolerance,
