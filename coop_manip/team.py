@@ -153,6 +153,7 @@ class Team:
             timestep=scenario.sim.timestep,
         )
         self.correction = np.zeros((count, 3))  # each robot's wrist-loop correction
+        self.wrist = np.zeros((count, 3))  # each robot's wrist reading, world frame
         omega = followers.omega_gain
         self.follower_damping = (
             follower_damping(self.constants, followers.law, followers.gain)
@@ -310,16 +311,17 @@ class Team:
                 if not self._intact
                 else slice(0 if self.human is None else 1, None)
             )
-            wrist = world_force(measured.force_site[looped], measured.yaw[looped])
+            wrist = self.wrist  # (N, 3): each wrist's force (world frame) and torque
+            wrist[:, :2] = world_force(measured.force_site, measured.yaw)
+            wrist[:, 2] = measured.torque
             correction = self.correction[looped]  # a copy where `looped` is a mask
-            gain = self.wrist_gain
-            motors[looped, :2] = wrist_loop(
-                motors[looped, :2], wrist, measured.motor[looped, :2], correction[:, :2], gain=gain
+            motors[looped, :3] = wrist_loop(
+                motors[looped, :3],
+                wrist[looped],
+                measured.motor[looped],
+                correction,
+                gain=self.wrist_gain,
             )
-            motors[looped, 2] = wrist_loop(
-                motors[looped, 2], measured.torque[looped], measured.motor[looped, 2],
-                correction[:, 2], gain=gain,
-            )  # fmt: skip
             self.correction[looped] = correction
         return self._limited(motors, measured)
 
@@ -330,15 +332,15 @@ class Team:
         the limit), the servo's damping torque |c omega| <= max_torque and the motor's
         torque within what that leaves."""
         force, torque = self.max_force, self.max_torque
-        velocity = measured.contact_velocity
-        for axis in (0, 1):
-            servo = motors[:, 3 + axis] * velocity[:, axis]
-            np.clip(motors[:, axis], servo - force, servo + force, out=motors[:, axis])
+        servo = motors[:, 3:5] * measured.contact_velocity  # the servos' damping, balanced
+        np.minimum(motors[:, :2], servo + force, out=motors[:, :2])
+        np.maximum(motors[:, :2], servo - force, out=motors[:, :2])
         spin = np.abs(measured.angular_velocity)
         damping = motors[:, 5]
         np.minimum(damping, torque / np.maximum(spin, 1e-12), out=damping)
         left = torque - damping * spin
-        np.clip(motors[:, 2], -left, left, out=motors[:, 2])
+        np.minimum(motors[:, 2], left, out=motors[:, 2])
+        np.maximum(motors[:, 2], -left, out=motors[:, 2])
         return motors
 
     def role_list(self) -> Sequence[str]:

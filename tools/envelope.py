@@ -22,6 +22,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from coop_manip.analysis import metrics
 from coop_manip.envelope import PATHS, SHAPES, cell_overrides, envelope_figures
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
@@ -35,6 +36,7 @@ COLUMNS = (
     ("internal_force", "internal force (% mu_k M g)", 100.0, "{:.2f}"),
     ("final_error", "stop error (cm)", 100.0, "{:.2f}"),
     ("rest_after_s", "at rest after (s)", 1.0, "{:.2f}"),
+    ("amplification_error", "P-ANTS amplification error (%)", 100.0, "{:+.2f}"),
 )
 
 
@@ -56,7 +58,10 @@ def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]]) -> dict:
         except Diverged as error:
             status = f"diverged at {error.t:.2f} s"
         wall = time.perf_counter() - started
-        figures = envelope_figures(read_log(out))
+        log = read_log(out)
+        figures = envelope_figures(log)
+        if scheme == "p-ants":  # against mu_v/(mu_v-(N-1)K), over the run's second half
+            figures["amplification_error"] = metrics(log).get("amplification_error", math.nan)
     return {"cell": cell, "status": status, "wall": wall, **figures}
 
 
@@ -97,7 +102,7 @@ def main() -> None:
     for key, label, scale, fmt in COLUMNS:
         known = [r for r in rows if key in r and not math.isnan(r[key])]
         if known:
-            worst = max(known, key=lambda r: r[key])
+            worst = max(known, key=lambda r: abs(r[key]))
             scheme, count, shape, path, _ = worst["cell"]
             value = fmt.format(worst[key] * scale) if math.isfinite(worst[key]) else "inf"
             print(f"worst {label}: {value} ({scheme}, N = {count}, {shape}, {path})")
