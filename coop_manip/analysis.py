@@ -230,6 +230,7 @@ STEADY_LEG_KEYS = {
     "internal_force": "steady_internal_force",
     "final_error": "stop_error",
     "rest_after_s": "rest_after_stop",
+    "amplification_error": "steady_amplification_error",
 }
 
 
@@ -378,6 +379,7 @@ def format_report(figures: dict[str, float]) -> str:
         ("internal, % of mu_k M g", "steady_internal_force", 100.0),
         ("stop error (m)", "stop_error", 1.0),
         ("at rest after stop (s)", "rest_after_stop", 1.0),
+        ("amplification error (%)", "steady_amplification_error", 100.0),
     ]
     if any(key in figures for _, key, _ in steady):
         lines.append("after settling, on steady legs:")

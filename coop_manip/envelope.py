@@ -106,6 +106,29 @@ def _area(outline: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
+def _amplification_error(log: Log, steady: np.ndarray) -> float:
+    """P-ANTS: the team's force along the motion over the leader's, on steady legs, against
+    mu_v/(mu_v-(N-1)K) (relative). Along the motion, where the theory applies: on a curve
+    the centripetal part of the forces is not what P-ANTS amplifies."""
+    if not steady.any():
+        return math.nan
+    sc = log.scenario
+    count, gain, mu_v = (
+        int(sc["robots.count"]),
+        float(sc["followers.gain"]),
+        float(sc["object.mu_v"]),
+    )
+    if (count - 1) * gain >= mu_v:
+        return math.nan  # past the bound: no finite prediction
+    predicted = mu_v / (mu_v - (count - 1) * gain)
+    velocity = log.object["velocity"][steady]
+    direction = velocity / np.maximum(np.linalg.norm(velocity, axis=1), 1e-12)[:, None]
+    force = log.robots["force_measured"][steady]  # (T, N, 2)
+    along = np.einsum("tnk,tk->tn", force, direction)
+    leader = along[:, 0].mean()  # the leader is robot 1 in the envelope's cells
+    return float(along.sum(axis=1).mean() / leader / predicted - 1.0) if leader > 0 else math.nan
+
+
 def steady_mask(log: Log) -> np.ndarray:
     """Ticks on steady legs: after SETTLE, with the reference cruising at the desired speed
     for at least STEADY seconds."""
@@ -132,6 +155,8 @@ def envelope_figures(log: Log) -> dict[str, float]:
       mu_k*M*g/N (relative);
     - `yaw_drift_deg`: the largest |yaw - initial yaw| after SETTLE;
     - `internal_force`: the mean of sum |F_i| - |sum F_i| on steady legs over mu_k*M*g;
+    - `amplification_error` (P-ANTS): the team's force along the motion over the leader's on
+      steady legs, against mu_v/(mu_v-(N-1)K);
     - `final_error`, `rest_after_s`: for a path that stops, the centre's distance to its
       end at the end of the run, and how long after the reference stopped the object came
       to rest (below 1 mm/s for good; inf if it never did).
@@ -154,7 +179,10 @@ def envelope_figures(log: Log) -> dict[str, float]:
         if after.any()
         else math.nan,
     }
-    if sc.get("followers.law") != "cb-ants":  # the share and the friction are CB-ANTS's
+    law = sc.get("followers.law")
+    if law == "p-ants":
+        figures["amplification_error"] = _amplification_error(log, steady)
+    if law != "cb-ants":  # the share and the friction are CB-ANTS's
         figures["share_error"] = figures["internal_force"] = math.nan
     elif steady.any():
         share = magnitude[steady][:, 1:].mean(axis=0)

@@ -58,3 +58,18 @@ def test_cell_meets_the_targets(count: int, path: str, tmp_path) -> None:
     }
     assert not missed, f"missed targets {TARGETS}: {missed}"
     assert all(math.isfinite(figures[k]) for k in ("share_error", "internal_force"))
+
+
+@pytest.mark.parametrize("path", ["line", "circle", "square"])
+def test_p_ants_cell_amplifies_along_the_motion(path: str, tmp_path) -> None:
+    """P-ANTS, N = 4 ((N-1)K = 12 < mu_v = 20): the team's force along the motion on steady
+    legs is mu_v/(mu_v-(N-1)K) = 2.5 times the leader's, within 3 %, on every path; the path
+    and the yaw are held as for CB-ANTS."""
+    scenario = load_scenario("p-ants", cell_overrides(4, "rectangle", path, scheme="p-ants"))
+    out = tmp_path / "cell.mcap"
+    simulate(scenario, out=out, analyse=False)
+    figures = envelope_figures(read_log(out))
+    assert abs(figures["amplification_error"]) <= 0.03, figures
+    for name in ("tracking_rmse", "yaw_drift_deg", "final_error", "rest_after_s"):
+        if name in figures:
+            assert figures[name] <= TARGETS[name], (name, figures)

@@ -22,7 +22,6 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from coop_manip.analysis import metrics
 from coop_manip.envelope import PATHS, SHAPES, cell_overrides, envelope_figures
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
@@ -36,7 +35,7 @@ COLUMNS = (
     ("internal_force", "internal force (% mu_k M g)", 100.0, "{:.2f}"),
     ("final_error", "stop error (cm)", 100.0, "{:.2f}"),
     ("rest_after_s", "at rest after (s)", 1.0, "{:.2f}"),
-    ("amplification_error", "P-ANTS amplification error (%)", 100.0, "{:+.2f}"),
+    ("amplification_error", "P-ANTS amplification error along the motion (%)", 100.0, "{:+.2f}"),
 )
 
 
@@ -60,8 +59,6 @@ def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]]) -> dict:
         wall = time.perf_counter() - started
         log = read_log(out)
         figures = envelope_figures(log)
-        if scheme == "p-ants":  # against mu_v/(mu_v-(N-1)K), over the run's second half
-            figures["amplification_error"] = metrics(log).get("amplification_error", math.nan)
     return {"cell": cell, "status": status, "wall": wall, **figures}
 
 
