@@ -32,6 +32,7 @@ import numpy as np
 
 from coop_manip.comm import CommChannel
 from coop_manip.controllers import (
+    FEW_ROWS,
     HumanLeader,
     Leader,
     LeaderCommand,
@@ -292,7 +293,57 @@ class Team:
 
     def _motors(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
         """The motor commands that deliver `self.force` and `self.torque`: each robot's law,
-        its servo damping, and its own wrist loop (`controllers.wrist_loop`)."""
+        its servo damping, its own wrist loop (`controllers.wrist_loop`) and its motors'
+        limits (`_limited`). Up to FEW_ROWS robots in plain floats (numpy's per-call
+        overhead would dominate), beyond in numpy: the same operations, row by row."""
+        if len(self.roles) <= FEW_ROWS:
+            return self._motors_few(measured, leading)
+        return self._motors_many(measured, leading)
+
+    def _motors_few(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
+        """`_motors` in plain floats, robot by robot (each row from its own readings)."""
+        lead = self.leader_index
+        leader_row = lead if leading is not None and self.roles[lead] == "leader" else -1
+        looped = ("leader", "follower", "stuck") if self.wrist_loop else ()
+        gain, limit, most = self.wrist_gain, self.max_force, self.max_torque
+        site, yaw = measured.force_site.tolist(), measured.yaw.tolist()
+        wrist_torque, motor = measured.torque.tolist(), measured.motor.tolist()
+        velocity, spin = measured.contact_velocity.tolist(), measured.angular_velocity.tolist()
+        correction = self.correction.tolist()
+        rows = []
+        for i, ((fx, fy), torque, role) in enumerate(
+            zip(self.force.tolist(), self.torque.tolist(), self.roles, strict=True)
+        ):
+            servo = yaw_damping = 0.0
+            if role in PUSHING:
+                yaw_damping = self.follower_damping
+            if i == leader_row:
+                servo, yaw_damping = leading.servo, leading.damping
+                fx += leading.servo_bias[0]
+                fy += leading.servo_bias[1]
+            if role in looped:
+                c, s = math.cos(yaw[i]), math.sin(yaw[i])
+                sx, sy = site[i]
+                read = (c * sx - s * sy, s * sx + c * sy, wrist_torque[i])
+                kept = correction[i]
+                for k in range(3):
+                    took = motor[i][k] - read[k]
+                    kept[k] = took if gain >= 1.0 else kept[k] + gain * (took - kept[k])
+                fx, fy, torque = fx + kept[0], fy + kept[1], torque + kept[2]
+            vx, vy = velocity[i]
+            fx = max(min(fx, servo * vx + limit), servo * vx - limit)
+            fy = max(min(fy, servo * vy + limit), servo * vy - limit)
+            turning = abs(spin[i])
+            yaw_damping = min(yaw_damping, most / max(turning, 1e-12))
+            left = most - yaw_damping * turning
+            torque = max(min(torque, left), -left)
+            rows.append((fx, fy, torque, servo, servo, yaw_damping))
+        self.command[:] = rows
+        self.correction[:] = correction
+        return self.command
+
+    def _motors_many(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
+        """`_motors` in numpy, all robots at once (rows never mixed)."""
         motors = self.command
         motors[:, :2] = self.force
         motors[:, 2] = self.torque

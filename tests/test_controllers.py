@@ -5,11 +5,13 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
 from coop_manip.controllers import (
     FEW_ROWS,
+    LeaderCommand,
     SharedConstants,
     cb_ants_com,
     cb_ants_local,
@@ -177,3 +179,42 @@ def test_motion_direction_is_a_unit_vector_above_epsilon() -> None:
 def test_unknown_local_law_is_refused() -> None:
     with pytest.raises(ValueError, match="not a local follower law"):
         follower_law("cb-ants-com", CONSTANTS, gain=0.0, speed_epsilon=0.01)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["robots.count=6"],
+        ["robots.count=6", "followers.law=p-ants", "sensing.latency=0.01", "control.rate=100"],
+        ["robots.count=6", "faults.events=[{t=0.0, robot=3, kind='detach'}]"],
+    ],
+)
+def test_the_motor_commands_are_the_same_in_floats_and_in_numpy(overrides: list[str]) -> None:
+    """`Team._motors` runs in plain floats for a few robots and in numpy for many: the two
+    give the same commands (to rounding) and the same wrist-loop state, limits included."""
+    scenario = load_scenario("cb-ants", overrides)
+    scene = build_scene(scenario)
+    rng = np.random.default_rng(5)
+    n = scene.robot_count
+    few, many = Team(scenario, scene), Team(scenario, scene)
+    data = mujoco.MjData(scene.model)
+    for team in (few, many):
+        team.apply_events(0.0, data)
+    for _ in range(4):
+        measured = Measurements(
+            force_site=rng.normal(scale=50.0, size=(n, 2)),
+            torque=rng.normal(scale=30.0, size=n),
+            contact_velocity=rng.normal(scale=0.3, size=(n, 2)),
+            angular_velocity=rng.normal(scale=2.0, size=n),
+            position=rng.normal(size=(n, 2)),
+            yaw=rng.normal(size=n),
+            motor=rng.normal(scale=80.0, size=(n, 3)),
+        )
+        few.control(0.7, measured)  # the laws' forces and the leader's command
+        many.control(0.7, measured)
+        # a leader's command with servos and a bias (its own state is not the test's)
+        lead = LeaderCommand((2.3, 3.5), -13.0, (0.2, 0.07), 10.9, 16.0, (3.1, 0.6))
+        got = few._motors_few(measured, lead).copy()
+        want = many._motors_many(measured, lead).copy()
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(few.correction, many.correction, rtol=1e-12, atol=1e-9)
