@@ -333,10 +333,8 @@ class Team:
             vx, vy = velocity[i]
             fx = max(min(fx, servo * vx + limit), servo * vx - limit)
             fy = max(min(fy, servo * vy + limit), servo * vy - limit)
-            turning = abs(spin[i])
-            yaw_damping = min(yaw_damping, most / max(turning, 1e-12))
-            left = most - yaw_damping * turning
-            torque = max(min(torque, left), -left)
+            brake = yaw_damping * spin[i]
+            torque = max(min(torque, brake + most), brake - most)
             rows.append((fx, fy, torque, servo, servo, yaw_damping))
         self.command[:] = rows
         self.correction[:] = correction
@@ -378,20 +376,17 @@ class Team:
 
     def _limited(self, motors: np.ndarray, measured: Measurements) -> np.ndarray:
         """Keep what each robot's motor and servo apply together within its limits, from its
-        own readings: the force |ctrl - servo v| <= max_force per axis (the servo's damping
-        is balanced by the command at the desired velocity, so the command alone may exceed
-        the limit), the servo's damping torque |c omega| <= max_torque and the motor's
-        torque within what that leaves."""
+        own readings: |ctrl - servo v| <= max_force per axis and |ctrl - c omega| <=
+        max_torque (a servo's damping is balanced by the command at the desired velocity, so
+        the command alone may exceed the limit; clamping the damping instead would leave a
+        fast-turning team's leader no torque to hold its yaw)."""
         force, torque = self.max_force, self.max_torque
         servo = motors[:, 3:5] * measured.contact_velocity  # the servos' damping, balanced
         np.minimum(motors[:, :2], servo + force, out=motors[:, :2])
         np.maximum(motors[:, :2], servo - force, out=motors[:, :2])
-        spin = np.abs(measured.angular_velocity)
-        damping = motors[:, 5]
-        np.minimum(damping, torque / np.maximum(spin, 1e-12), out=damping)
-        left = torque - damping * spin
-        np.minimum(motors[:, 2], left, out=motors[:, 2])
-        np.maximum(motors[:, 2], -left, out=motors[:, 2])
+        brake = motors[:, 5] * measured.angular_velocity  # the yaw servo's, balanced
+        np.minimum(motors[:, 2], brake + torque, out=motors[:, 2])
+        np.maximum(motors[:, 2], brake - torque, out=motors[:, 2])
         return motors
 
     def role_list(self) -> Sequence[str]:
