@@ -1,7 +1,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: venv run test lint format bench clean
+.PHONY: venv run test fuzz lint format bench clean
 
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
@@ -19,6 +19,9 @@ test: venv
 	$(VENV)/bin/ruff check coop_manip tests tools
 	$(VENV)/bin/ruff format --check coop_manip tests tools
 	$(PY) -m pytest -q
+
+fuzz: venv
+	HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q tests/test_fuzz.py
 
 lint: venv
 	$(VENV)/bin/ruff check coop_manip tests tools

@@ -96,7 +96,8 @@ def check_outline(outline: np.ndarray) -> np.ndarray:
 
     Refused, each with a one-line reason: fewer than 3 vertices, non-finite coordinates,
     repeated consecutive vertices, zero area, and self-intersecting outlines (two edges that
-    are not neighbours touch or cross).
+    are not neighbours touch or cross, or come closer than TOUCH_TOLERANCE times the
+    outline's size: an outline that touches itself at a point has no meaningful inertia).
     """
     points = np.asarray(outline, dtype=float)
     if points.ndim != 2 or points.shape[1] != 2 or len(points) < 3:
@@ -109,16 +110,38 @@ def check_outline(outline: np.ndarray) -> np.ndarray:
     if np.any(lengths <= 1e-12 * scale):
         raise ValueError("the outline repeats a vertex (an edge of zero length)")
     k = len(points)
+    near = TOUCH_TOLERANCE * scale
     for i in range(k):
         for j in range(i + 2, k):
             if i == 0 and j == k - 1:
                 continue  # neighbours through the closing edge
-            if _segments_touch(points[i], points[i + 1], points[j], points[(j + 1) % k]):
+            a, b, c, d = points[i], points[i + 1], points[j], points[(j + 1) % k]
+            if _segments_touch(a, b, c, d) or _segments_distance(a, b, c, d) <= near:
                 raise ValueError(f"the outline intersects itself (edges {i} and {j})")
     area = polygon_area(points)
-    if abs(area) <= 1e-12 * scale * scale:
+    if abs(area) <= max(1e-12 * scale * scale, MINIMUM_AREA):
         raise ValueError("the outline has zero area")
     return points if area > 0 else points[::-1].copy()
+
+
+# The least area of an outline, m^2 (what `polygon_centroid` can divide by).
+MINIMUM_AREA = 1e-12
+# Two edges of an outline that are not neighbours must stay this far apart, relative to the
+# outline's size (its largest coordinate).
+TOUCH_TOLERANCE = 1e-9
+
+
+def _segments_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> float:
+    """The distance between segments ab and cd when they do not cross: the least distance
+    of an end point to the other segment."""
+
+    def to_segment(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> float:
+        edge = r - q
+        length = float(edge @ edge)
+        t = 0.0 if length == 0.0 else min(max(float((p - q) @ edge) / length, 0.0), 1.0)
+        return float(np.hypot(*(p - q - t * edge)))
+
+    return min(to_segment(a, c, d), to_segment(b, c, d), to_segment(c, a, b), to_segment(d, a, b))
 
 
 def _segments_touch(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> bool:
@@ -152,7 +175,7 @@ def polygon_centroid(outline: np.ndarray) -> np.ndarray:
     x, y = outline[:, 0], outline[:, 1]
     cross = x * np.roll(y, -1) - np.roll(x, -1) * y
     area = 0.5 * np.sum(cross)
-    if abs(area) < 1e-12:
+    if abs(area) < MINIMUM_AREA:
         raise ValueError("the outline has zero area")
     cx = np.sum((x + np.roll(x, -1)) * cross) / (6.0 * area)
     cy = np.sum((y + np.roll(y, -1)) * cross) / (6.0 * area)

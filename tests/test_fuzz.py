@@ -17,7 +17,9 @@ from coop_manip.controllers import Leader, SharedConstants, cb_ants_local, p_ant
 from coop_manip.scenario import SCHEMA, ScenarioError, load_scenario
 from coop_manip.trajectory import make_trajectory
 
-FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# The number of examples comes from the profile (tests/conftest.py): 150 in CI, 2000 in
+# `make fuzz`.
+FAST = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 toml_values = st.one_of(
     st.integers(-(10**12), 10**12),
@@ -76,6 +78,20 @@ def test_any_toml_file_is_a_scenario_or_a_one_line_error(tmp_path_factory, text:
         max_size=9,
     )
 )
+# A draw that once failed: two vertices 1e-103 and 1e-61 from the origin, so the outline
+# touches itself there; it was accepted and given a negative inertia.
+@example(
+    points=[
+        (-2.0, 0.0),
+        (0.0, 6.818868123173807e-103),
+        (0.0, -1.0),
+        (-1.0, -1.0),
+        (1.8924432732182327e-61, 0.0),
+        (0.0, 1.0),
+    ]
+)
+# and a triangle of 1.7e-41 m^2, accepted by the outline check and refused by the centroid
+@example(points=[(0.0, 0.0), (0.0, 5.780021242931086e-21), (5.780021242931086e-21, 0.0)])
 def test_random_polygons_give_valid_inertia_or_a_clear_refusal(points) -> None:
     try:
         outline = shapes.check_outline(np.array(points, dtype=float).reshape(-1, 2))
