@@ -137,6 +137,7 @@ def _toml_str(s: str) -> str:
 INT, FLOAT, STR, BOOL, FLOATS, POINTS = "int", "float", "str", "bool", "list[float]", "list[[x, y]]"
 TABLES = "list[table]"
 AUTO = "auto"
+MAX_VERTICES = 1000  # object.vertices, as object.sides
 AUTO_FLOAT = "float or auto"  # a number, or "auto": derived from the rest of the scenario
 
 
@@ -329,9 +330,11 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             POINTS,
             ((0.5, -0.3), (0.5, 0.3), (-0.5, 0.3), (-0.5, -0.3)),
             "Outline of the `vertices` shape [x, y] (either winding); it is recentred on its "
-            "centroid. Self-intersecting or zero-area outlines are refused.",
+            "centroid. Self-intersecting or zero-area outlines are refused. At most "
+            f"{MAX_VERTICES} vertices: the self-intersection check compares every pair of "
+            "edges (16k vertices took minutes), and `object.sides` has the same bound.",
             "m",
-            note="at least 3 points",
+            note=f"at least 3 points, at most {MAX_VERTICES}",
         ),
         "object.com_offset": _key(
             FLOATS,
@@ -941,6 +944,8 @@ def parse_toml(label: str, raw: bytes) -> dict[str, Any]:
         raise ScenarioError(f"{label}: invalid TOML: not UTF-8 (byte {e.start})") from e
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{label}: invalid TOML: {e}") from e
+    except RecursionError:
+        raise ScenarioError(f"{label}: invalid TOML: nested too deeply to read") from None
 
 
 def _override_layer(text: str) -> dict[str, Any]:
@@ -1044,6 +1049,10 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
         raise ScenarioError(
             f"robots.points: placement explicit needs robots.count = {count} points, got "
             f"{len(values['robots.points'])}"
+        )
+    if len(values["object.vertices"]) > MAX_VERTICES:
+        raise ScenarioError(
+            f"object.vertices: at most {MAX_VERTICES} points, got {len(values['object.vertices'])}"
         )
     if values["object.shape"] == "vertices":
         from coop_manip.shapes import check_outline  # numpy: imported only when needed

@@ -538,12 +538,16 @@ def read_results(out_dir: str | os.PathLike[str]) -> tuple[list[str], list[dict[
     """The columns and rows (dicts of strings) of DIR/results.csv."""
     path = Path(out_dir) / RESULTS_CSV
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
             rows = list(reader)
             return list(reader.fieldnames or []), rows
     except OSError as error:
         raise SweepError(f"cannot read {path}: {error.strerror or error}") from None
+    except UnicodeDecodeError as error:
+        raise SweepError(f"cannot read {path}: not UTF-8 (byte {error.start})") from None
+    except csv.Error as error:
+        raise SweepError(f"cannot read {path}: not a CSV table ({error})") from None
 
 
 # --------------------------------------------------------------------------------------------

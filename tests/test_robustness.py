@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -148,3 +149,31 @@ def test_absurd_sizes_are_refused_up_front(tmp_path: Path, capsys) -> None:
     assert main(["run", "--set", "robots.count=100000", "--out", str(out)]) == 2
     assert "robots.count: must be <= 10000, got 100000" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_deeply_nested_toml_is_a_one_line_error(tmp_path) -> None:
+    """3000 nested tables exhaust tomllib's recursion: a ScenarioError, not a RecursionError."""
+    from coop_manip.scenario import ScenarioError, load_scenario
+
+    path = tmp_path / "deep.toml"
+    path.write_text("a = " + "[" * 3000 + "]" * 3000 + "\n")
+    with pytest.raises(ScenarioError, match="nested too deeply") as caught:
+        load_scenario(str(path))
+    assert "\n" not in str(caught.value)
+
+
+def test_object_vertices_are_bounded() -> None:
+    from coop_manip.scenario import MAX_VERTICES, ScenarioError, load_scenario
+
+    ring = [[math.cos(k), math.sin(k)] for k in range(MAX_VERTICES + 1)]
+    with pytest.raises(ScenarioError, match=f"at most {MAX_VERTICES} points"):
+        load_scenario("cb-ants", [f"object.vertices={ring}"])
+
+
+def test_sweep_plot_of_a_results_file_that_is_not_utf8(tmp_path, capsys) -> None:
+    from coop_manip import sweep
+
+    (tmp_path / "results.csv").write_bytes(b"run_id,speed\n\xff\xfe,1\n")
+    assert sweep.main(["sweep-plot", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "not UTF-8" in err and len(err.strip().splitlines()) == 1
