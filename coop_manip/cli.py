@@ -194,9 +194,12 @@ def _scenario_name(source: str) -> str:
 
 
 def _check_output(out: Path, force: bool) -> None:
-    """Refuse an output that is a directory, or that exists without ``--force``."""
+    """Refuse an output that is a directory or any other non-regular file (a FIFO, a device:
+    `--force` would replace it), or that exists without ``--force``."""
     if out.is_dir():
         raise BadInput(f"output {out} is a directory")
+    if out.exists() and not out.is_file():
+        raise BadInput(f"output {out} is not a regular file (a FIFO, a socket or a device)")
     if (out.exists() or out.is_symlink()) and not force:
         raise BadInput(f"refusing to overwrite {out} (use --force)")
 
@@ -393,6 +396,8 @@ def _inspect_data(path: str) -> dict[str, Any]:
     """Everything `inspect` shows; raises BadInput for a file that is not a readable log."""
     from coop_manip.log import LogError, log_summary, read_log, schemas
 
+    if Path(path).exists() and not Path(path).is_file():  # a FIFO would block the read
+        raise BadInput(f"cannot read {path}: not a regular file (a FIFO, a socket or a device)")
     try:
         summary = log_summary(path)
         log = read_log(path)

@@ -177,3 +177,17 @@ def test_sweep_plot_of_a_results_file_that_is_not_utf8(tmp_path, capsys) -> None
     assert sweep.main(["sweep-plot", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "not UTF-8" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_fifo_is_neither_read_by_inspect_nor_replaced_by_run(tmp_path, capsys) -> None:
+    """`inspect` of a FIFO would block on it, and `run --force` onto one would replace it:
+    both refuse it in one line with exit 2."""
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    assert main(["inspect", str(fifo)]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    assert (
+        main(["run", "cb-ants", "--out", str(fifo), "--force", "--set", "sim.duration=0.01"]) == 2
+    )
+    assert "not a regular file" in capsys.readouterr().err
+    assert fifo.exists() and not fifo.is_file()  # still the FIFO
