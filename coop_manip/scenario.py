@@ -138,6 +138,7 @@ INT, FLOAT, STR, BOOL, FLOATS, POINTS = "int", "float", "str", "bool", "list[flo
 TABLES = "list[table]"
 AUTO = "auto"
 MAX_VERTICES = 1000  # object.vertices, as object.sides
+MAX_STEPS = 1e9  # sim.duration / sim.timestep: days of wall time at N = 4
 AUTO_FLOAT = "float or auto"  # a number, or "auto": derived from the rest of the scenario
 
 
@@ -526,7 +527,15 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         "sim.duration": _key(
             FLOAT, 20.0, "Simulated time.", "s", gt=0, le=1000000, note=">= `sim.timestep`"
         ),
-        "sim.timestep": _key(FLOAT, 0.002, "Physics timestep.", "s", gt=0, le=0.1),
+        "sim.timestep": _key(
+            FLOAT,
+            0.002,
+            "Physics timestep.",
+            "s",
+            gt=0,
+            le=0.1,
+            note="at most 1e9 steps in sim.duration",
+        ),
         "sim.gravity": _key(FLOAT, 9.81, "g, gravitational acceleration.", "m/s^2", gt=0, le=100),
         "log.rate": _key(FLOAT, 50.0, "Logging rate.", "Hz", gt=0, note="<= 1/`sim.timestep`"),
         "log.foxglove": _key(BOOL, True, "Write the Foxglove 3D channels."),
@@ -1031,6 +1040,12 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
             f"got {_show(raw['object.size'])}"
         )
     dt = values["sim.timestep"]
+    if values["sim.duration"] / dt > MAX_STEPS:
+        raise ScenarioError(
+            f"sim.timestep: {values['sim.duration']:g} s at {dt:g} s is "
+            f"{values['sim.duration'] / dt:.3g} physics steps, more than {MAX_STEPS:.0e} "
+            "(a larger sim.timestep or a shorter sim.duration)"
+        )
     if values["sim.duration"] < dt:
         raise ScenarioError(
             f"sim.duration: must be >= sim.timestep = {dt:g}, got {_show(raw['sim.duration'])}"

@@ -191,3 +191,10 @@ def test_a_fifo_is_neither_read_by_inspect_nor_replaced_by_run(tmp_path, capsys)
     )
     assert "not a regular file" in capsys.readouterr().err
     assert fifo.exists() and not fifo.is_file()  # still the FIFO
+
+
+def test_a_run_of_more_than_1e9_steps_is_refused() -> None:
+    from coop_manip.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match="physics steps, more than 1e"):
+        load_scenario("cb-ants", ["sim.timestep=1e-9"])
