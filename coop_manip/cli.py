@@ -421,8 +421,13 @@ def _inspect_data(path: str) -> dict[str, Any]:
     if duration is None and len(log.robots["t"]):
         duration = float(log.robots["t"][-1] - log.robots["t"][0])
     figures, note = _figures(log)
+    run = log.metadata.get("summary", {})
     return {
         "path": path,
+        # how the run ended (the summary record): completed, diverged, interrupted, failed
+        "run_status": run.get("status"),
+        "cause": run.get("cause"),
+        "diverged_at": _finite(float(run["diverged_at"])) if "diverged_at" in run else None,
         "complete": complete,
         "format_version": summary["format_version"],
         "library": summary["library"],
@@ -439,6 +444,21 @@ def _inspect_data(path: str) -> dict[str, Any]:
     }
 
 
+def _run_ending(data: dict[str, Any]) -> str:
+    """One line on a run that did not complete (its summary record), or ''."""
+    status = data.get("run_status")
+    if not status or status == "completed":
+        return ""
+    if status == "diverged":
+        at = data.get("diverged_at")
+        when = f" at t={at:.4f} s" if at is not None else ""
+        return (
+            f"the run diverged{when}: {data.get('cause') or 'cause unknown'}; the figures "
+            "below include the blow-up"
+        )
+    return f"the run ended {status}"
+
+
 def _incomplete_note(data: dict[str, Any]) -> str:
     return (
         f"log is incomplete (cut): read {data['message_count']} messages from its complete chunks"
@@ -449,12 +469,19 @@ def _print_inspect(data: dict[str, Any]) -> None:
     from coop_manip.analysis import format_report
 
     print(data["path"])
+    ended = _run_ending(data)
+    if ended:
+        print(f"  {ended}")
     if not data["complete"]:
         print(f"  {_incomplete_note(data)}")
     versions = data["versions"]
     others = ", ".join(f"{k} {v}" for k, v in versions.items() if k != "format_version")
     rows = [
-        ("status", "complete" if data["complete"] else "incomplete (cut)"),
+        (
+            "status",
+            ("complete" if data["complete"] else "incomplete (cut)")
+            + (f", run {data['run_status']}" if data["run_status"] else ""),
+        ),
         ("format", f"version {data['format_version'] or '?'}" + (f" ({others})" if others else "")),
         ("library", data["library"] or "?"),
         ("duration", "?" if data["duration"] is None else f"{data['duration']:.3f} s"),

@@ -198,3 +198,23 @@ def test_a_run_of_more_than_1e9_steps_is_refused() -> None:
 
     with pytest.raises(ScenarioError, match="physics steps, more than 1e"):
         load_scenario("cb-ants", ["sim.timestep=1e-9"])
+
+
+def test_inspect_heads_a_diverged_log_with_its_status_and_cause(tmp_path: Path, capsys) -> None:
+    """A diverged run's log is a complete file: `inspect` and `inspect --json` must say first
+    that the run diverged, when, and why."""
+    import json
+
+    out = tmp_path / "d.mcap"
+    sets = [arg for setting in UNSTABLE for arg in ("--set", setting)]
+    assert main(["run", *sets, "--out", str(out), "-q"]) == EXIT_DIVERGED
+    capsys.readouterr()
+    assert main(["inspect", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith("  the run diverged at t=") and "QACC" in lines[1]
+    assert any("status" in line and "run diverged" in line for line in lines)
+    assert main(["inspect", str(out), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert list(data)[:4] == ["path", "run_status", "cause", "diverged_at"]
+    assert data["run_status"] == "diverged" and "QACC" in data["cause"]
+    assert 0 < data["diverged_at"] < 1.0
