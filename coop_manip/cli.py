@@ -239,16 +239,29 @@ def _partial_path(out: Path) -> Path:
     return out.with_name(f".{out.name}.{os.getpid()}.partial")
 
 
-def _keep(partial: Path, out: Path) -> Path | None:
-    """Move a (possibly partial) log to its final name; returns where the log is, or None."""
+def _keep(partial: Path, out: Path, *, force: bool = True) -> Path | None:
+    """Move a (possibly partial) log to its final name; returns where the log is, or None.
+
+    Without `force` nothing is replaced: when `out` appeared while the run ran (another
+    run with the same --out), the log is kept under a name of its own, `NAME.PID.mcap`
+    beside it, and that is returned."""
     if not partial.exists():
         return None
     try:
         with _sigint_ignored():
-            os.replace(partial, out)
+            if force:
+                os.replace(partial, out)
+                return out
+            for target in (out, out.with_name(f"{out.stem}.{os.getpid()}{out.suffix}")):
+                try:
+                    os.link(partial, target)  # never replaces: fails if target exists
+                except FileExistsError:
+                    continue
+                partial.unlink()
+                return target
     except OSError:
         return partial
-    return out
+    return partial
 
 
 def _end_time(path: Path, fallback: float) -> float:
@@ -299,7 +312,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         terminated = isinstance(exc, Interrupted) and exc.signal_number == signal.SIGTERM
         status = EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
         what = "terminated" if terminated else "interrupted"
-        kept = _keep(partial, out)
+        kept = _keep(partial, out, force=args.force)
         if kept is None:
             print(f"{PROG}: {what} before the log was opened; nothing written", file=sys.stderr)
             return status
@@ -308,12 +321,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return status
     except Diverged as exc:
         progress.clear()
-        kept = _keep(partial, out)
+        kept = _keep(partial, out, force=args.force)
         _error(f"{exc}; log kept at {kept}" if kept else str(exc))
         return EXIT_DIVERGED
     except Exception as exc:
         progress.clear()
-        kept = _keep(partial, out)
+        kept = _keep(partial, out, force=args.force)
         if kept is None and isinstance(exc, OSError):
             _error(f"cannot write {out}: {_os_reason(exc)}")
             return EXIT_BAD_INPUT
@@ -324,8 +337,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise
         return EXIT_FAILED
     progress.clear()
-    kept = _keep(partial, out)
+    kept = _keep(partial, out, force=args.force)
     if kept != out:
+        if out.exists() and not args.force:
+            _error(
+                f"{out} appeared while the run ran (refusing to overwrite it); log kept at {kept}"
+            )
+            return EXIT_BAD_INPUT
         _error(f"cannot move the finished log to {out}; log kept at {kept}")
         return EXIT_FAILED
 

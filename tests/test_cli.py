@@ -413,6 +413,7 @@ def test_log_is_kept_at_the_partial_name_if_it_cannot_be_moved(tmp_path, capsys,
         raise PermissionError(13, "Permission denied")
 
     monkeypatch.setattr(os, "replace", refuse)
+    monkeypatch.setattr(os, "link", refuse)  # without --force the move is a link
     out = tmp_path / "x.mcap"
     assert main(["run", *SHORT, "--out", str(out)]) == 1
     message = one_error_line(capsys.readouterr().err)

@@ -218,3 +218,26 @@ def test_inspect_heads_a_diverged_log_with_its_status_and_cause(tmp_path: Path, 
     assert list(data)[:4] == ["path", "run_status", "cause", "diverged_at"]
     assert data["run_status"] == "diverged" and "QACC" in data["cause"]
     assert 0 < data["diverged_at"] < 1.0
+
+
+def test_two_runs_with_the_same_out_lose_no_log(tmp_path: Path, capsys, monkeypatch) -> None:
+    """The overwrite check runs at the start; a second run that finishes after the first
+    one wrote the same --out must not replace it: exit 2, its log kept under a printed name."""
+    import coop_manip.simulation as simulation
+
+    out = tmp_path / "same.mcap"
+    original = simulation.simulate
+
+    def meanwhile(*args, **kwargs):  # another run writes `out` while this one runs
+        result = original(*args, **kwargs)
+        out.write_bytes(b"the other run's log")
+        return result
+
+    monkeypatch.setattr(simulation, "simulate", meanwhile)
+    status = main(["run", "cb-ants", "--set", "sim.duration=0.1", "--out", str(out), "-q"])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "refusing to overwrite" in err and "log kept at" in err
+    assert out.read_bytes() == b"the other run's log"  # the other run's log is intact
+    kept = Path(err.rsplit("log kept at ", 1)[1].strip())
+    assert kept.exists() and kept != out and read_log(kept).complete
