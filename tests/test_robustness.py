@@ -241,3 +241,11 @@ def test_two_runs_with_the_same_out_lose_no_log(tmp_path: Path, capsys, monkeypa
     assert out.read_bytes() == b"the other run's log"  # the other run's log is intact
     kept = Path(err.rsplit("log kept at ", 1)[1].strip())
     assert kept.exists() and kept != out and read_log(kept).complete
+
+
+def test_a_250_byte_output_name_gets_a_temporary_name_that_fits(tmp_path: Path, capsys) -> None:
+    out = tmp_path / ("r" * 245 + ".mcap")  # 250 bytes: legal
+    status = main(["run", "cb-ants", "--set", "sim.duration=0.05", "--out", str(out), "-q"])
+    assert status == 0, capsys.readouterr().err
+    assert read_log(out).complete
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporary file left
