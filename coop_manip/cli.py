@@ -51,6 +51,7 @@ from coop_manip.console import (
     EXIT_OK,
     EXIT_TERMINATED,
     PROG,
+    fitting_name,
 )
 from coop_manip.console import clock as _clock
 from coop_manip.console import describe as _describe
@@ -234,26 +235,9 @@ def _check_disk_space(scenario: Any, directory: Path) -> None:
         )
 
 
-NAME_MAX = 255  # bytes in one file name (ext4, xfs, btrfs, tmpfs)
-
-
-def _fitting(name: str, extra: str, *, before: str = "") -> str:
-    """`before + name + extra`, with `name` shortened (a hash of it kept) so that the whole
-    fits in NAME_MAX bytes: a legal output name must give legal temporary names."""
-    whole = before + name + extra
-    if len(whole.encode()) <= NAME_MAX:
-        return whole
-    import hashlib
-
-    tag = "~" + hashlib.sha1(name.encode()).hexdigest()[:8]
-    room = NAME_MAX - len((before + tag + extra).encode())
-    short = name.encode()[:room].decode(errors="ignore")
-    return before + short + tag + extra
-
-
 def _partial_path(out: Path) -> Path:
     """The temporary name the run writes to: hidden, in the output's directory, per process."""
-    return out.with_name(_fitting(out.name, f".{os.getpid()}.partial", before="."))
+    return out.with_name(fitting_name(out.name, f".{os.getpid()}.partial", before="."))
 
 
 def _keep(partial: Path, out: Path, *, force: bool = True) -> Path | None:
@@ -269,7 +253,7 @@ def _keep(partial: Path, out: Path, *, force: bool = True) -> Path | None:
             if force:
                 os.replace(partial, out)
                 return out
-            own = _fitting(out.stem, f".{os.getpid()}{out.suffix}")
+            own = fitting_name(out.stem, f".{os.getpid()}{out.suffix}")
             for target in (out, out.with_name(own)):
                 try:
                     os.link(partial, target)  # never replaces: fails if target exists

@@ -36,3 +36,20 @@ def error(message: object) -> int:
     """Print `coop-manip: error: <message>` on one line of stderr; returns EXIT_BAD_INPUT."""
     print(f"{PROG}: error: {one_line(message)}", file=sys.stderr, flush=True)
     return EXIT_BAD_INPUT
+
+
+NAME_MAX = 255  # bytes in one file name (ext4, xfs, btrfs, tmpfs)
+
+
+def fitting_name(name: str, extra: str, *, before: str = "") -> str:
+    """`before + name + extra`, with `name` shortened (a hash of it kept) so that the whole
+    fits in NAME_MAX bytes: a legal output name must give legal temporary names."""
+    whole = before + name + extra
+    if len(whole.encode()) <= NAME_MAX:
+        return whole
+    import hashlib
+
+    tag = "~" + hashlib.sha1(name.encode()).hexdigest()[:8]
+    room = NAME_MAX - len((before + tag + extra).encode())
+    short = name.encode()[:room].decode(errors="ignore")
+    return before + short + tag + extra

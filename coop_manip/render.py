@@ -56,6 +56,7 @@ from coop_manip.console import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     PROG,
+    fitting_name,
 )
 from coop_manip.console import describe as _describe
 from coop_manip.console import error as _error
@@ -295,7 +296,9 @@ class _Mp4:
         import imageio_ffmpeg
 
         self.path = path
-        self.partial = path.with_name(f".{path.stem}.{os.getpid()}.partial{VIDEO_SUFFIX}")
+        self.partial = path.with_name(
+            fitting_name(path.stem, f".{os.getpid()}.partial{VIDEO_SUFFIX}", before=".")
+        )
         self._writer = imageio_ffmpeg.write_frames(
             str(self.partial),
             (width, height),
