@@ -627,9 +627,19 @@ def _fit_distance(
     return float(max(need.max(), 0.1))
 
 
+# The largest frame side rendered: Mesa's offscreen framebuffers stop at 16384, and a frame of
+# 8192 x 8192 is already 200 MB of pixels.
+MAX_FRAME_SIDE = 8192
+
+
 def _check_size(width: int, height: int) -> None:
     if not (isinstance(width, int) and isinstance(height, int)) or width < 1 or height < 1:
         raise RenderInputError(f"frame size must be positive integers, got {width}x{height}")
+    if width > MAX_FRAME_SIDE or height > MAX_FRAME_SIDE:
+        raise RenderInputError(
+            f"frame size {width}x{height} is larger than the renderer's limit of "
+            f"{MAX_FRAME_SIDE} pixels a side"
+        )
 
 
 def _check_options(width: int, height: int, fps: float, camera: str) -> None:
@@ -881,6 +891,7 @@ def _default_out(args: argparse.Namespace, seed: int | None) -> Path:
 
 
 def _check_overwrite(out: Path, force: bool) -> None:
+    _check_writable(out.resolve() if out.is_dir() else out.resolve().parent)
     if force:
         return
     if out.is_dir():
@@ -888,6 +899,22 @@ def _check_overwrite(out: Path, force: bool) -> None:
             raise RenderInputError(f"refusing to overwrite the frames in {out} (use --force)")
     elif out.exists() or out.is_symlink():
         raise RenderInputError(f"refusing to overwrite {out} (use --force)")
+
+
+def _check_writable(directory: Path) -> None:
+    """A RenderInputError unless a file can be created in `directory` (or in the nearest of
+    its parents that exists, where the render would create it): tried, not guessed from
+    permission bits (root may write nowhere in /proc)."""
+    import tempfile
+
+    existing = directory
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    try:
+        with tempfile.NamedTemporaryFile(dir=existing, prefix=".probe."):
+            pass
+    except OSError as exc:
+        raise RenderInputError(f"cannot write in {existing}: {exc.strerror or exc}") from None
 
 
 class _Progress:

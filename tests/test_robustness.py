@@ -249,3 +249,22 @@ def test_a_250_byte_output_name_gets_a_temporary_name_that_fits(tmp_path: Path, 
     assert status == 0, capsys.readouterr().err
     assert read_log(out).complete
     assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporary file left
+
+
+@pytest.mark.parametrize(
+    ("options", "reason"),
+    [
+        (["--out", "/proc/x.mp4"], "cannot write in /proc"),
+        (["--size", "100000x100000"], "larger than the renderer's limit"),
+    ],
+)
+def test_render_refuses_an_unwritable_output_and_a_huge_frame_up_front(
+    tmp_path: Path, capsys, options: list[str], reason: str
+) -> None:
+    """Before anything is simulated or rendered: one line, exit 2 (not ffmpeg's lines, not
+    advice to install OpenGL libraries)."""
+    out = ["--out", str(tmp_path / "r.mp4")] if "--out" not in options else []
+    status = main(["render", "cb-ants", "--set", "sim.duration=0.1", *out, *options])
+    assert status == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and reason in err[0]
