@@ -448,6 +448,7 @@ def _inspect_data(path: str) -> dict[str, Any]:
         "run_status": run.get("status"),
         "cause": run.get("cause"),
         "diverged_at": _finite(float(run["diverged_at"])) if "diverged_at" in run else None,
+        "damaged": list(log.damaged),  # chunks skipped: failed their CRC
         "complete": complete,
         "format_version": summary["format_version"],
         "library": summary["library"],
@@ -492,6 +493,8 @@ def _print_inspect(data: dict[str, Any]) -> None:
     ended = _run_ending(data)
     if ended:
         print(f"  {ended}")
+    for line in data["damaged"]:
+        print(f"  damaged: {line}")
     if not data["complete"]:
         print(f"  {_incomplete_note(data)}")
     versions = data["versions"]

@@ -850,6 +850,8 @@ class Log:
     complete: bool
     message_counts: dict[str, int]
     extra: dict[str, list[Any]] = field(default_factory=dict)  # decoded /scene, /tf if asked
+    # one line per chunk that was skipped because it failed its CRC (or did not decompress)
+    damaged: list[str] = field(default_factory=list)
 
     def __repr__(self) -> str:
         ticks = {k: len(v["t"]) for k, v in self._groups().items()}
@@ -885,10 +887,13 @@ class _Collector:
         self.counts: dict[str, int] = {}
         self.encodings: dict[str, str] = {}  # topic -> message encoding
         self.raw: dict[str, list[bytes]] = {}  # CDR messages per topic, in time order
+        self.added = 0  # messages of the wanted topics taken
+        self.damaged: list[str] = []  # chunks skipped, one line each
 
     def add(self, topic: str, log_time: int, data: bytes) -> None:
         if topic not in self.wanted:
             return
+        self.added += 1
         if self.encodings.get(topic) == _MESSAGE_ENCODING:
             self.raw.setdefault(topic, []).append(data)
             return
@@ -1028,8 +1033,20 @@ def _read_indexed(
         wanted_ids = {cid: ch.topic for cid, ch in channels.items() if ch.topic in topics}
         indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
         if indexes and all(c.compression in ("zstd", "") for c in indexes):
-            for index in indexes:
-                _scan_chunk(f, path, index, wanted_ids, collector)
+            bad = []
+            for k, index in enumerate(indexes, start=1):
+                try:
+                    _scan_chunk(f, path, index, wanted_ids, collector)
+                except (ValueError, zstandard.ZstdError, struct.error):
+                    bad.append(k)  # skipped: the other chunks are read all the same
+            if bad:
+                expected = sum(collector.counts[t] for t in topics)
+                lost = expected - collector.added
+                which = ", ".join(map(str, bad))
+                collector.damaged.append(
+                    f"chunk{'s' if len(bad) > 1 else ''} {which} of {len(indexes)} failed "
+                    f"{'their' if len(bad) > 1 else 'its'} CRC; {lost} messages lost"
+                )
         else:  # another compression: the mcap library's reader (slower)
             for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
                 collector.add(channel.topic, message.log_time, message.data)
@@ -1190,6 +1207,7 @@ def _assemble(path: str, c: _Collector, info: dict[str, Any], complete: bool) ->
         complete=complete,
         message_counts=dict(c.counts),
         extra=c.extra,
+        damaged=list(c.damaged),
     )
 
 

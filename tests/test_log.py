@@ -765,7 +765,9 @@ def test_a_failing_writer_thread_is_reported(tmp_path: Path) -> None:
         writer.close()
 
 
-def test_corrupt_chunk_reads_the_chunks_before_it(tmp_path: Path) -> None:
+def test_a_corrupt_chunk_is_skipped_and_the_others_read(tmp_path: Path) -> None:
+    """A chunk that fails its CRC anywhere in a complete file: it is named and skipped, and
+    every tick of the other chunks is read (issue 13: the chunks after it were lost)."""
     samples = make_samples(3, 100)
     path = write_log(tmp_path / "run.mcap", samples, 3, chunk_size=4096)
     data = bytearray(path.read_bytes())
@@ -782,8 +784,12 @@ def test_corrupt_chunk_reads_the_chunks_before_it(tmp_path: Path) -> None:
         bad.write_bytes(bytes(corrupt))
         log = read_log(bad)
         k = len(log.robots["t"])
-        assert not log.complete and 0 < k < 100
-        np.testing.assert_array_equal(log.robots["t"], stack(samples, "t")[:k])
+        assert log.complete and 0 < k < 100
+        assert len(log.damaged) == 1 and "failed its CRC" in log.damaged[0]
+        every = stack(samples, "t")
+        assert np.isin(log.robots["t"], every).all()  # only real ticks, in order
+        assert np.all(np.diff(log.robots["t"]) > 0)
+        assert log.robots["t"][-1] == every[-1]  # the chunks after the bad one are read
 
 
 def test_foxglove_channels_at_a_lower_rate(tmp_path) -> None:
@@ -798,3 +804,33 @@ def test_foxglove_channels_at_a_lower_rate(tmp_path) -> None:
     topics = log_summary(path)["topics"]
     assert topics["/robots/state"]["message_count"] == 101
     assert topics["/scene"]["message_count"] == topics["/tf"]["message_count"] == 21
+
+
+def test_a_chunk_that_fails_its_crc_is_skipped_and_named(tmp_path) -> None:
+    """One flipped bit in the first chunk: the other chunks are still read, the log is not
+    taken for a cut one, and the failure is named with what it cost."""
+    from coop_manip.cli import main
+    from coop_manip.scenario import load_scenario
+    from coop_manip.simulation import simulate
+
+    path = tmp_path / "bit.mcap"
+    simulate(load_scenario("cb-ants", ["sim.duration=4"]), out=path)
+    intact = read_log(path)
+    with open(path, "rb") as f:
+        first = sorted(
+            make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
+    count = len(first)
+    assert count >= 2
+    data = bytearray(path.read_bytes())
+    data[first[0].chunk_start_offset + first[0].chunk_length - 5] ^= 0x01  # in its records
+    path.write_bytes(bytes(data))
+    log = read_log(path)
+    assert log.complete
+    assert len(log.damaged) == 1 and log.damaged[0].startswith(f"chunk 1 of {count} failed its CRC")
+    lost = int(log.damaged[0].split("; ")[1].split()[0])
+    assert lost > 0
+    kept = len(log.robots["t"])
+    assert 0 < kept < len(intact.robots["t"])
+    np.testing.assert_array_equal(log.robots["t"], intact.robots["t"][-kept:])  # the rest, intact
+    assert main(["inspect", str(path)]) == 0
