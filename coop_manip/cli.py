@@ -227,6 +227,14 @@ def _check_disk_space(scenario: Any, directory: Path) -> None:
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent  # the output folder may not exist yet
     free = shutil.disk_usage(existing).free
+    if free == 0:  # a pseudo-filesystem (/proc, /sys) has no free space to speak of: try it
+        import tempfile
+
+        try:
+            with tempfile.NamedTemporaryFile(dir=existing, prefix=".probe."):
+                pass
+        except OSError as exc:
+            raise BadInput(f"cannot write in {existing}: {_os_reason(exc)}") from None
     if needed > free:
         raise BadInput(
             f"the log would need about {needed / 1e9:.3g} GB ({ticks} ticks x "
@@ -302,6 +310,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for warning in bound_warnings(scenario):
         print(f"{PROG}: warning: {warning}", file=sys.stderr)
     partial = _partial_path(out)
+    for stale in sorted(out.parent.glob(f".{out.name}.*.partial")):  # a run killed earlier
+        print(
+            f"{PROG}: warning: a log cut earlier is at {stale} (inspect reads it)", file=sys.stderr
+        )
     duration = scenario.sim.duration
     progress = Progress(sys.stderr)
     progress.enabled = progress.enabled and not args.quiet and duration >= PROGRESS_MIN_DURATION

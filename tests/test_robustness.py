@@ -268,3 +268,19 @@ def test_render_refuses_an_unwritable_output_and_a_huge_frame_up_front(
     assert status == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and reason in err[0]
+
+
+def test_run_into_proc_names_the_real_reason(capsys) -> None:
+    """/proc has 0 bytes free, but the reason the run cannot write there is not the space."""
+    assert main(["run", "cb-ants", "--out", "/proc/x.mcap", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write in /proc" in err and "GB" not in err
+
+
+def test_run_mentions_a_log_cut_earlier(tmp_path: Path, capsys) -> None:
+    """A run killed with SIGKILL leaves its hidden partial log: the next run names it."""
+    out = tmp_path / "x.mcap"
+    stale = tmp_path / ".x.mcap.999.partial"
+    stale.write_bytes(b"")
+    assert main(["run", "cb-ants", "--set", "sim.duration=0.05", "--out", str(out), "-q"]) == 0
+    assert f"a log cut earlier is at {stale}" in capsys.readouterr().err
