@@ -219,10 +219,19 @@ def _check_disk_space(scenario: Any, directory: Path) -> None:
     """Refuse a run whose log would not fit in the free space of `directory`."""
     import shutil
 
-    from coop_manip.log import estimated_log_bytes
+    import numpy as np
 
+    from coop_manip.log import estimated_log_bytes
+    from coop_manip.shapes import shape_outline
+
+    obj = scenario.object
+    vertices = len(
+        shape_outline(obj.shape, tuple(obj.size), sides=obj.sides, vertices=np.array(obj.vertices))
+    )
     ticks = int(scenario.sim.duration * scenario.log.rate) + 1
-    needed = estimated_log_bytes(scenario.robots.count, ticks, foxglove=scenario.log.foxglove)
+    needed = estimated_log_bytes(
+        scenario.robots.count, ticks, foxglove=scenario.log.foxglove, outline_vertices=vertices
+    )
     existing = directory.absolute()
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent  # the output folder may not exist yet

@@ -98,12 +98,16 @@ _LEADER_RGB = (0.9, 0.2, 0.15)
 _ARROW_RGBA = (0.1, 0.75, 0.2, 1.0)
 
 
-def estimated_log_bytes(robot_count: int, ticks: int, *, foxglove: bool = True) -> int:
+def estimated_log_bytes(
+    robot_count: int, ticks: int, *, foxglove: bool = True, outline_vertices: int = 0
+) -> int:
     """A generous estimate of a log's size on disk (measured: ~130 B per robot and tick with
-    the Foxglove channels, ~90 B without, plus ~1 kB per tick), for refusing up front a run
+    the Foxglove channels, ~90 B without, plus ~1 kB per tick; an outline vertex costs
+    ~105 B once, in model.xml, and ~1.3 B a tick on /scene), for refusing up front a run
     whose log cannot fit on the disk."""
     per_robot = 140 if foxglove else 90
-    return ticks * (1000 + per_robot * robot_count) + 200 * robot_count + 100_000
+    outline = outline_vertices * (150 + (2 * ticks if foxglove else 0))
+    return ticks * (1000 + per_robot * robot_count) + 200 * robot_count + 100_000 + outline
 
 
 class LogError(Exception):

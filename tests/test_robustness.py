@@ -284,3 +284,27 @@ def test_run_mentions_a_log_cut_earlier(tmp_path: Path, capsys) -> None:
     stale.write_bytes(b"")
     assert main(["run", "cb-ants", "--set", "sim.duration=0.05", "--out", str(out), "-q"]) == 0
     assert f"a log cut earlier is at {stale}" in capsys.readouterr().err
+
+
+def test_the_disk_space_estimate_covers_a_1000_sided_outline(tmp_path: Path) -> None:
+    """Its outline is written once in model.xml and on every /scene tick: the estimate the
+    run checks the free space with must cover it (it undershot by a quarter)."""
+    from coop_manip.log import estimated_log_bytes
+
+    overrides = ["object.shape=polygon", "object.sides=1000", "sim.duration=4"]
+    out = tmp_path / "poly.mcap"
+    assert (
+        main(
+            [
+                "run",
+                "cb-ants",
+                *[a for o in overrides for a in ("--set", o)],
+                "--out",
+                str(out),
+                "-q",
+            ]
+        )
+        == 0
+    )
+    ticks = int(4.0 * 50.0) + 1
+    assert estimated_log_bytes(4, ticks, outline_vertices=1000) >= out.stat().st_size
