@@ -161,12 +161,10 @@ def follower_damping(constants: SharedConstants, law: str, gain: float) -> float
     """
     rho_squared = constants.inertia / constants.mass
     if law == "cb-ants":
-        wanted = constants.boost * rho_squared / OMEGA_SPEED
-    elif law == "p-ants":
-        wanted = gain * rho_squared
-    else:
-        return 0.0
-    return wanted
+        return constants.boost * rho_squared / OMEGA_SPEED
+    if law == "p-ants":
+        return gain * rho_squared
+    return 0.0
 
 
 def wrist_loop_gain(*, latency: float, control_period: float, timestep: float) -> float:

@@ -56,11 +56,9 @@ from coop_manip.log import (
 from coop_manip.scenario import SCHEMA, Scenario, load_scenario
 from coop_manip.scene import Scene, build_scene
 from coop_manip.sensing import (
-    ANGULAR_VELOCITY,
     CONTACT_VELOCITY,
     FORCE_SITE,
     HEADING,
-    POSITION,
     SENSOR_WIDTH,
     com_velocity,
     measurements_from,
@@ -129,12 +127,6 @@ _ANY_VALUE = frozenset(
     }
 )
 _LAWS = ("cb-ants", "p-ants", "cb-ants-com")
-
-# Sensor row layout of `SceneIndices.sensors` (see coop_manip.sensing.sense).
-# a leader's readings in its row of the sensor block
-_VX, _VY = CONTACT_VELOCITY.start, CONTACT_VELOCITY.start + 1
-_PX, _PY = POSITION.start, POSITION.start + 1
-_OMEGA, _YAW = ANGULAR_VELOCITY, HEADING
 
 
 @dataclass
