@@ -66,7 +66,7 @@ from coop_manip.sensing import (
     world_force,
 )
 from coop_manip.simulation import EXPLODED_FORCE_FACTOR, Diverged, scene_geometry, simulate
-from coop_manip.team import Team
+from coop_manip.team import Team, control_steps
 from coop_manip.trajectory import Trajectory
 
 __all__ = ["Outcome", "run_lockstep", "run_one", "structure_key", "unsupported"]
@@ -473,12 +473,7 @@ class _Group:
         log_every = [
             max(round(1.0 / (sc.log.rate * dt)), 1) for sc, dt in zip(scenarios, dts, strict=True)
         ]
-        control_every = np.array(
-            [
-                max(round(1.0 / (sc.control.rate * dt)), 1) if sc.control.rate > 0 else 1
-                for sc, dt in zip(scenarios, dts, strict=True)
-            ]
-        )
+        control_every = np.array([control_steps(sc) for sc in scenarios])
         limit = np.array(
             [
                 (EXPLODED_FORCE_FACTOR * (sc.robots.max_force + sc.object.mass * sc.sim.gravity))

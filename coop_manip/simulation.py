@@ -33,7 +33,7 @@ from coop_manip.sensing import (
     com_velocity,
     world_force,
 )
-from coop_manip.team import Team
+from coop_manip.team import Team, control_steps
 
 # A weld force this many times the largest force the physics should carry (motors plus the
 # object's weight) means the simulation has blown up.
@@ -168,9 +168,7 @@ def simulate(
         seed=scenario.seed,
     )
     dt = model.opt.timestep
-    control_every = (
-        max(round(1.0 / (scenario.control.rate * dt)), 1) if scenario.control.rate > 0 else 1
-    )
+    control_every = control_steps(scenario)
     steps = round(scenario.sim.duration / dt)
     log_every = max(round(1.0 / (scenario.log.rate * dt)), 1)
     progress_every = max(round(1.0 / dt), 1)

@@ -66,11 +66,16 @@ def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstant
     )
 
 
-def control_period(scenario: Scenario) -> float:
-    """Seconds between two controller updates (whole physics steps; control.rate 0: every
-    step)."""
+def control_steps(scenario: Scenario) -> int:
+    """Physics steps between two controller updates (control.rate 0: every step); the
+    commands are held in between."""
     dt, rate = scenario.sim.timestep, scenario.control.rate
-    return max(round(1.0 / (rate * dt)), 1) * dt if rate > 0 else dt
+    return max(round(1.0 / (rate * dt)), 1) if rate > 0 else 1
+
+
+def control_period(scenario: Scenario) -> float:
+    """Seconds between two controller updates (`control_steps` physics steps)."""
+    return control_steps(scenario) * scenario.sim.timestep
 
 
 def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, float]:
