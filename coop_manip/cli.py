@@ -51,6 +51,7 @@ from coop_manip.console import (
     EXIT_OK,
     EXIT_TERMINATED,
     PROG,
+    cannot_write_in,
     fitting_name,
 )
 from coop_manip.console import clock as _clock
@@ -237,13 +238,9 @@ def _check_disk_space(scenario: Any, directory: Path) -> None:
         existing = existing.parent  # the output folder may not exist yet
     free = shutil.disk_usage(existing).free
     if free == 0:  # a pseudo-filesystem (/proc, /sys) has no free space to speak of: try it
-        import tempfile
-
-        try:
-            with tempfile.NamedTemporaryFile(dir=existing, prefix=".probe."):
-                pass
-        except OSError as exc:
-            raise BadInput(f"cannot write in {existing}: {_os_reason(exc)}") from None
+        refused = cannot_write_in(existing)
+        if refused is not None:
+            raise BadInput(f"cannot write in {existing}: {_os_reason(refused)}")
     if needed > free:
         raise BadInput(
             f"the log would need about {needed / 1e9:.3g} GB ({ticks} ticks x "

@@ -53,3 +53,16 @@ def fitting_name(name: str, extra: str, *, before: str = "") -> str:
     room = NAME_MAX - len((before + tag + extra).encode())
     short = name.encode()[:room].decode(errors="ignore")
     return before + short + tag + extra
+
+
+def cannot_write_in(directory: object) -> OSError | None:
+    """The error creating a file in `directory` raises, or None when it can: tried, not
+    guessed from permission bits or free space (root may write nowhere in /proc, which
+    reports 0 bytes free)."""
+    import tempfile
+
+    try:
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".probe."):
+            return None
+    except OSError as error:
+        return error

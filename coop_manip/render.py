@@ -56,6 +56,7 @@ from coop_manip.console import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     PROG,
+    cannot_write_in,
     fitting_name,
 )
 from coop_manip.console import describe as _describe
@@ -905,16 +906,12 @@ def _check_writable(directory: Path) -> None:
     """A RenderInputError unless a file can be created in `directory` (or in the nearest of
     its parents that exists, where the render would create it): tried, not guessed from
     permission bits (root may write nowhere in /proc)."""
-    import tempfile
-
     existing = directory
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent
-    try:
-        with tempfile.NamedTemporaryFile(dir=existing, prefix=".probe."):
-            pass
-    except OSError as exc:
-        raise RenderInputError(f"cannot write in {existing}: {exc.strerror or exc}") from None
+    refused = cannot_write_in(existing)
+    if refused is not None:
+        raise RenderInputError(f"cannot write in {existing}: {refused.strerror or refused}")
 
 
 class _Progress:
