@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from coop_manip.log import Log
+from coop_manip.scenario import SCHEMA
 
 PATHS = ("line", "circle", "square")
 SHAPES = ("rectangle", "disc", "piano", "l-shape")
@@ -73,10 +74,11 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     # From rest the leader alone breaks the object away (a rigid object held by static
     # friction passes no tug to the followers until it moves): it needs mu_k*M*g along any
     # one motor axis. A stronger leader, not a different law: the others keep 100 N.
-    force_limit = max(100.0, 1.5 * 0.59 * mass * 9.81)
+    friction = SCHEMA["object.mu_k"].default * mass * SCHEMA["sim.gravity"].default
+    force_limit = max(SCHEMA["robots.max_force"].default, 1.5 * friction)
     # and it alone holds the yaw (T_1, Assumption 2) against the grip's and the corners'
     # torques, which grow with the friction times the object's size.
-    torque_limit = max(20.0, 0.1 * 0.59 * mass * 9.81 * extent)
+    torque_limit = max(SCHEMA["robots.max_torque"].default, 0.1 * friction * extent)
     overrides = [
         f"robots.count={count}",
         f"robots.radius={radius:.6g}",
