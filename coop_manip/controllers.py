@@ -372,6 +372,7 @@ class Leader:
         self.max_torque = max_torque
         self.timestep = timestep
         self.integral = (0.0, 0.0)
+        self._ahead: tuple[float, tuple[float, float, float, float]] = (math.nan, ())
         self.mass = mass
         self.count = count
         self.moment_limit = min(MOMENT_SHARE * max_torque, MOMENT_BASE * base_inertia / timestep**2)
@@ -404,7 +405,8 @@ class Leader:
         vx, vy = contact_velocity
         cx, cy = position[0] - rx, position[1] - ry  # estimated centre
         cvx, cvy = vx + angular_velocity * ry, vy - angular_velocity * rx  # v_1 - omega x r_1
-        px, py, pvx, pvy = self.trajectory.reference_xy(t)
+        ahead = self._ahead  # the feedforward's look-ahead of the last step is this step's
+        px, py, pvx, pvy = ahead[1] if ahead[0] == t else self.trajectory.reference_xy(t)
         dx = pvx + self.position_gain * (px - cx)  # desired velocity v_d
         dy = pvy + self.position_gain * (py - cy)
         limit = self.max_force
@@ -471,7 +473,9 @@ class Leader:
         v_ref: its share b = mu_k*M*g/N while the object moves, and what the followers'
         ramp below speed_epsilon leaves (all of mu_k*M*g at rest, where they push nothing:
         the leader breaks the object away). `speed` is the centre's estimated speed."""
-        _, _, qvx, qvy = self.trajectory.reference_xy(t + self.timestep)
+        following = t + self.timestep
+        self._ahead = (following, self.trajectory.reference_xy(following))
+        qvx, qvy = self._ahead[1][2:]
         inertia = self.mass / self.timestep
         fx += inertia * (qvx - pvx)
         fy += inertia * (qvy - pvy)
