@@ -1,23 +1,23 @@
-"""Closed-loop cost per physics step against bare mj_step on the same compiled model.
+"""Closed-loop cost per physics step against `mujoco.rollout` on the same compiled model.
 
     python tools/bench.py                      # N = 4, 16, 64
     python tools/bench.py --counts 4,1000 --duration 4 --markdown    # the README's table
     python tools/bench.py --counts 1000 --set object.skid_spacing=1.0  # any scenario override
 
 For each robot count it builds the CB-ANTS scene once (a piano large enough for the team
-beyond 16 robots), then in this one process times:
-  bare      mj_step alone on that model, replaying the motor commands that the closed loop
-            produced (recorded in an untimed run first), so that the physics does the same
-            work as in the loop (the object slides, the same contacts); the replay's only
-            extra is one `data.ctrl[:] = u` per step;
+beyond 16 robots), records the closed loop's motor commands in an untimed run, then in this
+one process times:
+  rollout   bare physics: `mujoco.rollout` from the same initial state with those per-step
+            controls, MuJoCo stepping with no Python, so that the physics does the same work
+            as in the loop (the object slides, the same contacts); the ratios are to it;
+  mj_step   the same replay as a Python loop of `data.ctrl[:] = u; mj_step`;
   loop      the full loop (sense -> control -> actuate -> mj_step), no log;
   log 50    the same with the MCAP log at the default rate (50 Hz), Foxglove channels on;
   log 100   the same at 100 Hz.
-It prints microseconds per step, the ratios to bare, what the 100 Hz log adds to the loop, the
-real-time factor (simulated time / wall time, 2 ms step) and the scene build time. Machines
-are noisy: the four are timed in turn, --repeats rounds, and each figure is the best of its
-rounds. Not a test: nothing is asserted.
-"""
+It prints microseconds per step, the ratios to rollout, what the 100 Hz log adds to the loop,
+the real-time factor (simulated time / wall time, 2 ms step) and the scene build time.
+Machines are noisy: the five are timed in turn, --repeats rounds, and each figure is the best
+of its rounds. Not a test: nothing is asserted."""
 
 from __future__ import annotations
 
@@ -64,6 +64,21 @@ def bare_step_seconds(model: mujoco.MjModel, reset, controls: np.ndarray) -> flo
     return (time.perf_counter() - start) / len(controls)
 
 
+def rollout_step_seconds(model: mujoco.MjModel, reset, controls: np.ndarray) -> float:
+    """MuJoCo stepping with no Python: `mujoco.rollout` from the loop's initial state with
+    the loop's own per-step controls."""
+    import mujoco.rollout
+
+    data = mujoco.MjData(model)
+    reset(data)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    start = time.perf_counter()
+    mujoco.rollout.rollout(model, data, state[None], controls[None])
+    return (time.perf_counter() - start) / len(controls)
+
+
 def loop_step_seconds(scenario, scene, steps: int, out: Path | None) -> float:
     result = simulate(scenario, scene=scene, out=out, analyse=False)
     return result.wall_time / steps
@@ -89,11 +104,11 @@ def main() -> None:
         )
         print()
         print(
-            "| N | build (s) | bare mj_step (us) | loop (us) | loop / bare | loop + log 50 Hz "
-            "/ bare | loop + log 100 Hz / bare | 100 Hz log adds | real time, bare | "
-            "real time, loop + log 50 Hz |"
+            "| N | build (s) | rollout (us) | Python mj_step loop (us) | loop (us) | "
+            "loop / rollout | loop + log 50 Hz / rollout | loop + log 100 Hz / rollout | "
+            "100 Hz log adds | real time, rollout | real time, loop + log 50 Hz |"
         )
-        print("|---|---|---|---|---|---|---|---|---|---|", flush=True)
+        print("|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.mcap"
         for count in (int(c) for c in args.counts.split(",")):
@@ -107,32 +122,34 @@ def main() -> None:
             build = time.perf_counter() - started
             steps = round(scenario.sim.duration / scenario.sim.timestep)
             controls = recorded_controls(scenario, scene)
-            best = dict.fromkeys(("bare", "loop", "log50", "log100"), float("inf"))
+            best = dict.fromkeys(("rollout", "bare", "loop", "log50", "log100"), float("inf"))
             for _ in range(args.repeats):
                 timings = {
+                    "rollout": rollout_step_seconds(scene.model, scene.reset, controls),
                     "bare": bare_step_seconds(scene.model, scene.reset, controls),
                     "loop": loop_step_seconds(scenario, scene, steps, None),
                     "log50": loop_step_seconds(scenario, scene, steps, out),
                     "log100": loop_step_seconds(fast_log, scene, steps, out),
                 }
                 best = {key: min(best[key], value) for key, value in timings.items()}
-            bare, loop = best["bare"], best["loop"]
+            base, loop = best["rollout"], best["loop"]
             adds = best["log100"] / loop - 1.0
             dt = scenario.sim.timestep
             if args.markdown:
                 print(
-                    f"| {count} | {build:.3f} | {bare * 1e6:.1f} | {loop * 1e6:.1f} | "
-                    f"{loop / bare:.2f}x | {best['log50'] / bare:.2f}x | "
-                    f"{best['log100'] / bare:.2f}x | {adds:+.0%} | {dt / bare:.2f}x | "
+                    f"| {count} | {build:.3f} | {base * 1e6:.1f} | {best['bare'] * 1e6:.1f} | "
+                    f"{loop * 1e6:.1f} | {loop / base:.2f}x | {best['log50'] / base:.2f}x | "
+                    f"{best['log100'] / base:.2f}x | {adds:+.0%} | {dt / base:.2f}x | "
                     f"{dt / best['log50']:.2f}x |",
                     flush=True,
                 )
             else:
                 print(
-                    f"N={count:5d}  build {build:6.3f} s  bare {bare * 1e6:8.1f} us  "
-                    f"loop {loop / bare:5.2f}x  log50 {best['log50'] / bare:5.2f}x  "
-                    f"log100 {best['log100'] / bare:5.2f}x (adds {adds:+.1%})  "
-                    f"real time {dt / bare:5.2f}x bare, {dt / best['log50']:5.2f}x log50",
+                    f"N={count:5d}  build {build:6.3f} s  rollout {base * 1e6:8.1f} us  "
+                    f"python mj_step {best['bare'] / base:5.2f}x  loop {loop / base:5.2f}x  "
+                    f"log50 {best['log50'] / base:5.2f}x  log100 {best['log100'] / base:5.2f}x "
+                    f"(adds {adds:+.1%})  real time {dt / base:5.2f}x rollout, "
+                    f"{dt / best['log50']:5.2f}x log50",
                     flush=True,
                 )
 
