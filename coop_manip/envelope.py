@@ -12,6 +12,8 @@ grows, r = min(0.1, 0.6/sqrt(N)) m, and their mass follows their size (`robots.m
 "auto"`). From rest the leader alone breaks the object away, so its force limit is
 raised to 1.5 mu_k*M*g where 100 N would not do; it alone holds the yaw, so its torque
 limit is raised to 0.1 mu_k*M*g times the object's length where 20 N m would not do.
+A P-ANTS cell keeps the default K where the bound (N-1)K < mu_v allows it, and scales it
+down beyond (`p_ants_gain`).
 `tools/envelope.py` runs the grid and prints the table; tests/test_envelope.py asserts the
 targets on the small cells.
 """
@@ -49,6 +51,16 @@ _DEFAULT_MASS = 2.0  # kg
 def robot_radius(count: int) -> float:
     """The robots' radius in a cell of `count` robots, m."""
     return min(0.1, 0.6 / math.sqrt(count))
+
+
+def p_ants_gain(count: int) -> float:
+    """K of a P-ANTS cell: the scenario's default where it meets the bound (N-1)K < mu_v
+    (N <= 5 at K = 4, mu_v = 20), else mu_v/(2(N-1)): the team then doubles the leader's push
+    (mu_v/(mu_v-(N-1)K) = 2) for any larger N."""
+    gain, mu_v = SCHEMA["followers.gain"].default, SCHEMA["object.mu_v"].default
+    if (count - 1) * gain < mu_v:
+        return gain
+    return mu_v / (2.0 * (count - 1))
 
 
 def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants") -> list[str]:
@@ -92,6 +104,8 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
         f"sim.duration={DURATIONS[path]:g}",
         "log.foxglove=false",
     ]
+    if scheme == "p-ants":
+        overrides.append(f"followers.gain={p_ants_gain(count):.9g}")
     if path == "circle":
         overrides.append("leader.trajectory=circle")
     elif path == "square":

@@ -154,6 +154,8 @@ def build_scene(scenario: Scenario) -> Scene:
             seed=scenario.seed,
             attempt=attempt,
             points=np.array(robots.points),
+            radius=robots.radius,
+            offset=robots.radius + GAP,
         )
         bases = contact_points + normals * (robots.radius + GAP)
         if shapes.overlaps(bases, robots.radius, outline) is None:

@@ -231,19 +231,33 @@ def point_in_polygon(points: np.ndarray, outline: np.ndarray) -> np.ndarray:
 
 
 def perimeter_points(
-    outline: np.ndarray, count: int, *, centrosymmetric: bool, start: float = 0.0
+    outline: np.ndarray,
+    count: int,
+    *,
+    centrosymmetric: bool,
+    start: float = 0.0,
+    radius: float = 0.0,
+    offset: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """`count` points equally spaced by arc length along the outline, and outward normals.
 
     `start` is the arc-length fraction of the first point, measured from the point of the
-    outline straight ahead (+x) of the centroid. With `centrosymmetric=True` the points come
+    outline straight ahead (+x) of the centroid. Given a base `radius` and its `offset` out
+    from the outline, where bases so placed would overlap, the arc near each concave corner
+    where such a base cannot fit is left out (`corner_keep_out`) and the points are spaced
+    along the rest. With
+    `centrosymmetric=True` the points come
     in opposite pairs (point k and point k + count/2 are half the perimeter apart), which on a
     centrosymmetric outline satisfies Assumption 3, sum(r_i) = 0, exactly; a ValueError says
     when that cannot hold (odd count on a non-disc, or an outline that is not centrosymmetric).
     """
     if count < 1:
         raise ValueError("count must be >= 1")
-    points, normals = _points_at(outline, start + np.arange(count) / count)
+    fractions = start + np.arange(count) / count
+    points, normals = _points_at(outline, fractions)
+    if radius > 0.0 and overlaps(points + offset * normals, radius, outline) is not None:
+        keep_out = corner_keep_out(outline, radius, offset)
+        points, normals = _points_at(outline, fractions, keep_out)
     if centrosymmetric:
         imbalance = np.linalg.norm(points.sum(axis=0))
         scale = np.max(np.linalg.norm(outline, axis=1))
@@ -265,11 +279,15 @@ def attachment_points(
     seed: int = 0,
     attempt: int = 0,
     points: np.ndarray | None = None,
+    radius: float = 0.0,
+    offset: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Attachment points r_i (count, 2) on the perimeter and their outward normals.
 
     `centrosymmetric` and `uniform` space the points equally by arc length (a disc uses its
-    exact circle: angles 2*pi*k/N, so sum r_i = 0 for every N); `random` draws arc lengths
+    exact circle: angles 2*pi*k/N, so sum r_i = 0 for every N; where bases of `radius` set
+    `offset` out would overlap, they skip the concave corners, see
+    `perimeter_points`); `random` draws arc lengths
     uniformly (seeded; `attempt` draws another layout from the same seed); `explicit` moves
     each of `points` to the nearest perimeter point
     (a ValueError if one is more than 1 cm off the outline).
@@ -279,7 +297,13 @@ def attachment_points(
             angle = 2.0 * np.pi * np.arange(count) / count
             normals = np.column_stack([np.cos(angle), np.sin(angle)])
             return size[0] * normals, normals
-        return perimeter_points(outline, count, centrosymmetric=placement == "centrosymmetric")
+        return perimeter_points(
+            outline,
+            count,
+            centrosymmetric=placement == "centrosymmetric",
+            radius=radius,
+            offset=offset,
+        )
     if placement == "random":
         rng = np.random.default_rng([seed, 2, attempt])
         fractions = np.sort(rng.uniform(0.0, 1.0, count))
@@ -291,15 +315,70 @@ def attachment_points(
     raise ValueError(f"unknown placement {placement!r}")
 
 
-def _points_at(outline: np.ndarray, fractions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def corner_keep_out(outline: np.ndarray, radius: float, offset: float) -> np.ndarray:
+    """Arc length (K,) to leave free on each side of each vertex of a counter-clockwise
+    outline for bases of `radius` whose centres sit `offset` out from it: 0 at a convex
+    vertex; at a concave one, whose notch opens by phi < pi, a base clears the notch's
+    bisector (and so the object and the bases on the other edge) only from
+    (radius + offset cos(phi/2)) / sin(phi/2) along its edge."""
+    incoming = outline - np.roll(outline, 1, axis=0)
+    outgoing = np.roll(outline, -1, axis=0) - outline
+    cross = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
+    dot = np.einsum("ij,ij->i", incoming, outgoing)
+    turn = np.arctan2(cross, dot)  # the exterior angle, negative at a concave vertex
+    opening = np.pi - np.abs(turn)  # phi at a concave vertex
+    with np.errstate(divide="ignore"):
+        keep = (radius + offset * np.cos(opening / 2.0)) / np.sin(opening / 2.0)
+    return np.where(turn < -1e-9, keep, 0.0)
+
+
+def _free_arc(
+    fractions: np.ndarray, perimeter: float, vertex_arc: np.ndarray, keep_out: np.ndarray
+) -> np.ndarray:
+    """Arc lengths (from the +x point) of `fractions` of the perimeter that is left once
+    keep_out[k] on each side of vertex k (at arc length vertex_arc[k]) is taken out."""
+    cuts = []
+    for centre, half in zip(vertex_arc.tolist(), keep_out.tolist(), strict=True):
+        if half <= 0.0:
+            continue
+        low, length = (centre - half) % perimeter, min(2.0 * half, perimeter)
+        cuts += [(low, min(low + length, perimeter))]
+        if low + length > perimeter:
+            cuts += [(0.0, low + length - perimeter)]
+    free, at = [], 0.0
+    for low, high in sorted(cuts):
+        if low > at:
+            free.append((at, low))
+        at = max(at, high)
+    if at < perimeter:
+        free.append((at, perimeter))
+    if not free:
+        raise ValueError("no room for robots: the concave corners leave none of the outline")
+    starts = np.array([low for low, _ in free])
+    lengths = np.array([high - low for low, high in free])
+    before = np.concatenate([[0.0], np.cumsum(lengths)])
+    u = (fractions % 1.0) * before[-1]
+    piece = np.clip(np.searchsorted(before, u, side="right") - 1, 0, len(free) - 1)
+    return starts[piece] + (u - before[piece])
+
+
+def _points_at(
+    outline: np.ndarray, fractions: np.ndarray, keep_out: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Points at the given arc-length fractions (from the +x point) and outward normals
-    (outward for counter-clockwise outlines)."""
+    (outward for counter-clockwise outlines); with `keep_out` (`corner_keep_out`), fractions
+    of the outline left free of those arcs."""
     edges = np.roll(outline, -1, axis=0) - outline
     lengths = np.linalg.norm(edges, axis=1)
     cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
     perimeter = cumulative[-1]
     origin = _arc_length_ahead(outline, edges, cumulative)
-    s = ((origin / perimeter + fractions) % 1.0) * perimeter
+    if keep_out is not None and np.any(keep_out > 0.0):
+        vertex_arc = (cumulative[:-1] - origin) % perimeter
+        ahead = _free_arc(np.asarray(fractions, dtype=float), perimeter, vertex_arc, keep_out)
+        s = (origin + ahead) % perimeter
+    else:
+        s = ((origin / perimeter + fractions) % 1.0) * perimeter
     edge = np.clip(np.searchsorted(cumulative, s, side="right") - 1, 0, len(outline) - 1)
     local = (s - cumulative[edge]) / lengths[edge]
     points = outline[edge] + local[:, None] * edges[edge]

@@ -48,6 +48,40 @@ def test_uniform_points_are_equally_spaced_along_the_perimeter() -> None:
     assert np.all(np.einsum("ij,ij->i", points, normals) > 0)  # outward
 
 
+def test_concave_corner_keep_out_is_where_a_base_clears_the_notch() -> None:
+    # The L's inner corner is a right-angled notch: a base of radius r whose centre sits h
+    # out from its edge clears the bisector, and so the bases on the other edge, from
+    # sqrt(2) r + h along the edge; convex corners keep nothing out.
+    l_shape = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)
+    keep = shapes.corner_keep_out(l_shape, 0.1, 0.12)
+    np.testing.assert_allclose(keep, [0, 0, 0, math.sqrt(2) * 0.1 + 0.12, 0, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("count", [20, 50, 100])
+def test_uniform_placement_skips_the_inner_corner_when_bases_would_overlap(count) -> None:
+    # Equal arc-length spacing puts a base in the L's notch; the placement then leaves the
+    # corner's keep-out free and spaces the robots along the rest, none overlapping.
+    radius = 0.6 / math.sqrt(count)
+    outline = shapes.shape_outline("l-shape", (1.0, 0.8))
+    perimeter = np.linalg.norm(np.roll(outline, -1, axis=0) - outline, axis=1).sum()
+    outline = outline * max(1.0, count * 4.2 * radius / perimeter)  # 4.2 radii of rim each
+    offset = radius + 0.02
+    plain, plain_normals = shapes.perimeter_points(outline, count, centrosymmetric=False)
+    assert shapes.overlaps(plain + offset * plain_normals, radius, outline) is not None
+    points, normals = shapes.perimeter_points(
+        outline, count, centrosymmetric=False, radius=radius, offset=offset
+    )
+    assert shapes.overlaps(points + offset * normals, radius, outline) is None
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
+
+
+def test_an_outline_left_no_room_by_its_corners_is_refused() -> None:
+    notch = np.array([[0, 0], [1, 0], [1, 1], [0.99, 0.02], [0, 1]], dtype=float)  # a sliver
+    keep = shapes.corner_keep_out(notch, 5.0, 5.0)
+    with pytest.raises(ValueError, match="no room for robots"):
+        shapes._points_at(notch, np.arange(4) / 4, keep)
+
+
 def test_triangulation_of_a_concave_outline() -> None:
     l_shape = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)
     tris = triangulate(l_shape).tolist()
