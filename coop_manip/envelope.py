@@ -44,6 +44,17 @@ _DEFAULT_SIZE = {
 }
 # Rim length per robot, in robot radii: the L's inner corner needs more room.
 _SPACING = {"rectangle": 2.6, "disc": 2.6, "piano": 2.6, "l-shape": 4.2}
+# The scale issue's targets, after SETTLE (envelope_figures' names): m, relative, degrees.
+TARGETS = {
+    "tracking_rmse": 0.03,  # 0.05 at N = 1000 (LARGE_TEAM_RMSE)
+    "share_error": 0.03,
+    "yaw_drift_deg": 2.0,
+    "internal_force": 0.05,
+    "final_error": 0.02,
+    "rest_after_s": 3.0,
+    "amplification_error": 0.03,  # P-ANTS, magnitude
+}
+LARGE_TEAM, LARGE_TEAM_RMSE = 1000, 0.05
 _DEFAULT_AREA = 0.6  # m^2, the default slab's
 _DEFAULT_MASS = 2.0  # kg
 
@@ -161,6 +172,19 @@ def steady_mask(log: Log) -> np.ndarray:
         start = t[i] if start is None else start
         since[i] = t[i] - start
     return (t >= SETTLE) & (since >= STEADY)
+
+
+def missed_targets(figures: dict[str, float], count: int) -> dict[str, float]:
+    """The figures of a cell of `count` robots that miss their TARGETS (NaN: not measured,
+    not a miss; inf or a diverged run's missing figures are misses)."""
+    targets = dict(TARGETS)
+    if count >= LARGE_TEAM:
+        targets["tracking_rmse"] = LARGE_TEAM_RMSE
+    return {
+        name: figures[name]
+        for name, target in targets.items()
+        if name in figures and not math.isnan(figures[name]) and not abs(figures[name]) <= target
+    }
 
 
 def envelope_figures(log: Log) -> dict[str, float]:

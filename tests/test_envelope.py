@@ -19,19 +19,11 @@ import math
 
 import pytest
 
-from coop_manip.envelope import cell_overrides, envelope_figures
+from coop_manip.envelope import TARGETS, cell_overrides, envelope_figures, missed_targets
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
 from coop_manip.simulation import simulate
 
-TARGETS = {
-    "tracking_rmse": 0.03,
-    "share_error": 0.03,
-    "yaw_drift_deg": 2.0,
-    "internal_force": 0.05,
-    "final_error": 0.02,
-    "rest_after_s": 3.0,
-}
 # Cells that miss a target today, with the measured miss: none (tools/envelope.py).
 MISSES: dict[tuple[int, str], str] = {}
 
@@ -51,21 +43,33 @@ def test_cell_meets_the_targets(count: int, path: str, tmp_path) -> None:
     out = tmp_path / "cell.mcap"
     simulate(scenario, out=out, analyse=False)
     figures = envelope_figures(read_log(out))
-    missed = {
-        name: round(figures[name], 4)
-        for name, target in TARGETS.items()
-        if name in figures and not figures[name] <= target
-    }
+    missed = missed_targets(figures, count)
     assert not missed, f"missed targets {TARGETS}: {missed}"
     assert all(math.isfinite(figures[k]) for k in ("share_error", "internal_force"))
 
 
-@pytest.mark.parametrize("path", ["line", "circle", "square"])
-def test_p_ants_cell_amplifies_along_the_motion(path: str, tmp_path) -> None:
-    """P-ANTS, N = 4 ((N-1)K = 12 < mu_v = 20): the team's force along the motion on steady
-    legs is mu_v/(mu_v-(N-1)K) = 2.5 times the leader's, within 3 %, on every path; the path
-    and the yaw are held as for CB-ANTS."""
-    scenario = load_scenario("p-ants", cell_overrides(4, "rectangle", path, scheme="p-ants"))
+@pytest.mark.parametrize("path", ["line", "circle"])
+def test_l_shape_cell_of_20_meets_the_targets(path: str, tmp_path) -> None:
+    """20 robots around the L: equal spacing would put a base in the inner corner's notch,
+    so the placement skips the corner (shapes.corner_keep_out); the team then meets every
+    target although sum r_i != 0 on this outline."""
+    scenario = load_scenario("cb-ants", cell_overrides(20, "l-shape", path))
+    out = tmp_path / "cell.mcap"
+    simulate(scenario, out=out, analyse=False)
+    figures = envelope_figures(read_log(out))
+    assert not missed_targets(figures, 20), figures
+
+
+@pytest.mark.parametrize(
+    ("count", "path"), [(4, "line"), (4, "circle"), (4, "square"), (20, "line"), (20, "square")]
+)
+def test_p_ants_cell_amplifies_along_the_motion(count: int, path: str, tmp_path) -> None:
+    """P-ANTS: the team's force along the motion on steady legs is mu_v/(mu_v-(N-1)K) times
+    the leader's, within 3 %: 2.5 at N = 4 (K = 4, (N-1)K = 12 < mu_v = 20), 2 at N = 20
+    (the cell scales K to mu_v/(2(N-1)), `p_ants_gain`); the path and the yaw are held as
+    for CB-ANTS."""
+    overrides = cell_overrides(count, "rectangle", path, scheme="p-ants")
+    scenario = load_scenario("p-ants", overrides)
     out = tmp_path / "cell.mcap"
     simulate(scenario, out=out, analyse=False)
     figures = envelope_figures(read_log(out))

@@ -6,7 +6,9 @@
 
 Each cell (`coop_manip.envelope.cell_overrides`) runs the `cb-ants` scenario (and `p-ants`
 with --schemes) at the default 2 ms step and prints the figures of
-`coop_manip.envelope.envelope_figures` with the wall time, then the worst cell of each figure.
+`coop_manip.envelope.envelope_figures` with the wall time, then the worst cell of each figure,
+then one summary table per scheme (N x shape rows, a column per path) whose cells say `met`
+or which targets (`coop_manip.envelope.TARGETS`) they missed and by how much.
 Cells run in --workers processes. Not a test: nothing is asserted (tests/test_envelope.py
 asserts the targets on the small cells).
 """
@@ -22,7 +24,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from coop_manip.envelope import PATHS, SHAPES, cell_overrides, envelope_figures
+from coop_manip.envelope import PATHS, SHAPES, cell_overrides, envelope_figures, missed_targets
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene
@@ -60,6 +62,33 @@ def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]]) -> dict:
         log = read_log(out)
         figures = envelope_figures(log)
     return {"cell": cell, "status": status, "wall": wall, **figures}
+
+
+SHORT = {
+    "tracking_rmse": ("RMSE", 100.0, "{:.2f} cm"),
+    "share_error": ("share", 100.0, "{:.2f} %"),
+    "yaw_drift_deg": ("yaw", 1.0, "{:.2f} deg"),
+    "internal_force": ("internal", 100.0, "{:.2f} %"),
+    "final_error": ("stop", 100.0, "{:.2f} cm"),
+    "rest_after_s": ("at rest after", 1.0, "{:.2f} s"),
+    "amplification_error": ("amplification", 100.0, "{:+.2f} %"),
+}
+
+
+def verdict(row: dict) -> str:
+    """`met`, or what the cell missed (a summary table's cell)."""
+    if row["status"].startswith("refused"):
+        return "refused (layout)"
+    if row["status"] != "ok":
+        return row["status"]
+    missed = missed_targets(row, row["cell"][1])
+    if not missed:
+        return "met"
+    parts = []
+    for key, value in missed.items():
+        label, scale, fmt = SHORT[key]
+        parts.append(f"{label} {fmt.format(value * scale) if math.isfinite(value) else 'inf'}")
+    return ", ".join(parts)
 
 
 def main() -> None:
@@ -103,6 +132,16 @@ def main() -> None:
             scheme, count, shape, path, _ = worst["cell"]
             value = fmt.format(worst[key] * scale) if math.isfinite(worst[key]) else "inf"
             print(f"worst {label}: {value} ({scheme}, N = {count}, {shape}, {path})")
+    for scheme in dict.fromkeys(r["cell"][0] for r in rows):
+        table = {(r["cell"][1], r["cell"][2], r["cell"][3]): verdict(r) for r in rows}
+        paths = list(dict.fromkeys(r["cell"][3] for r in rows if r["cell"][0] == scheme))
+        print(f"\n{scheme}:\n\n| N | shape | " + " | ".join(paths) + " |")
+        print("|---|---|" + "---|" * len(paths))
+        for count, shape in dict.fromkeys(
+            (r["cell"][1], r["cell"][2]) for r in rows if r["cell"][0] == scheme
+        ):
+            cells_text = [table.get((count, shape, path), "") for path in paths]
+            print(f"| {count} | {shape} | " + " | ".join(cells_text) + " |")
 
 
 if __name__ == "__main__":

@@ -19,8 +19,11 @@ correction: (M + N m) s^3 + K_p s^2 + (K_p k + K_i) s + K_i k = 0 (M the object,
 K_p = leader.gain, K_i = leader.integral_gain, k = leader.position_gain). A wrist sensor reads
 the command minus the robot's own m*a, so the force error decays with the slowest oscillatory
 root. A second series scales K_p and K_i with the team mass (equal to the stock gains at
-N = 4), which should make the rate independent of N. Prints a Markdown table, writes
-docs/images/report_convergence.png. About 1 min on 2 cores (--quick: N = 2 and 8, shorter).
+N = 4), which should make the rate independent of N. Then "at scale": today's defaults on
+the envelope's rectangle-on-a-line cells (`coop_manip.envelope.cell_overrides`: the object
+grows so that N robots fit, the robots shrink) for N = 2 to 1000. Prints two Markdown
+tables, writes docs/images/report_convergence.png. About 3 min on 2 cores (--quick: N = 2
+and 8, shorter).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ DURATION = 60.0  # s, stock gains
 SCALED_DURATION = 30.0  # s, gains scaled with the team mass
 REFERENCE_N = 4  # the scaled gains equal the stock ones here
 BEYOND = 28  # an extra team past the stock loop's stability limit (Routh), full runs only
+SCALE_COUNTS = (2, 4, 8, 20, 50, 100, 1000)  # the envelope's counts
 
 
 # The first release: fixed gains, the law's force straight to the motors, 3 kg robots.
@@ -100,6 +104,11 @@ def main(argv=None) -> int:
             f"sim.duration={scaled_duration:g}",
         )
         jobs.append(Job(("scaled", n), "cb-ants", (*stock, *scaled)))
+    from coop_manip.envelope import cell_overrides, robot_radius
+
+    scale_counts = (2, 8) if args.quick else SCALE_COUNTS
+    for n in scale_counts:
+        jobs.append(Job(("scale", n), "cb-ants", tuple(cell_overrides(n, "rectangle", "line"))))
     runs = run_jobs(jobs, workers=args.workers, label="convergence")
 
     rows, series = [], {"stock": [], "scaled": [], "pair": [], "real": [], "pair_scaled": []}
@@ -167,6 +176,41 @@ def main(argv=None) -> int:
         f"\nStock gains: the linearised speed loop is stable only for M + N m < "
         f"K_p (K_p k + K_i) / (K_i k), i.e. N < {limit:.1f} (Routh); a predicted rate <= 0 "
         "means it is not."
+    )
+
+    print(
+        "\nAt scale: today's defaults on the envelope's rectangle-on-a-line cells (the object "
+        "grows so that N robots fit, its mass with its area; robots of radius "
+        "min(0.1, 0.6/sqrt(N)) m, their mass with their size), 20 s at 0.2 m/s.\n"
+    )
+    scale_rows = []
+    for n in scale_counts:
+        metrics = runs[("scale", n)].metrics
+        overrides = dict(o.split("=", 1) for o in cell_overrides(n, "rectangle", "line"))
+        scale_rows.append(
+            [
+                n,
+                f"{float(overrides['object.mass']):.4g}",
+                f"{100 * robot_radius(n):.3g}",
+                metrics.get("consensus_time"),
+                f"{100 * metrics['consensus_error_final']:.2f} %",
+                f"{100 * metrics['speed_error']:+.3f} %",
+                f"{100 * metrics['settled_rmse']:.2f}" if "settled_rmse" in metrics else None,
+            ]
+        )
+    print(
+        markdown_table(
+            [
+                "N",
+                "object mass (kg)",
+                "robot radius (cm)",
+                "consensus_time (s)",
+                "final error",
+                "speed error",
+                "settled RMSE (cm)",
+            ],
+            scale_rows,
+        )
     )
 
     plt = pyplot()
