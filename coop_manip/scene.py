@@ -24,7 +24,9 @@ import numpy as np
 from coop_manip import shapes
 from coop_manip.scenario import Scenario
 
-MODELS = Path(__file__).resolve().parent.parent / "models"
+# models/ ships in the wheel as coop_manip/models; a checkout keeps it beside the package.
+_PACKAGE = Path(__file__).resolve().parent
+MODELS = _PACKAGE / "models" if (_PACKAGE / "models").is_dir() else _PACKAGE.parent / "models"
 SCENE_FILES = {
     "floor": MODELS / "cb_ants" / "scene.xml",
     "platform": MODELS / "p_ants" / "scene.xml",
