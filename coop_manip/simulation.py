@@ -4,10 +4,10 @@
     result = simulate(scenario, out="runs/cb-ants.mcap")
     result.metrics["follower_force_error"]       # see coop_manip.analysis
 
-Each physics step the loop reads every robot's own sensors (`sensing.sense`), computes the
-leader's command from its measurements and the followers' commands from theirs
-(`controllers`), writes the commands to the motors and steps MuJoCo; every 1/log.rate seconds
-it records one tick, and hands the recorded ticks to the MCAP log (`log.LogWriter`) a block
+Each physics step the loop (`episode.Episode`: the same steps as every other front end)
+reads every robot's own sensors (`sensing`), computes the leader's command from its
+measurements and the followers' commands from theirs (`team`, `controllers`), writes the
+commands to the motors and steps MuJoCo; every 1/log.rate seconds `simulate` records one tick, and hands the recorded ticks to the MCAP log (`log.LogWriter`) a block
 at a time. The log is always finished, also on an error or Ctrl-C, and the result's metrics
 are computed from the log (`analysis`).
 """
@@ -19,94 +19,27 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from coop_manip import analysis
+from coop_manip.episode import (  # noqa: F401 - re-exported: the loop's public names
+    EXPLODED_FORCE_FACTOR,
+    Diverged,
+    Episode,
+    Interrupted,
+    StopRequest,
+    actuate,
+    bound_warnings,
+)
 from coop_manip.log import LogWriter, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
-from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
+from coop_manip.scene import Scene
 from coop_manip.sensing import (
-    SensorPipeline,
     SensorReader,
     StateReader,
-    com_velocity,
     world_force,
 )
-from coop_manip.team import Team, control_steps
-
-# A weld force this many times the largest force the physics should carry (motors plus the
-# object's weight) means the simulation has blown up.
-EXPLODED_FORCE_FACTOR = 1000.0
-
-
-class Interrupted(KeyboardInterrupt):
-    """The run was asked to stop (a signal); it stopped between two steps, log finished."""
-
-    def __init__(self, signal_number: int) -> None:
-        super().__init__(signal_number)
-        self.signal_number = signal_number
-
-
-class StopRequest:
-    """Set by a signal handler, checked by the loop once per step: the run then stops at a
-    step boundary, never in the middle of writing the log."""
-
-    def __init__(self) -> None:
-        self.signal_number = 0
-
-    def __call__(self, signal_number: int, frame: object = None) -> None:
-        self.signal_number = signal_number
-
-
-class Diverged(RuntimeError):
-    """The simulation blew up: non-finite state, a MuJoCo reset, or exploding weld forces."""
-
-    def __init__(self, t: float, cause: str) -> None:
-        super().__init__(f"simulation diverged at t={t:.4f} s: {cause}")
-        self.t = t
-        self.cause = cause
-
-
-def bound_warnings(scenario: Scenario) -> list[str]:
-    """Stated bounds the configuration breaks, one sentence each (empty when none).
-
-    - Theorem 1 holds for a time step 0 < dt < N*|v|/(mu_k*g) (CB-ANTS on the floor).
-    - P-ANTS is stable only while the followers' gain stays below the resistance,
-      (N-1)*K < mu_v; at or above it their push outgrows the platform's resistance.
-    """
-    warnings = []
-    count, dt = scenario.robots.count, scenario.sim.timestep
-    law, obj = scenario.followers.law, scenario.object
-    if law.startswith("cb-ants") and obj.mu_k > 0:
-        bound = count * scenario.leader.speed / (obj.mu_k * scenario.sim.gravity)
-        if dt >= bound:
-            warnings.append(
-                f"sim.timestep {dt:g} s breaks Theorem 1's bound N*|v|/(mu_k*g) = {bound:.4g} s"
-            )
-    if law == "p-ants" and (count - 1) * scenario.followers.gain >= obj.mu_v:
-        warnings.append(
-            f"P-ANTS is unstable: (N-1)*K = {(count - 1) * scenario.followers.gain:g} N s/m "
-            f">= mu_v = {obj.mu_v:g} N s/m (the followers' push outgrows the resistance)"
-        )
-    return warnings
-
-
-def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[str]) -> str:
-    """The likely cause of a blow-up, for the log and the error message."""
-    reasons = [f"MuJoCo: {message.strip().rstrip('.')}" for message in messages[:1]]
-    for warning in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"):
-        if not reasons and data.warning[int(getattr(mujoco.mjtWarning, warning))].number > 0:
-            reasons.append(f"MuJoCo {warning[7:].lower()} warning (the state was reset)")
-    if not reasons:
-        reasons.append("non-finite or exploding wrist forces")
-    reasons += bound_warnings(scenario)
-    if scenario.sim.timestep > WELD_SOLREF[0] / 2.0:
-        reasons.append(
-            f"sim.timestep {scenario.sim.timestep:g} s is more than half the welds' time "
-            f"constant ({WELD_SOLREF[0]:g} s): the step is too large for welds this stiff"
-        )
-    return "; ".join(reasons)
+from coop_manip.team import Team
 
 
 @dataclass
@@ -118,12 +51,6 @@ class RunResult:
     sim_time: float
     wall_time: float
     metrics: dict[str, float] = field(default_factory=dict)
-
-
-def actuate(scene: Scene, data: mujoco.MjData, command: np.ndarray) -> None:
-    """Write the motor commands (N, 6) to the robots' actuators (MuJoCo clamps them to
-    their ranges)."""
-    scene.indices.ctrl_view(data)[:] = command
 
 
 def scene_geometry(scene: Scene) -> SceneGeometry:
@@ -153,23 +80,10 @@ def simulate(
     nothing is written and the metrics are empty; `analyse=False` skips reading the log back
     for the metrics. A prebuilt `scene` (from `build_scene(scenario)`) saves the build.
     """
-    scene = scene or build_scene(scenario)
-    model = scene.model
-    data = mujoco.MjData(model)
-    scene.reset(data)
-    team = Team(scenario, scene)
-    sensing = scenario.sensing
-    pipeline = SensorPipeline(
-        force_noise=sensing.force_noise,
-        velocity_noise=sensing.velocity_noise,
-        bias=sensing.bias,
-        latency=sensing.latency,
-        timestep=scenario.sim.timestep,
-        seed=scenario.seed,
-    )
-    dt = model.opt.timestep
-    control_every = control_steps(scenario)
-    steps = round(scenario.sim.duration / dt)
+    episode = Episode(scenario, scene)
+    scene, data = episode.scene, episode.data
+    dt = episode.timestep
+    steps = episode.steps
     log_every = max(round(1.0 / (scenario.log.rate * dt)), 1)
     progress_every = max(round(1.0 / dt), 1)
     writer = (
@@ -188,68 +102,32 @@ def simulate(
         if out is not None
         else None
     )
-    force_limit = EXPLODED_FORCE_FACTOR * (
-        scenario.robots.max_force + scenario.object.mass * scenario.sim.gravity
-    )
-    force_limit_squared = force_limit**2
     started = time.perf_counter()
     step = 0
     status = "failed"
     summary: dict[str, str] = {}
-    previous_t = 0.0
-    obstacles = obstacle_geoms(model)
-    contact_steps = collisions = 0
-    touching = False
-    mujoco_warnings: list[str] = []  # MuJoCo's own warnings, kept for the cause, not printed
-    previous_handler = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(mujoco_warnings.append)
-    sensors = SensorReader(scene, data)
-    state = StateReader(scene, data)
     # about a second of ticks, at most ~1 MB of them
     capacity = max(2, min(round(scenario.log.rate) + 1, 2**17 // (10 * scene.robot_count)))
-    recorder = _LogRecorder(writer, state, sensors, team, capacity) if writer is not None else None
-    filtering = pipeline.active  # False: the pipeline would hand the readings through
-    oracle = team.oracle
-    com_offset = scenario.object.com_offset
+    recorder = (
+        _LogRecorder(writer, episode.state, episode.sensors, episode.team, capacity)
+        if writer is not None
+        else None
+    )
     try:
-        for step in range(steps + 1):
-            t = data.time
-            if team.events and team.events[0][0] <= t + 1e-12:
-                team.apply_events(t, data)
-                for row in team.stuck_rows:
-                    pipeline.freeze(row)
-                filtering = pipeline.active
-            # Views into sensordata (the pipeline and the log copy what they keep).
-            measured = sensors.read()
-            # Blow-up checks, every step: MuJoCo resets the state (time back to 0) on a bad
-            # acceleration; NaN or exploding weld forces show in the sensors' sum of squares.
-            if not measured.load < force_limit_squared or t < previous_t:
-                raise Diverged(step * dt, _divergence_cause(scenario, data, mujoco_warnings))
-            previous_t = t
-            logging = writer is not None and step % log_every == 0
-            if step % control_every == 0:  # between updates the commands are held
-                command = team.control(
-                    t,
-                    pipeline(measured) if filtering else measured,
-                    com_velocity(state.object(), com_offset) if oracle else None,
-                )
-            if logging:
-                recorder.add(t)
-            if progress is not None and step % progress_every == 0:
-                progress(t, scenario.sim.duration)
-            if stop is not None and stop.signal_number:
-                raise Interrupted(stop.signal_number)
-            if step == steps:
-                break
-            actuate(scene, data, command)
-            mujoco.mj_step(model, data)
-            if len(obstacles) and data.ncon:
-                hit = bool(np.isin(data.contact.geom[: data.ncon], obstacles).any())
-                contact_steps += hit
-                collisions += hit and not touching
-                touching = hit
-            elif touching:
-                touching = False
+        with episode.capturing_warnings():
+            for step in range(steps + 1):
+                t = data.time
+                measured = episode.sense()
+                command = episode.control(measured)
+                if writer is not None and step % log_every == 0:
+                    recorder.add(t)
+                if progress is not None and step % progress_every == 0:
+                    progress(t, scenario.sim.duration)
+                if stop is not None and stop.signal_number:
+                    raise Interrupted(stop.signal_number)
+                if step == steps:
+                    break
+                episode.advance(command)
         status = "completed"
     except KeyboardInterrupt:
         status = "interrupted"
@@ -262,7 +140,6 @@ def simulate(
         status = f"failed: {type(error).__name__}: {error}"
         raise
     finally:
-        mujoco.set_mju_user_warning(previous_handler)
         if writer is not None:
             try:
                 recorder.hand_over()  # the last ticks: nothing recorded is lost
@@ -272,10 +149,10 @@ def simulate(
                     "steps": str(step),
                     "sim_time": repr(step * dt),
                 } | summary
-                if len(obstacles):
+                if len(episode.obstacles):
                     summary |= {
-                        "obstacle_collisions": str(collisions),
-                        "obstacle_contact_time": repr(contact_steps * dt),
+                        "obstacle_collisions": str(episode.collisions),
+                        "obstacle_contact_time": repr(episode.contact_steps * dt),
                     }
                 writer.add_metadata("summary", summary)
                 writer.close()

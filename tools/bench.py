@@ -31,26 +31,20 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from coop_manip import simulation
+from coop_manip.episode import Episode
 from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene, piano_for
 from coop_manip.simulation import simulate
 
 
 def recorded_controls(scenario, scene) -> np.ndarray:
-    """The loop's motor commands, one row per physics step (an untimed recording run)."""
+    """The loop's motor commands, one row per physics step (an untimed run of its Episode)."""
+    episode = Episode(scenario, scene)
     recorded = []
-    original = simulation.actuate
-
-    def recording(scene, data, command):
-        original(scene, data, command)
-        recorded.append(data.ctrl.copy())
-
-    simulation.actuate = recording
-    try:
-        simulate(scenario, scene=scene, analyse=False)
-    finally:
-        simulation.actuate = original
+    with episode.capturing_warnings():
+        while not episode.done:
+            episode.advance(episode.control(episode.sense()))
+            recorded.append(episode.data.ctrl.copy())
     return np.array(recorded)
 
 

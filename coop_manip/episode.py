@@ -1,0 +1,220 @@
+"""The one stepping loop: events -> sense -> blow-up check -> control -> actuate -> step.
+
+    episode = Episode(load_scenario("cb-ants"))
+    while not episode.done:
+        measured = episode.sense()              # every robot's own sensors (raises Diverged)
+        command = episode.control(measured)     # the team's laws, held between updates
+        episode.advance(command)                # motors, then one MuJoCo step
+
+Every front end runs its steps through an Episode: `simulation.simulate` (which adds the log,
+the progress and the stop requests) and `coop_manip.env` (a dm_env environment whose agent
+replaces the leader's command). The team's laws live in `coop_manip.team.Team`; the sensor
+pipeline (noise, bias, latency, stuck sensors) in `coop_manip.sensing`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import mujoco
+import numpy as np
+
+from coop_manip.scenario import Scenario
+from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
+from coop_manip.sensing import Measurements, SensorPipeline, SensorReader, StateReader, com_velocity
+from coop_manip.team import Team, control_steps
+
+# A weld force this many times the largest force the physics should carry (motors plus the
+# object's weight) means the simulation has blown up.
+EXPLODED_FORCE_FACTOR = 1000.0
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was asked to stop (a signal); it stopped between two steps, log finished."""
+
+    def __init__(self, signal_number: int) -> None:
+        super().__init__(signal_number)
+        self.signal_number = signal_number
+
+
+class StopRequest:
+    """Set by a signal handler, checked by the loop once per step: the run then stops at a
+    step boundary, never in the middle of writing the log."""
+
+    def __init__(self) -> None:
+        self.signal_number = 0
+
+    def __call__(self, signal_number: int, frame: object = None) -> None:
+        self.signal_number = signal_number
+
+
+class Diverged(RuntimeError):
+    """The simulation blew up: non-finite state, a MuJoCo reset, or exploding weld forces."""
+
+    def __init__(self, t: float, cause: str) -> None:
+        super().__init__(f"simulation diverged at t={t:.4f} s: {cause}")
+        self.t = t
+        self.cause = cause
+
+
+def bound_warnings(scenario: Scenario) -> list[str]:
+    """Stated bounds the configuration breaks, one sentence each (empty when none).
+
+    - Theorem 1 holds for a time step 0 < dt < N*|v|/(mu_k*g) (CB-ANTS on the floor).
+    - P-ANTS is stable only while the followers' gain stays below the resistance,
+      (N-1)*K < mu_v; at or above it their push outgrows the platform's resistance.
+    """
+    warnings = []
+    count, dt = scenario.robots.count, scenario.sim.timestep
+    law, obj = scenario.followers.law, scenario.object
+    if law.startswith("cb-ants") and obj.mu_k > 0:
+        bound = count * scenario.leader.speed / (obj.mu_k * scenario.sim.gravity)
+        if dt >= bound:
+            warnings.append(
+                f"sim.timestep {dt:g} s breaks Theorem 1's bound N*|v|/(mu_k*g) = {bound:.4g} s"
+            )
+    if law == "p-ants" and (count - 1) * scenario.followers.gain >= obj.mu_v:
+        warnings.append(
+            f"P-ANTS is unstable: (N-1)*K = {(count - 1) * scenario.followers.gain:g} N s/m "
+            f">= mu_v = {obj.mu_v:g} N s/m (the followers' push outgrows the resistance)"
+        )
+    return warnings
+
+
+def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[str]) -> str:
+    """The likely cause of a blow-up, for the log and the error message."""
+    reasons = [f"MuJoCo: {message.strip().rstrip('.')}" for message in messages[:1]]
+    for warning in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"):
+        if not reasons and data.warning[int(getattr(mujoco.mjtWarning, warning))].number > 0:
+            reasons.append(f"MuJoCo {warning[7:].lower()} warning (the state was reset)")
+    if not reasons:
+        reasons.append("non-finite or exploding wrist forces")
+    reasons += bound_warnings(scenario)
+    if scenario.sim.timestep > WELD_SOLREF[0] / 2.0:
+        reasons.append(
+            f"sim.timestep {scenario.sim.timestep:g} s is more than half the welds' time "
+            f"constant ({WELD_SOLREF[0]:g} s): the step is too large for welds this stiff"
+        )
+    return "; ".join(reasons)
+
+
+def actuate(scene: Scene, data: mujoco.MjData, command: np.ndarray) -> None:
+    """Write the motor commands (N, 6) to the robots' actuators (MuJoCo clamps them to
+    their ranges)."""
+    scene.indices.ctrl_view(data)[:] = command
+
+
+class Episode:
+    """One simulation of `scenario`, a physics step at a time (see the module).
+
+    `team`, `data`, `sensors` (the robots' sensors) and `state` (the true object state, for
+    logging and analysis) are rebuilt by `reset`. `steps` is the run's length in physics
+    steps (sim.duration / sim.timestep); `step` counts the steps taken.
+    """
+
+    def __init__(self, scenario: Scenario, scene: Scene | None = None) -> None:
+        self.scenario = scenario
+        self.scene = scene or build_scene(scenario)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.timestep = float(self.model.opt.timestep)
+        self.steps = round(scenario.sim.duration / self.timestep)
+        self.control_every = control_steps(scenario)
+        force_limit = EXPLODED_FORCE_FACTOR * (
+            scenario.robots.max_force + scenario.object.mass * scenario.sim.gravity
+        )
+        self._force_limit_squared = force_limit**2
+        self.obstacles = obstacle_geoms(self.model)
+        self.mujoco_warnings: list[str] = []  # MuJoCo's own warnings, kept for the cause
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the scenario's initial state, with a fresh team and sensor pipeline."""
+        scenario, data = self.scenario, self.data
+        mujoco.mj_resetData(self.model, data)
+        self.scene.reset(data)
+        self.team = Team(scenario, self.scene)
+        sensing = scenario.sensing
+        self.pipeline = SensorPipeline(
+            force_noise=sensing.force_noise,
+            velocity_noise=sensing.velocity_noise,
+            bias=sensing.bias,
+            latency=sensing.latency,
+            timestep=scenario.sim.timestep,
+            seed=scenario.seed,
+        )
+        self.sensors = SensorReader(self.scene, data)
+        self.state = StateReader(self.scene, data)
+        self._filtering = self.pipeline.active  # False: the pipeline hands readings through
+        self.step = 0
+        self._previous_t = 0.0
+        self.command: np.ndarray | None = None
+        self.contact_steps = self.collisions = 0
+        self._touching = False
+        self.mujoco_warnings.clear()
+
+    @property
+    def done(self) -> bool:
+        """The run has taken its `steps`."""
+        return self.step >= self.steps
+
+    @contextmanager
+    def capturing_warnings(self) -> Iterator[None]:
+        """MuJoCo's warnings go to `mujoco_warnings` (the cause of a blow-up) while inside."""
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(self.mujoco_warnings.append)
+        try:
+            yield
+        finally:
+            mujoco.set_mju_user_warning(previous)
+
+    def sense(self) -> Measurements:
+        """Apply the events now due, then read every robot's own sensors (views, valid until
+        the next `advance`). Raises Diverged on a blow-up: MuJoCo resets the state (time
+        back to 0) on a bad acceleration; NaN or exploding weld forces show in the sensors'
+        sum of squares."""
+        data, team = self.data, self.team
+        t = data.time
+        if team.events and team.events[0][0] <= t + 1e-12:
+            team.apply_events(t, data)
+            for row in team.stuck_rows:
+                self.pipeline.freeze(row)
+            self._filtering = self.pipeline.active
+        measured = self.sensors.read()
+        if not measured.load < self._force_limit_squared or t < self._previous_t:
+            raise Diverged(
+                self.step * self.timestep,
+                _divergence_cause(self.scenario, data, self.mujoco_warnings),
+            )
+        self._previous_t = t
+        return measured
+
+    def control(self, measured: Measurements) -> np.ndarray:
+        """The team's motor commands (N, 6) from what the controllers see (the sensor
+        pipeline's view of `measured`), updated every control period and held between."""
+        if self.step % self.control_every == 0 or self.command is None:
+            team = self.team
+            self.command = team.control(
+                self.data.time,
+                self.pipeline(measured) if self._filtering else measured,
+                com_velocity(self.state.object(), self.scenario.object.com_offset)
+                if team.oracle
+                else None,
+            )
+        return self.command
+
+    def advance(self, command: np.ndarray) -> None:
+        """Write `command` (N, 6) to the motors and take one physics step (counting the
+        steps that touch an obstacle, and the collisions: touches that begin)."""
+        data = self.data
+        actuate(self.scene, data, command)
+        mujoco.mj_step(self.model, data)
+        self.step += 1
+        if len(self.obstacles) and data.ncon:
+            hit = bool(np.isin(data.contact.geom[: data.ncon], self.obstacles).any())
+            self.contact_steps += hit
+            self.collisions += hit and not self._touching
+            self._touching = hit
+        elif self._touching:
+            self._touching = False
