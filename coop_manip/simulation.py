@@ -7,9 +7,10 @@
 Each physics step the loop (`episode.Episode`: the same steps as every other front end)
 reads every robot's own sensors (`sensing`), computes the leader's command from its
 measurements and the followers' commands from theirs (`team`, `controllers`), writes the
-commands to the motors and steps MuJoCo; every 1/log.rate seconds `simulate` records one tick, and hands the recorded ticks to the MCAP log (`log.LogWriter`) a block
-at a time. The log is always finished, also on an error or Ctrl-C, and the result's metrics
-are computed from the log (`analysis`).
+commands to the motors and steps MuJoCo; every 1/log.rate seconds `RunLog` records one
+tick, and hands the recorded ticks to the MCAP log (`log.LogWriter`) a block at a time. The
+log is always finished, also on an error or Ctrl-C, and the result's metrics are computed
+from the log (`analysis`).
 """
 
 from __future__ import annotations
@@ -65,6 +66,56 @@ def scene_geometry(scene: Scene) -> SceneGeometry:
     )
 
 
+class RunLog:
+    """The MCAP log of an Episode: `add(step, t)` every physics step records a tick every
+    1/log.rate seconds; `finish` hands over the last ticks and writes the run's summary
+    (status, steps, simulated time, obstacle contacts, and what `summary` adds)."""
+
+    def __init__(self, out: str | Path, episode: Episode) -> None:
+        scenario, scene = episode.scenario, episode.scene
+        self.episode = episode
+        self.every = max(round(1.0 / (scenario.log.rate * episode.timestep)), 1)
+        self.writer = LogWriter(
+            out,
+            scenario=scenario.flat(),
+            model_xml=scene.xml,
+            geometry=scene_geometry(scene),
+            foxglove=scenario.log.foxglove,
+            foxglove_every=(
+                max(round(scenario.log.rate / scenario.log.foxglove_rate), 1)
+                if scenario.log.foxglove_rate > 0
+                else 1
+            ),
+        )
+        # about a second of ticks, at most ~1 MB of them
+        capacity = max(2, min(round(scenario.log.rate) + 1, 2**17 // (10 * scene.robot_count)))
+        self.recorder = _LogRecorder(
+            self.writer, episode.state, episode.sensors, episode.team, capacity
+        )
+
+    def add(self, step: int, t: float) -> None:
+        """Record the tick at time t when step `step` is a log tick."""
+        if step % self.every == 0:
+            self.recorder.add(t)
+
+    def finish(self, status: str, step: int, summary: dict[str, str] | None = None) -> None:
+        """Hand over the last ticks (nothing recorded is lost) and close the log."""
+        episode = self.episode
+        try:
+            self.recorder.hand_over()
+        finally:
+            dt = episode.timestep
+            record = {"status": status, "steps": str(step), "sim_time": repr(step * dt)}
+            record |= summary or {}
+            if len(episode.obstacles):
+                record |= {
+                    "obstacle_collisions": str(episode.collisions),
+                    "obstacle_contact_time": repr(episode.contact_steps * dt),
+                }
+            self.writer.add_metadata("summary", record)
+            self.writer.close()
+
+
 def simulate(
     scenario: Scenario,
     *,
@@ -81,46 +132,21 @@ def simulate(
     for the metrics. A prebuilt `scene` (from `build_scene(scenario)`) saves the build.
     """
     episode = Episode(scenario, scene)
-    scene, data = episode.scene, episode.data
-    dt = episode.timestep
-    steps = episode.steps
-    log_every = max(round(1.0 / (scenario.log.rate * dt)), 1)
+    data, dt, steps = episode.data, episode.timestep, episode.steps
     progress_every = max(round(1.0 / dt), 1)
-    writer = (
-        LogWriter(
-            out,
-            scenario=scenario.flat(),
-            model_xml=scene.xml,
-            geometry=scene_geometry(scene),
-            foxglove=scenario.log.foxglove,
-            foxglove_every=(
-                max(round(scenario.log.rate / scenario.log.foxglove_rate), 1)
-                if scenario.log.foxglove_rate > 0
-                else 1
-            ),
-        )
-        if out is not None
-        else None
-    )
+    log = RunLog(out, episode) if out is not None else None
     started = time.perf_counter()
     step = 0
     status = "failed"
     summary: dict[str, str] = {}
-    # about a second of ticks, at most ~1 MB of them
-    capacity = max(2, min(round(scenario.log.rate) + 1, 2**17 // (10 * scene.robot_count)))
-    recorder = (
-        _LogRecorder(writer, episode.state, episode.sensors, episode.team, capacity)
-        if writer is not None
-        else None
-    )
     try:
         with episode.capturing_warnings():
             for step in range(steps + 1):
                 t = data.time
                 measured = episode.sense()
                 command = episode.control(measured)
-                if writer is not None and step % log_every == 0:
-                    recorder.add(t)
+                if log is not None:
+                    log.add(step, t)
                 if progress is not None and step % progress_every == 0:
                     progress(t, scenario.sim.duration)
                 if stop is not None and stop.signal_number:
@@ -140,22 +166,8 @@ def simulate(
         status = f"failed: {type(error).__name__}: {error}"
         raise
     finally:
-        if writer is not None:
-            try:
-                recorder.hand_over()  # the last ticks: nothing recorded is lost
-            finally:
-                summary = {
-                    "status": status,
-                    "steps": str(step),
-                    "sim_time": repr(step * dt),
-                } | summary
-                if len(episode.obstacles):
-                    summary |= {
-                        "obstacle_collisions": str(episode.collisions),
-                        "obstacle_contact_time": repr(episode.contact_steps * dt),
-                    }
-                writer.add_metadata("summary", summary)
-                writer.close()
+        if log is not None:
+            log.finish(status, step, summary)
     result = RunResult(
         path=Path(out) if out is not None else None,
         steps=step,
