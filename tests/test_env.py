@@ -1,0 +1,95 @@
+"""coop_manip.env: the dm_env environment whose agent is the leader.
+
+dm_env's own conformance tests (EnvironmentTestMixin) on a short episode; the physics under
+an agent's push (the followers keep their local law); the refusals; the example episode."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import unittest
+from pathlib import Path
+
+import numpy as np
+import pytest
+from dm_env import test_utils
+
+from coop_manip.env import LeaderEnv
+from coop_manip.log import read_log
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "scripted_leader.py"
+
+
+class LeaderEnvConformance(test_utils.EnvironmentTestMixin, unittest.TestCase):
+    """dm_env's contract: reset gives FIRST, steps conform to the specs, LAST comes after
+    sim.duration (0.2 s: 10 agent steps of 20 ms) and a step after it starts anew."""
+
+    def make_object_under_test(self):
+        return LeaderEnv("cb-ants", ["sim.duration=0.2", "log.foxglove=false"])
+
+    def make_action_sequence(self):
+        for _ in range(25):  # past the episode's 10 steps: the end and the restart
+            yield self.make_action()
+
+
+def test_the_followers_keep_their_law_under_the_agents_push() -> None:
+    # The agent pushes a constant 20 N along x. Once the slab moves, each follower's command
+    # is exactly its boost mu_k*M*g/N along its motion (eq. 16), and the slab accelerates at
+    # (F + (N-1) b - mu_k M g) / (M + m): the followers carry their own bases (wrist loops),
+    # the agent's raw motor command does not carry the leader's base of mass m.
+    env = LeaderEnv("cb-ants", ["log.foxglove=false"], action_repeat=1)
+    sc = env.scenario
+    friction = sc.object.mu_k * sc.object.mass * sc.sim.gravity
+    boost, n = friction / sc.robots.count, sc.robots.count
+    push = np.array([20.0, 0.0, 0.0])
+    env.reset()
+    velocities = []
+    for _ in range(300):  # 0.6 s
+        timestep = env.step(push)
+        velocities.append(env.episode.state.object().velocity[0])
+    followers = env.episode.team.force[1:]
+    np.testing.assert_allclose(np.hypot(*followers.T), boost, rtol=1e-9)
+    dt = sc.sim.timestep
+    measured = (velocities[-1] - velocities[-101]) / (100 * dt)
+    base = float(env.episode.model.body_subtreemass[env.episode.scene.indices.robot_body[0]])
+    predicted = (push[0] + (n - 1) * boost - friction) / (sc.object.mass + base)
+    assert measured == pytest.approx(predicted, rel=0.03), (measured, predicted)
+    assert predicted > 3.0  # m/s^2; without the followers' boost it would be 1.7
+    assert timestep.reward <= 0.0 and math.isfinite(timestep.reward)
+
+
+def test_actions_beyond_the_limits_are_clipped_and_bad_ones_refused() -> None:
+    env = LeaderEnv("cb-ants", ["sim.duration=0.1", "log.foxglove=false"], action_repeat=1)
+    spec = env.action_spec()
+    env.reset()
+    env.step(np.array([1e9, -1e9, 1e9]))
+    lead = env.episode.team.leader_index
+    np.testing.assert_allclose(
+        env.episode.data.ctrl.reshape(-1, 6)[lead, :3], spec.maximum * [1, -1, 1]
+    )
+    for bad in ([1.0, 2.0], [np.nan, 0.0, 0.0]):
+        with pytest.raises(ValueError, match="3 finite numbers"):
+            env.step(np.array(bad))
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [(["leader.kind=human"], "agent is the leader"), (["followers.law=comm"], "relays")],
+)
+def test_an_agent_cannot_replace_a_person_or_drive_the_radio_baseline(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        LeaderEnv("cb-ants", overrides)
+
+
+def test_the_example_episode_runs_and_logs_the_agents_command(tmp_path) -> None:
+    spec = importlib.util.spec_from_file_location("scripted_leader", EXAMPLE)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    out = tmp_path / "episode.mcap"
+    mean = example.main(["--out", str(out), "--set", "sim.duration=4"])
+    assert mean < 0.01  # the scripted agent keeps the centre within 1 cm on average
+    log = read_log(out)
+    assert log.complete and log.metadata["summary"]["status"] == "completed"
+    assert len(log.robots["t"]) == 201  # 4 s at 50 Hz, both ends
+    leader = log.robots["force_command"][:, 0]
+    assert np.all(np.isfinite(leader)) and np.abs(leader).max() > 0
