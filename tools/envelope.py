@@ -133,7 +133,7 @@ def main() -> None:
             value = fmt.format(worst[key] * scale) if math.isfinite(worst[key]) else "inf"
             print(f"worst {label}: {value} ({scheme}, N = {count}, {shape}, {path})")
     for scheme in dict.fromkeys(r["cell"][0] for r in rows):
-        table = {(r["cell"][1], r["cell"][2], r["cell"][3]): verdict(r) for r in rows}
+        table = {r["cell"][1:4]: verdict(r) for r in rows if r["cell"][0] == scheme}
         paths = list(dict.fromkeys(r["cell"][3] for r in rows if r["cell"][0] == scheme))
         print(f"\n{scheme}:\n\n| N | shape | " + " | ".join(paths) + " |")
         print("|---|---|" + "---|" * len(paths))
