@@ -167,6 +167,46 @@ def follower_damping(constants: SharedConstants, law: str, gain: float) -> float
     return 0.0
 
 
+def rotation_hold_gains(constants: SharedConstants, bandwidth: float) -> tuple[float, float]:
+    """Each robot's share (N m/rad, N m s/rad) of a PD on the object's yaw whose poles are
+    both at -`bandwidth` on J: (bandwidth^2 J/N, 2 bandwidth J/N)."""
+    share = constants.inertia / constants.robot_count
+    return bandwidth**2 * share, 2.0 * bandwidth * share
+
+
+def rotation_levers(attachments: np.ndarray) -> np.ndarray:
+    """z x r_i / |r_i|^2 (F, 2) for attachment points r_i from the centroid (object frame):
+    a force tau times this at r_i has the moment tau about the centroid."""
+    r = np.asarray(attachments, dtype=float)
+    squared = np.einsum("ij,ij->i", r, r)
+    if np.any(squared <= 0.0):
+        raise ValueError("an attachment point at the centroid has no lever for a moment")
+    return np.column_stack([-r[:, 1], r[:, 0]]) / squared[:, None]
+
+
+def rotation_hold(
+    levers: np.ndarray,
+    heading: np.ndarray,
+    held: np.ndarray | None,
+    omega: np.ndarray,
+    *,
+    stiffness: float,
+    damping: float,
+) -> np.ndarray:
+    """Forces (F, 2), world frame, that hold the object's yaw, row by row: each robot's
+    moment share tau_i = -stiffness wrap(heading_i - held_i) - damping omega_i (no stiffness
+    without `held`, the headings to hold), delivered at its own attachment point as
+    tau_i R(heading_i) levers_i (`rotation_levers`, its own grip in its own frame). Every
+    input is the robot's own reading, its own grip or a shared constant."""
+    moment = -damping * omega
+    if held is not None and stiffness:
+        turned = np.remainder(heading - held + np.pi, 2.0 * np.pi) - np.pi  # in [-pi, pi)
+        moment = moment - stiffness * turned
+    c, s = np.cos(heading), np.sin(heading)
+    lx, ly = levers[:, 0], levers[:, 1]
+    return np.column_stack([moment * (c * lx - s * ly), moment * (s * lx + c * ly)])
+
+
 def wrist_loop_gain(*, latency: float, control_period: float, timestep: float) -> float:
     """The gain of a robot's wrist loop per controller update, from its own sensors'
     latency and its controller's period: 1 (deadbeat) when it reads fresh values every

@@ -515,6 +515,19 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "N m s/rad",
             ge=0,
         ),
+        "followers.rotation_hold": _key(
+            FLOAT,
+            4.0,
+            "Each follower's share of a PD that holds the object's yaw, both poles at minus "
+            "this bandwidth on J (stiffness lambda^2 J/N on the turn from the heading it "
+            "started with, with leader.yaw_mode = hold; damping 2 lambda J/N on its "
+            "attachment's angular velocity), delivered as a force at its own attachment "
+            "point (a moment at a distance: a light robot's weld carries forces, not "
+            "torques). 0: off (the paper's followers). CB-ANTS and P-ANTS.",
+            "rad/s",
+            ge=0,
+            le=1000,
+        ),
         "followers.speed_epsilon": _key(
             FLOAT,
             0.01,
@@ -706,6 +719,7 @@ class FollowersConfig:
     gain: float
     speed_epsilon: float
     omega_gain: float | str  # or "auto"
+    rotation_hold: float
 
 
 @dataclass(frozen=True)

@@ -52,6 +52,9 @@ def robot_mass(robots) -> float:
     return ROBOT_DENSITY * math.pi * r**2 * (2.0 * CHASSIS_HALF_HEIGHT * r)
 
 
+# The robot's sensors of the object's motion where it holds it (models/robot): the composer
+# points them at the object's side of its weld.
+ATTACHMENT_SENSORS = ("attachment_velocity", "attachment_angular_velocity")
 # Each robot's actuators, in order: the motors' forces x, y and torque, then the dampers of
 # the motors' velocity servos (force = -ctrl * joint velocity, ctrl the damping, >= 0).
 ACTUATORS = (
@@ -80,6 +83,8 @@ class SceneIndices:
     position: np.ndarray  # (N, 3) world frame
     yaw: np.ndarray  # (N,)
     motor: np.ndarray  # (N, 3) what the base's motors apply: force x, y (world), torque z
+    attachment_velocity: np.ndarray  # (N, 3) the object's, where the robot holds it
+    attachment_angular_velocity: np.ndarray  # (N, 3)
     weld: np.ndarray  # (N,) equality ids
 
     def ctrl_view(self, data: mujoco.MjData) -> np.ndarray:
@@ -89,19 +94,21 @@ class SceneIndices:
 
     @property
     def sensors(self) -> np.ndarray:
-        """(N, 19) sensordata rows per robot: force 3, torque 3, contact velocity 3, angular
-        velocity 3, position 3, yaw 1, motor 3 (one gather reads every robot's sensors)."""
+        """(N, 25) sensordata rows per robot: force 3, torque 3, contact velocity 3, angular
+        velocity 3, position 3, yaw 1, motor 3, attachment velocity 3, attachment angular
+        velocity 3 (one gather reads every robot's sensors)."""
         cached = self.__dict__.get("_sensors")
         if cached is None:
             cached = np.hstack(
                 [self.force, self.torque, self.contact_velocity, self.angular_velocity,
-                 self.position, self.yaw[:, None], self.motor]
+                 self.position, self.yaw[:, None], self.motor, self.attachment_velocity,
+                 self.attachment_angular_velocity]
             )  # fmt: skip
             object.__setattr__(self, "_sensors", cached)
         return cached
 
     def sensor_view(self, data: mujoco.MjData) -> np.ndarray | None:
-        """data.sensordata as an (N, 19) view laid out as `sensors` (it follows the physics
+        """data.sensordata as an (N, 25) view laid out as `sensors` (it follows the physics
         step by step), or None when the robots' sensors are not one contiguous block."""
         rows = self.sensors
         start = int(rows[0, 0])
@@ -423,7 +430,10 @@ def _attach_robots(
         for element in robot.find("actuator"):
             actuators.append(_prefixed(element, prefix))
         for element in robot.find("sensor"):
-            sensors.append(_prefixed(element, prefix))
+            sensor = _prefixed(element, prefix)
+            if element.get("name") in ATTACHMENT_SENSORS:  # the object's side of the mount
+                sensor.set("objname", f"contact{i}")
+            sensors.append(sensor)
         ET.SubElement(
             equalities,
             "weld",
@@ -475,6 +485,10 @@ def _indices(model: mujoco.MjModel, count: int) -> SceneIndices:
         yaw=np.array([sensor(p + "yaw", 1)[0] for p in robots]),
         motor=np.array(
             [[sensor(p + n, 1)[0] for n in ("motor_x", "motor_y", "motor_yaw")] for p in robots]
+        ),
+        attachment_velocity=np.array([sensor(p + "attachment_velocity", 3) for p in robots]),
+        attachment_angular_velocity=np.array(
+            [sensor(p + "attachment_angular_velocity", 3) for p in robots]
         ),
         weld=np.array([model.equality(f"weld{i}").id for i in range(1, count + 1)]),
     )

@@ -6,7 +6,8 @@
 
 Every array has one row per robot. Row i is built from robot i's sensors alone (its wrist
 force/torque sensor, the velocity, position and angular velocity of its attachment site, its
-heading encoder): nothing here mixes rows, which is what makes the followers' control local.
+heading encoder, its motors' output, the object's motion where it holds it): nothing here
+mixes rows, which is what makes the followers' control local.
 The object's true state is read separately (`object_state`) for logging, analysis and the
 `cb-ants-com` oracle, never for the local laws.
 """
@@ -36,6 +37,10 @@ class Measurements:
     position: np.ndarray  # (N, 2) attachment point, world frame
     yaw: np.ndarray  # (N,) heading of the robot's base
     motor: np.ndarray  # (N, 3) what the base's own motors applied: force x, y (world), torque z
+    # the object's motion where the robot holds it (the object's side of the mount): the
+    # followers' laws read these (models/robot/holonomic_robot.xml says why)
+    attachment_velocity: np.ndarray  # (N, 2) world frame
+    attachment_omega: np.ndarray  # (N,) about z
     load: float = 0.0
 
     @property
@@ -76,11 +81,12 @@ def sense(scene: Scene, data: mujoco.MjData) -> Measurements:
 
 # Columns of a robot's row of the (N, SENSOR_WIDTH) sensor block (`SceneIndices.sensors`) that the
 # measurements use: force x, y (wrist frame), torque z, contact velocity x, y, angular
-# velocity z, position x, y, heading, motor force x, y and torque z.
+# velocity z, position x, y, heading, motor force x, y and torque z, the attachment's velocity
+# x, y and angular velocity z.
 FORCE_SITE, TORQUE, CONTACT_VELOCITY = slice(0, 2), 5, slice(6, 8)
 ANGULAR_VELOCITY, POSITION, HEADING = 11, slice(12, 14), 15
-MOTOR = slice(16, 19)
-SENSOR_WIDTH = 19
+MOTOR, ATTACHMENT_VELOCITY, ATTACHMENT_OMEGA = slice(16, 19), slice(19, 21), 24
+SENSOR_WIDTH = 25
 
 
 def measurements_from(block: np.ndarray) -> Measurements:
@@ -95,6 +101,8 @@ def measurements_from(block: np.ndarray) -> Measurements:
         position=block[:, POSITION],
         yaw=block[:, HEADING],
         motor=block[:, MOTOR],
+        attachment_velocity=block[:, ATTACHMENT_VELOCITY],
+        attachment_omega=block[:, ATTACHMENT_OMEGA],
     )
 
 
@@ -211,9 +219,12 @@ class SensorPipeline:
         seen = replace(measured)
         if self.noisy:
             n = len(measured.yaw)
-            seen.contact_velocity = measured.contact_velocity + self.bias
+            # one velocity error per robot, on both of its velocity readings
+            error = np.broadcast_to(self.bias, (n, 2))
             if self.velocity_noise > 0:
-                seen.contact_velocity += self.rng.normal(0.0, self.velocity_noise, (n, 2))
+                error = error + self.rng.normal(0.0, self.velocity_noise, (n, 2))
+            seen.contact_velocity = measured.contact_velocity + error
+            seen.attachment_velocity = measured.attachment_velocity + error
             if self.force_noise > 0:
                 seen.force_site = measured.force_site + self.rng.normal(
                     0.0, self.force_noise, (n, 2)

@@ -41,6 +41,9 @@ from coop_manip.controllers import (
     follower_damping,
     follower_law,
     leader_gains,
+    rotation_hold,
+    rotation_hold_gains,
+    rotation_levers,
     wrist_loop,
     wrist_loop_gain,
 )
@@ -166,6 +169,14 @@ class Team:
             if omega == "auto"
             else float(omega)
         )
+        # The followers' yaw hold (rotation_hold): each knows its own grip r_i (as the
+        # leader knows r_1) and the heading it started with (with the yaw held).
+        bandwidth = followers.rotation_hold if followers.law in ("cb-ants", "p-ants") else 0.0
+        self.levers = rotation_levers(scene.contact_points) if bandwidth > 0 else None
+        self.hold_stiffness, self.hold_damping = rotation_hold_gains(self.constants, bandwidth)
+        if lead.yaw_mode != "hold":
+            self.hold_stiffness = 0.0
+        self.held_heading: np.ndarray | None = None  # taken at the first update
 
         # Rows that apply the follower law: a slice while the team is intact (cheaper), whose
         # forces the law then writes in place.
@@ -279,11 +290,22 @@ class Team:
         if intact or len(rows):
             if self.follower_law is not None:
                 # Each follower sees its own row of measurements, nothing else.
-                velocity = measured.contact_velocity[rows]
+                velocity = measured.attachment_velocity[rows]
                 if intact:
                     self.follower_law(velocity, self._follower_force)
                 else:
                     force[rows] = self.follower_law(velocity)
+                if self.levers is not None:
+                    if self.held_heading is None:
+                        self.held_heading = measured.yaw.copy()
+                    force[rows] += rotation_hold(
+                        self.levers[rows],
+                        measured.yaw[rows],
+                        self.held_heading[rows],
+                        measured.attachment_omega[rows],
+                        stiffness=self.hold_stiffness,
+                        damping=self.hold_damping,
+                    )
             elif self.channel is not None:
                 self.channel.send(t, self.force[lead])
                 self.force[rows] = self.channel.receive(t)

@@ -18,6 +18,9 @@ from coop_manip.controllers import (
     follower_law,
     motion_direction,
     p_ants,
+    rotation_hold,
+    rotation_hold_gains,
+    rotation_levers,
 )
 from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene
@@ -80,9 +83,10 @@ def test_few_rows_and_many_rows_give_the_same_bits(name: str) -> None:
 @pytest.mark.parametrize("law", ["cb-ants", "p-ants"])
 def test_the_loop_hands_each_follower_only_its_own_measurements(law: str) -> None:
     """In the running loop: perturbing every measurement of robot j (force, torque, velocity,
-    position, heading, gyro, its motors' readings) leaves every other follower's whole motor
-    command unchanged: the law's force, the wrist loop's correction and the rotation
-    damping asked of its servo (all six actuators)."""
+    position, heading, gyro, its motors' readings, the object's motion at its grip) leaves
+    every other follower's whole motor command unchanged: the law's force with its yaw
+    hold, the wrist loop's correction and the rotation damping asked of its servo (all six
+    actuators)."""
     scenario = load_scenario("cb-ants", ["robots.count=6", f"followers.law={law}"])
     scene = build_scene(scenario)
     rng = np.random.default_rng(2)
@@ -97,20 +101,31 @@ def test_the_loop_hands_each_follower_only_its_own_measurements(law: str) -> Non
             position=rng.normal(size=(n, 2)),
             yaw=rng.normal(size=n),
             motor=rng.normal(size=(n, 3)),
+            attachment_velocity=rng.normal(scale=0.2, size=(n, 2)),
+            attachment_omega=rng.normal(scale=0.1, size=n),
         )
 
     base = measurements()
     object_velocity = np.array([0.2, 0.0])
     team = Team(scenario, scene)
-    assert team.wrist_loop and team.follower_damping > 0
+    assert team.wrist_loop and team.follower_damping > 0 and team.levers is not None
     reference = team.control(0.0, base, object_velocity).copy()
     assert reference.shape == (n, 6)
     for j in range(1, n):
         noise = measurements()
         fields = {f: getattr(base, f).copy() for f in ("force_site", "torque", "contact_velocity")}
         fields |= {
-            f: getattr(base, f).copy() for f in ("angular_velocity", "position", "yaw", "motor")
+            f: getattr(base, f).copy()
+            for f in (
+                "angular_velocity",
+                "position",
+                "yaw",
+                "motor",
+                "attachment_velocity",
+                "attachment_omega",
+            )
         }
+        assert set(fields) == {f.name for f in dataclasses.fields(Measurements)} - {"load"}
         for name, value in fields.items():
             value[j] = getattr(noise, name)[j]
         perturbed = dataclasses.replace(base, **fields)
@@ -209,6 +224,8 @@ def test_the_motor_commands_are_the_same_in_floats_and_in_numpy(overrides: list[
             position=rng.normal(size=(n, 2)),
             yaw=rng.normal(size=n),
             motor=rng.normal(scale=80.0, size=(n, 3)),
+            attachment_velocity=rng.normal(scale=0.2, size=(n, 2)),
+            attachment_omega=rng.normal(scale=0.1, size=n),
         )
         few.control(0.7, measured)  # the laws' forces and the leader's command
         many.control(0.7, measured)
@@ -218,3 +235,27 @@ def test_the_motor_commands_are_the_same_in_floats_and_in_numpy(overrides: list[
         want = many._motors_many(measured, lead).copy()
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(few.correction, many.correction, rtol=1e-12, atol=1e-9)
+
+
+def test_rotation_hold_delivers_each_moment_share_as_a_force_at_its_grip() -> None:
+    # Each follower's force at its own attachment r_i (turned by its heading) has the moment
+    # -k wrap(heading - held) - c omega about the centroid, and nothing along r_i; the
+    # shares add up to the PD lambda^2 J, 2 lambda J of rotation_hold_gains.
+    rng = np.random.default_rng(5)
+    grips = rng.normal(size=(7, 2))
+    heading = rng.uniform(-np.pi, np.pi, 7)
+    held = heading - rng.uniform(-0.2, 0.2, 7) + 2 * np.pi  # a whole turn is no turn
+    omega = rng.normal(size=7)
+    force = rotation_hold(rotation_levers(grips), heading, held, omega, stiffness=3.0, damping=0.5)
+    c, s = np.cos(heading), np.sin(heading)
+    r = np.column_stack([c * grips[:, 0] - s * grips[:, 1], s * grips[:, 0] + c * grips[:, 1]])
+    moment = r[:, 0] * force[:, 1] - r[:, 1] * force[:, 0]
+    turned = heading - held + 2 * np.pi
+    np.testing.assert_allclose(moment, -3.0 * turned - 0.5 * omega, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", r, force), 0.0, atol=1e-12)
+    constants = SharedConstants(mass=2.0, mu_k=0.5, mu_v=1.0, gravity=9.81, robot_count=4,
+                                inertia=3.0)  # fmt: skip
+    stiffness, damping = rotation_hold_gains(constants, 4.0)
+    assert (4 * stiffness, 4 * damping) == pytest.approx((16.0 * 3.0, 8.0 * 3.0))
+    with pytest.raises(ValueError, match="no lever"):
+        rotation_levers(np.array([[0.0, 0.0]]))

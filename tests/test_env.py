@@ -37,7 +37,8 @@ def test_the_followers_keep_their_law_under_the_agents_push() -> None:
     # is exactly its boost mu_k*M*g/N along its motion (eq. 16), and the slab accelerates at
     # (F + (N-1) b - mu_k M g) / (M + m): the followers carry their own bases (wrist loops),
     # the agent's raw motor command does not carry the leader's base of mass m.
-    env = LeaderEnv("cb-ants", ["log.foxglove=false"], action_repeat=1)
+    # (the followers' yaw hold off: it adds forces while the slab turns, here by 1e-7)
+    env = LeaderEnv("cb-ants", ["log.foxglove=false", "followers.rotation_hold=0"], action_repeat=1)
     sc = env.scenario
     friction = sc.object.mu_k * sc.object.mass * sc.sim.gravity
     boost, n = friction / sc.robots.count, sc.robots.count

@@ -61,13 +61,16 @@ def test_l_shape_cell_of_20_meets_the_targets(path: str, tmp_path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("count", "path"), [(4, "line"), (4, "circle"), (4, "square"), (20, "line"), (20, "square")]
+    ("count", "path"),
+    [(4, "line"), (4, "circle"), (4, "square"), (20, "line"), (20, "square"), (50, "circle")],
 )
 def test_p_ants_cell_amplifies_along_the_motion(count: int, path: str, tmp_path) -> None:
     """P-ANTS: the team's force along the motion on steady legs is mu_v/(mu_v-(N-1)K) times
     the leader's, within 3 %: 2.5 at N = 4 (K = 4, (N-1)K = 12 < mu_v = 20), 2 at N = 20
     (the cell scales K to mu_v/(2(N-1)), `p_ants_gain`); the path and the yaw are held as
-    for CB-ANTS."""
+    for CB-ANTS. At N = 50 on the circle the yaw is held by the followers' moments at a
+    distance (followers.rotation_hold): the leader's torque barely reaches the object through
+    its light base's weld."""
     overrides = cell_overrides(count, "rectangle", path, scheme="p-ants")
     scenario = load_scenario("p-ants", overrides)
     out = tmp_path / "cell.mcap"

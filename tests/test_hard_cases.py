@@ -213,6 +213,8 @@ def test_the_sensor_pipeline_leaves_the_true_readings_to_the_log() -> None:
             position=rng.normal(size=(n, 2)),
             yaw=rng.normal(size=n),
             motor=rng.normal(size=(n, 3)),
+            attachment_velocity=rng.normal(scale=0.2, size=(n, 2)),
+            attachment_omega=rng.normal(scale=0.1, size=n),
         )
         truth = {f.name: np.copy(getattr(measured, f.name)) for f in fields(Measurements)}
         seen = pipeline(measured)

@@ -4,6 +4,7 @@ runs a scenario from the command line, away from the checkout."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -33,6 +34,7 @@ def test_the_wheel_installs_and_runs_a_scenario(tmp_path: Path) -> None:
         timeout=300,
     )
     (wheel,) = wheels.glob("coop_manip-*.whl")
+    clean = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # only the install
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", venv], check=True, timeout=120)
     python = venv / "bin" / "python"
@@ -55,6 +57,7 @@ def test_the_wheel_installs_and_runs_a_scenario(tmp_path: Path) -> None:
     where = subprocess.run(
         [python, "-c", "import coop_manip.scene as s; print(s.__file__); print(s.MODELS)"],
         cwd=tmp_path,
+        env=clean,
         check=True,
         capture_output=True,
         text=True,
@@ -64,6 +67,7 @@ def test_the_wheel_installs_and_runs_a_scenario(tmp_path: Path) -> None:
         [python, "-m", "coop_manip", "run", "p-ants", "--set", "sim.duration=0.5", "--out",
          "run.mcap"],
         cwd=tmp_path,
+        env=clean,
         capture_output=True,
         text=True,
         timeout=300,

@@ -24,6 +24,19 @@
     yaw               the base's heading (joint encoder)
     motor_x, _y, _yaw what the base's own motors apply (motor plus its velocity servo's
                       damping; world-frame force, torque about z): the robot's motor currents
+    attachment_velocity, attachment_angular_velocity
+                      the motion of the object where the robot holds it: the composer points
+                      them at the object's side of the mount (the site `contactI` the
+                      attachment is welded to), what a rigid mount's wrist would read. The
+                      weld is a soft MuJoCo constraint (time constant 4 ms) whose stiffness
+                      scales with the lighter body (m/tc^2, I/tc^2: 75 N m/rad for a 6 cm
+                      robot), so the wrist's side moves with the base as the weld gives. A
+                      follower pushing along that motion feeds its base's ringing (measured:
+                      at N = 1000 every follower's reading flipped +-42 mm/s each step at
+                      rest, its push +-share); the followers' laws read the object's side.
+                      The leader's stiff speed loop stays on its wrist's readings (collocated
+                      with its motors: on the object's side it tore a 100-robot team apart at
+                      the square's first stop).
 
   Actuators: the motors x, y, yaw (force and torque commands), then a damper on each of the
   same joints. The controller keeps what they apply together within the motor's limits
@@ -79,5 +92,7 @@
     <jointactuatorfrc name="motor_x" joint="x"/>
     <jointactuatorfrc name="motor_y" joint="y"/>
     <jointactuatorfrc name="motor_yaw" joint="yaw"/>
+    <framelinvel name="attachment_velocity" objtype="site" objname="attachment"/>
+    <frameangvel name="attachment_angular_velocity" objtype="site" objname="attachment"/>
   </sensor>
 </mujoco>
