@@ -187,20 +187,20 @@ def rotation_levers(attachments: np.ndarray) -> np.ndarray:
 def rotation_hold(
     levers: np.ndarray,
     heading: np.ndarray,
-    held: np.ndarray | None,
+    turned: np.ndarray | None,
     omega: np.ndarray,
     *,
     stiffness: float,
     damping: float,
 ) -> np.ndarray:
     """Forces (F, 2), world frame, that hold the object's yaw, row by row: each robot's
-    moment share tau_i = -stiffness wrap(heading_i - held_i) - damping omega_i (no stiffness
-    without `held`, the headings to hold), delivered at its own attachment point as
-    tau_i R(heading_i) levers_i (`rotation_levers`, its own grip in its own frame). Every
+    moment share tau_i = -stiffness turned_i - damping omega_i (no stiffness without
+    `turned`, how far the object has turned from the heading to hold), delivered at its own
+    attachment point as tau_i R(heading_i) levers_i (`rotation_levers`: its own grip, in the
+    object's frame at the start; `heading_i` how far that frame has turned since). Every
     input is the robot's own reading, its own grip or a shared constant."""
     moment = -damping * omega
-    if held is not None and stiffness:
-        turned = np.remainder(heading - held + np.pi, 2.0 * np.pi) - np.pi  # in [-pi, pi)
+    if turned is not None and stiffness:
         moment = moment - stiffness * turned
     c, s = np.cos(heading), np.sin(heading)
     lx, ly = levers[:, 0], levers[:, 1]

@@ -12,6 +12,8 @@ grows, r = min(0.1, 0.6/sqrt(N)) m, and their mass follows their size (`robots.m
 "auto"`). From rest the leader alone breaks the object away, so its force limit is
 raised to 1.5 mu_k*M*g where 100 N would not do; it alone holds the yaw, so its torque
 limit is raised to 0.1 mu_k*M*g times the object's length where 20 N m would not do.
+The leader is a full-size 3 kg robot at any N (`LEADER_MASS`), so that its weld carries
+that pull.
 A P-ANTS cell keeps the default K where the bound (N-1)K < mu_v allows it, and scales it
 down beyond (`p_ants_gain`).
 `tools/envelope.py` runs the grid and prints the table; tests/test_envelope.py asserts the
@@ -55,6 +57,10 @@ TARGETS = {
     "amplification_error": 0.03,  # P-ANTS, magnitude
 }
 LARGE_TEAM, LARGE_TEAM_RMSE = 1000, 0.05
+# The leader is a full-size robot whatever N (robots.mass "auto" at r = 0.1 m): from rest it
+# alone pulls up to 1.5 mu_k*M*g, and MuJoCo's weld, whose stiffness scales with the lighter
+# body, would stretch by centimetres under kN on a 20 g base (a stick-slip at N = 1000).
+LEADER_MASS = 3.0  # kg
 _DEFAULT_AREA = 0.6  # m^2, the default slab's
 _DEFAULT_MASS = 2.0  # kg
 
@@ -111,6 +117,7 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
         f"object.mass={mass:.6g}",
         f"robots.max_force={force_limit:.6g}",
         f"robots.max_torque={torque_limit:.6g}",
+        f"leader.mass={LEADER_MASS:g}",
         f"object.skid_spacing={max(0.25, extent / 12.0):.6g}",
         f"sim.duration={DURATIONS[path]:g}",
         "log.foxglove=false",

@@ -459,6 +459,16 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             "it through a corridor lengthwise).",
             choices=("hold", "path"),
         ),
+        "leader.mass": _key(
+            AUTO_FLOAT,
+            AUTO,
+            "Mass of robot 1's base, the leader at the start. `auto`: robots.mass (the same "
+            "robot as the others). A heavier leader base keeps a large pull in its soft weld "
+            "(MuJoCo scales a weld's stiffness by the lighter body: a 20 g base stretches its "
+            "weld by centimetres at 3 kN, a 3 kg base by 0.7 mm).",
+            "kg",
+            gt=0,
+        ),
         "leader.kind": _key(
             STR,
             "robot",
@@ -704,6 +714,7 @@ class LeaderConfig:
     yaw_mode: str
     acceleration: float
     arrival_tolerance: float
+    mass: float | str  # or "auto"
     kind: str
     force_profile: str
     force: float

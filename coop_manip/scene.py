@@ -52,6 +52,12 @@ def robot_mass(robots) -> float:
     return ROBOT_DENSITY * math.pi * r**2 * (2.0 * CHASSIS_HALF_HEIGHT * r)
 
 
+def leader_mass(scenario: Scenario) -> float:
+    """Robot 1's base mass: leader.mass, or for "auto" the robots' (`robot_mass`)."""
+    mass = scenario.leader.mass
+    return robot_mass(scenario.robots) if mass == "auto" else float(mass)
+
+
 # The robot's sensors of the object's motion where it holds it (models/robot): the composer
 # points them at the object's side of its weld.
 ATTACHMENT_SENSORS = ("attachment_velocity", "attachment_angular_velocity")
@@ -193,7 +199,13 @@ def build_scene(scenario: Scenario) -> Scene:
     for i, r in enumerate(contact_points, start=1):
         body.add_site(name=f"contact{i}", pos=[r[0], r[1], 0.0], size=[0.01, 0.0, 0.0])
     root = _attach_robots(
-        _spec_xml(spec), robots, contact_points, bases, height, collide=bool(obstacles)
+        _spec_xml(spec),
+        robots,
+        contact_points,
+        bases,
+        height,
+        collide=bool(obstacles),
+        leader_mass=leader_mass(scenario),
     )
     xml = ET.tostring(root, encoding="unicode")
     model = mujoco.MjModel.from_xml_string(_untextured(root))
@@ -392,6 +404,7 @@ def _attach_robots(
     height: float,
     *,
     collide: bool = False,
+    leader_mass: float | None = None,
 ) -> ET.Element:
     """Insert N copies of the robot model into the scene (`root`, the parsed MJCF) and weld
     each wrist to its contact; returns `root`, indented.
@@ -426,6 +439,8 @@ def _attach_robots(
         wrist.set("pos", f"{r[0] - base[0]:.9g} {r[1] - base[1]:.9g} 0")
         if i == 1:
             body.find("geom").set("rgba", "0.85 0.2 0.2 1")
+            if leader_mass is not None:  # robot 1's own base (leader.mass)
+                body.find("geom").set("mass", f"{leader_mass:.9g}")
         worldbody.append(body)
         for element in robot.find("actuator"):
             actuators.append(_prefixed(element, prefix))

@@ -176,7 +176,11 @@ class Team:
         self.hold_stiffness, self.hold_damping = rotation_hold_gains(self.constants, bandwidth)
         if lead.yaw_mode != "hold":
             self.hold_stiffness = 0.0
-        self.held_heading: np.ndarray | None = None  # taken at the first update
+        # each follower's own account of the object's turn since the start: its attachment
+        # gyro integrated (a light base's heading twists on its weld, the object's does not)
+        self.turned: np.ndarray | None = None
+        self.start_heading: np.ndarray | None = None  # its heading then: the object frame's
+        self.period = control_period(scenario)
 
         # Rows that apply the follower law: a slice while the team is intact (cheaper), whose
         # forces the law then writes in place.
@@ -296,13 +300,18 @@ class Team:
                 else:
                     force[rows] = self.follower_law(velocity)
                 if self.levers is not None:
-                    if self.held_heading is None:
-                        self.held_heading = measured.yaw.copy()
+                    omega = measured.attachment_omega
+                    if self.turned is None:
+                        self.turned = np.zeros(len(omega))
+                        self.start_heading = measured.yaw.copy()
+                    else:
+                        self.turned += self.period * omega
+                    turned = self.turned[rows]
                     force[rows] += rotation_hold(
                         self.levers[rows],
-                        measured.yaw[rows],
-                        self.held_heading[rows],
-                        measured.attachment_omega[rows],
+                        self.start_heading[rows] + turned,
+                        turned,
+                        omega[rows],
                         stiffness=self.hold_stiffness,
                         damping=self.hold_damping,
                     )

@@ -239,18 +239,19 @@ def test_the_motor_commands_are_the_same_in_floats_and_in_numpy(overrides: list[
 
 def test_rotation_hold_delivers_each_moment_share_as_a_force_at_its_grip() -> None:
     # Each follower's force at its own attachment r_i (turned by its heading) has the moment
-    # -k wrap(heading - held) - c omega about the centroid, and nothing along r_i; the
-    # shares add up to the PD lambda^2 J, 2 lambda J of rotation_hold_gains.
+    # -k turned - c omega about the centroid, and nothing along r_i; the shares add up to
+    # the PD lambda^2 J, 2 lambda J of rotation_hold_gains.
     rng = np.random.default_rng(5)
     grips = rng.normal(size=(7, 2))
     heading = rng.uniform(-np.pi, np.pi, 7)
-    held = heading - rng.uniform(-0.2, 0.2, 7) + 2 * np.pi  # a whole turn is no turn
+    turned = rng.uniform(-0.2, 0.2, 7)
     omega = rng.normal(size=7)
-    force = rotation_hold(rotation_levers(grips), heading, held, omega, stiffness=3.0, damping=0.5)
+    force = rotation_hold(
+        rotation_levers(grips), heading, turned, omega, stiffness=3.0, damping=0.5
+    )
     c, s = np.cos(heading), np.sin(heading)
     r = np.column_stack([c * grips[:, 0] - s * grips[:, 1], s * grips[:, 0] + c * grips[:, 1]])
     moment = r[:, 0] * force[:, 1] - r[:, 1] * force[:, 0]
-    turned = heading - held + 2 * np.pi
     np.testing.assert_allclose(moment, -3.0 * turned - 0.5 * omega, atol=1e-12)
     np.testing.assert_allclose(np.einsum("ij,ij->i", r, force), 0.0, atol=1e-12)
     constants = SharedConstants(mass=2.0, mu_k=0.5, mu_v=1.0, gravity=9.81, robot_count=4,
