@@ -94,9 +94,12 @@ def test_a_detached_follower_leaves_its_share_to_the_leader(tmp_path_factory) ->
 @pytest.mark.parametrize("kind", ["limp", "sensor-stuck"])
 def test_a_failed_follower(tmp_path_factory, kind: str) -> None:
     """`limp`: still welded, it pushes nothing (role failed). `sensor-stuck`: its readings
-    freeze, so its command freezes too (role stuck); the team carries on at speed."""
+    freeze, so its command freezes too (role stuck); the team carries on at speed. (With the
+    yaw hold on, a stuck robot keeps integrating its frozen gyro reading, so its command
+    drifts: the hold is off here, where the laws keep no state.)"""
     events = f'faults.events=[{{t = 6.0, robot = 2, kind = "{kind}"}}]'
-    log, figures = _run(tmp_path_factory, "cb-ants", [events, "sim.duration=16"])
+    overrides = [events, "sim.duration=16", "followers.rotation_hold=0"]
+    log, figures = _run(tmp_path_factory, "cb-ants", overrides)
     t = log.robots["t"]
     late = t >= 8.0
     command = log.robots["force_command"][late, 1]
