@@ -358,9 +358,11 @@ class Leader:
       base on its stiff weld then takes any K_p a heavy object needs;
     - at break-away (the object starts to move) the integral is capped at the leader's share
       mu_k*M*g/N of the friction (Assumption 1), which the followers cannot supply at rest;
-    - once a path with an end (`waypoints`) has ended and the centre is within
-      `arrival_tolerance` of it, no force and the integral cleared (otherwise the integral
-      winds up against static friction and the object hunts around the goal).
+    - on the floor, once a path with an end (`waypoints`) has ended and the centre is
+      within `arrival_tolerance` of it, no force and the integral cleared (otherwise the
+      integral winds up against static friction and the object hunts around the goal); on
+      a rolling platform nothing holds the object but the leader, whose loop goes on holding
+      the end (released, a heavy platform coasts: 300 kg at 50 robots took more than 3 s).
     """
 
     def __init__(
@@ -451,7 +453,11 @@ class Leader:
         dy = pvy + self.position_gain * (py - cy)
         limit = self.max_force
         steady = None
-        if t >= self.end_time and math.hypot(px - cx, py - cy) < self.arrival_tolerance:
+        if (
+            self.share > 0.0  # on the floor; a rolling platform has no friction to hold it
+            and t >= self.end_time
+            and math.hypot(px - cx, py - cy) < self.arrival_tolerance
+        ):
             fx = fy = 0.0  # arrived: let friction hold the object
             self.integral = (0.0, 0.0)
         elif self.law == "paper":

@@ -37,6 +37,7 @@ SQUARE_SPEED = 0.283  # m/s, |(0.2, 0.2)|
 DURATIONS = {"line": 20.0, "circle": 32.0, "square": 42.0}  # s: a lap of the 1 m circle
 SETTLE = 5.0  # s: the figures start here
 STEADY = 2.0  # s: a tick is on a steady leg once the reference has cruised this long
+STEADY_SPEED = 0.01  # P-ANTS amplification: and the object within 1 % of the reference speed
 # Each shape's default size and its perimeter at that size (shapes.shape_outline).
 _DEFAULT_SIZE = {
     "rectangle": (1.0, 0.6),
@@ -141,8 +142,9 @@ def _area(outline: np.ndarray) -> float:
 
 
 def _amplification_error(log: Log, steady: np.ndarray) -> float:
-    """P-ANTS: the team's force along the motion over the leader's, on steady legs, against
-    mu_v/(mu_v-(N-1)K) (relative). Along the motion, where the theory applies: on a curve
+    """P-ANTS: the team's force along the motion over the leader's, on steady legs with the
+    object at the reference speed (STEADY_SPEED), against mu_v/(mu_v-(N-1)K) (relative; NaN
+    where no tick is that steady). Along the motion, where the theory applies: on a curve
     the centripetal part of the forces is not what P-ANTS amplifies."""
     if not steady.any():
         return math.nan
@@ -155,6 +157,12 @@ def _amplification_error(log: Log, steady: np.ndarray) -> float:
     if (count - 1) * gain >= mu_v:
         return math.nan  # past the bound: no finite prediction
     predicted = mu_v / (mu_v - (count - 1) * gain)
+    # The ratio is a steady state's (M a = 0): also the object at the reference speed.
+    speed = np.hypot(*log.object["velocity"].T)
+    reference = np.hypot(*log.reference["velocity"].T)
+    steady = steady & (np.abs(speed - reference) <= STEADY_SPEED * reference)
+    if not steady.any():
+        return math.nan
     velocity = log.object["velocity"][steady]
     direction = velocity / np.maximum(np.linalg.norm(velocity, axis=1), 1e-12)[:, None]
     force = log.robots["force_measured"][steady]  # (T, N, 2)
