@@ -173,6 +173,10 @@ class Team:
         # leader knows r_1) and the heading it started with (with the yaw held).
         bandwidth = followers.rotation_hold if followers.law in ("cb-ants", "p-ants") else 0.0
         self.levers = rotation_levers(scene.contact_points) if bandwidth > 0 else None
+        self._lever_rows = self.levers.tolist() if self.levers is not None else []
+        self._turned_rows: list[float] = []  # the same in plain floats, up to FEW_ROWS robots
+        self._start_rows: list[float] = []
+        self._held = False
         self.hold_stiffness, self.hold_damping = rotation_hold_gains(self.constants, bandwidth)
         if lead.yaw_mode != "hold":
             self.hold_stiffness = 0.0
@@ -300,21 +304,7 @@ class Team:
                 else:
                     force[rows] = self.follower_law(velocity)
                 if self.levers is not None:
-                    omega = measured.attachment_omega
-                    if self.turned is None:
-                        self.turned = np.zeros(len(omega))
-                        self.start_heading = measured.yaw.copy()
-                    else:
-                        self.turned += self.period * omega
-                    turned = self.turned[rows]
-                    force[rows] += rotation_hold(
-                        self.levers[rows],
-                        self.start_heading[rows] + turned,
-                        turned,
-                        omega[rows],
-                        stiffness=self.hold_stiffness,
-                        damping=self.hold_damping,
-                    )
+                    self._hold(measured, rows)
             elif self.channel is not None:
                 self.channel.send(t, self.force[lead])
                 self.force[rows] = self.channel.receive(t)
@@ -326,6 +316,42 @@ class Team:
                     speed_epsilon=self.speed_epsilon,
                 )
         return self._motors(measured, command if leading else None)
+
+    def _hold(self, measured: Measurements, rows: slice | np.ndarray) -> None:
+        """Add each pushing follower's yaw-hold force (`controllers.rotation_hold`) to its
+        row of `self.force`, after counting the object's turn from its own attachment gyro.
+        Up to FEW_ROWS robots in plain floats (the same arithmetic), beyond in numpy."""
+        omega = measured.attachment_omega
+        period = self.period if self._held else 0.0  # the first update: nothing has turned
+        self._held = True
+        if len(self.roles) > FEW_ROWS:
+            if self.turned is None:
+                self.turned = np.zeros(len(omega))
+                self.start_heading = measured.yaw.copy()
+            self.turned += period * omega
+            turned = self.turned[rows]
+            self.force[rows] += rotation_hold(
+                self.levers[rows],
+                self.start_heading[rows] + turned,
+                turned,
+                omega[rows],
+                stiffness=self.hold_stiffness,
+                damping=self.hold_damping,
+            )
+            return
+        stiffness, damping, levers = self.hold_stiffness, self.hold_damping, self._lever_rows
+        turned, start, spin = self._turned_rows, self._start_rows, omega.tolist()
+        if not turned:
+            turned[:], start[:] = [0.0] * len(spin), measured.yaw.tolist()
+        force = self.force
+        for i in range(rows.start, rows.stop) if isinstance(rows, slice) else rows.tolist():
+            turned[i] += period * spin[i]
+            moment = -damping * spin[i] - stiffness * turned[i]
+            heading = start[i] + turned[i]
+            c, s = math.cos(heading), math.sin(heading)
+            lx, ly = levers[i]
+            force[i, 0] += moment * (c * lx - s * ly)
+            force[i, 1] += moment * (s * lx + c * ly)
 
     def _motors(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
         """The motor commands that deliver `self.force` and `self.torque`: each robot's law,
