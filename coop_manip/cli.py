@@ -313,7 +313,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from coop_manip.simulation import Diverged, Interrupted, StopRequest, bound_warnings, simulate
 
-    for warning in bound_warnings(scenario):
+    for warning in (*scene.notes, *bound_warnings(scenario)):
         print(f"{PROG}: warning: {warning}", file=sys.stderr)
     partial = _partial_path(out)
     for stale in sorted(out.parent.glob(f".{out.name}.*.partial")):  # a run killed earlier

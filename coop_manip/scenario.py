@@ -287,9 +287,10 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         "robots.placement": _key(
             STR,
             "centrosymmetric",
-            "Attachment points: centrosymmetric pairs (Assumption 3: sum r_i = 0), `uniform` "
-            "along the perimeter, `random` along the perimeter (seeded), or `explicit` "
-            "(robots.points).",
+            "Attachment points: centrosymmetric pairs (Assumption 3: sum r_i = 0; where no "
+            "pairs exist, an odd count on a non-disc, the robots are placed uniformly and "
+            "`run` says so on stderr), `uniform` along the perimeter, `random` along the "
+            "perimeter (seeded), or `explicit` (robots.points).",
             choices=("centrosymmetric", "uniform", "random", "explicit"),
         ),
         "robots.points": _key(

@@ -139,6 +139,7 @@ class Scene:
     mass: float  # M
     inertia: float  # J about the vertical axis
     initial_qpos: np.ndarray
+    notes: tuple[str, ...] = ()  # what the builder changed of the scenario, one line each
 
     @property
     def robot_count(self) -> int:
@@ -159,19 +160,32 @@ def build_scene(scenario: Scenario) -> Scene:
     )
     props = shapes.mass_properties(outline, obj.mass, com_offset=np.array(obj.com_offset))
     # A random layout is drawn again (same seed, next attempt) until no robots overlap.
-    for attempt in range(RANDOM_ATTEMPTS if robots.placement == "random" else 1):
-        contact_points, normals = shapes.attachment_points(
-            obj.shape,
-            tuple(obj.size),
-            outline,
-            robots.count,
-            robots.placement,
-            seed=scenario.seed,
-            attempt=attempt,
-            points=np.array(robots.points),
-            radius=robots.radius,
-            offset=robots.radius + GAP,
-        )
+    placement, notes = robots.placement, []
+    for attempt in range(RANDOM_ATTEMPTS if placement == "random" else 1):
+
+        def place(placement: str, attempt: int = attempt) -> tuple[np.ndarray, np.ndarray]:
+            return shapes.attachment_points(
+                obj.shape,
+                tuple(obj.size),
+                outline,
+                robots.count,
+                placement,
+                seed=scenario.seed,
+                attempt=attempt,
+                points=np.array(robots.points),
+                radius=robots.radius,
+                offset=robots.radius + GAP,
+            )
+
+        try:
+            contact_points, normals = place(placement)
+        except shapes.NotCentrosymmetric as error:  # an odd count, or a shape without pairs
+            contact_points, normals = place("uniform")
+            notes.append(
+                f"robots.placement: no centrosymmetric pairs for {robots.count} robots on "
+                f"this {obj.shape}; placed uniformly instead (sum r_i = "
+                f"{error.imbalance:.3g} m: Assumption 3 holds only roughly)"
+            )
         bases = contact_points + normals * (robots.radius + GAP)
         if shapes.overlaps(bases, robots.radius, outline) is None:
             break
@@ -226,6 +240,7 @@ def build_scene(scenario: Scenario) -> Scene:
         mass=obj.mass,
         inertia=props.inertia,
         initial_qpos=initial_qpos,
+        notes=tuple(notes),
     )
 
 

@@ -230,6 +230,14 @@ def point_in_polygon(points: np.ndarray, outline: np.ndarray) -> np.ndarray:
     return np.sum(crosses & (x < x_at), axis=1) % 2 == 1
 
 
+class NotCentrosymmetric(ValueError):
+    """Centrosymmetric placement is impossible here (`imbalance`: |sum r_i|, m)."""
+
+    def __init__(self, message: str, imbalance: float) -> None:
+        super().__init__(message)
+        self.imbalance = imbalance
+
+
 def perimeter_points(
     outline: np.ndarray,
     count: int,
@@ -262,9 +270,10 @@ def perimeter_points(
         imbalance = np.linalg.norm(points.sum(axis=0))
         scale = np.max(np.linalg.norm(outline, axis=1))
         if imbalance > 1e-9 * scale * count:
-            raise ValueError(
+            raise NotCentrosymmetric(
                 f"centrosymmetric placement is impossible here: sum r_i = {imbalance:.3g} m "
-                "(use an even robot count on a centrosymmetric shape, or placement 'uniform')"
+                "(use an even robot count on a centrosymmetric shape, or placement 'uniform')",
+                imbalance,
             )
     return points, normals
 

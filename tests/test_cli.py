@@ -99,7 +99,7 @@ BAD_RUNS = {
     "invalid toml": (["bad.toml"], "invalid TOML"),
     "malformed --set": (["--set", "robots.count"], "--set expects key=value"),
     "negative seed": (["--seed", "-1"], "seed: must be >= 0"),
-    "unbuildable scene": (["--set", "robots.count=5"], "centrosymmetric placement"),
+    "unbuildable scene": (["--set", "robots.count=200"], "robots 1 and 2 overlap"),
     "directory under a file": (["--out", "afile/x.mcap"], "cannot create directory afile"),
     "output is a directory": (["--out", "adir"], "adir is a directory"),
 }
@@ -118,6 +118,16 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, capsys,
     assert expected in one_error_line(captured.err)
     assert captured.out == ""
     assert files(tmp_path) == before  # not even runs/
+
+
+def test_an_odd_team_is_placed_uniformly_and_told_so(tmp_path, capsys):
+    # Centrosymmetric pairs (the default placement) need an even count on a rectangle: five
+    # robots are placed uniformly instead, with one line on stderr, and the run goes on.
+    out = tmp_path / "five.mcap"
+    assert main(["run", *SHORT, "--set", "robots.count=5", "--out", str(out), "-q"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "placed uniformly instead" in err[0], err
+    assert out.exists()
 
 
 def test_existing_output_needs_force(tmp_path, capsys):

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from coop_manip import shapes
 from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene
 
@@ -120,9 +121,16 @@ def test_centrosymmetric_placement_satisfies_assumption_3() -> None:
         assert np.linalg.norm(scene.contact_points.sum(axis=0)) < 1e-9
 
 
-def test_impossible_centrosymmetric_placement_is_refused() -> None:
+def test_impossible_centrosymmetric_placement_falls_back_to_uniform() -> None:
+    # Five robots on a rectangle cannot come in opposite pairs: the builder places them
+    # uniformly (the same points as placement = uniform) and says so in its notes.
+    scene = build_scene(load_scenario("cb-ants", ["robots.count=5"]))
+    uniform = build_scene(load_scenario("cb-ants", ["robots.count=5", "robots.placement=uniform"]))
+    np.testing.assert_array_equal(scene.contact_points, uniform.contact_points)
+    (note,) = scene.notes
+    assert "placed uniformly instead" in note and uniform.notes == ()
     with pytest.raises(ValueError, match="centrosymmetric placement is impossible"):
-        build_scene(load_scenario("cb-ants", ["robots.count=5"]))
+        shapes.perimeter_points(scene.outline, 5, centrosymmetric=True)
 
 
 def test_mass_and_inertia_come_from_the_shape() -> None:
