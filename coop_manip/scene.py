@@ -206,7 +206,7 @@ def build_scene(scenario: Scenario) -> Scene:
     body.ipos = [obj.com_offset[0], obj.com_offset[1], 0.0]
     body.explicitinertial = True
 
-    _refuse_overlaps(bases, robots.radius, outline)
+    _refuse_overlaps(bases, robots.radius, outline, scenario)
     obstacles = scenario.scene.obstacles
     if obstacles:
         _add_obstacles(spec, obstacles)
@@ -353,23 +353,69 @@ def piano_for(count: int, radius: float) -> list[str]:
     ]
 
 
-def _refuse_overlaps(bases: np.ndarray, radius: float, outline: np.ndarray) -> None:
-    """A ValueError naming the robots that would overlap each other or the object."""
+def _refuse_overlaps(
+    bases: np.ndarray, radius: float, outline: np.ndarray, scenario: Scenario | None = None
+) -> None:
+    """A ValueError naming the robots that would overlap each other or the object (with
+    `scenario`, naming the smallest object.size of its shape that fits them)."""
     found = shapes.overlaps(bases, radius, outline)
     if found is None:
         return
     if len(found) == 3:
         i, j, distance = found
+        size = fitting_size(scenario) if scenario is not None else None
+        larger = (
+            f"an object.size of at least [{', '.join(f'{s:.3g}' for s in size)}]"
+            if size is not None
+            else "a larger object"
+        )
         raise ValueError(
             f"robots {i + 1} and {j + 1} overlap: their bases are {distance:.3g} m apart, less "
             f"than 2 x robots.radius = {2 * radius:.3g} m (use fewer robots, a smaller "
-            "robots.radius or a larger object)"
+            f"robots.radius or {larger})"
         )
     i, clearance = found
     raise ValueError(
         f"robot {i + 1} overlaps the object: its base is {clearance:.3g} m from the outline, "
         f"less than robots.radius = {radius:.3g} m (move robots.points or change the shape)"
     )
+
+
+def fitting_size(scenario: Scenario) -> tuple[float, ...] | None:
+    """The smallest object.size, scaled alike, around whose outline the scenario's robots
+    fit without overlapping (rounded up to 3 significant digits), or None where the size
+    does not set the placement (random or explicit points, a polygon) or 1000x is not
+    enough."""
+    obj, robots = scenario.object, scenario.robots
+    if robots.placement not in ("centrosymmetric", "uniform") or obj.shape == "polygon":
+        return None
+
+    def fits(scale: float) -> bool:
+        size = tuple(scale * s for s in obj.size)
+        outline = shapes.shape_outline(obj.shape, size, sides=obj.sides, vertices=np.zeros((0, 2)))
+        radius, offset = robots.radius, robots.radius + GAP
+        try:
+            points, normals = shapes.attachment_points(
+                obj.shape, size, outline, robots.count, "uniform", radius=radius, offset=offset
+            )
+        except ValueError:
+            return False
+        return shapes.overlaps(points + offset * normals, radius, outline) is None
+
+    low, high = 1.0, 2.0
+    while not fits(high):
+        low, high = high, 2.0 * high
+        if high > 1000.0:
+            return None
+    for _ in range(30):
+        middle = 0.5 * (low + high)
+        low, high = (low, middle) if fits(middle) else (middle, high)
+    size = []
+    for s in obj.size:
+        value = high * s
+        step = 10.0 ** (math.floor(math.log10(value)) - 2)
+        size.append(math.ceil(value / step) * step)
+    return tuple(size)
 
 
 # Attributes of the robot model that name an element of the robot (prefixed per copy).

@@ -213,3 +213,15 @@ def test_random_placement_is_seeded() -> None:
 def test_impossible_layouts_are_refused(overrides, message) -> None:
     with pytest.raises(Exception, match=message):
         build_scene(load_scenario("cb-ants", overrides))
+
+
+@pytest.mark.parametrize("shape", ["rectangle", "l-shape"])
+def test_a_crowded_team_is_refused_with_the_smallest_size_that_fits(shape) -> None:
+    # 20 robots of 0.1 m do not fit around the default 1 x 0.6 m slab; the refusal names the
+    # smallest object.size of the shape that fits them, and that size builds.
+    crowded = [f"object.shape={shape}", "robots.count=20"]
+    with pytest.raises(ValueError, match=r"object\.size of at least \[") as error:
+        build_scene(load_scenario("cb-ants", crowded))
+    size = str(error.value).split("object.size of at least ")[1].rstrip(")")
+    scene = build_scene(load_scenario("cb-ants", [*crowded, f"object.size={size}"]))
+    assert scene.robot_count == 20
