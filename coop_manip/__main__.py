@@ -2,7 +2,7 @@
 
 import sys
 
-from coop_manip.cli import main
+from coop_manip._start import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -430,3 +430,23 @@ def test_log_is_kept_at_the_partial_name_if_it_cannot_be_moved(tmp_path, capsys,
     (partial,) = tmp_path.glob(".x.mcap.*.partial")
     assert message == f"cannot move the finished log to {out}; log kept at {partial}"
     assert read_log(partial).complete and not out.exists()
+
+
+@pytest.mark.parametrize("delay", [0.15, 0.3, 0.6])
+def test_ctrl_c_during_start_up_is_one_line_and_status_130(tmp_path, delay) -> None:
+    # Importing numpy and MuJoCo takes a few tenths of a second; an interrupt there ends the
+    # command with one line and status 130 (coop_manip._start), as one later in the run does.
+    command = [sys.executable, "-m", "coop_manip", "run", "--set", "sim.duration=100"]
+    process = subprocess.Popen(
+        [*command, "--out", str(tmp_path / "x.mcap")],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(delay)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == cli.EXIT_INTERRUPTED, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in err, err

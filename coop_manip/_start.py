@@ -1,0 +1,41 @@
+"""The `coop-manip` console entry point: Ctrl-C during start-up ends the command cleanly.
+
+(An interrupt in the interpreter's own first few tens of milliseconds, before this module
+runs, still ends as Python ends it.)
+
+Importing numpy, MuJoCo and the rest takes a few tenths of a second, and an interrupt there
+would otherwise end in a traceback (or, inside a compiled module's initialisation, in an
+ImportError). Until the command's own handling is in place, SIGINT prints one line and
+exits with status 130 (coop_manip.cli.EXIT_INTERRUPTED); nothing has been written yet.
+"""
+
+from __future__ import annotations
+
+import _signal  # the C module: `signal` imports enum first, a window of its own
+import os
+import sys
+
+# Commands that simulate or render import MuJoCo; it is imported here, under the handler.
+_HEAVY = ("run", "sweep", "render")
+
+
+def _interrupted(number: int, frame: object) -> None:
+    os.write(2, b"coop-manip: interrupted\n")
+    os._exit(130)
+
+
+def main() -> int:
+    """Import the command line under a start-up SIGINT handler, then run it."""
+    previous = _signal.signal(_signal.SIGINT, _interrupted)
+    try:
+        from coop_manip import cli
+
+        if len(sys.argv) > 1 and sys.argv[1] in _HEAVY:
+            import mujoco  # noqa: F401
+            import numpy  # noqa: F401
+
+            import coop_manip.scene
+            import coop_manip.simulation  # noqa: F401
+    finally:
+        _signal.signal(_signal.SIGINT, previous)
+    return cli.main()
