@@ -191,6 +191,23 @@ def _is_file_source(source: str) -> bool:
     return source.lower().endswith(".toml") or os.path.isfile(source)
 
 
+def default_output(name: str, scenario: Any, *, force: bool = False) -> Path:
+    """`runs/NAME-DIGEST.mcap`, DIGEST the first 8 hex digits of the SHA-256 of the resolved
+    scenario (every key, the seed included): runs that differ in any key get their own log.
+    Where that file exists, without `force` the first free `NAME-DIGEST-K.mcap` (K = 2, 3,
+    ...), so that rerunning a command never fails and never overwrites."""
+    import hashlib
+    import json
+
+    resolved = json.dumps(scenario.flat(), sort_keys=True).encode()
+    stem = f"{name}-{hashlib.sha256(resolved).hexdigest()[:8]}"
+    out = Path(RUNS_DIR) / f"{stem}.mcap"
+    k = 2
+    while not force and (out.exists() or out.is_symlink()):
+        out, k = Path(RUNS_DIR) / f"{stem}-{k}.mcap", k + 1
+    return out
+
+
 def _scenario_name(source: str) -> str:
     return Path(source).stem if _is_file_source(source) else source
 
@@ -299,7 +316,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         raise BadInput(str(exc)) from None
     name = _scenario_name(args.scenario)
-    out = Path(args.out) if args.out else Path(RUNS_DIR) / f"{name}-{scenario.seed}.mcap"
+    out = Path(args.out) if args.out else default_output(name, scenario, force=args.force)
     _check_output(out, args.force)
     _check_disk_space(scenario, out.parent)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import shutil
 import signal
 import subprocess
@@ -74,12 +75,22 @@ def test_run_writes_a_readable_log_and_prints_the_summary(tmp_path, capsys):
 
 
 def test_run_default_output_and_quiet(tmp_path, capsys, monkeypatch):
+    # The default name is the scenario's plus a digest of its resolved keys: another seed or
+    # key gives another log; rerunning the same command writes the next free name.
     monkeypatch.chdir(tmp_path)
-    assert run_ok(capsys, "p-ants", *SHORT, "--seed", "3", "--quiet") == "runs/p-ants-3.mcap\n"
-    assert read_log(tmp_path / "runs" / "p-ants-3.mcap").scenario["seed"] == "3"
+    first = run_ok(capsys, "p-ants", *SHORT, "--seed", "3", "--quiet").strip()
+    assert re.fullmatch(r"runs/p-ants-[0-9a-f]{8}\.mcap", first), first
+    assert read_log(tmp_path / first).scenario["seed"] == "3"
+    other = run_ok(capsys, "p-ants", *SHORT, "--seed", "4", "--quiet").strip()
+    again = run_ok(capsys, "p-ants", *SHORT, "--seed", "3", "--quiet").strip()
+    assert other != first and again == first.replace(".mcap", "-2.mcap")
+    assert (tmp_path / first).exists() and (tmp_path / again).exists()
+    forced = run_ok(capsys, "p-ants", *SHORT, "--seed", "3", "--force", "--quiet").strip()
+    assert forced == first
     (tmp_path / "mine.toml").write_text('base = "cb-ants"\n[robots]\ncount = 6\n')
-    assert run_ok(capsys, "mine.toml", *SHORT, "-q") == "runs/mine-0.mcap\n"
-    assert read_log(tmp_path / "runs" / "mine-0.mcap").scenario["robots.count"] == "6"
+    mine = run_ok(capsys, "mine.toml", *SHORT, "-q").strip()
+    assert re.fullmatch(r"runs/mine-[0-9a-f]{8}\.mcap", mine), mine
+    assert read_log(tmp_path / mine).scenario["robots.count"] == "6"
 
 
 def test_same_seed_gives_identical_bytes(tmp_path, capsys):
