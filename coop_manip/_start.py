@@ -28,7 +28,7 @@ def main() -> int:
     """Import the command line under a start-up SIGINT handler, then run it."""
     previous = _signal.signal(_signal.SIGINT, _interrupted)
     try:
-        from coop_manip import cli
+        from coop_manip import cli, plots, render, sweep  # noqa: F401 - the parser's imports
 
         if len(sys.argv) > 1 and sys.argv[1] in _HEAVY:
             import mujoco  # noqa: F401

@@ -34,7 +34,7 @@ FAILING = """\
 base = "cb-ants"
 set = ["sim.duration=1", "sim.timestep=0.02", "robots.max_force=1000000", "log.rate=10"]
 [grid]
-"robots.count" = [4, 5]
+"robots.count" = [4, 200]
 "robots.mass" = [3.0, 0.001]
 "leader.gain" = [30.0, 100000.0]
 """
@@ -308,8 +308,8 @@ def test_failed_runs_are_rows_and_the_others_complete(tmp_path: Path, capsys) ->
     rows = {(r["robots.count"], r["robots.mass"], r["leader.gain"]): r for r in rows_of(out)}
     assert len(rows) == 8
     for (count, _, _), row in rows.items():
-        if count == "5":  # centrosymmetric placement needs an even count on a rectangle
-            assert row["status"].startswith("error: scenario cannot be built: centrosymmetric")
+        if count == "200":  # 200 robots of 0.1 m do not fit around the 1 x 0.6 m slab
+            assert row["status"].startswith("error: scenario cannot be built: robots 1 and 2")
             assert row["speed"] == ""  # no metrics: empty cells
     stable = rows[("4", "3.0", "30.0")]
     assert stable["status"] == "ok"
