@@ -443,7 +443,7 @@ def test_log_is_kept_at_the_partial_name_if_it_cannot_be_moved(tmp_path, capsys,
     assert read_log(partial).complete and not out.exists()
 
 
-@pytest.mark.parametrize("delay", [0.15, 0.3, 0.6])
+@pytest.mark.parametrize("delay", [0.2, 0.4, 0.8])
 def test_ctrl_c_during_start_up_is_one_line_and_status_130(tmp_path, delay) -> None:
     # Importing numpy and MuJoCo takes a few tenths of a second; an interrupt there ends the
     # command with one line and status 130 (coop_manip._start), as one later in the run does.
