@@ -369,8 +369,11 @@ def format_report(figures: dict[str, float]) -> str:
         ("consensus rate (1/s)", "consensus_rate"),
         ("collisions", "obstacle_collisions"),
     ):
-        if key in figures:
-            lines.append(f"{label:22} {figures[key]:10.4f}")
+        if key in figures:  # a count prints as one
+            shown = (
+                f"{figures[key]:10.0f}" if key == "obstacle_collisions" else f"{figures[key]:10.4f}"
+            )
+            lines.append(f"{label:22} {shown}")
     steady = [
         ("RMSE after 5 s (m)", "settled_rmse", 1.0),
         ("yaw drift (deg)", "yaw_drift_deg", 1.0),
