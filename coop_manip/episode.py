@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from coop_manip.scenario import Scenario
-from coop_manip.scene import WELD_SOLREF, Scene, build_scene, obstacle_geoms
+from coop_manip.scene import Scene, build_scene, obstacle_geoms
 from coop_manip.sensing import Measurements, SensorPipeline, SensorReader, StateReader, com_velocity
 from coop_manip.team import Team, control_steps
 
@@ -91,11 +91,6 @@ def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[st
     if not reasons:
         reasons.append("non-finite or exploding wrist forces")
     reasons += bound_warnings(scenario)
-    if scenario.sim.timestep > WELD_SOLREF[0] / 2.0:
-        reasons.append(
-            f"sim.timestep {scenario.sim.timestep:g} s is more than half the welds' time "
-            f"constant ({WELD_SOLREF[0]:g} s): the step is too large for welds this stiff"
-        )
     return "; ".join(reasons)
 
 

@@ -34,6 +34,15 @@ SCENE_FILES = {
 ROBOT_FILE = MODELS / "robot" / "holonomic_robot.xml"
 
 WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the default 2 ms
+
+
+def weld_solref(timestep: float) -> tuple[float, float]:
+    """The welds' solref at `timestep`: WELD_SOLREF's 4 ms time constant, or two steps where
+    the step is longer (MuJoCo's soft constraints need a time constant of at least two steps
+    to stay stable)."""
+    return max(WELD_SOLREF[0], 2.0 * timestep), WELD_SOLREF[1]
+
+
 GAP = 0.02  # m, clearance between a robot's chassis and the object's edge
 OBSTACLE_BIT = 2  # collision bit shared by obstacles (conaffinity) and what hits them (contype)
 OBSTACLE_HEIGHT = 0.3  # m
@@ -220,6 +229,7 @@ def build_scene(scenario: Scenario) -> Scene:
         height,
         collide=bool(obstacles),
         leader_mass=leader_mass(scenario),
+        weld=weld_solref(scenario.sim.timestep),
     )
     xml = ET.tostring(root, encoding="unicode")
     model = mujoco.MjModel.from_xml_string(_untextured(root))
@@ -466,6 +476,7 @@ def _attach_robots(
     *,
     collide: bool = False,
     leader_mass: float | None = None,
+    weld: tuple[float, float] = WELD_SOLREF,
 ) -> ET.Element:
     """Insert N copies of the robot model into the scene (`root`, the parsed MJCF) and weld
     each wrist to its contact; returns `root`, indented.
@@ -491,7 +502,7 @@ def _attach_robots(
     template.find("geom[@name='chassis']").set("mass", f"{robot_mass(robots):.9g}")
     if collide:  # the chassis hits obstacles (and nothing else: see OBSTACLE_BIT)
         template.find("geom[@name='chassis']").set("contype", str(OBSTACLE_BIT))
-    weld_solref = f"{WELD_SOLREF[0]:.9g} {WELD_SOLREF[1]:.9g}"
+    weld = f"{weld[0]:.9g} {weld[1]:.9g}"
     for i, (r, base) in enumerate(zip(contact_points, bases, strict=True), start=1):
         prefix = f"robot{i}/"
         body = _prefixed(template, prefix)
@@ -516,7 +527,7 @@ def _attach_robots(
             name=f"weld{i}",
             site1=prefix + "attachment",
             site2=f"contact{i}",
-            solref=weld_solref,
+            solref=weld,
         )
     ET.indent(root, space="  ")
     return root

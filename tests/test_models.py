@@ -225,3 +225,13 @@ def test_a_crowded_team_is_refused_with_the_smallest_size_that_fits(shape) -> No
     size = str(error.value).split("object.size of at least ")[1].rstrip(")")
     scene = build_scene(load_scenario("cb-ants", [*crowded, f"object.size={size}"]))
     assert scene.robot_count == 20
+
+
+@pytest.mark.parametrize(
+    ("timestep", "time_constant"), [(0.001, 0.004), (0.002, 0.004), (0.005, 0.01)]
+)
+def test_the_welds_time_constant_is_at_least_two_steps(timestep, time_constant) -> None:
+    # MuJoCo's soft constraints need a time constant of at least two steps: the welds keep
+    # their 4 ms where the step allows it and take two steps beyond.
+    scene = build_scene(load_scenario("cb-ants", [f"sim.timestep={timestep}"]))
+    np.testing.assert_allclose(scene.model.eq_solref[:, 0], time_constant)

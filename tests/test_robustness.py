@@ -37,7 +37,7 @@ def test_divergence_stops_the_run_and_is_logged(tmp_path: Path) -> None:
     summary = read_log(path).metadata["summary"]
     assert summary["status"] == "diverged"
     assert float(summary["diverged_at"]) == pytest.approx(caught.value.t)
-    assert "QACC" in summary["cause"] and "welds" in summary["cause"]
+    assert "QACC" in summary["cause"]  # MuJoCo's own warning names the blow-up
     assert log_summary(path)["complete"]
 
 
