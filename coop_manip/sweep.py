@@ -50,6 +50,7 @@ import itertools
 import json
 import math
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -718,6 +719,26 @@ def _import_ray():
     return ray
 
 
+RAY_CONNECT_TIMEOUT = 10.0  # s: how long `--address` may take to accept a connection
+
+
+def _check_reachable(address: str) -> None:
+    """A SweepError unless something accepts a TCP connection at a `host:port` Ray address
+    within RAY_CONNECT_TIMEOUT (Ray itself retries an unreachable address forever). Other
+    forms (`auto`, a bare host) are left to Ray."""
+    text = address.split("://", 1)[-1]
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=RAY_CONNECT_TIMEOUT).close()
+    except OSError as error:
+        reason = "timed out" if isinstance(error, TimeoutError) else (error.strerror or str(error))
+        raise SweepError(
+            f"cannot reach Ray at {address} within {RAY_CONNECT_TIMEOUT:g} s: {reason}"
+        ) from None
+
+
 def _run_ray(
     runs: Sequence[RunSpec],
     paths: dict[str, str | None],
@@ -789,6 +810,8 @@ def sweep(
         raise SweepError("--address applies to the ray backend only")
     if backend == "ray":
         _import_ray()
+        if address:
+            _check_reachable(address)  # before anything is written
     if out_dir is None:
         stem = spec.path.stem if spec.path is not None else "sweep"
         out_dir = DEFAULT_OUT / stem

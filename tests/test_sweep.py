@@ -377,3 +377,18 @@ def test_sweep_plot_writes_pngs(small, capsys) -> None:
     assert written and all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
     assert sw.main(["sweep-plot", str(out), "--x", "robots.cont"]) == 2
     assert "did you mean 'robots.count'" in capsys.readouterr().err
+
+
+def test_an_unreachable_ray_address_is_one_line_exit_2_and_writes_nothing(
+    tmp_path: Path, capsys
+) -> None:
+    # Ray retries an address where nothing listens forever; the sweep gives up within
+    # RAY_CONNECT_TIMEOUT (here at once: the port refuses) and writes nothing.
+    pytest.importorskip("ray")
+    spec = write(tmp_path, FAILING)
+    out = tmp_path / "out"
+    args = ["sweep", str(spec), "--backend", "ray", "--address", "127.0.0.1:1", "--out", str(out)]
+    assert sw.main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot reach Ray at 127.0.0.1:1 within 10 s" in err[0], err
+    assert not out.exists()
