@@ -50,6 +50,7 @@ import itertools
 import json
 import math
 import os
+import signal
 import socket
 import sys
 import time
@@ -58,7 +59,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from coop_manip.console import EXIT_INTERRUPTED, EXIT_OK, PROG, clock, describe
+from coop_manip.console import EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, PROG, clock, describe
 from coop_manip.console import error as _error
 from coop_manip.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
 
@@ -691,6 +692,10 @@ def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -
                 for row in rows:
                     done(row)
     except BaseException:
+        # the runs in flight end with the sweep: no worker outlives it (their finished runs'
+        # rows are saved already)
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            process.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown()
@@ -1041,10 +1046,23 @@ def add_parser(subparsers: Any) -> None:
     plot.set_defaults(func=run_plot)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM during a sweep: it stops as on Ctrl-C (the workers end with it, the table of
+    the finished runs is written) and exits with 143."""
+
+
+def _terminated(number: int, frame: object) -> None:
+    raise Terminated(number)
+
+
 def run(args: argparse.Namespace) -> int:
     """The `sweep` subcommand: 0 when the table is written (failed runs are rows; their count
-    is printed), 2 for a bad spec or option. KeyboardInterrupt propagates (finished runs are
-    kept: the same command resumes)."""
+    is printed), 2 for a bad spec or option, 143 on SIGTERM. KeyboardInterrupt propagates
+    (finished runs are kept: the same command resumes)."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminated)
+    except ValueError:  # not the main thread: SIGTERM keeps its own handling
+        previous = None
     try:
         summary = sweep(
             args.spec,
@@ -1056,6 +1074,12 @@ def run(args: argparse.Namespace) -> int:
         )
     except SweepError as error:
         return _error(error)
+    except Terminated:
+        print(f"{PROG}: terminated (finished runs are kept; run again to resume)", file=sys.stderr)
+        return EXIT_TERMINATED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     print(summary.out_dir)
     for path in summary.tables:
         print(f"  {path}")

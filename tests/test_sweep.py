@@ -7,7 +7,12 @@ import csv
 import io
 import json
 import math
+import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -392,3 +397,47 @@ def test_an_unreachable_ray_address_is_one_line_exit_2_and_writes_nothing(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot reach Ray at 127.0.0.1:1 within 10 s" in err[0], err
     assert not out.exists()
+
+
+LONG = """\
+base = "cb-ants"
+set = ["sim.duration=30", "log.foxglove=false"]
+[grid]
+"robots.count" = [4, 6, 8, 10]
+"object.mass" = [2.0, 3.0]
+"""
+
+
+def test_sigterm_ends_the_sweep_and_its_workers_and_keeps_the_finished_rows(
+    tmp_path: Path,
+) -> None:
+    # SIGTERM (what a scheduler or `kill` sends) during a 2-worker sweep: exit 143 with one
+    # line, no worker left in the sweep's session, and the runs finished so far in
+    # results.csv (a resume then redoes none of them).
+    spec = write(tmp_path, LONG)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "coop_manip", "sweep", str(spec), "--workers", "2"]
+    process = subprocess.Popen(
+        [*command, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGTERM)
+    try:
+        _, err = process.communicate(timeout=60)
+    finally:
+        left = subprocess.run(["pgrep", "-s", str(process.pid)], capture_output=True, text=True)
+        for pid in left.stdout.split():
+            os.kill(int(pid), signal.SIGKILL)
+    assert process.returncode == 143, err
+    assert err.strip().splitlines() == [
+        "coop-manip: terminated (finished runs are kept; run again to resume)"
+    ]
+    assert left.stdout.split() == []
+    finished = {p.stem for p in (out / "runs").glob("*.json")}
+    assert finished and {row["run_id"] for row in rows_of(out)} >= finished
