@@ -187,20 +187,20 @@ def rotation_levers(attachments: np.ndarray) -> np.ndarray:
 def rotation_hold(
     levers: np.ndarray,
     heading: np.ndarray,
-    turned: np.ndarray | None,
+    turned: np.ndarray,
     omega: np.ndarray,
     *,
     stiffness: float,
     damping: float,
 ) -> np.ndarray:
     """Forces (F, 2), world frame, that hold the object's yaw, row by row: each robot's
-    moment share tau_i = -stiffness turned_i - damping omega_i (no stiffness without
-    `turned`, how far the object has turned from the heading to hold), delivered at its own
+    moment share tau_i = -stiffness turned_i - damping omega_i (`turned`: how far the object
+    has turned from the heading to hold; no stiffness, no turn held), delivered at its own
     attachment point as tau_i R(heading_i) levers_i (`rotation_levers`: its own grip, in the
     object's frame at the start; `heading_i` how far that frame has turned since). Every
     input is the robot's own reading, its own grip or a shared constant."""
     moment = -damping * omega
-    if turned is not None and stiffness:
+    if stiffness:
         moment = moment - stiffness * turned
     c, s = np.cos(heading), np.sin(heading)
     lx, ly = levers[:, 0], levers[:, 1]

@@ -174,16 +174,15 @@ class Team:
         bandwidth = followers.rotation_hold if followers.law in ("cb-ants", "p-ants") else 0.0
         self.levers = rotation_levers(scene.contact_points) if bandwidth > 0 else None
         self._lever_rows = self.levers.tolist() if self.levers is not None else []
-        self._turned_rows: list[float] = []  # the same in plain floats, up to FEW_ROWS robots
-        self._start_rows: list[float] = []
-        self._held = False
         self.hold_stiffness, self.hold_damping = rotation_hold_gains(self.constants, bandwidth)
         if lead.yaw_mode != "hold":
             self.hold_stiffness = 0.0
         # each follower's own account of the object's turn since the start: its attachment
-        # gyro integrated (a light base's heading twists on its weld, the object's does not)
-        self.turned: np.ndarray | None = None
-        self.start_heading: np.ndarray | None = None  # its heading then: the object frame's
+        # gyro integrated (a light base's heading twists on its weld, the object's does not),
+        # and its heading then (the object frame's); taken at the first update, in plain
+        # floats up to FEW_ROWS robots, else arrays
+        self.turned: list[float] | np.ndarray | None = None
+        self.start_heading: list[float] | np.ndarray | None = None
         self.period = control_period(scenario)
 
         # Rows that apply the follower law: a slice while the team is intact (cheaper), whose
@@ -321,13 +320,13 @@ class Team:
         """Add each pushing follower's yaw-hold force (`controllers.rotation_hold`) to its
         row of `self.force`, after counting the object's turn from its own attachment gyro.
         Up to FEW_ROWS robots in plain floats (the same arithmetic), beyond in numpy."""
-        omega = measured.attachment_omega
-        period = self.period if self._held else 0.0  # the first update: nothing has turned
-        self._held = True
-        if len(self.roles) > FEW_ROWS:
-            if self.turned is None:
-                self.turned = np.zeros(len(omega))
-                self.start_heading = measured.yaw.copy()
+        omega, few = measured.attachment_omega, len(self.roles) <= FEW_ROWS
+        period = self.period
+        if self.turned is None:  # the first update: nothing has turned yet
+            period = 0.0
+            self.turned = [0.0] * len(omega) if few else np.zeros(len(omega))
+            self.start_heading = measured.yaw.tolist() if few else measured.yaw.copy()
+        if not few:
             self.turned += period * omega
             turned = self.turned[rows]
             self.force[rows] += rotation_hold(
@@ -340,10 +339,7 @@ class Team:
             )
             return
         stiffness, damping, levers = self.hold_stiffness, self.hold_damping, self._lever_rows
-        turned, start, spin = self._turned_rows, self._start_rows, omega.tolist()
-        if not turned:
-            turned[:], start[:] = [0.0] * len(spin), measured.yaw.tolist()
-        force = self.force
+        turned, start, spin, force = self.turned, self.start_heading, omega.tolist(), self.force
         for i in range(rows.start, rows.stop) if isinstance(rows, slice) else rows.tolist():
             turned[i] += period * spin[i]
             moment = -damping * spin[i] - stiffness * turned[i]
