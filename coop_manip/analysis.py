@@ -22,7 +22,6 @@ import warnings
 
 import numpy as np
 
-from coop_manip.envelope import envelope_figures
 from coop_manip.log import Log
 
 STEADY_FRACTION = 0.5  # the steady-state window is the last half of the run
@@ -238,6 +237,8 @@ STEADY_LEG_KEYS = {
 def _steady_leg_figures(log: Log) -> dict[str, float]:
     """The envelope's figures (after settling, on steady legs; `envelope.envelope_figures`),
     where they are finite: a run too short to settle, or with no steady leg, has none."""
+    from coop_manip.envelope import envelope_figures  # it builds on `predictions`
+
     figures = envelope_figures(log)
     return {
         STEADY_LEG_KEYS[k]: v for k, v in figures.items() if math.isfinite(v)

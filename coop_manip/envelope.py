@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from coop_manip.analysis import predictions
 from coop_manip.log import Log
 from coop_manip.scenario import SCHEMA
 
@@ -148,15 +149,9 @@ def _amplification_error(log: Log, steady: np.ndarray) -> float:
     the centripetal part of the forces is not what P-ANTS amplifies."""
     if not steady.any():
         return math.nan
-    sc = log.scenario
-    count, gain, mu_v = (
-        int(sc["robots.count"]),
-        float(sc["followers.gain"]),
-        float(sc["object.mu_v"]),
-    )
-    if (count - 1) * gain >= mu_v:
-        return math.nan  # past the bound: no finite prediction
-    predicted = mu_v / (mu_v - (count - 1) * gain)
+    predicted = predictions(log.scenario)["amplification"]
+    if predicted == math.inf:
+        return math.nan  # past the bound (N-1)K < mu_v: no finite prediction
     # The ratio is a steady state's (M a = 0): also the object at the reference speed.
     speed = np.hypot(*log.object["velocity"].T)
     reference = np.hypot(*log.reference["velocity"].T)
@@ -217,10 +212,8 @@ def envelope_figures(log: Log) -> dict[str, float]:
       to rest (below 1 mm/s for good; inf if it never did).
     """
     sc = log.scenario
-    mass, mu, g = float(sc["object.mass"]), float(sc["object.mu_k"]), float(sc["sim.gravity"])
-    count = int(sc["robots.count"])
-    friction = mu * mass * g
-    boost = friction / count
+    predicted = predictions(sc)
+    friction, boost = predicted["friction"], predicted["boost"]
     obj, robots = log.object, log.robots
     t = obj["t"]
     after = t >= SETTLE
