@@ -30,15 +30,30 @@ from coop_manip.scenario import load_scenario
 from coop_manip.scene import build_scene
 from coop_manip.simulation import Diverged, simulate
 
-COLUMNS = (
-    ("tracking_rmse", "RMSE (cm)", 100.0, "{:.2f}"),
-    ("share_error", "worst share error (%)", 100.0, "{:.2f}"),
-    ("yaw_drift_deg", "yaw drift (deg)", 1.0, "{:.2f}"),
-    ("internal_force", "internal force (% mu_k M g)", 100.0, "{:.2f}"),
-    ("final_error", "stop error (cm)", 100.0, "{:.2f}"),
-    ("rest_after_s", "at rest after (s)", 1.0, "{:.2f}"),
-    ("amplification_error", "P-ANTS amplification error along the motion (%)", 100.0, "{:+.2f}"),
-)
+# key: (the table's header, the summary's label and unit, scale, format)
+COLUMNS = {
+    "tracking_rmse": ("RMSE (cm)", "RMSE", "cm", 100.0, "{:.2f}"),
+    "share_error": ("worst share error (%)", "share", "%", 100.0, "{:.2f}"),
+    "yaw_drift_deg": ("yaw drift (deg)", "yaw", "deg", 1.0, "{:.2f}"),
+    "internal_force": ("internal force (% mu_k M g)", "internal", "%", 100.0, "{:.2f}"),
+    "final_error": ("stop error (cm)", "stop", "cm", 100.0, "{:.2f}"),
+    "rest_after_s": ("at rest after (s)", "at rest after", "s", 1.0, "{:.2f}"),
+    "amplification_error": (
+        "P-ANTS amplification error along the motion (%)",
+        "amplification",
+        "%",
+        100.0,
+        "{:+.2f}",
+    ),
+}
+
+
+def shown(key: str, value: float) -> str:
+    """A figure as its column shows it: scaled and formatted, `inf`, or empty for NaN."""
+    _, _, _, scale, fmt = COLUMNS[key]
+    if math.isfinite(value):
+        return fmt.format(value * scale)
+    return "inf" if value == math.inf else ""
 
 
 def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]]) -> dict:
@@ -64,17 +79,6 @@ def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]]) -> dict:
     return {"cell": cell, "status": status, "wall": wall, **figures}
 
 
-SHORT = {
-    "tracking_rmse": ("RMSE", 100.0, "{:.2f} cm"),
-    "share_error": ("share", 100.0, "{:.2f} %"),
-    "yaw_drift_deg": ("yaw", 1.0, "{:.2f} deg"),
-    "internal_force": ("internal", 100.0, "{:.2f} %"),
-    "final_error": ("stop", 100.0, "{:.2f} cm"),
-    "rest_after_s": ("at rest after", 1.0, "{:.2f} s"),
-    "amplification_error": ("amplification", 100.0, "{:+.2f} %"),
-}
-
-
 def verdict(row: dict) -> str:
     """`met`, or what the cell missed (a summary table's cell)."""
     if row["status"].startswith("refused"):
@@ -86,8 +90,8 @@ def verdict(row: dict) -> str:
         return "met"
     parts = []
     for key, value in missed.items():
-        label, scale, fmt = SHORT[key]
-        parts.append(f"{label} {fmt.format(value * scale) if math.isfinite(value) else 'inf'}")
+        _, label, unit, _, _ = COLUMNS[key]
+        parts.append(f"{label} {shown(key, value)}" + (f" {unit}" if math.isfinite(value) else ""))
     return ", ".join(parts)
 
 
@@ -109,7 +113,8 @@ def main() -> None:
     ]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}")
     print("overrides:", " ".join(args.set) or "none")
-    header = ["scheme", "N", "shape", "path", *(c[1] for c in COLUMNS), "wall (s)", "status"]
+    header = ["scheme", "N", "shape", "path", *(c[0] for c in COLUMNS.values()), "wall (s)"]
+    header.append("status")
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     rows = []
@@ -117,20 +122,16 @@ def main() -> None:
         for row in pool.map(run_cell, cells):
             rows.append(row)
             scheme, count, shape, path, _ = row["cell"]
-            values = [
-                fmt.format(row[key] * scale) if key in row and math.isfinite(row[key]) else
-                ("inf" if key in row and row[key] == math.inf else "")
-                for key, _, scale, fmt in COLUMNS
-            ]  # fmt: skip
+            values = [shown(key, row[key]) if key in row else "" for key in COLUMNS]
             cells_text = [scheme, str(count), shape, path, *values, f"{row['wall']:.1f}"]
             print("| " + " | ".join([*cells_text, row["status"]]) + " |", flush=True)
     print()
-    for key, label, scale, fmt in COLUMNS:
+    for key, (label, *_) in COLUMNS.items():
         known = [r for r in rows if key in r and not math.isnan(r[key])]
         if known:
             worst = max(known, key=lambda r: abs(r[key]))
             scheme, count, shape, path, _ = worst["cell"]
-            value = fmt.format(worst[key] * scale) if math.isfinite(worst[key]) else "inf"
+            value = shown(key, worst[key])
             print(f"worst {label}: {value} ({scheme}, N = {count}, {shape}, {path})")
     for scheme in dict.fromkeys(r["cell"][0] for r in rows):
         table = {r["cell"][1:4]: verdict(r) for r in rows if r["cell"][0] == scheme}
