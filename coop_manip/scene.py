@@ -169,34 +169,21 @@ def build_scene(scenario: Scenario) -> Scene:
     )
     props = shapes.mass_properties(outline, obj.mass, com_offset=np.array(obj.com_offset))
     # A random layout is drawn again (same seed, next attempt) until no robots overlap.
-    placement, notes = robots.placement, []
-    for attempt in range(RANDOM_ATTEMPTS if placement == "random" else 1):
-
-        def place(placement: str, attempt: int = attempt) -> tuple[np.ndarray, np.ndarray]:
-            return shapes.attachment_points(
-                obj.shape,
-                tuple(obj.size),
-                outline,
-                robots.count,
-                placement,
-                seed=scenario.seed,
-                attempt=attempt,
-                points=np.array(robots.points),
-                radius=robots.radius,
-                offset=robots.radius + GAP,
-            )
-
+    size, notes = tuple(obj.size), []
+    for attempt in range(RANDOM_ATTEMPTS if robots.placement == "random" else 1):
         try:
-            contact_points, normals = place(placement)
+            contact_points, _, bases = _place(
+                scenario, size, outline, robots.placement, attempt=attempt
+            )
         except shapes.NotCentrosymmetric as error:  # an odd count, or a shape without pairs
-            contact_points, normals = place("uniform")
+            contact_points, _, bases = _place(scenario, size, outline, "uniform")
             notes.append(
                 f"robots.placement: no centrosymmetric pairs for {robots.count} robots on "
                 f"this {obj.shape}; placed uniformly instead (sum r_i = "
                 f"{error.imbalance:.3g} m: Assumption 3 holds only roughly)"
             )
-        bases = contact_points + normals * (robots.radius + GAP)
-        if shapes.overlaps(bases, robots.radius, outline) is None:
+        found = shapes.overlaps(bases, robots.radius, outline)
+        if found is None:
             break
 
     spec = mujoco.MjSpec.from_file(str(SCENE_FILES[obj.support]))
@@ -215,7 +202,7 @@ def build_scene(scenario: Scenario) -> Scene:
     body.ipos = [obj.com_offset[0], obj.com_offset[1], 0.0]
     body.explicitinertial = True
 
-    _refuse_overlaps(bases, robots.radius, outline, scenario)
+    _refuse_overlaps(found, scenario)
     obstacles = scenario.scene.obstacles
     if obstacles:
         _add_obstacles(spec, obstacles)
@@ -363,17 +350,42 @@ def piano_for(count: int, radius: float) -> list[str]:
     ]
 
 
-def _refuse_overlaps(
-    bases: np.ndarray, radius: float, outline: np.ndarray, scenario: Scenario | None = None
-) -> None:
-    """A ValueError naming the robots that would overlap each other or the object (with
-    `scenario`, naming the smallest object.size of its shape that fits them)."""
-    found = shapes.overlaps(bases, radius, outline)
+def _place(
+    scenario: Scenario,
+    size: tuple[float, ...],
+    outline: np.ndarray,
+    placement: str,
+    *,
+    attempt: int = 0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scenario's robots around `outline` (its object at `size`): attachment points,
+    outward normals and base centres (`robots.radius` + GAP out)."""
+    robots = scenario.robots
+    offset = robots.radius + GAP
+    points, normals = shapes.attachment_points(
+        scenario.object.shape,
+        size,
+        outline,
+        robots.count,
+        placement,
+        seed=scenario.seed,
+        attempt=attempt,
+        points=np.array(robots.points),
+        radius=robots.radius,
+        offset=offset,
+    )
+    return points, normals, points + offset * normals
+
+
+def _refuse_overlaps(found: tuple | None, scenario: Scenario) -> None:
+    """A ValueError naming the robots that would overlap each other or the object (`found`:
+    `shapes.overlaps`), with the smallest object.size of its shape that fits them."""
     if found is None:
         return
+    radius = scenario.robots.radius
     if len(found) == 3:
         i, j, distance = found
-        size = fitting_size(scenario) if scenario is not None else None
+        size = fitting_size(scenario)
         larger = (
             f"an object.size of at least [{', '.join(f'{s:.3g}' for s in size)}]"
             if size is not None
@@ -403,14 +415,11 @@ def fitting_size(scenario: Scenario) -> tuple[float, ...] | None:
     def fits(scale: float) -> bool:
         size = tuple(scale * s for s in obj.size)
         outline = shapes.shape_outline(obj.shape, size, sides=obj.sides, vertices=np.zeros((0, 2)))
-        radius, offset = robots.radius, robots.radius + GAP
         try:
-            points, normals = shapes.attachment_points(
-                obj.shape, size, outline, robots.count, "uniform", radius=radius, offset=offset
-            )
+            _, _, bases = _place(scenario, size, outline, "uniform")
         except ValueError:
             return False
-        return shapes.overlaps(points + offset * normals, radius, outline) is None
+        return shapes.overlaps(bases, robots.radius, outline) is None
 
     low, high = 1.0, 2.0
     while not fits(high):
@@ -502,7 +511,7 @@ def _attach_robots(
     template.find("geom[@name='chassis']").set("mass", f"{robot_mass(robots):.9g}")
     if collide:  # the chassis hits obstacles (and nothing else: see OBSTACLE_BIT)
         template.find("geom[@name='chassis']").set("contype", str(OBSTACLE_BIT))
-    weld = f"{weld[0]:.9g} {weld[1]:.9g}"
+    solref = f"{weld[0]:.9g} {weld[1]:.9g}"
     for i, (r, base) in enumerate(zip(contact_points, bases, strict=True), start=1):
         prefix = f"robot{i}/"
         body = _prefixed(template, prefix)
@@ -527,7 +536,7 @@ def _attach_robots(
             name=f"weld{i}",
             site1=prefix + "attachment",
             site2=f"contact{i}",
-            solref=weld,
+            solref=solref,
         )
     ET.indent(root, space="  ")
     return root

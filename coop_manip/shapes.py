@@ -253,10 +253,9 @@ def perimeter_points(
     outline straight ahead (+x) of the centroid. Given a base `radius` and its `offset` out
     from the outline, where bases so placed would overlap, the arc near each concave corner
     where such a base cannot fit is left out (`corner_keep_out`) and the points are spaced
-    along the rest. With
-    `centrosymmetric=True` the points come
-    in opposite pairs (point k and point k + count/2 are half the perimeter apart), which on a
-    centrosymmetric outline satisfies Assumption 3, sum(r_i) = 0, exactly; a ValueError says
+    along the rest. With `centrosymmetric=True` the points come in opposite pairs (point k
+    and point k + count/2 are half the perimeter apart), which on a centrosymmetric outline
+    satisfies Assumption 3, sum(r_i) = 0, exactly; a ValueError (`NotCentrosymmetric`) says
     when that cannot hold (odd count on a non-disc, or an outline that is not centrosymmetric).
     """
     if count < 1:
@@ -295,11 +294,10 @@ def attachment_points(
 
     `centrosymmetric` and `uniform` space the points equally by arc length (a disc uses its
     exact circle: angles 2*pi*k/N, so sum r_i = 0 for every N; where bases of `radius` set
-    `offset` out would overlap, they skip the concave corners, see
-    `perimeter_points`); `random` draws arc lengths
-    uniformly (seeded; `attempt` draws another layout from the same seed); `explicit` moves
-    each of `points` to the nearest perimeter point
-    (a ValueError if one is more than 1 cm off the outline).
+    `offset` out would overlap, they skip the concave corners, see `perimeter_points`);
+    `random` draws arc lengths uniformly (seeded; `attempt` draws another layout from the
+    same seed); `explicit` moves each of `points` to the nearest perimeter point (a
+    ValueError if one is more than 1 cm off the outline).
     """
     if placement in ("centrosymmetric", "uniform"):
         if shape == "disc":
