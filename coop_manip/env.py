@@ -93,8 +93,8 @@ class LeaderEnv(dm_env.Environment):
         self._low = np.array([-force, -force, -torque])
         self._high = -self._low
         self._log = None
-        self._fresh = True  # step() before reset() starts an episode
-        self._last: dm_env.TimeStep | None = None
+        self._last: dm_env.TimeStep | None = None  # None: step() starts the first episode
+        self._measured: Measurements | None = None  # the sensors at the episode's time
 
     # dm_env.Environment -------------------------------------------------------------------
 
@@ -107,24 +107,23 @@ class LeaderEnv(dm_env.Environment):
             from coop_manip.simulation import RunLog
 
             self._log = RunLog(self.log_path, episode)
-        self._fresh = False
-        measured = episode.sense()
-        self._last = dm_env.restart(self._observe(measured))
+        self._measured = episode.sense()
+        self._last = dm_env.restart(self._observe(self._measured))
         return self._last
 
     def step(self, action: np.ndarray) -> dm_env.TimeStep:
         """Hold `action` on the leader's motors for `action_repeat` physics steps."""
-        if self._fresh or (self._last is not None and self._last.last()):
+        if self._last is None or self._last.last():
             return self.reset()
         action = np.asarray(action, dtype=float)
         if action.shape != (3,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be 3 finite numbers [fx, fy, torque], got {action!r}")
         action = np.clip(action, self._low, self._high)
         episode, team, command = self.episode, self.episode.team, self._command
+        measured = self._measured  # read at this time by the last step (or the reset)
         try:
             with episode.capturing_warnings():
                 for _ in range(self.action_repeat):
-                    measured = episode.sense()
                     np.copyto(command, episode.control(measured))
                     lead = team.leader_index
                     command[lead, :3] = action
@@ -133,15 +132,18 @@ class LeaderEnv(dm_env.Environment):
                     team.torque[lead] = action[2]
                     self._record()
                     episode.advance(command)
+                    measured = episode.sense()
                     if episode.done:
                         break
-                measured = episode.sense()
         except Diverged as error:
             self._close_log("diverged", {"diverged_at": repr(error.t), "cause": error.cause})
             self._last = dm_env.termination(self._last_reward(), self._last.observation)
             return self._last
+        self._measured = measured
         observation = self._observe(measured)
-        reward = -self._error()
+        # minus the centre's distance to the reference (the observation's, at this time)
+        offset = episode.state.object().position - observation["reference_position"]
+        reward = -math.hypot(offset[0], offset[1])
         if episode.done:
             self._record()
             self._close_log("completed")
@@ -190,21 +192,15 @@ class LeaderEnv(dm_env.Environment):
             "time": np.array([t]),
         }
 
-    def _error(self) -> float:
-        t = float(self.episode.data.time)
-        px, py, _, _ = self.episode.team.trajectory.reference_xy(t)
-        x, y = self.episode.state.object().position
-        return math.hypot(x - px, y - py)
-
     def _last_reward(self) -> float:
         reward = self._last.reward if self._last is not None else None
         return float(reward) if reward is not None else 0.0
 
     def _record(self) -> None:
         if self._log is not None:
-            self._log.add(self.episode.step, float(self.episode.data.time))
+            self._log.add(float(self.episode.data.time))
 
     def _close_log(self, status: str, summary: dict[str, str] | None = None) -> None:
         if self._log is not None:
             log, self._log = self._log, None
-            log.finish(status, self.episode.step, summary)
+            log.finish(status, summary)

@@ -67,7 +67,7 @@ def scene_geometry(scene: Scene) -> SceneGeometry:
 
 
 class RunLog:
-    """The MCAP log of an Episode: `add(step, t)` every physics step records a tick every
+    """The MCAP log of an Episode: `add(t)` every physics step records a tick every
     1/log.rate seconds; `finish` hands over the last ticks and writes the run's summary
     (status, steps, simulated time, obstacle contacts, and what `summary` adds)."""
 
@@ -93,18 +93,19 @@ class RunLog:
             self.writer, episode.state, episode.sensors, episode.team, capacity
         )
 
-    def add(self, step: int, t: float) -> None:
-        """Record the tick at time t when step `step` is a log tick."""
-        if step % self.every == 0:
+    def add(self, t: float) -> None:
+        """Record the tick at time t when the episode's step is a log tick."""
+        if self.episode.step % self.every == 0:
             self.recorder.add(t)
 
-    def finish(self, status: str, step: int, summary: dict[str, str] | None = None) -> None:
-        """Hand over the last ticks (nothing recorded is lost) and close the log."""
+    def finish(self, status: str, summary: dict[str, str] | None = None) -> None:
+        """Hand over the last ticks (nothing recorded is lost) and close the log, with the
+        episode's steps taken so far."""
         episode = self.episode
         try:
             self.recorder.hand_over()
         finally:
-            dt = episode.timestep
+            dt, step = episode.timestep, episode.step
             record = {"status": status, "steps": str(step), "sim_time": repr(step * dt)}
             record |= summary or {}
             if len(episode.obstacles):
@@ -132,26 +133,25 @@ def simulate(
     for the metrics. A prebuilt `scene` (from `build_scene(scenario)`) saves the build.
     """
     episode = Episode(scenario, scene)
-    data, dt, steps = episode.data, episode.timestep, episode.steps
-    progress_every = max(round(1.0 / dt), 1)
+    data = episode.data
+    progress_every = max(round(1.0 / episode.timestep), 1)
     log = RunLog(out, episode) if out is not None else None
     started = time.perf_counter()
-    step = 0
     status = "failed"
     summary: dict[str, str] = {}
     try:
         with episode.capturing_warnings():
-            for step in range(steps + 1):
+            while True:  # the steps 0 .. episode.steps, the last one sensed and logged only
                 t = data.time
                 measured = episode.sense()
                 command = episode.control(measured)
                 if log is not None:
-                    log.add(step, t)
-                if progress is not None and step % progress_every == 0:
+                    log.add(t)
+                if progress is not None and episode.step % progress_every == 0:
                     progress(t, scenario.sim.duration)
                 if stop is not None and stop.signal_number:
                     raise Interrupted(stop.signal_number)
-                if step == steps:
+                if episode.done:
                     break
                 episode.advance(command)
         status = "completed"
@@ -167,10 +167,10 @@ def simulate(
         raise
     finally:
         if log is not None:
-            log.finish(status, step, summary)
+            log.finish(status, summary)
     result = RunResult(
         path=Path(out) if out is not None else None,
-        steps=step,
+        steps=episode.step,
         sim_time=float(data.time),
         wall_time=time.perf_counter() - started,
     )
