@@ -192,15 +192,12 @@ def _is_file_source(source: str) -> bool:
 
 
 def default_output(name: str, scenario: Any, *, force: bool = False) -> Path:
-    """`runs/NAME-DIGEST.mcap`, DIGEST the first 8 hex digits of the SHA-256 of the resolved
-    scenario (every key, the seed included): runs that differ in any key get their own log.
-    Where that file exists, without `force` the first free `NAME-DIGEST-K.mcap` (K = 2, 3,
-    ...), so that rerunning a command never fails and never overwrites."""
-    import hashlib
-    import json
-
-    resolved = json.dumps(scenario.flat(), sort_keys=True).encode()
-    stem = f"{name}-{hashlib.sha256(resolved).hexdigest()[:8]}"
+    """`runs/NAME-DIGEST.mcap`, DIGEST the first 8 hex digits of the resolved scenario's
+    digest (`Scenario.digest`: every key, the seed included): runs that differ in any key
+    get their own log. Where that file exists, without `force` the first free
+    `NAME-DIGEST-K.mcap` (K = 2, 3, ...), so that rerunning a command never fails and never
+    overwrites."""
+    stem = f"{name}-{scenario.digest()[:8]}"
     out = Path(RUNS_DIR) / f"{stem}.mcap"
     k = 2
     while not force and (out.exists() or out.is_symlink()):

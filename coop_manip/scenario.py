@@ -839,6 +839,15 @@ class Scenario:
         """Every key as ``dotted.key -> string`` (floats by repr, lists like ``[1.0, 0.6]``)."""
         return {key: _flat_str(value) for key, value in self._values().items()}
 
+    def digest(self) -> str:
+        """The SHA-256 (hex) of every resolved key, the seed included: runs that differ in
+        any key differ here (a sweep's run ids, `run`'s default log names)."""
+        import hashlib
+        import json
+
+        text = json.dumps(sorted(self.flat().items()), separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
     def to_toml(self) -> str:
         """A resolved TOML document that ``load_scenario()`` reads back to an equal Scenario."""
         values = self._values()

@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import hashlib
 import io
 import itertools
 import json
@@ -382,9 +381,8 @@ def _draws(ranges: dict[str, tuple[float, float]], samples: int, spec_seed: int)
 
 
 def run_id(scenario: Scenario) -> str:
-    """A run's id: a hash of its fully resolved scenario (every key, the seed included)."""
-    text = json.dumps(sorted(scenario.flat().items()), separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:_ID_LENGTH]
+    """A run's id: the digest of its fully resolved scenario (every key, the seed included)."""
+    return scenario.digest()[:_ID_LENGTH]
 
 
 def _expand(base: Scenario, grid, ranges, samples, spec_seed, seeds) -> list[RunSpec]:
