@@ -156,9 +156,10 @@ class Team:
         self.command = np.zeros((count, 6))  # motors: fx, fy, torque, dampers x, y, yaw
         self.wrist_loop = scenario.control.wrist_loop
         self.max_force, self.max_torque = scenario.robots.max_force, scenario.robots.max_torque
+        self.period = control_period(scenario)  # s between two updates
         self.wrist_gain = wrist_loop_gain(
             latency=scenario.sensing.latency,
-            control_period=control_period(scenario),
+            control_period=self.period,
             timestep=scenario.sim.timestep,
         )
         self.correction = np.zeros((count, 3))  # each robot's wrist-loop correction
@@ -183,7 +184,6 @@ class Team:
         # floats up to FEW_ROWS robots, else arrays
         self.turned: list[float] | np.ndarray | None = None
         self.start_heading: list[float] | np.ndarray | None = None
-        self.period = control_period(scenario)
 
         # Rows that apply the follower law: a slice while the team is intact (cheaper), whose
         # forces the law then writes in place.
