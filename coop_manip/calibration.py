@@ -2,11 +2,14 @@
 
     resistance, normal = drive_object(load_scenario("cb-ants"), velocity=[0.2, 0.0])
     torque, normal = spin_object(load_scenario("cb-ants"), yaw_rate=0.5)
+    force = break_away(load_scenario("cb-ants", ["object.mu_s=0.8"]), [1.0, 0.0], rate=2.0)
 
 An external force (MuJoCo's xfrc_applied on the object) servos the object at a constant
 velocity (or an external torque at a constant yaw rate); at steady state that force is exactly
 the resistance: mu_k*M*g for the slab on the floor, mu_v*|v| for the platform. The contact
 normal force is returned too (it must be M*g: the robots carry none of the weight).
+`break_away` pulls the object from rest with a rising force and returns the force at which it
+starts to slide (mu_s*M*g with static friction, `scene.Stiction`).
 tests/test_physics.py and tools/paper_table.py use it.
 """
 
@@ -16,7 +19,7 @@ import mujoco
 import numpy as np
 
 from coop_manip.scenario import Scenario
-from coop_manip.scene import Scene, build_scene
+from coop_manip.scene import STICK_SPEED, Scene, Stiction, build_scene
 
 SERVO_GAINS = (400.0, 4000.0)  # proportional N s/m, integral N/m: stiff enough for 50 kg
 
@@ -45,6 +48,44 @@ def spin_object(
     `drive_object`."""
     wrench, normal = _servo(scenario, np.zeros(2), float(yaw_rate), seconds, scene)
     return float(abs(wrench[2])), normal
+
+
+def break_away(
+    scenario: Scenario,
+    direction: np.ndarray,
+    *,
+    rate: float,
+    most: float = np.inf,
+    scene: Scene | None = None,
+) -> float:
+    """The external force (N) on the object's slides, along `direction` and rising from 0 at
+    `rate` N/s, at which the object at rest breaks away: its fastest point passes
+    STICK_SPEED (`scene.Stiction`'s line between sticking and sliding). With static friction
+    that is mu_s*M*g plus what the force gains while the object gathers STICK_SPEED, at
+    most sqrt(2 m STICK_SPEED rate) for the m it drags (the object and the idle robots).
+    NaN if it has not broken away once the force reaches `most`."""
+    scene = build_scene(scenario) if scene is None else scene
+    model, data = scene.model, mujoco.MjData(scene.model)
+    scene.reset(data)
+    stiction = Stiction.of(scenario, scene)
+    if stiction is not None:
+        stiction.reset()
+    qvel = scene.indices.object_qvel
+    unit = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    timestep = float(model.opt.timestep)
+    reach = float(np.max(np.linalg.norm(scene.outline, axis=1)))
+    force, step = 0.0, 0
+    while force <= most:
+        vx, vy, _, omega = data.qvel[qvel]
+        if np.hypot(vx, vy) + abs(omega) * reach >= STICK_SPEED:
+            return force
+        step += 1
+        force = rate * step * timestep
+        data.qfrc_applied[qvel[:2]] = force * unit  # the anchor has xfrc_applied
+        if stiction is not None:
+            stiction.update(data)
+        mujoco.mj_step(model, data)
+    return float("nan")
 
 
 def _servo(

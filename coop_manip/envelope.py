@@ -113,7 +113,7 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     overrides = [
         f"robots.count={count}",
         f"robots.radius={radius:.6g}",
-        "robots.placement=uniform",
+        f"robots.placement={_placement(shape, size, scale, count, radius)}",
         f"object.shape={shape}",
         f"object.size=[{', '.join(f'{scale * s:.6g}' for s in size)}]",
         f"object.mass={mass:.6g}",
@@ -135,6 +135,25 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
             f"leader.speed={SQUARE_SPEED}",
         ]
     return overrides
+
+
+def _placement(shape: str, size: tuple[float, ...], scale: float, count: int, radius: float) -> str:
+    """`balanced` where it exists (the followers' grips balance about the centre, Assumption
+    3 on any shape: equal shares then turn nothing; uniform spacing put the L's 6 % of its
+    radius off), else `uniform` (2 robots; 4 on the rectangle, whose spacing would have to
+    vary more than twofold)."""
+    from coop_manip import shapes
+    from coop_manip.scene import GAP
+
+    scaled = tuple(scale * s for s in size)
+    outline = shapes.shape_outline(shape, scaled, sides=6, vertices=np.zeros((0, 2)))
+    try:
+        shapes.attachment_points(
+            shape, scaled, outline, count, "balanced", radius=radius, offset=radius + GAP
+        )
+    except ValueError:
+        return "uniform"
+    return "balanced"
 
 
 def _area(outline: np.ndarray) -> float:

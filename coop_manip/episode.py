@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from coop_manip.scenario import Scenario
-from coop_manip.scene import Scene, build_scene, obstacle_geoms
+from coop_manip.scene import Scene, Stiction, build_scene, obstacle_geoms
 from coop_manip.sensing import Measurements, SensorPipeline, SensorReader, StateReader, com_velocity
 from coop_manip.team import Team, control_steps
 
@@ -122,6 +122,7 @@ class Episode:
         self._force_limit_squared = force_limit**2
         self.obstacles = obstacle_geoms(self.model)
         self.mujoco_warnings: list[str] = []  # MuJoCo's own warnings, kept for the cause
+        self.stiction = Stiction.of(scenario, self.scene)  # static friction, where mu_s > mu_k
         self.reset()
 
     def reset(self) -> None:
@@ -129,6 +130,8 @@ class Episode:
         scenario, data = self.scenario, self.data
         mujoco.mj_resetData(self.model, data)
         self.scene.reset(data)
+        if self.stiction is not None:
+            self.stiction.reset()
         self.team = Team(scenario, self.scene)
         sensing = scenario.sensing
         self.pipeline = SensorPipeline(
@@ -204,6 +207,8 @@ class Episode:
         steps that touch an obstacle, and the collisions: touches that begin)."""
         data = self.data
         actuate(self.scene, data, command)
+        if self.stiction is not None:
+            self.stiction.update(data)
         mujoco.mj_step(self.model, data)
         self.step += 1
         if len(self.obstacles) and data.ncon:

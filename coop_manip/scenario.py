@@ -288,10 +288,12 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             STR,
             "centrosymmetric",
             "Attachment points: centrosymmetric pairs (Assumption 3: sum r_i = 0; where no "
-            "pairs exist, an odd count on a non-disc, the robots are placed uniformly and "
-            "`run` says so on stderr), `uniform` along the perimeter, `random` along the "
-            "perimeter (seeded), or `explicit` (robots.points).",
-            choices=("centrosymmetric", "uniform", "random", "explicit"),
+            "pairs exist, an odd count or a shape without a centre of symmetry, they are "
+            "placed `balanced` and `run` says so on stderr), `uniform` along the perimeter, "
+            "`balanced` (equal spacing warped so that the followers' grips balance about the "
+            "centre of mass: equal pushes turn nothing; 3 robots or more), `random` along "
+            "the perimeter (seeded), or `explicit` (robots.points).",
+            choices=("centrosymmetric", "uniform", "balanced", "random", "explicit"),
         ),
         "robots.points": _key(
             POINTS,
@@ -355,6 +357,16 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             FLOAT,
             0.59,
             "Kinetic friction coefficient with the floor (support = floor).",
+            ge=0,
+            le=5,
+        ),
+        "object.mu_s": _key(
+            AUTO_FLOAT,
+            AUTO,
+            "Static friction coefficient with the floor (support = floor), >= object.mu_k: "
+            "while the object's fastest point moves slower than scene.STICK_SPEED it takes "
+            "up to mu_s*M*g to break it away (scene.Stiction). `auto`: mu_k, MuJoCo's own "
+            "Coulomb friction, where static and kinetic are one coefficient.",
             ge=0,
             le=5,
         ),
@@ -690,6 +702,7 @@ class ObjectConfig:
     thickness: float
     mass: float
     mu_k: float
+    mu_s: float | str  # or "auto": mu_k
     mu_v: float
     skid_spacing: float
     support: str
@@ -1090,6 +1103,18 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
             f"log.rate: must be <= 1/sim.timestep = {1.0 / dt:g} Hz, got {_show(raw['log.rate'])}"
         )
 
+    mu_s = values["object.mu_s"]
+    if mu_s != AUTO:
+        if values["object.support"] != "floor":
+            raise ScenarioError(
+                "object.mu_s: static friction is the floor's (object.support = floor); a "
+                "rolling platform has none"
+            )
+        if mu_s < values["object.mu_k"]:
+            raise ScenarioError(
+                f"object.mu_s: must be >= object.mu_k = {values['object.mu_k']:g}, got "
+                f"{_show(raw['object.mu_s'])}"
+            )
     count = values["robots.count"]
     if len(values["object.com_offset"]) != 2:
         raise ScenarioError(

@@ -67,6 +67,112 @@ def leader_mass(scenario: Scenario) -> float:
     return robot_mass(scenario.robots) if mass == "auto" else float(mass)
 
 
+# Static friction (object.mu_s, `Stiction`): the object sticks once its fastest point moves
+# slower than STICK_SPEED, and a brake then holds it: dampers on its own joints of
+# STICK_DAMPING times its mass (and inertia) per second, integrated implicitly by MuJoCo,
+# until they and the skids' own friction would need more than the static friction.
+STICK_SPEED = 1e-3  # m/s
+STICK_DAMPING = 1e6  # 1/s
+
+
+def static_friction(scenario: Scenario) -> float:
+    """object.mu_s, or for "auto" object.mu_k (MuJoCo's Coulomb friction has one)."""
+    mu_s = scenario.object.mu_s
+    return scenario.object.mu_k if mu_s == "auto" else float(mu_s)
+
+
+class Stiction:
+    """Static friction above kinetic, which MuJoCo's contacts lack (they creep under any
+    pull: 0.15 mm/s per newton on the default slab). Before each physics step: while the
+    object sticks, a brake (STICK_DAMPING on its x, y and yaw joints) holds it still; once
+    holding it (the brake and the skids' own friction) takes more than static friction,
+    (F/F_s)^2 + (T/T_s)^2 > 1 with F_s = mu_s*M*g and T_s = F_s times the skids' mean
+    distance from the centre of mass (a uniform contact's limit surface, taken as an
+    ellipse), the brake lets go and the skids' mu_k*M*g is the friction. It sticks again
+    once it has slid and its fastest point (|v| + |omega| rho_max) has slowed below
+    STICK_SPEED. Measured: tests/test_physics.py (break-away within 0.05 % of mu_s*M*g).
+    Only scenes whose mu_s exceeds mu_k carry one (`Stiction.of`); it costs a few floats a
+    step, and a sum over the contacts while sticking (MuJoCo's noslip solver, which makes
+    the contacts themselves stick, took 27x the step at N = 100 and 250x at N = 1000)."""
+
+    def __init__(self, scenario: Scenario, scene: Scene) -> None:
+        model = scene.model
+        skids = [i for i in range(model.ngeom) if model.geom(i).name.startswith("skid")]
+        com = np.asarray(scenario.object.com_offset, dtype=float)
+        distance = np.linalg.norm(model.geom_pos[skids, :2] - com, axis=1)
+        weight = scenario.object.mass * scenario.sim.gravity
+        self.force_limit = static_friction(scenario) * weight  # F_s
+        self.torque_limit = self.force_limit * float(np.mean(distance))  # T_s
+        self.reach = float(np.max(np.linalg.norm(model.geom_pos[skids, :2], axis=1)))
+        self.is_skid = np.zeros(model.ngeom, dtype=bool)
+        self.is_skid[skids] = True
+        self.model, self.qvel = model, scene.indices.object_qvel
+        self.qpos = scene.indices.object_qpos
+        self.dofs = self.qvel[[0, 1, 3]]
+        self.free = model.dof_damping[self.dofs].copy()
+        mass, inertia = scenario.object.mass, scene.inertia
+        self.brake = np.array([mass, mass, inertia]) * STICK_DAMPING + self.free
+        self.com = (float(com[0]), float(com[1]))
+        self.sticking = False
+        self.slid = False  # since breaking away, faster than STICK_SPEED
+
+    @classmethod
+    def of(cls, scenario: Scenario, scene: Scene) -> Stiction | None:
+        """The scene's static friction, or None where mu_s = mu_k (nothing to add)."""
+        if scenario.object.support != "floor" or static_friction(scenario) <= scenario.object.mu_k:
+            return None
+        return cls(scenario, scene)
+
+    def reset(self) -> None:
+        """At rest: sticking."""
+        self._stick(True)
+
+    def update(self, data: mujoco.MjData) -> None:
+        """Brake or release for the coming step, from the object's motion now."""
+        vx, vy, _, omega = data.qvel[self.qvel].tolist()
+        if self.sticking:  # what held it in the last step, about the centre of mass
+            brake_x, brake_y, brake_yaw = self.brake.tolist()
+            fx, fy = -brake_x * vx, -brake_y * vy
+            x, y, _, yaw = data.qpos[self.qpos].tolist()
+            c, s = math.cos(yaw), math.sin(yaw)
+            cx = x + c * self.com[0] - s * self.com[1]  # the centre of mass, world frame
+            cy = y + s * self.com[0] + c * self.com[1]
+            torque = -brake_yaw * omega - ((cx - x) * fy - (cy - y) * fx)
+            friction = self._friction(data, cx, cy)  # the skids' share
+            fx, fy, torque = fx + friction[0], fy + friction[1], torque + friction[2]
+            load = (fx * fx + fy * fy) / self.force_limit**2 + (torque / self.torque_limit) ** 2
+            if load > 1.0:  # more than static friction holds: it slides (mu_k, the skids')
+                self._stick(False)
+            return
+        slow = math.hypot(vx, vy) + abs(omega) * self.reach < STICK_SPEED
+        self.slid = self.slid or not slow
+        if slow and self.slid:
+            self._stick(True)
+
+    def _friction(self, data: mujoco.MjData, cx: float, cy: float) -> tuple[float, float, float]:
+        """The floor's friction on the skids in the last step (force x, y and its moment
+        about (cx, cy)), from the contacts' constraint forces (elliptic cones: the rows after
+        each contact's normal are its two tangents)."""
+        count = data.ncon
+        if not count:
+            return 0.0, 0.0, 0.0
+        contact = data.contact
+        geom1, geom2 = contact.geom1[:count], contact.geom2[:count]
+        sign = np.where(self.is_skid[geom2], 1.0, np.where(self.is_skid[geom1], -1.0, 0.0))
+        address, frame = contact.efc_address[:count], contact.frame[:count]
+        force = data.efc_force
+        tangential = (force[address + 1] * sign)[:, None] * frame[:, 3:5]
+        tangential += (force[address + 2] * sign)[:, None] * frame[:, 6:8]
+        at = contact.pos[:count, :2] - (cx, cy)
+        fx, fy = tangential.sum(axis=0).tolist()
+        moment = float(np.sum(at[:, 0] * tangential[:, 1] - at[:, 1] * tangential[:, 0]))
+        return fx, fy, moment
+
+    def _stick(self, sticking: bool) -> None:
+        self.sticking, self.slid = sticking, False
+        self.model.dof_damping[self.dofs] = self.brake if sticking else self.free
+
+
 # The robot's sensors of the object's motion where it holds it (models/robot): the composer
 # points them at the object's side of its weld.
 ATTACHMENT_SENSORS = ("attachment_velocity", "attachment_angular_velocity")
@@ -171,17 +277,8 @@ def build_scene(scenario: Scenario) -> Scene:
     # A random layout is drawn again (same seed, next attempt) until no robots overlap.
     size, notes = tuple(obj.size), []
     for attempt in range(RANDOM_ATTEMPTS if robots.placement == "random" else 1):
-        try:
-            contact_points, _, bases = _place(
-                scenario, size, outline, robots.placement, attempt=attempt
-            )
-        except shapes.NotCentrosymmetric as error:  # an odd count, or a shape without pairs
-            contact_points, _, bases = _place(scenario, size, outline, "uniform")
-            notes.append(
-                f"robots.placement: no centrosymmetric pairs for {robots.count} robots on "
-                f"this {obj.shape}; placed uniformly instead (sum r_i = "
-                f"{error.imbalance:.3g} m: Assumption 3 holds only roughly)"
-            )
+        contact_points, bases, note = _placed(scenario, size, outline, attempt=attempt)
+        notes += [note] if note else []
         found = shapes.overlaps(bases, robots.radius, outline)
         if found is None:
             break
@@ -223,7 +320,7 @@ def build_scene(scenario: Scenario) -> Scene:
     indices = _indices(model, robots.count)
     if not np.array_equal(indices.actuator.ravel(), np.arange(model.nu)):
         raise AssertionError("the robots' motors must be the model's actuators, in order")
-    initial_qpos = _initial_qpos(model, indices, bases, math.radians(obj.yaw))
+    initial_qpos = _resting(model, _initial_qpos(model, indices, bases, math.radians(obj.yaw)))
     return Scene(
         model=model,
         xml=xml,
@@ -373,8 +470,38 @@ def _place(
         points=np.array(robots.points),
         radius=robots.radius,
         offset=offset,
+        centre=np.array(scenario.object.com_offset, dtype=float),
     )
     return points, normals, points + offset * normals
+
+
+def _placed(
+    scenario: Scenario, size: tuple[float, ...], outline: np.ndarray, *, attempt: int = 0
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """`_place` with the scenario's own placement, where centrosymmetric pairs do not exist
+    (an odd count, a shape without a centre of symmetry) `balanced`, and where that does
+    not either `uniform`: attachment points, base centres and the note that says so."""
+    try:
+        points, _, bases = _place(
+            scenario, size, outline, scenario.robots.placement, attempt=attempt
+        )
+        return points, bases, ""
+    except shapes.NotCentrosymmetric as error:
+        try:
+            points, _, bases = _place(scenario, size, outline, "balanced")
+            instead = "balanced instead (the followers' sum r_i = 0)"
+        except ValueError:
+            points, _, bases = _place(scenario, size, outline, "uniform")
+            instead = (
+                f"uniformly instead (sum r_i = {error.imbalance:.3g} m: Assumption 3 holds "
+                "only roughly)"
+            )
+    return (
+        points,
+        bases,
+        f"robots.placement: no centrosymmetric pairs for {scenario.robots.count} robots on "
+        f"this {scenario.object.shape}; placed {instead}",
+    )
 
 
 def _refuse_overlaps(found: tuple | None, scenario: Scenario) -> None:
@@ -409,14 +536,16 @@ def fitting_size(scenario: Scenario) -> tuple[float, ...] | None:
     does not set the placement (random or explicit points, a polygon) or 1000x is not
     enough."""
     obj, robots = scenario.object, scenario.robots
-    if robots.placement not in ("centrosymmetric", "uniform") or obj.shape == "polygon":
+    if robots.placement not in ("centrosymmetric", "uniform", "balanced"):
+        return None
+    if obj.shape == "polygon":
         return None
 
     def fits(scale: float) -> bool:
         size = tuple(scale * s for s in obj.size)
         outline = shapes.shape_outline(obj.shape, size, sides=obj.sides, vertices=np.zeros((0, 2)))
         try:
-            _, _, bases = _place(scenario, size, outline, "uniform")
+            _, bases, _ = _placed(scenario, size, outline)
         except ValueError:
             return False
         return shapes.overlaps(bases, robots.radius, outline) is None
@@ -600,3 +729,19 @@ def _initial_qpos(model, indices: SceneIndices, bases: np.ndarray, yaw: float) -
     qpos[indices.robot_qpos[:, 1]] = turned[:, 1] - bases[:, 1]
     qpos[indices.robot_qpos[:, 2]] = yaw
     return qpos
+
+
+# How long the object settles into its supports' soft contacts at build time (`_resting`).
+SETTLE_TIME = 0.3  # s
+
+
+def _resting(model, qpos: np.ndarray) -> np.ndarray:
+    """`qpos` once the object rests at its height: MuJoCo's soft contacts carry its weight
+    only once its supports sink in (3.9 mm on the default skids, whatever the mass). Started
+    at the touching height it would fall for the first 10 ms, its supports carrying next to
+    no weight (and so no friction), and bounce for 0.2 s; it settles here, robots idle."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    for _ in range(max(1, round(SETTLE_TIME / model.opt.timestep))):
+        mujoco.mj_step(model, data)
+    return data.qpos.copy()

@@ -277,6 +277,90 @@ def perimeter_points(
     return points, normals
 
 
+# `balanced` placement: the density's grid (samples along the free rim, at least this many)
+# and Newton's tolerance on the followers' centroid, relative to the outline's size.
+BALANCE_SAMPLES = 8192
+BALANCE_TOLERANCE = 1e-10
+BALANCE_DENSITY_MINIMUM = 0.5  # the sparsest spacing at most twice the mean
+
+
+def balanced_points(
+    outline: np.ndarray,
+    count: int,
+    *,
+    centre: np.ndarray | None = None,
+    circle: float = 0.0,
+    radius: float = 0.0,
+    offset: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`count` points along the outline whose followers' grips balance: sum_{i>=2}
+    (r_i - centre) = 0, and outward normals.
+
+    The points are equally spaced by a density w(p) = 1 + lambda . (p - centre) along the rim
+    (Newton on lambda, 2 unknowns); point 1, the leader's, stays straight ahead (+x) of the
+    centroid as in `perimeter_points`. Equal forces at the followers' grips then have no
+    moment about `centre` (the centre of mass: the floor's friction acts there), which is
+    what Assumption 3 asks of them; the leader cancels the moment of its own force. With
+    `circle` > 0 the rim is that exact circle; otherwise the outline, with the concave corners
+    left free where bases of `radius` set `offset` out would overlap (`corner_keep_out`).
+    A ValueError when no such density exists (2 robots: one follower cannot sit at the
+    centre; or the spacing would have to vary more than BALANCE_DENSITY_MINIMUM allows).
+    """
+    if count < 3:
+        raise ValueError(
+            "placement 'balanced' needs at least 3 robots: a single follower's grip cannot "
+            "balance about the centre"
+        )
+    centre = np.zeros(2) if centre is None else np.asarray(centre, dtype=float)
+    keep_out = None
+    if circle <= 0.0 and radius > 0.0:
+        points, normals = _points_at(outline, np.arange(count) / count)
+        if overlaps(points + offset * normals, radius, outline) is not None:
+            keep_out = corner_keep_out(outline, radius, offset)
+
+    def rim(fractions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if circle > 0.0:
+            angle = 2.0 * np.pi * fractions
+            normals = np.column_stack([np.cos(angle), np.sin(angle)])
+            return circle * normals, normals
+        return _points_at(outline, fractions, keep_out)
+
+    samples = max(BALANCE_SAMPLES, 16 * count)
+    grid = np.arange(samples + 1) / samples
+    along = rim(grid[:-1] + 0.5 / samples)[0] - centre
+    targets = np.arange(count) / count
+    scale = float(np.max(np.linalg.norm(outline - centre, axis=1)))
+
+    def fractions_for(weights: np.ndarray) -> np.ndarray:
+        density = 1.0 + along @ weights
+        if density.min() < BALANCE_DENSITY_MINIMUM:
+            raise ValueError(
+                f"placement 'balanced' is impossible for {count} robots on this outline: the "
+                "spacing would have to vary more than twofold (use placement 'uniform')"
+            )
+        cumulative = np.concatenate([[0.0], np.cumsum(density)])
+        return np.interp(targets, cumulative / cumulative[-1], grid)
+
+    def imbalance(weights: np.ndarray) -> np.ndarray:
+        return rim(fractions_for(weights))[0][1:].mean(axis=0) - centre
+
+    weights = np.zeros(2)
+    error = imbalance(weights)
+    step = 1e-6 / scale
+    for _ in range(30):
+        if np.linalg.norm(error) <= BALANCE_TOLERANCE * scale:
+            return rim(fractions_for(weights))
+        jacobian = np.column_stack(
+            [(imbalance(weights + step * e) - error) / step for e in np.eye(2)]
+        )
+        weights = weights - np.linalg.lstsq(jacobian, error, rcond=None)[0]
+        error = imbalance(weights)
+    raise ValueError(
+        f"placement 'balanced' did not converge for {count} robots on this outline "
+        f"(imbalance {np.linalg.norm(error):.3g} m; use placement 'uniform')"
+    )
+
+
 def attachment_points(
     shape: str,
     size: tuple[float, ...],
@@ -289,6 +373,7 @@ def attachment_points(
     points: np.ndarray | None = None,
     radius: float = 0.0,
     offset: float = 0.0,
+    centre: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Attachment points r_i (count, 2) on the perimeter and their outward normals.
 
@@ -297,7 +382,9 @@ def attachment_points(
     `offset` out would overlap, they skip the concave corners, see `perimeter_points`);
     `random` draws arc lengths uniformly (seeded; `attempt` draws another layout from the
     same seed); `explicit` moves each of `points` to the nearest perimeter point (a
-    ValueError if one is more than 1 cm off the outline).
+    ValueError if one is more than 1 cm off the outline); `balanced` warps the equal spacing
+    so that the followers' grips balance about `centre`, the centre of mass
+    (`balanced_points`).
     """
     if placement in ("centrosymmetric", "uniform"):
         if shape == "disc":
@@ -308,6 +395,15 @@ def attachment_points(
             outline,
             count,
             centrosymmetric=placement == "centrosymmetric",
+            radius=radius,
+            offset=offset,
+        )
+    if placement == "balanced":
+        return balanced_points(
+            outline,
+            count,
+            centre=centre,
+            circle=size[0] if shape == "disc" else 0.0,
             radius=radius,
             offset=offset,
         )

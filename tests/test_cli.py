@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
@@ -19,6 +20,8 @@ from mcap.writer import Writer
 from coop_manip import cli
 from coop_manip.cli import main
 from coop_manip.log import read_log
+from coop_manip.scenario import load_scenario
+from coop_manip.scene import build_scene
 
 SHORT = ["--set", "sim.duration=1"]
 PREFIX = "coop-manip: error:"
@@ -131,14 +134,16 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, capsys,
     assert files(tmp_path) == before  # not even runs/
 
 
-def test_an_odd_team_is_placed_uniformly_and_told_so(tmp_path, capsys):
+def test_an_odd_team_is_placed_balanced_and_told_so(tmp_path, capsys):
     # Centrosymmetric pairs (the default placement) need an even count on a rectangle: five
-    # robots are placed uniformly instead, with one line on stderr, and the run goes on.
+    # robots are placed balanced instead (the followers' sum r_i = 0), with one line on
+    # stderr, and the run goes on.
     out = tmp_path / "five.mcap"
     assert main(["run", *SHORT, "--set", "robots.count=5", "--out", str(out), "-q"]) == 0
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "placed uniformly instead" in err[0], err
-    assert out.exists()
+    assert len(err) == 1 and "placed balanced instead" in err[0], err
+    points = build_scene(load_scenario("cb-ants", ["robots.count=5"])).contact_points
+    assert np.linalg.norm(np.sum(points[1:], axis=0)) < 1e-9
 
 
 def test_existing_output_needs_force(tmp_path, capsys):

@@ -121,16 +121,46 @@ def test_centrosymmetric_placement_satisfies_assumption_3() -> None:
         assert np.linalg.norm(scene.contact_points.sum(axis=0)) < 1e-9
 
 
-def test_impossible_centrosymmetric_placement_falls_back_to_uniform() -> None:
+def test_impossible_centrosymmetric_placement_falls_back_to_balanced() -> None:
     # Five robots on a rectangle cannot come in opposite pairs: the builder places them
-    # uniformly (the same points as placement = uniform) and says so in its notes.
+    # balanced (the same points as placement = balanced) and says so in its notes; four on
+    # the L, where balanced spacing would have to vary more than twofold, uniformly.
     scene = build_scene(load_scenario("cb-ants", ["robots.count=5"]))
-    uniform = build_scene(load_scenario("cb-ants", ["robots.count=5", "robots.placement=uniform"]))
-    np.testing.assert_array_equal(scene.contact_points, uniform.contact_points)
+    balanced = build_scene(
+        load_scenario("cb-ants", ["robots.count=5", "robots.placement=balanced"])
+    )
+    np.testing.assert_array_equal(scene.contact_points, balanced.contact_points)
     (note,) = scene.notes
-    assert "placed uniformly instead" in note and uniform.notes == ()
+    assert "placed balanced instead" in note and balanced.notes == ()
     with pytest.raises(ValueError, match="centrosymmetric placement is impossible"):
         shapes.perimeter_points(scene.outline, 5, centrosymmetric=True)
+    l_shape = ["object.shape=l-shape", "object.size=[1.0, 0.8]", "robots.radius=0.05"]
+    scene = build_scene(load_scenario("cb-ants", l_shape))
+    uniform = build_scene(load_scenario("cb-ants", [*l_shape, "robots.placement=uniform"]))
+    np.testing.assert_array_equal(scene.contact_points, uniform.contact_points)
+    (note,) = scene.notes
+    assert "placed uniformly instead" in note
+
+
+@pytest.mark.parametrize(
+    ("shape", "size", "count"),
+    [("rectangle", "[1.0, 0.6]", 9), ("l-shape", "[2.0, 1.6]", 12), ("piano", "[1.5, 1.4]", 9)],
+)
+def test_balanced_placement_balances_the_followers(shape: str, size: str, count: int) -> None:
+    """`balanced`: the followers' grips sum to zero about the centre of mass (here 5 cm off
+    the centroid), so equal pushes along any direction have no moment about it."""
+    keys = [f"object.shape={shape}", f"object.size={size}", f"robots.count={count}"]
+    keys += ["robots.placement=balanced", "object.com_offset=[0.05, -0.02]", "robots.radius=0.05"]
+    scene = build_scene(load_scenario("cb-ants", keys))
+    followers = np.asarray(scene.contact_points)[1:] - np.array([0.05, -0.02])
+    assert np.linalg.norm(followers.sum(axis=0)) < 1e-9 * count
+    on_rim = shapes._distance_to_boundary(np.asarray(scene.contact_points), scene.outline)
+    assert np.max(on_rim) < 1e-9  # every grip on the outline
+
+
+def test_balanced_placement_needs_three_robots() -> None:
+    with pytest.raises(ValueError, match="at least 3 robots"):
+        build_scene(load_scenario("cb-ants", ["robots.count=2", "robots.placement=balanced"]))
 
 
 def test_mass_and_inertia_come_from_the_shape() -> None:

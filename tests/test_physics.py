@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from coop_manip import analysis, shapes
-from coop_manip.calibration import drive_object, spin_object
+from coop_manip.calibration import break_away, drive_object, spin_object
 from coop_manip.log import read_log
 from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene, piano_for
+from coop_manip.scene import STICK_SPEED, Stiction, build_scene, piano_for
 from coop_manip.simulation import simulate
 
 
@@ -243,3 +243,56 @@ def test_large_pianos_slide_on_128_skids(count: int) -> None:
     scenario = load_scenario("cb-ants", piano_for(count, 0.02))
     outline = shapes.shape_outline(scenario.object.shape, scenario.object.size)
     assert len(shapes.support_points(outline, scenario.object.skid_spacing)) == 128
+
+
+@pytest.mark.parametrize(("mu_s", "direction"), [(0.8, (1.0, 0.0)), (1.2, (-1.0, 2.0))])
+def test_static_friction_holds_up_to_mu_s_M_g(mu_s: float, direction: tuple) -> None:
+    """With object.mu_s the slab at rest holds against any pull below mu_s*M*g (above the
+    kinetic mu_k*M*g too), and breaks away at it: a pull rising at `rate` N/s gains at most
+    sqrt(2 m STICK_SPEED rate) more while the slab (and the idle robots it drags, m in all)
+    gathers STICK_SPEED."""
+    scenario = load_scenario("cb-ants", [f"object.mu_s={mu_s}"])
+    scene = build_scene(scenario)
+    weight = scenario.object.mass * scenario.sim.gravity
+    dragged = float(np.sum(scene.model.body_mass))
+    rate = 2.0
+    force = break_away(
+        scenario, np.array(direction), rate=rate, most=2 * mu_s * weight, scene=scene
+    )
+    gained = math.sqrt(2.0 * dragged * STICK_SPEED * rate) + rate * scenario.sim.timestep
+    assert mu_s * weight <= force <= mu_s * weight + gained
+    assert force > 1.3 * scenario.object.mu_k * weight  # not the kinetic friction
+
+
+def test_without_static_friction_the_soft_contact_creeps() -> None:
+    """`object.mu_s = auto` is MuJoCo's own Coulomb friction: its soft contacts creep under a
+    pull below mu_k*M*g (why `Stiction` exists), and no friction is switched."""
+    scenario = load_scenario("cb-ants")
+    weight = scenario.object.mu_k * scenario.object.mass * scenario.sim.gravity
+    assert Stiction.of(scenario, build_scene(scenario)) is None
+    assert break_away(scenario, np.array([1.0, 0.0]), rate=2.0, most=weight) < weight
+
+
+def test_with_static_friction_the_leader_breaks_the_slab_away_alone(tmp_path) -> None:
+    """With mu_s = 1.2 (more than the leader's first push): a rigid slab held by static
+    friction passes the followers no tug, so until it slides each of their wrists reads
+    under 1 % of its share; the leader pulls alone up to mu_s*M*g (its wrist within 1 % of
+    it in the step before the slab slides); once it slides the followers deliver their
+    share (within 3 % over the run's second half: Theorem 1's consensus, on mu_k)."""
+    path = tmp_path / "stiction.mcap"
+    scenario = load_scenario(
+        "cb-ants", ["object.mu_s=1.2", "sim.duration=4", "log.rate=500", "log.foxglove=false"]
+    )
+    simulate(scenario, out=path, analyse=False)
+    log = read_log(path)
+    predicted = analysis.predictions(log.scenario)
+    t = log.object["t"]
+    speed = np.hypot(*log.object["velocity"].T)
+    force = np.hypot(*log.robots["force_measured"].transpose(2, 0, 1))  # (T, N)
+    slides = int(np.argmax(speed >= STICK_SPEED))
+    assert slides > 0 and t[slides] > 0.5  # the leader's first push does not move it
+    assert np.max(force[:slides, 1:]) < 0.01 * predicted["boost"]
+    weight = scenario.object.mass * scenario.sim.gravity
+    assert force[slides - 1, 0] == pytest.approx(1.2 * weight, rel=0.01)
+    late = t >= t[-1] / 2
+    assert force[late, 1:].mean(axis=0) == pytest.approx(predicted["boost"], rel=0.03)

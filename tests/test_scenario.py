@@ -533,3 +533,13 @@ def test_issue_4_keys_are_validated(override, message):
     with pytest.raises(ScenarioError) as caught:
         load_scenario("cb-ants", [override])
     assert message in str(caught.value)
+
+
+def test_static_friction_is_checked() -> None:
+    """object.mu_s: at least mu_k, and only on the floor (a rolling platform has none)."""
+    message = error(load_scenario, "cb-ants", ["object.mu_s=0.3"])
+    assert message.startswith("object.mu_s: must be >= object.mu_k = 0.59")
+    message = error(load_scenario, "p-ants", ["object.mu_s=0.9"])
+    assert message.startswith("object.mu_s: static friction is the floor's")
+    assert load_scenario("cb-ants", ["object.mu_s=0.9"]).object.mu_s == 0.9
+    assert load_scenario("p-ants").object.mu_s == "auto"
