@@ -14,8 +14,9 @@ raised to 1.5 mu_k*M*g where 100 N would not do; it alone holds the yaw, so its 
 limit is raised to 0.1 mu_k*M*g times the object's length where 20 N m would not do.
 The leader is a full-size 3 kg robot at any N (`LEADER_MASS`), so that its weld carries
 that pull.
-A P-ANTS cell keeps the default K where the bound (N-1)K < mu_v allows it, and scales it
-down beyond (`p_ants_gain`).
+A P-ANTS cell's platform resists in proportion to its load (RESISTANCE_PER_KG: mu_v = 20 N s/m
+on the default 50 kg), and keeps the default K where the bound (N-1)K < mu_v allows it,
+scaled down beyond (`p_ants_gain`).
 `tools/envelope.py` runs the grid and prints the table; tests/test_envelope.py asserts the
 targets on the small cells.
 """
@@ -63,6 +64,9 @@ LARGE_TEAM, LARGE_TEAM_RMSE = 1000, 0.05
 # alone pulls up to 1.5 mu_k*M*g, and MuJoCo's weld, whose stiffness scales with the lighter
 # body, would stretch by centimetres under kN on a 20 g base (a stick-slip at N = 1000).
 LEADER_MASS = 3.0  # kg
+# A P-ANTS cell's viscous resistance per kg of its platform: the p-ants scenario's 20 N s/m
+# on 50 kg.
+RESISTANCE_PER_KG = 0.4  # N s/m/kg
 _DEFAULT_AREA = 0.6  # m^2, the default slab's
 _DEFAULT_MASS = 2.0  # kg
 
@@ -72,12 +76,15 @@ def robot_radius(count: int) -> float:
     return min(0.1, 0.6 / math.sqrt(count))
 
 
-def p_ants_gain(count: int) -> float:
-    """K of a P-ANTS cell: the scenario's default where it meets the bound (N-1)K < mu_v
-    (N <= 5 at K = 4, mu_v = 20), else mu_v/(2(N-1)): the team then doubles the leader's push
-    (mu_v/(mu_v-(N-1)K) = 2) for any larger N."""
-    gain, mu_v = SCHEMA["followers.gain"].default, SCHEMA["object.mu_v"].default
-    if (count - 1) * gain < mu_v:
+def p_ants_gain(count: int, mu_v: float | None = None) -> float:
+    """K of a P-ANTS cell: the scenario's default where its amplification mu_v/(mu_v-(N-1)K)
+    stays within the p-ants scenario's 2.5 ((N-1)K <= 0.6 mu_v: N <= 4 at K = 4, mu_v = 20),
+    else mu_v/(2(N-1)): the team then doubles the leader's push for any larger N (nearer the
+    bound (N-1)K < mu_v the ratio is ill-conditioned: at 5.7, a 0.3 N lag of the leader's
+    8 N read as -3 %). `mu_v`: the cell's (default: the schema's)."""
+    gain = SCHEMA["followers.gain"].default
+    mu_v = SCHEMA["object.mu_v"].default if mu_v is None else mu_v
+    if (count - 1) * gain <= 0.6 * mu_v:
         return gain
     return mu_v / (2.0 * (count - 1))
 
@@ -101,6 +108,11 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     mass = max(_DEFAULT_MASS, _DEFAULT_MASS * area / _DEFAULT_AREA)
     if scheme == "p-ants":
         mass *= 25.0  # the P-ANTS slab: 50 kg at the default size
+        # and its casters' rolling resistance follows their load, as the floor's friction
+        # does: the default platform's 20 N s/m per 50 kg, so that the platform's time
+        # constant M/mu_v stays 2.5 s (at the default 20 N s/m a 12 t object's was 600 s,
+        # and no leg of the square came near the steady state the amplification is about)
+        mu_v = RESISTANCE_PER_KG * mass
     extent = scale * max(size)
     # From rest the leader alone breaks the object away (a rigid object held by static
     # friction passes no tug to the followers until it moves): it needs mu_k*M*g along any
@@ -125,7 +137,7 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
         "log.foxglove=false",
     ]
     if scheme == "p-ants":
-        overrides.append(f"followers.gain={p_ants_gain(count):.9g}")
+        overrides += [f"object.mu_v={mu_v:.6g}", f"followers.gain={p_ants_gain(count, mu_v):.9g}"]
     if path == "circle":
         overrides.append("leader.trajectory=circle")
     elif path == "square":
@@ -141,19 +153,20 @@ def _placement(shape: str, size: tuple[float, ...], scale: float, count: int, ra
     """`balanced` where it exists (the followers' grips balance about the centre, Assumption
     3 on any shape: equal shares then turn nothing; uniform spacing put the L's 6 % of its
     radius off), else `uniform` (2 robots; 4 on the rectangle, whose spacing would have to
-    vary more than twofold)."""
+    vary more than twofold; 8 on the L, whose bases it would crowd)."""
     from coop_manip import shapes
     from coop_manip.scene import GAP
 
     scaled = tuple(scale * s for s in size)
     outline = shapes.shape_outline(shape, scaled, sides=6, vertices=np.zeros((0, 2)))
     try:
-        shapes.attachment_points(
+        points, normals = shapes.attachment_points(
             shape, scaled, outline, count, "balanced", radius=radius, offset=radius + GAP
         )
     except ValueError:
         return "uniform"
-    return "balanced"
+    bases = points + (radius + GAP) * normals
+    return "balanced" if shapes.overlaps(bases, radius, outline) is None else "uniform"
 
 
 def _area(outline: np.ndarray) -> float:
