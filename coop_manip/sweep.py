@@ -662,7 +662,45 @@ def _process_pool(workers: int):
     context = multiprocessing.get_context(method)
     if method == "forkserver":
         context.set_forkserver_preload(["coop_manip.lockstep"])
-    return ProcessPoolExecutor(max_workers=workers, mp_context=context)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_signals)
+
+
+def _worker_signals() -> None:
+    """A worker ends only as its sweep ends it: Ctrl-C (which a terminal sends to the whole
+    process group) is the sweep's to handle, and SIGTERM (the sweep's `terminate`) ends it
+    at once, without the handler a forked worker inherits from its parent (a traceback)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+# How long a stopped worker gets to exit before it is killed (`_stop_workers`).
+WORKER_EXIT_TIMEOUT = 5.0  # s
+
+
+def _stop_workers(pool) -> None:
+    """End every worker of `pool` (terminate, then kill what outlives WORKER_EXIT_TIMEOUT)
+    and the pool itself, with Ctrl-C and SIGTERM held off meanwhile: a second signal must
+    not leave this half done (the interpreter's exit would then wait on the workers for
+    ever)."""
+    held = {}
+    for number in (signal.SIGINT, signal.SIGTERM):
+        try:
+            held[number] = signal.signal(number, signal.SIG_IGN)
+        except ValueError:  # not the main thread: signals go there anyway
+            break
+    try:
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(WORKER_EXIT_TIMEOUT)
+            if process.is_alive():
+                process.kill()
+                process.join(WORKER_EXIT_TIMEOUT)
+        pool.shutdown(wait=False, cancel_futures=True)
+    finally:
+        for number, previous in held.items():
+            signal.signal(number, previous)
 
 
 def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -> None:
@@ -692,9 +730,7 @@ def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -
     except BaseException:
         # the runs in flight end with the sweep: no worker outlives it (their finished runs'
         # rows are saved already)
-        for process in list((getattr(pool, "_processes", None) or {}).values()):
-            process.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
+        _stop_workers(pool)
         raise
     pool.shutdown()
 
@@ -1055,8 +1091,8 @@ def _terminated(number: int, frame: object) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """The `sweep` subcommand: 0 when the table is written (failed runs are rows; their count
-    is printed), 2 for a bad spec or option, 143 on SIGTERM. KeyboardInterrupt propagates
-    (finished runs are kept: the same command resumes)."""
+    is printed), 2 for a bad spec or option, 130 on Ctrl-C and 143 on SIGTERM (finished
+    runs are kept: the same command resumes)."""
     try:
         previous = signal.signal(signal.SIGTERM, _terminated)
     except ValueError:  # not the main thread: SIGTERM keeps its own handling
@@ -1075,6 +1111,9 @@ def run(args: argparse.Namespace) -> int:
     except Terminated:
         print(f"{PROG}: terminated (finished runs are kept; run again to resume)", file=sys.stderr)
         return EXIT_TERMINATED
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted (finished runs are kept; run again to resume)", file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

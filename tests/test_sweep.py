@@ -441,3 +441,41 @@ def test_sigterm_ends_the_sweep_and_its_workers_and_keeps_the_finished_rows(
     assert left.stdout.split() == []
     finished = {p.stem for p in (out / "runs").glob("*.json")}
     assert finished and {row["run_id"] for row in rows_of(out)} >= finished
+
+
+@pytest.mark.parametrize("gap", [0.0, 0.1])
+def test_ctrl_c_twice_ends_the_sweep_and_its_workers(tmp_path: Path, gap: float) -> None:
+    # Ctrl-C on a terminal signals the sweep and its workers together; twice in quick
+    # succession (`gap` s apart) it still ends at once: exit 130 with one line, no worker
+    # left in the sweep's session, the finished runs in results.csv. (It used to print
+    # "interrupted" and then block for ever on its workers.)
+    spec = write(tmp_path, LONG)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "coop_manip", "sweep", str(spec), "--workers", "2"]
+    process = subprocess.Popen(
+        [*command, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(process.pid, signal.SIGINT)
+    time.sleep(gap)
+    os.killpg(process.pid, signal.SIGINT)
+    try:
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+        left = subprocess.run(["pgrep", "-s", str(process.pid)], capture_output=True, text=True)
+        for pid in left.stdout.split():
+            os.kill(int(pid), signal.SIGKILL)
+    assert process.returncode == 130, err
+    assert err.strip().splitlines() == [
+        "coop-manip: interrupted (finished runs are kept; run again to resume)"
+    ], err
+    assert left.stdout.split() == []
+    finished = {p.stem for p in (out / "runs").glob("*.json")}
+    assert finished and {row["run_id"] for row in rows_of(out)} >= finished
