@@ -7,7 +7,8 @@ Importing numpy, MuJoCo and the rest takes a few tenths of a second, and an inte
 would otherwise end in a traceback (or, inside a compiled module's initialisation, in an
 ImportError). Until the command's own handling is in place, SIGINT prints one line and
 exits with status 130 (coop_manip.cli.EXIT_INTERRUPTED); nothing has been written yet.
-Once the command has returned its status, SIGINT is ignored while the interpreter exits.
+Once the command has returned its status, SIGINT and SIGTERM are ignored while the
+interpreter exits.
 """
 
 from __future__ import annotations
@@ -40,7 +41,9 @@ def main() -> int:
     finally:
         _signal.signal(_signal.SIGINT, previous)
     status = cli.main()
-    # The command has ended and said how: a late Ctrl-C (the second of two, say) while the
-    # interpreter shuts down must not turn its status into a traceback or a death by SIGINT.
+    # The command has ended and said how: a late Ctrl-C or SIGTERM (the second of two, a
+    # storm) while the interpreter shuts down must not turn its status into a traceback or
+    # a death by signal.
     _signal.signal(_signal.SIGINT, _signal.SIG_IGN)
+    _signal.signal(_signal.SIGTERM, _signal.SIG_IGN)
     return status

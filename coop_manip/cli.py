@@ -337,66 +337,70 @@ def _cmd_run(args: argparse.Namespace) -> int:
     duration = scenario.sim.duration
     progress = Progress(sys.stderr)
     progress.enabled = progress.enabled and not args.quiet and duration >= PROGRESS_MIN_DURATION
-    try:
-        stop = StopRequest()
-        with _signals_stop(stop):
+    # Until the command ends a signal only asks the run to stop (at a step boundary, or not
+    # at all once it has finished): a storm of them never leaves the log at its hidden
+    # temporary name, nor cuts the report short.
+    stop = StopRequest()
+    with _signals_stop(stop):
+        try:
             result = simulate(scenario, out=partial, progress=progress, scene=scene, stop=stop)
-    except KeyboardInterrupt as exc:
-        progress.clear()
-        terminated = isinstance(exc, Interrupted) and exc.signal_number == signal.SIGTERM
-        status = EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
-        what = "terminated" if terminated else "interrupted"
-        kept = _keep(partial, out, force=args.force)
-        if kept is None:
-            print(f"{PROG}: {what} before the log was opened; nothing written", file=sys.stderr)
+        except KeyboardInterrupt as exc:
+            progress.clear()
+            terminated = isinstance(exc, Interrupted) and exc.signal_number == signal.SIGTERM
+            status = EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+            what = "terminated" if terminated else "interrupted"
+            kept = _keep(partial, out, force=args.force)
+            if kept is None:
+                print(f"{PROG}: {what} before the log was opened; nothing written", file=sys.stderr)
+                return status
+            t = _end_time(kept, progress.last_t)
+            print(f"{PROG}: {what} at t={t:.2f} s; log kept at {kept}", file=sys.stderr)
             return status
-        t = _end_time(kept, progress.last_t)
-        print(f"{PROG}: {what} at t={t:.2f} s; log kept at {kept}", file=sys.stderr)
-        return status
-    except Diverged as exc:
+        except Diverged as exc:
+            progress.clear()
+            kept = _keep(partial, out, force=args.force)
+            _error(f"{exc}; log kept at {kept}" if kept else str(exc))
+            return EXIT_DIVERGED
+        except Exception as exc:
+            progress.clear()
+            kept = _keep(partial, out, force=args.force)
+            if kept is None and isinstance(exc, OSError):
+                _error(f"cannot write {out}: {_os_reason(exc)}")
+                return EXIT_BAD_INPUT
+            where = f"at t={_end_time(kept, progress.last_t):.2f} s" if kept else "before logging"
+            tail = f"log kept at {kept}" if kept else "no log written"
+            _error(f"run failed {where}: {_describe(exc)}; {tail}")
+            if _debug():
+                raise
+            return EXIT_FAILED
         progress.clear()
         kept = _keep(partial, out, force=args.force)
-        _error(f"{exc}; log kept at {kept}" if kept else str(exc))
-        return EXIT_DIVERGED
-    except Exception as exc:
-        progress.clear()
-        kept = _keep(partial, out, force=args.force)
-        if kept is None and isinstance(exc, OSError):
-            _error(f"cannot write {out}: {_os_reason(exc)}")
-            return EXIT_BAD_INPUT
-        where = f"at t={_end_time(kept, progress.last_t):.2f} s" if kept else "before logging"
-        tail = f"log kept at {kept}" if kept else "no log written"
-        _error(f"run failed {where}: {_describe(exc)}; {tail}")
-        if _debug():
-            raise
-        return EXIT_FAILED
-    progress.clear()
-    kept = _keep(partial, out, force=args.force)
-    if kept != out:
-        if out.exists() and not args.force:
-            _error(
-                f"{out} appeared while the run ran (refusing to overwrite it); log kept at {kept}"
-            )
-            return EXIT_BAD_INPUT
-        _error(f"cannot move the finished log to {out}; log kept at {kept}")
-        return EXIT_FAILED
+        if kept != out:
+            if out.exists() and not args.force:
+                _error(
+                    f"{out} appeared while the run ran (refusing to overwrite it); log kept "
+                    f"at {kept}"
+                )
+                return EXIT_BAD_INPUT
+            _error(f"cannot move the finished log to {out}; log kept at {kept}")
+            return EXIT_FAILED
 
-    if args.quiet:
+        if args.quiet:
+            print(out)
+            return EXIT_OK
+        from coop_manip.analysis import format_report
+
+        wall = result.wall_time
+        factor = f"{result.sim_time / wall:.1f}x" if wall > 0 else "infinite"
         print(out)
+        print(
+            f"  {result.steps} steps, {result.sim_time:.3f} s simulated in {wall:.2f} s wall "
+            f"({factor} real time)"
+        )
+        if "speed" in result.metrics:
+            print()
+            print(format_report(result.metrics))
         return EXIT_OK
-    from coop_manip.analysis import format_report
-
-    wall = result.wall_time
-    factor = f"{result.sim_time / wall:.1f}x" if wall > 0 else "infinite"
-    print(out)
-    print(
-        f"  {result.steps} steps, {result.sim_time:.3f} s simulated in {wall:.2f} s wall "
-        f"({factor} real time)"
-    )
-    if "speed" in result.metrics:
-        print()
-        print(format_report(result.metrics))
-    return EXIT_OK
 
 
 # --------------------------------------------------------------------------------------------
