@@ -468,13 +468,22 @@ def test_ctrl_c_during_start_up_is_one_line_and_status_130(tmp_path, delay) -> N
     assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in err, err
 
 
-def test_a_storm_of_sigterm_loses_nothing(tmp_path):
-    # SIGTERM every 0.5 ms from the moment the log opens until the run ends: it ends with
+@pytest.mark.parametrize(
+    ("number", "status", "what"),
+    [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")],
+)
+def test_a_storm_of_signals_loses_nothing(tmp_path, number, status, what):
+    # A signal every 0.5 ms from the moment the log opens until the run ends: it ends with
     # its log at the final name (finished, or cut at a step boundary), says where in one
     # line, and leaves no hidden temporary file and no traceback.
     out = tmp_path / "x.mcap"
     cmd = [sys.executable, "-m", "coop_manip", "run", "--set", "sim.duration=3", "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    previous = signal.getsignal(signal.SIGINT)  # a background job's children ignore SIGINT
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     try:
         partial = tmp_path / f".x.mcap.{proc.pid}.partial"
         deadline = time.monotonic() + 60
@@ -482,7 +491,7 @@ def test_a_storm_of_sigterm_loses_nothing(tmp_path):
             time.sleep(0.001)
         while proc.poll() is None and time.monotonic() < deadline:
             try:
-                proc.send_signal(signal.SIGTERM)
+                proc.send_signal(number)
             except ProcessLookupError:
                 break
             time.sleep(0.0005)
@@ -491,9 +500,9 @@ def test_a_storm_of_sigterm_loses_nothing(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode in (0, 143), stderr
+    assert proc.returncode in (0, status), stderr
     assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
     assert files(tmp_path) == {"x.mcap"}
-    if proc.returncode == 143:
-        assert stderr.startswith("coop-manip: terminated at t=") and f"log kept at {out}" in stderr
+    if proc.returncode == status:
+        assert stderr.startswith(f"coop-manip: {what} at t=") and f"log kept at {out}" in stderr
     assert len(read_log(out).robots["t"]) > 0
