@@ -495,7 +495,7 @@ def test_a_storm_of_signals_loses_nothing(tmp_path, number, status, what):
             except ProcessLookupError:
                 break
             time.sleep(0.0005)
-        stdout, stderr = proc.communicate(timeout=30)
+        _, stderr = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
