@@ -152,8 +152,8 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
 def _placement(shape: str, size: tuple[float, ...], scale: float, count: int, radius: float) -> str:
     """`balanced` where it exists (the followers' grips balance about the centre, Assumption
     3 on any shape: equal shares then turn nothing; uniform spacing put the L's 6 % of its
-    radius off), else `uniform` (2 robots; 4 on the rectangle, whose spacing would have to
-    vary more than twofold; 8 on the L, whose bases it would crowd)."""
+    radius off), else `uniform` (2 robots; 4, whose spacing would have to vary more than
+    twofold; 8 on the L, whose bases it would crowd)."""
     from coop_manip import shapes
     from coop_manip.scene import GAP
 

@@ -359,11 +359,13 @@ class Team:
         return self._motors_many(measured, leading)
 
     def _motors_few(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
-        """`_motors` in plain floats, robot by robot (each row from its own readings)."""
+        """`_motors` in plain floats, robot by robot (each row from its own readings; the
+        clamps written as conditionals: what min(max(x, low), high) gives, cheaper)."""
         lead = self.leader_index
         leader_row = lead if leading is not None and self.roles[lead] == "leader" else -1
         looped = ("leader", "follower", "stuck") if self.wrist_loop else ()
         gain, limit, most = self.wrist_gain, self.max_force, self.max_torque
+        deadbeat, follower_damping = gain >= 1.0, self.follower_damping
         site, yaw = measured.force_site.tolist(), measured.yaw.tolist()
         wrist_torque, motor = measured.torque.tolist(), measured.motor.tolist()
         velocity, spin = measured.contact_velocity.tolist(), measured.angular_velocity.tolist()
@@ -372,9 +374,8 @@ class Team:
         for i, ((fx, fy), torque, role) in enumerate(
             zip(self.force.tolist(), self.torque.tolist(), self.roles, strict=True)
         ):
-            servo = yaw_damping = 0.0
-            if role in PUSHING:
-                yaw_damping = self.follower_damping
+            servo = 0.0
+            yaw_damping = follower_damping if role in PUSHING else 0.0
             if i == leader_row:
                 servo, yaw_damping = leading.servo, leading.damping
                 fx += leading.servo_bias[0]
@@ -382,17 +383,26 @@ class Team:
             if role in looped:
                 c, s = math.cos(yaw[i]), math.sin(yaw[i])
                 sx, sy = site[i]
-                read = (c * sx - s * sy, s * sx + c * sy, wrist_torque[i])
+                mx, my, mt = motor[i]
                 kept = correction[i]
-                for k in range(3):
-                    took = motor[i][k] - read[k]
-                    kept[k] = took if gain >= 1.0 else kept[k] + gain * (took - kept[k])
+                took_x = mx - (c * sx - s * sy)  # what the base took: motor - wrist
+                took_y = my - (s * sx + c * sy)
+                took_t = mt - wrist_torque[i]
+                if deadbeat:
+                    kept[0], kept[1], kept[2] = took_x, took_y, took_t
+                else:
+                    kept[0] += gain * (took_x - kept[0])
+                    kept[1] += gain * (took_y - kept[1])
+                    kept[2] += gain * (took_t - kept[2])
                 fx, fy, torque = fx + kept[0], fy + kept[1], torque + kept[2]
             vx, vy = velocity[i]
-            fx = max(min(fx, servo * vx + limit), servo * vx - limit)
-            fy = max(min(fy, servo * vy + limit), servo * vy - limit)
+            low, high = servo * vx - limit, servo * vx + limit
+            fx = low if fx < low else (high if fx > high else fx)
+            low, high = servo * vy - limit, servo * vy + limit
+            fy = low if fy < low else (high if fy > high else fy)
             brake = yaw_damping * spin[i]
-            torque = max(min(torque, brake + most), brake - most)
+            low, high = brake - most, brake + most
+            torque = low if torque < low else (high if torque > high else torque)
             rows.append((fx, fy, torque, servo, servo, yaw_damping))
         self.command[:] = rows
         self.correction[:] = correction
