@@ -61,7 +61,7 @@ def motion_direction(velocity: np.ndarray, speed_epsilon: float) -> np.ndarray:
 
 # Up to this many rows the laws run on plain floats: numpy's per-call overhead would dominate
 # (a handful of followers, every physics step). Both paths do the same IEEE operations.
-FEW_ROWS = 8
+FEW_ROWS = 16
 
 
 def _scaled_direction(

@@ -450,11 +450,9 @@ class Team:
         fast-turning team's leader no torque to hold its yaw)."""
         force, torque = self.max_force, self.max_torque
         servo = motors[:, 3:5] * measured.contact_velocity  # the servos' damping, balanced
-        np.minimum(motors[:, :2], servo + force, out=motors[:, :2])
-        np.maximum(motors[:, :2], servo - force, out=motors[:, :2])
+        np.clip(motors[:, :2], servo - force, servo + force, out=motors[:, :2])
         brake = motors[:, 5] * measured.angular_velocity  # the yaw servo's, balanced
-        np.minimum(motors[:, 2], brake + torque, out=motors[:, 2])
-        np.maximum(motors[:, 2], brake - torque, out=motors[:, 2])
+        np.clip(motors[:, 2], brake - torque, brake + torque, out=motors[:, 2])
         return motors
 
     def role_list(self) -> Sequence[str]:
