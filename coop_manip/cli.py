@@ -53,6 +53,7 @@ from coop_manip.console import (
     PROG,
     cannot_write_in,
     fitting_name,
+    signals_held,
 )
 from coop_manip.console import clock as _clock
 from coop_manip.console import describe as _describe
@@ -168,20 +169,6 @@ class Progress:
             self._width = 0
 
 
-@contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """Ignore Ctrl-C while the log is being moved into place (main thread only)."""
-    try:
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except (ValueError, OSError):  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 # --------------------------------------------------------------------------------------------
 # run
 
@@ -277,7 +264,7 @@ def _keep(partial: Path, out: Path, *, force: bool = True) -> Path | None:
     if not partial.exists():
         return None
     try:
-        with _sigint_ignored():
+        with signals_held():
             if force:
                 os.replace(partial, out)
                 return out

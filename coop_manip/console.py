@@ -3,7 +3,10 @@ and the one-line error on stderr."""
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+from collections.abc import Iterator
 
 PROG = "coop-manip"
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -66,3 +69,45 @@ def cannot_write_in(directory: object) -> OSError | None:
             return None
     except OSError as error:
         return error
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM during a command that stops as on Ctrl-C (`terminate_stops`): it then exits
+    with EXIT_TERMINATED."""
+
+
+def _terminated(number: int, frame: object) -> None:
+    raise Terminated(number)
+
+
+@contextlib.contextmanager
+def terminate_stops() -> Iterator[None]:
+    """While inside, SIGTERM raises Terminated where Ctrl-C raises KeyboardInterrupt (main
+    thread only; elsewhere SIGTERM keeps its own handling)."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminated)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """Ctrl-C and SIGTERM ignored while inside (main thread only): for the clean-up that a
+    second signal must not leave half done (a log or a video moved into place, workers
+    stopped)."""
+    held = {}
+    try:
+        for number in (signal.SIGINT, signal.SIGTERM):
+            held[number] = signal.signal(number, signal.SIG_IGN)
+    except ValueError:  # not the main thread: signals go there anyway
+        pass
+    try:
+        yield
+    finally:
+        for number, previous in held.items():
+            signal.signal(number, previous)

@@ -55,9 +55,13 @@ from coop_manip.console import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_OK,
+    EXIT_TERMINATED,
     PROG,
+    Terminated,
     cannot_write_in,
     fitting_name,
+    signals_held,
+    terminate_stops,
 )
 from coop_manip.console import describe as _describe
 from coop_manip.console import error as _error
@@ -751,7 +755,8 @@ def render_log(
                     progress(k + 1, len(times))
             ok = True
         finally:
-            sink.close(ok)
+            with signals_held():  # a second signal must not leave the partial video behind
+                sink.close(ok)
     return target
 
 
@@ -941,10 +946,11 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     """``coop-manip render``: prints the output path; returns the exit status (0 ok, 1 render
-    failure, 2 bad input, 130 interrupted). Errors are one line ``coop-manip: error: ...``."""
+    failure, 2 bad input, 130 interrupted, 143 terminated: then nothing is left, not even a
+    partial video). Errors are one line ``coop-manip: error: ...``."""
     progress = _Progress(sys.stderr)
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, terminate_stops():
             warnings.simplefilter("always", RenderWarning)
             out = _run(args, progress)
         progress.clear()
@@ -961,10 +967,12 @@ def run(args: argparse.Namespace) -> int:
         progress.clear()
         _error(exc)
         return EXIT_FAILED
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         progress.clear()
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        terminated = isinstance(exc, Terminated)
+        what = "terminated" if terminated else "interrupted"
+        print(f"{PROG}: {what}; no video written", file=sys.stderr)
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     except Exception as exc:
         progress.clear()
         if os.environ.get(DEBUG_ENV, "") not in ("", "0"):

@@ -58,7 +58,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from coop_manip.console import EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, PROG, clock, describe
+from coop_manip.console import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    PROG,
+    Terminated,
+    clock,
+    describe,
+    signals_held,
+    terminate_stops,
+)
 from coop_manip.console import error as _error
 from coop_manip.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
 
@@ -682,13 +692,7 @@ def _stop_workers(pool) -> None:
     and the pool itself, with Ctrl-C and SIGTERM held off meanwhile: a second signal must
     not leave this half done (the interpreter's exit would then wait on the workers for
     ever)."""
-    held = {}
-    for number in (signal.SIGINT, signal.SIGTERM):
-        try:
-            held[number] = signal.signal(number, signal.SIG_IGN)
-        except ValueError:  # not the main thread: signals go there anyway
-            break
-    try:
+    with signals_held():
         processes = list((getattr(pool, "_processes", None) or {}).values())
         for process in processes:
             process.terminate()
@@ -698,9 +702,6 @@ def _stop_workers(pool) -> None:
                 process.kill()
                 process.join(WORKER_EXIT_TIMEOUT)
         pool.shutdown(wait=False, cancel_futures=True)
-    finally:
-        for number, previous in held.items():
-            signal.signal(number, previous)
 
 
 def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -> None:
@@ -1080,32 +1081,20 @@ def add_parser(subparsers: Any) -> None:
     plot.set_defaults(func=run_plot)
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM during a sweep: it stops as on Ctrl-C (the workers end with it, the table of
-    the finished runs is written) and exits with 143."""
-
-
-def _terminated(number: int, frame: object) -> None:
-    raise Terminated(number)
-
-
 def run(args: argparse.Namespace) -> int:
     """The `sweep` subcommand: 0 when the table is written (failed runs are rows; their count
     is printed), 2 for a bad spec or option, 130 on Ctrl-C and 143 on SIGTERM (finished
     runs are kept: the same command resumes)."""
     try:
-        previous = signal.signal(signal.SIGTERM, _terminated)
-    except ValueError:  # not the main thread: SIGTERM keeps its own handling
-        previous = None
-    try:
-        summary = sweep(
-            args.spec,
-            workers=args.workers,
-            backend=args.backend,
-            address=args.address,
-            out_dir=args.out,
-            retry_failed=args.retry_failed,
-        )
+        with terminate_stops():
+            summary = sweep(
+                args.spec,
+                workers=args.workers,
+                backend=args.backend,
+                address=args.address,
+                out_dir=args.out,
+                retry_failed=args.retry_failed,
+            )
     except SweepError as error:
         return _error(error)
     except Terminated:
@@ -1114,9 +1103,6 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted (finished runs are kept; run again to resume)", file=sys.stderr)
         return EXIT_INTERRUPTED
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
     print(summary.out_dir)
     for path in summary.tables:
         print(f"  {path}")

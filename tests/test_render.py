@@ -7,9 +7,11 @@ import json
 import math
 import os
 import re
+import signal
 import struct
 import subprocess
 import sys
+import time
 import zlib
 from pathlib import Path
 
@@ -554,3 +556,43 @@ def test_a_backend_mujoco_cannot_load_is_one_line_exit_1(cb_log, tmp_path):
         "coop-manip: error: MuJoCo cannot load its OpenGL backend (MUJOCO_GL=no-such-backend)"
     )
     assert not (tmp_path / "x").exists()
+
+
+@needs_gl
+@needs_encoder
+@pytest.mark.parametrize(
+    ("signals", "status", "what"),
+    [((signal.SIGTERM,), 143, "terminated"), ((signal.SIGINT, signal.SIGINT), 130, "interrupted")],
+)
+def test_render_under_signals_leaves_nothing(cb_log, tmp_path, signals, status, what):
+    """SIGTERM, or Ctrl-C twice (to the whole process group, as a terminal sends it, ffmpeg
+    included), while an MP4 is being encoded: one line, the signal's status, and nothing
+    left: no partial video, no process."""
+    out = tmp_path / "x.mp4"
+    command = [sys.executable, "-m", "coop_manip", "render", str(cb_log), "--out", str(out)]
+    process = subprocess.Popen(
+        [*command, "--fps", "200", "--size", "320x240"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob(".x.*.partial.mp4")) and time.monotonic() < deadline:
+        if process.poll() is not None:
+            pytest.fail(f"render ended before encoding: {process.communicate()}")
+        time.sleep(0.01)
+    time.sleep(0.2)  # well into the frames
+    for number in signals:
+        os.killpg(process.pid, number)
+        time.sleep(0.01)
+    try:
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+        left = subprocess.run(["pgrep", "-s", str(process.pid)], capture_output=True, text=True)
+        for pid in left.stdout.split():
+            os.kill(int(pid), signal.SIGKILL)
+    assert process.returncode == status, err
+    assert err.strip().splitlines() == [f"coop-manip: {what}; no video written"], err
+    assert list(tmp_path.iterdir()) == [] and left.stdout.split() == []
