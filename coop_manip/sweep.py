@@ -678,9 +678,22 @@ def _process_pool(workers: int):
 def _worker_signals() -> None:
     """A worker ends only as its sweep ends it: Ctrl-C (which a terminal sends to the whole
     process group) is the sweep's to handle, and SIGTERM (the sweep's `terminate`) ends it
-    at once, without the handler a forked worker inherits from its parent (a traceback)."""
+    at once, without the handler a forked worker inherits from its parent (a traceback).
+    On Linux it is also killed when its parent dies, however (kill -9 included): an orphan
+    would run on, and hold the sweep's output pipes open."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        parent = os.getppid()
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        if os.getppid() != parent:  # the parent died before the request took hold
+            os._exit(1)
+
+
+PR_SET_PDEATHSIG = 1  # prctl(2): the signal a process gets when its parent dies
 
 
 # How long a stopped worker gets to exit before it is killed (`_stop_workers`).

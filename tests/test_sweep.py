@@ -8,6 +8,7 @@ import io
 import json
 import math
 import os
+import random
 import shutil
 import signal
 import subprocess
@@ -479,3 +480,92 @@ def test_ctrl_c_twice_ends_the_sweep_and_its_workers(tmp_path: Path, gap: float)
     assert left.stdout.split() == []
     finished = {p.stem for p in (out / "runs").glob("*.json")}
     assert finished and {row["run_id"] for row in rows_of(out)} >= finished
+
+
+SOAK = """\
+base = "cb-ants"
+set = ["sim.duration=6", "log.foxglove=false"]
+[grid]
+"robots.count" = [4, 6]
+"object.mass" = [2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5]
+"""
+SOAK_ROUNDS = 20
+SOAK_SIGNALS = ("SIGINT", "SIGINT twice", "SIGTERM", "SIGKILL")
+
+
+def running_in_session(session: int) -> list[str]:
+    """The processes of a session that still run (a zombie, dead but not yet reaped by init
+    in a container, runs nothing and holds no pipe)."""
+    found = subprocess.run(["pgrep", "-s", str(session)], capture_output=True, text=True)
+    running = []
+    for pid in found.stdout.split():
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue  # gone meanwhile
+        if state != "Z":
+            running.append(pid)
+    return running
+
+
+def test_soak_a_sweep_interrupted_every_way_and_resumed(tmp_path: Path) -> None:
+    # 20 rounds: the sweep is (re)started on its directory and, at a moment drawn from a
+    # fixed seed, stopped by Ctrl-C (to its process group, as a terminal sends it), Ctrl-C
+    # twice, SIGTERM or kill -9. After every round no process of its session runs on. Once
+    # a resume completes it, and at the end, results.csv holds every run once, equal to an
+    # uninterrupted sweep's but for the wall times (and a new sweep starts afresh).
+    rng = random.Random(2026)
+    spec = write(tmp_path, SOAK)
+    reference, out = tmp_path / "reference", tmp_path / "out"
+    command = [sys.executable, "-m", "coop_manip", "sweep", str(spec), "--workers", "2"]
+    done = subprocess.run([*command, "--out", str(reference)], capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    key = lambda row: row["run_id"]  # noqa: E731
+    expected = sorted(without(rows_of(reference), "wall_time"), key=key)
+
+    def check_complete() -> None:
+        rows = rows_of(out)
+        assert len({row["run_id"] for row in rows}) == len(rows) == len(expected)
+        assert sorted(without(rows, "wall_time"), key=key) == expected
+
+    started, interrupted, completed = time.monotonic(), 0, 0
+    for round_ in range(SOAK_ROUNDS):
+        how = SOAK_SIGNALS[round_ % len(SOAK_SIGNALS)]
+        process = subprocess.Popen(
+            [*command, "--out", str(out)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        time.sleep(rng.uniform(0.3, 2.5))
+        try:
+            if how.startswith("SIGINT"):
+                os.killpg(process.pid, signal.SIGINT)
+                if how.endswith("twice"):
+                    time.sleep(0.01)
+                    os.killpg(process.pid, signal.SIGINT)
+            else:
+                os.kill(process.pid, getattr(signal, how))
+        except ProcessLookupError:
+            pass  # it had finished
+        try:
+            _, err = process.communicate(timeout=60)
+        finally:
+            process.kill()
+            left = running_in_session(process.pid)
+            for pid in left:
+                os.kill(int(pid), signal.SIGKILL)
+        assert left == [], (round_, how, err)
+        assert "Traceback" not in err, (round_, how, err)
+        assert process.returncode in (0, 130, 143, -9), (round_, how, process.returncode, err)
+        interrupted += process.returncode != 0
+        if process.returncode == 0:  # it completed before the signal: check it, start afresh
+            check_complete()
+            completed += 1
+            shutil.rmtree(out)
+    done = subprocess.run([*command, "--out", str(out)], capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    check_complete()
+    assert interrupted >= SOAK_ROUNDS // 2, (interrupted, completed)
+    assert time.monotonic() - started < 240  # the rounds' bound
