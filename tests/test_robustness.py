@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -308,3 +309,54 @@ def test_the_disk_space_estimate_covers_a_1000_sided_outline(tmp_path: Path) -> 
     )
     ticks = int(4.0 * 50.0) + 1
     assert estimated_log_bytes(4, ticks, outline_vertices=1000) >= out.stat().st_size
+
+
+SOAK_RUN_SIGNALS = ("SIGINT", "SIGTERM", "SIGKILL")
+
+
+@pytest.mark.parametrize("round_", range(6))
+def test_soak_a_run_stopped_every_way_keeps_its_log_to_the_second(
+    tmp_path: Path, round_: int
+) -> None:
+    """`coop-manip run` signalled at a simulated time drawn from a fixed seed, by Ctrl-C,
+    SIGTERM or kill -9: the log left behind reads back to within 1 simulated second of the
+    signal, at the path printed (Ctrl-C, SIGTERM: the final name, finished) or, after kill
+    -9, at the hidden `.NAME.PID.partial` beside it (the next run names it)."""
+    how = SOAK_RUN_SIGNALS[round_ % len(SOAK_RUN_SIGNALS)]
+    at = random.Random(round_).uniform(1.0, 8.0)
+    out = tmp_path / "x.mcap"
+    child = _child(
+        tmp_path,
+        f"""
+        import os, signal, sys
+        from coop_manip import cli
+
+        sent = []
+        show = cli.Progress.__call__
+
+        def progress(self, t, duration):  # about once a simulated second
+            if t >= {at!r} and not sent:
+                sent.append(t)
+                print(f"signal at {{t!r}}", flush=True)
+                os.kill(os.getpid(), signal.{how})
+            show(self, t, duration)
+
+        cli.Progress.__call__ = progress
+        sys.exit(cli.main(["run", "--set", "sim.duration=10", "--out", {str(out)!r}]))
+        """,
+    )
+    stdout, stderr = child.communicate(timeout=120)
+    signalled = float(stdout.decode().split("signal at ")[1].split()[0])
+    err = stderr.decode()
+    assert "Traceback" not in err, err
+    if how == "SIGKILL":
+        assert child.returncode == -signal.SIGKILL
+        (partial,) = tmp_path.glob(".x.mcap.*.partial")
+        log = read_log(partial)
+        assert not log.complete
+    else:
+        assert child.returncode == (EXIT_TERMINATED if how == "SIGTERM" else 130), err
+        assert f"log kept at {out}" in err
+        log = read_log(out)
+        assert log.complete and log.metadata["summary"]["status"] == "interrupted"
+    assert signalled - 1.0 <= log.object["t"][-1] <= signalled + 1e-9
