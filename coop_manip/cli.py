@@ -449,6 +449,11 @@ def _inspect_data(path: str) -> dict[str, Any]:
     except OSError as exc:
         raise BadInput(f"cannot read {path}: {_os_reason(exc)}") from None
     complete = bool(summary["complete"] and log.complete)
+    if not complete and not any(log.message_counts.values()) and not log.damaged:
+        size = Path(path).stat().st_size
+        raise BadInput(
+            f"{path} was cut before its first complete chunk ({size} bytes): nothing to read"
+        )
     if summary["topics"]:
         channels = {
             topic: {"schema": info["schema"], "count": int(info["message_count"])}

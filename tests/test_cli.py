@@ -506,3 +506,14 @@ def test_a_storm_of_signals_loses_nothing(tmp_path, number, status, what):
     if proc.returncode == status:
         assert stderr.startswith(f"coop-manip: {what} at t=") and f"log kept at {out}" in stderr
     assert len(read_log(out).robots["t"]) > 0
+
+
+def test_inspect_of_a_log_cut_before_its_first_chunk_is_one_line_exit_2(tmp_path, capsys):
+    # docs/cli.md: a file cut before its first complete chunk holds nothing to read.
+    out = tmp_path / "x.mcap"
+    run_ok(capsys, *SHORT, "--out", str(out), "-q")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(out.read_bytes()[:3000])
+    assert main(["inspect", str(cut)]) == 2
+    message = one_error_line(capsys.readouterr().err)
+    assert message == f"{cut} was cut before its first complete chunk (3000 bytes): nothing to read"
