@@ -1,4 +1,29 @@
-"""Robustness: divergence ends cleanly, signals and kill -9 keep what was computed."""
+"""Robustness: divergence ends cleanly, signals and kill -9 keep what was computed.
+
+Where each hostile case (the robustness issue's numbered items) is kept fixed (here unless
+another file is named):
+ 1 two runs, one --out: test_two_runs_with_the_same_out_lose_no_log
+ 2 sweep, Ctrl-C twice: test_sweep.py, test_ctrl_c_twice_ends_the_sweep_and_its_workers
+ 3 sweep, SIGTERM: test_sweep.py, test_sigterm_ends_the_sweep_and_its_workers_and_keeps_...
+ 4 Ray, nothing listening: test_sweep.py, test_an_unreachable_ray_address_is_one_line_...
+ 5 a storm of signals: test_cli.py, test_a_storm_of_signals_loses_nothing
+ 6 Ctrl-C during start-up: test_cli.py, test_ctrl_c_during_start_up_is_one_line_and_status_130
+ 7 a 3000-level TOML: test_a_deeply_nested_toml_is_a_one_line_error
+ 8 a 250-byte output name: test_a_250_byte_output_name_gets_a_temporary_name_that_fits
+ 9 inspect of a diverged log: test_inspect_heads_a_diverged_log_with_its_status_and_cause
+10 a chunk failing its CRC: test_log.py, test_a_chunk_that_fails_its_crc_is_skipped_and_named
+11 render's output and size: test_render_refuses_an_unwritable_output_and_a_huge_frame_...
+12 render under signals: test_render.py, test_render_under_signals_leaves_nothing
+13 results.csv not UTF-8: test_sweep_plot_of_a_results_file_that_is_not_utf8
+14 object.vertices unbounded: test_object_vertices_are_bounded
+15 the flaky suite: conftest.py (Hypothesis derandomized) and the outline examples
+The smaller ones: test_a_fifo_is_neither_read_by_inspect_nor_replaced_by_run,
+test_a_run_of_more_than_1e9_steps_is_refused, test_the_disk_space_estimate_covers_a_1000_...,
+test_run_into_proc_names_the_real_reason, test_run_mentions_a_log_cut_earlier, and in
+test_cli.py test_inspect_of_a_log_cut_before_its_first_chunk_is_one_line_exit_2. The soaks:
+test_sweep.py, test_soak_a_sweep_interrupted_every_way_and_resumed, and
+test_soak_a_run_stopped_every_way_keeps_its_log_to_the_second below.
+"""
 
 from __future__ import annotations
 
