@@ -135,6 +135,8 @@ def simulate(
     episode = Episode(scenario, scene)
     data = episode.data
     progress_every = max(round(1.0 / episode.timestep), 1)
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)  # as the command line does
     log = RunLog(out, episode) if out is not None else None
     started = time.perf_counter()
     status = "failed"

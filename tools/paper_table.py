@@ -10,6 +10,7 @@ measurements are asserted in tests/test_physics.py.
 
 from __future__ import annotations
 
+import argparse
 import math
 import tempfile
 from pathlib import Path
@@ -28,7 +29,8 @@ def row(what: str, predicted: str, measured: str, error: float) -> str:
     return f"| {what} | {predicted} | {measured} | {100 * error:+.2f} % |"
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args(argv)  # --help
     rows = []
     cb = load_scenario("cb-ants")
     cb_scene = build_scene(cb)
