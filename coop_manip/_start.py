@@ -40,10 +40,17 @@ def main() -> int:
             import coop_manip.simulation  # noqa: F401
     finally:
         _signal.signal(_signal.SIGINT, previous)
-    status = cli.main()
-    # The command has ended and said how: a late Ctrl-C or SIGTERM (the second of two, a
-    # storm) while the interpreter shuts down must not turn its status into a traceback or
-    # a death by signal.
-    _signal.signal(_signal.SIGINT, _signal.SIG_IGN)
-    _signal.signal(_signal.SIGTERM, _signal.SIG_IGN)
+    status = None
+    try:
+        status = cli.main()
+    except KeyboardInterrupt:  # one that escaped the command's own handling
+        if status is None:
+            os.write(2, b"coop-manip: interrupted\n")
+            status = 130
+    finally:
+        # The command has ended and said how: a late Ctrl-C or SIGTERM (the second of two,
+        # a storm) while the interpreter shuts down must not turn its status into a
+        # traceback or a death by signal.
+        _signal.signal(_signal.SIGINT, _signal.SIG_IGN)
+        _signal.signal(_signal.SIGTERM, _signal.SIG_IGN)
     return status

@@ -493,9 +493,19 @@ SOAK_ROUNDS = 20
 SOAK_SIGNALS = ("SIGINT", "SIGINT twice", "SIGTERM", "SIGKILL")
 
 
-def running_in_session(session: int) -> list[str]:
-    """The processes of a session that still run (a zombie, dead but not yet reaped by init
-    in a container, runs nothing and holds no pipe)."""
+def running_in_session(session: int, grace: float = 2.0) -> list[str]:
+    """The processes of a session that still run `grace` seconds on (a zombie, dead but not
+    yet reaped by init in a container, runs nothing and holds no pipe): what outlives its
+    sweep's death by kill -9 ends as it notices (a fork server at its parent's pipe)."""
+    deadline = time.monotonic() + grace
+    while True:
+        running = _running_in_session(session)
+        if not running or time.monotonic() > deadline:
+            return running
+        time.sleep(0.05)
+
+
+def _running_in_session(session: int) -> list[str]:
     found = subprocess.run(["pgrep", "-s", str(session)], capture_output=True, text=True)
     running = []
     for pid in found.stdout.split():
