@@ -330,13 +330,216 @@ def _mean_angle_deg(forces: np.ndarray, motion: np.ndarray, mask: np.ndarray) ->
         return (angle * mask).sum(axis=0) / mask.sum(axis=0)
 
 
-def format_report(figures: dict[str, float]) -> str:
-    """A short human-readable table of measured vs predicted figures."""
+# `criterion`: a run's object is at rest below this speed, and must be within this long of
+# a person letting go (human-stop).
+REST_SPEED = 1e-3  # m/s
+RELEASE_TOLERANCE = 0.05  # the slowing after a release, against the theory's
+SHARE_TOLERANCE = 0.03  # the remaining followers' shares after a detach (the envelope's)
+
+
+def not_applicable(log: Log) -> dict[str, str]:
+    """Why a row of the steady-state predictions (`format_report`'s rows: "speed",
+    "forces", "sum", "amplification") does not hold over the last half of the run, by row;
+    the rows that hold are absent. The theory's steady state is a cruise: the reference
+    at its speed, the object sliding (or rolling) with it, the team as it started."""
+    scenario = log.scenario
+    ticks = min(len(log.robots["t"]), len(log.object["t"]), len(log.reference["t"]))
+    if ticks == 0:
+        return {}
+    t = log.robots["t"][:ticks]
+    window = t >= t[-1] * (1.0 - STEADY_FRACTION)
+    reasons: dict[str, str] = {}
+    if scenario.get("leader.kind", "robot") == "robot":
+        speed = float(scenario["leader.speed"])
+        reference = np.hypot(*log.reference["velocity"][:ticks][window].T)
+        off = np.flatnonzero(np.abs(reference - speed) > 0.01 * speed)
+        if off.size:
+            at = float(t[window][off[0]])
+            why = f"the path stops or slows at t={at:.1f} s (see the steady legs below)"
+            reasons.update(speed=why, forces=why, sum=why, amplification=why)
+    moving = np.hypot(*log.object["velocity"][:ticks][window].T)
+    resting = np.flatnonzero(moving < REST_SPEED)
+    if resting.size and "forces" not in reasons:
+        why = f"the object is at rest from t={float(t[window][resting[0]]):.1f} s"
+        reasons.update(forces=why, sum=why, amplification=why)
+    roles = log.robots["role"][:ticks]
+    gone = sorted({int(i) + 1 for i in np.flatnonzero(np.isin(roles[-1], ("detached", "failed")))})
+    if gone and "sum" not in reasons:
+        robots = ", ".join(str(i) for i in gone)
+        reasons["sum"] = (
+            f"robot{'s' if len(gone) > 1 else ''} {robots} no longer "
+            f"push{'' if len(gone) > 1 else 'es'}: the sum is of "
+            f"{int(np.sum(roles[-1] == 'follower'))} followers, not N-1"
+        )
+    if scenario.get("leader.yaw_mode") == "path" and "sum" not in reasons:
+        reasons["sum"] = "the object turns with the path: the followers' pushes do not align"
+    law = scenario.get("followers.law", "")
+    if law == "p-ants" and "amplification" not in reasons:
+        if predictions(scenario)["amplification"] == math.inf:
+            reasons["amplification"] = "(N-1)K >= mu_v: past the bound, no steady state"
+        elif scenario.get("leader.trajectory") != "line":
+            reasons["amplification"] = (
+                "on a curve the centripetal forces are not amplified: see the amplification "
+                "along the motion below"
+            )
+    return reasons
+
+
+def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | None:
+    """The run's own success criterion, as (what was required and measured, passed), or
+    None where it has none:
+    - obstacles: passed without a collision;
+    - a person who lets go: the followers slow the object as the theory says
+      (`_release_criterion`); a person who pushes on: the shares or the amplification
+      (`_share_criterion`);
+    - after a detach: the remaining followers keep their share (within SHARE_TOLERANCE);
+    - noisy or late readings: the shares and the speed within SHARE_TOLERANCE;
+    - the radio baseline and the eq. 9 oracle: none of their own (passed None);
+    - otherwise a robot-led CB-ANTS or P-ANTS run: the envelope's targets
+      (coop_manip.envelope.TARGETS) on its steady legs."""
+    scenario = log.scenario
+    if "obstacle_collisions" in figures:
+        hits = int(figures["obstacle_collisions"])
+        return f"past the obstacles without a collision: {hits} collision(s)", hits == 0
+    ticks = min(len(log.robots["t"]), len(log.object["t"]))
+    if ticks == 0:
+        return None
+    t = log.robots["t"][:ticks]
+    if scenario.get("leader.kind", "robot") == "human":
+        released = _release_criterion(log, ticks)
+        if released is not None:
+            return released
+        return _share_criterion(figures, "the person's push")
+    roles = log.robots["role"][:ticks]
+    if np.isin(roles[-1], ("detached", "failed")).any() and "boost_predicted" in figures:
+        window = t >= t[-1] * (1.0 - STEADY_FRACTION)
+        follow = roles[window] == "follower"
+        magnitude = np.hypot(*log.robots["force_measured"][:ticks][window].transpose(2, 0, 1))
+        shares = (magnitude * follow).sum(axis=0) / np.maximum(follow.sum(axis=0), 1)
+        pushing = follow.all(axis=0)
+        worst = float(np.max(np.abs(shares[pushing] / figures["boost_predicted"] - 1.0)))
+        return (
+            f"the remaining followers at their share mu_k*M*g/N within "
+            f"{100 * SHARE_TOLERANCE:g} %: worst {100 * worst:.2f} %",
+            worst <= SHARE_TOLERANCE,
+        )
+    law = scenario.get("followers.law")
+    if law in ("comm", "cb-ants-com"):
+        return (
+            "none of its own: a baseline the local laws are compared with "
+            "(tools/report_comm.py, docs/reports.md)",
+            None,
+        )
+    if law not in ("cb-ants", "p-ants"):
+        return None
+    noisy = any(
+        float(scenario.get(key, "0")) > 0
+        for key in ("sensing.force_noise", "sensing.velocity_noise", "sensing.latency")
+    )
+    if noisy:  # the envelope's targets are a noise-free team's
+        judged = _share_criterion(figures, "noisy, late readings")
+        if judged is None or "speed_error" not in figures:
+            return judged
+        text, passed = judged
+        speed = figures["speed_error"]
+        return (
+            f"{text}, the speed within {100 * SHARE_TOLERANCE:g} %: {100 * speed:+.2f} %",
+            passed and abs(speed) <= SHARE_TOLERANCE,
+        )
+    from coop_manip.envelope import missed_targets  # it builds on `predictions`
+
+    steady = {name: figures[key] for name, key in STEADY_LEG_KEYS.items() if key in figures}
+    if not steady:
+        return None
+    missed = missed_targets(steady, int(scenario["robots.count"]))
+    text = ", ".join(f"{name} {value:.4g}" for name, value in missed.items())
+    return (
+        f"the envelope's targets on the steady legs: {'missed ' + text if missed else 'met'}",
+        not missed,
+    )
+
+
+def _share_criterion(figures: dict[str, float], what: str) -> tuple[str, bool] | None:
+    """CB-ANTS: every follower at its share mu_k*M*g/N within SHARE_TOLERANCE; P-ANTS: the
+    amplification (of `what`) within it; over the last half of the run."""
+    if "follower_force_error" in figures:
+        error = figures["follower_force_error"]
+        return (
+            f"every follower at its share mu_k*M*g/N within {100 * SHARE_TOLERANCE:g} % "
+            f"({what}): worst {100 * error:.2f} %",
+            error <= SHARE_TOLERANCE,
+        )
+    if "amplification_error" in figures:
+        error = figures["amplification_error"]
+        return (
+            f"the team amplifies {what} mu_v/(mu_v-(N-1)K) within {100 * SHARE_TOLERANCE:g} %: "
+            f"{100 * error:+.2f} %",
+            abs(error) <= SHARE_TOLERANCE,
+        )
+    return None
+
+
+def _release_criterion(log: Log, ticks: int) -> tuple[str, bool] | None:
+    """A person lets go: the followers alone then slow the object as the theory says, with
+    the person's robot base (m_1, not carried by a wrist loop) coasting along. CB-ANTS: they
+    push (N-1) b against mu_k*M*g, a net -b, so it slows at b/(M + m_1) until their ramp
+    below speed_epsilon; P-ANTS: (N-1)K v against mu_v v, so its speed decays at
+    (mu_v - (N-1)K)/(M + m_1). Measured from the release to a fifth of the speed at it,
+    within RELEASE_TOLERANCE; and the object at rest (REST_SPEED) by the end of the run.
+    None where the person never lets go."""
+    import mujoco  # the log's own model gives m_1
+
+    scenario = log.scenario
+    t = log.robots["t"][:ticks]
+    push = np.hypot(*log.robots["force_command"][:ticks, 0].T)
+    held = np.flatnonzero(push > 0.0)
+    if not held.size or held[-1] + 1 >= ticks:
+        return None
+    release = held[-1] + 1
+    speed = np.hypot(*log.object["velocity"][:ticks].T)
+    slow = np.flatnonzero((t > t[release]) & (speed <= 0.2 * speed[release]))
+    if speed[release] < 10 * REST_SPEED or not slow.size:
+        return None
+    model = mujoco.MjModel.from_xml_string(log.model_xml)
+    mass = float(scenario["object.mass"]) + float(model.body("robot1/base").mass[0])
+    predicted = predictions(scenario)
+    span = slice(release, slow[0] + 1)
+    if scenario.get("followers.law") == "p-ants":
+        count = int(scenario["robots.count"])
+        gain = float(scenario["followers.gain"])
+        expected = (float(scenario["object.mu_v"]) - (count - 1) * gain) / mass
+        rate = -np.polyfit(t[span], np.log(speed[span]), 1)[0]
+        what, unit = "its speed decays at (mu_v - (N-1)K)/(M + m_1)", "1/s"
+    else:
+        expected = predicted["boost"] / mass
+        rate = -np.polyfit(t[span], speed[span], 1)[0]
+        what, unit = "the followers slow it at b/(M + m_1)", "m/s^2"
+    error = rate / expected - 1.0
+    text = (
+        f"after the release at t={t[release]:.2f} s {what} = {expected:.4g} {unit} within "
+        f"{100 * RELEASE_TOLERANCE:g} %: {rate:.4g} ({100 * error:+.2f} %)"
+    )
+    if scenario.get("followers.law") == "p-ants":  # a viscous decay never quite ends
+        return text, abs(error) <= RELEASE_TOLERANCE
+    resting = bool(speed[-1] < REST_SPEED)  # friction stops it: at rest by the end
+    text += ", at rest by the end" if resting else ", still moving at the end"
+    return text, abs(error) <= RELEASE_TOLERANCE and resting
+
+
+def format_report(
+    figures: dict[str, float],
+    notes: dict[str, str] | None = None,
+    verdict: tuple[str, bool | None] | None = None,
+) -> str:
+    """A short human-readable table of measured vs predicted figures: each prediction
+    where the theory applies, "n/a: why" where it does not (`notes`, from
+    `not_applicable`), and the run's own criterion (`verdict`, from `criterion`)."""
     if "speed" not in figures:
         return "no samples in the log: nothing to measure"
-    rows = []
+    notes = notes or {}
+    rows = []  # (label, measured, predicted, error, the row of `not_applicable`)
     if "speed_predicted" in figures:
-        rows.append(("speed (m/s)", "speed", "speed_predicted", "speed_error"))
+        rows.append(("speed (m/s)", "speed", "speed_predicted", "speed_error", "speed"))
     if "follower_force_error" in figures:
         rows += [
             (
@@ -344,24 +547,44 @@ def format_report(figures: dict[str, float]) -> str:
                 "follower_force_mean",
                 "boost_predicted",
                 "follower_force_error",
+                "forces",
             ),
-            ("followers' sum (N)", "follower_sum", "phi_predicted", "phi_error"),
-            ("total force (N)", "total_force", "friction_predicted", "friction_error"),
+            ("followers' sum (N)", "follower_sum", "phi_predicted", "phi_error", "sum"),
+            ("total force (N)", "total_force", "friction_predicted", "friction_error", "forces"),
         ]
     if "amplification" in figures:
         rows += [
-            ("amplification", "amplification", "amplification_predicted", "amplification_error"),
-            ("total force (N)", "total_force", "resistance_predicted", "resistance_error"),
+            (
+                "amplification",
+                "amplification",
+                "amplification_predicted",
+                "amplification_error",
+                "amplification",
+            ),
+            (
+                "total force (N)",
+                "total_force",
+                "resistance_predicted",
+                "resistance_error",
+                "forces",
+            ),
         ]
-    lines = [f"{'':22} {'measured':>10} {'predicted':>10} {'error':>8}"]
-    for label, measured, predicted, error in rows:
+    lines = ["last half of the run:", f"{'':22} {'measured':>10} {'predicted':>10} {'error':>8}"]
+    footnotes: list[str] = []  # each reason once, numbered in the order the rows need them
+    for label, measured, predicted, error, row in rows:
+        if row in notes:
+            if notes[row] not in footnotes:
+                footnotes.append(notes[row])
+            mark = f"n/a ({footnotes.index(notes[row]) + 1})"
+            lines.append(f"{label:22} {figures[measured]:10.4f} {mark:>10}")
+            continue
         lines.append(
             f"{label:22} {figures[measured]:10.4f} {figures[predicted]:10.4f} "
             f"{100 * figures[error]:7.2f}%"
         )
     if "speed_predicted" not in figures:
         lines.append(f"{'speed (m/s)':22} {figures['speed']:10.4f}")
-    if "alignment_error_deg" in figures:
+    if "alignment_error_deg" in figures and "forces" not in notes:
         lines.append(f"{'alignment (deg)':22} {figures['alignment_error_deg']:10.3f}")
     for label, key in (
         ("tracking RMSE (m)", "tracking_rmse"),
@@ -384,9 +607,14 @@ def format_report(figures: dict[str, float]) -> str:
         ("at rest after stop (s)", "rest_after_stop", 1.0),
         ("amplification error (%)", "steady_amplification_error", 100.0),
     ]
+    lines += [f"  ({k}) n/a: {reason}" for k, reason in enumerate(footnotes, start=1)]
     if any(key in figures for _, key, _ in steady):
         lines.append("after settling, on steady legs:")
         for label, key, scale in steady:
             if key in figures:
                 lines.append(f"  {label:24} {scale * figures[key]:8.4f}")
+    if verdict is not None:
+        text, passed = verdict
+        judged = "" if passed is None else (": passed" if passed else ": FAILED")
+        lines.append(f"criterion: {text}{judged}")
     return "\n".join(lines)

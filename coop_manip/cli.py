@@ -37,7 +37,7 @@ import signal
 import sys
 import time
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any, NoReturn
 
@@ -53,6 +53,7 @@ from coop_manip.console import (
     PROG,
     cannot_write_in,
     fitting_name,
+    signals_handled,
     signals_held,
 )
 from coop_manip.console import clock as _clock
@@ -71,23 +72,6 @@ __all__ = [
     "Progress",
     "main",
 ]
-
-
-@contextlib.contextmanager
-def _signals_stop(stop: Any) -> Iterator[None]:
-    """While a run goes, SIGINT and SIGTERM ask it to stop at the next step boundary (so the
-    log is never cut in the middle of a record); main thread only."""
-    previous = {}
-    try:
-        for number in (signal.SIGINT, signal.SIGTERM):
-            previous[number] = signal.signal(number, stop)
-    except (ValueError, OSError):  # not the main thread
-        pass
-    try:
-        yield
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
 
 
 DEFAULT_SCENARIO = "cb-ants"
@@ -328,7 +312,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # at all once it has finished): a storm of them never leaves the log at its hidden
     # temporary name, nor cuts the report short.
     stop = StopRequest()
-    with _signals_stop(stop):
+    with signals_handled(stop):  # SIGINT and SIGTERM ask the run to stop
         try:
             result = simulate(scenario, out=partial, progress=progress, scene=scene, stop=stop)
         except KeyboardInterrupt as exc:
@@ -386,7 +370,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
         if "speed" in result.metrics:
             print()
-            print(format_report(result.metrics))
+            print(format_report(result.metrics, result.notes, result.verdict))
         return EXIT_OK
 
 
@@ -469,6 +453,11 @@ def _inspect_data(path: str) -> dict[str, Any]:
     if duration is None and len(log.robots["t"]):
         duration = float(log.robots["t"][-1] - log.robots["t"][0])
     figures, note = _figures(log)
+    notes, verdict = {}, None
+    if figures:
+        from coop_manip import analysis
+
+        notes, verdict = analysis.not_applicable(log), analysis.criterion(log, figures)
     run = log.metadata.get("summary", {})
     return {
         "path": path,
@@ -489,6 +478,9 @@ def _inspect_data(path: str) -> dict[str, Any]:
         "scenario": dict(log.scenario),
         "metrics": {key: _finite(value) for key, value in figures.items()},
         "metrics_note": note,
+        # predictions that do not apply over the last half, and why; the run's own criterion
+        "not_applicable": notes,
+        "criterion": None if verdict is None else {"text": verdict[0], "passed": verdict[1]},
         "_figures": figures,
     }
 
@@ -570,7 +562,14 @@ def _print_inspect(data: dict[str, Any]) -> None:
     if "speed" not in figures:
         print(f"  {data['metrics_note'] or 'no figures'}")
         return
-    print(format_report(figures))
+    verdict = data["criterion"]
+    print(
+        format_report(
+            figures,
+            data["not_applicable"],
+            None if verdict is None else (verdict["text"], verdict["passed"]),
+        )
+    )
     if "follower_force_error" in figures:
         print(
             f"{'followers min..max (N)':22} {figures['follower_force_min']:.4f}.."

@@ -7,6 +7,7 @@ import contextlib
 import signal
 import sys
 from collections.abc import Iterator
+from typing import Any
 
 PROG = "coop-manip"
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -96,18 +97,23 @@ def terminate_stops() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def signals_held() -> Iterator[None]:
-    """Ctrl-C and SIGTERM ignored while inside (main thread only): for the clean-up that a
-    second signal must not leave half done (a log or a video moved into place, workers
-    stopped)."""
-    held = {}
+def signals_handled(handler: Any) -> Iterator[None]:
+    """Ctrl-C and SIGTERM go to `handler` (a function, or signal.SIG_IGN) while inside; main
+    thread only (elsewhere they keep their handling: signals go to the main thread)."""
+    previous = {}
     try:
         for number in (signal.SIGINT, signal.SIGTERM):
-            held[number] = signal.signal(number, signal.SIG_IGN)
-    except ValueError:  # not the main thread: signals go there anyway
+            previous[number] = signal.signal(number, handler)
+    except (ValueError, OSError):  # not the main thread
         pass
     try:
         yield
     finally:
-        for number, previous in held.items():
-            signal.signal(number, previous)
+        for number, old in previous.items():
+            signal.signal(number, old)
+
+
+def signals_held() -> contextlib.AbstractContextManager[None]:
+    """Ctrl-C and SIGTERM ignored while inside: for the clean-up that a second signal must
+    not leave half done (a log or a video moved into place, workers stopped)."""
+    return signals_handled(signal.SIG_IGN)

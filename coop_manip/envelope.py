@@ -234,7 +234,7 @@ def envelope_figures(log: Log) -> dict[str, float]:
 
     - `tracking_rmse`: the centre's distance to the reference after SETTLE, RMS, m;
     - `share_error`: the worst follower's mean wrist-force magnitude on steady legs against
-      mu_k*M*g/N (relative);
+      mu_k*M*g/N (relative; the robots that follow on every steady tick);
     - `yaw_drift_deg`: the largest |yaw - initial yaw| after SETTLE;
     - `internal_force`: the mean of sum |F_i| - |sum F_i| on steady legs over mu_k*M*g;
     - `amplification_error` (P-ANTS): the team's force along the motion over the leader's on
@@ -265,8 +265,13 @@ def envelope_figures(log: Log) -> dict[str, float]:
     if law != "cb-ants":  # the share and the friction are CB-ANTS's
         figures["share_error"] = figures["internal_force"] = math.nan
     elif steady.any():
-        share = magnitude[steady][:, 1:].mean(axis=0)
-        figures["share_error"] = float(np.max(np.abs(share - boost)) / boost)
+        # the robots that follow on every steady tick (a detached or failed one pushes nothing)
+        following = log.robots["role"][steady] == "follower"
+        pushing = following.all(axis=0)
+        share = magnitude[steady][:, pushing].mean(axis=0)
+        figures["share_error"] = (
+            float(np.max(np.abs(share - boost)) / boost) if share.size else math.nan
+        )
         internal = magnitude[steady].sum(axis=1) - np.hypot(*force[steady].sum(axis=1).T)
         figures["internal_force"] = float(internal.mean() / friction)
     else:

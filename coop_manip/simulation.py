@@ -52,6 +52,10 @@ class RunResult:
     sim_time: float
     wall_time: float
     metrics: dict[str, float] = field(default_factory=dict)
+    # why a steady-state prediction does not apply (`analysis.not_applicable`), and the
+    # run's own criterion (`analysis.criterion`)
+    notes: dict[str, str] = field(default_factory=dict)
+    verdict: tuple[str, bool | None] | None = None
 
 
 def scene_geometry(scene: Scene) -> SceneGeometry:
@@ -177,7 +181,10 @@ def simulate(
         wall_time=time.perf_counter() - started,
     )
     if out is not None and analyse:
-        result.metrics = analysis.metrics(read_log(out))
+        log = read_log(out)
+        result.metrics = analysis.metrics(log)
+        result.notes = analysis.not_applicable(log)
+        result.verdict = analysis.criterion(log, result.metrics)
     return result
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import sessions
 
 from coop_manip import render
 from coop_manip.log import messages as log_messages
@@ -570,13 +571,7 @@ def test_render_under_signals_leaves_nothing(cb_log, tmp_path, signals, status, 
     left: no partial video, no process."""
     out = tmp_path / "x.mp4"
     command = [sys.executable, "-m", "coop_manip", "render", str(cb_log), "--out", str(out)]
-    process = subprocess.Popen(
-        [*command, "--fps", "200", "--size", "320x240"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    process = sessions.start([*command, "--fps", "200", "--size", "320x240"])
     deadline = time.monotonic() + 120
     while not list(tmp_path.glob(".x.*.partial.mp4")) and time.monotonic() < deadline:
         if process.poll() is not None:
@@ -586,13 +581,7 @@ def test_render_under_signals_leaves_nothing(cb_log, tmp_path, signals, status, 
     for number in signals:
         os.killpg(process.pid, number)
         time.sleep(0.01)
-    try:
-        _, err = process.communicate(timeout=60)
-    finally:
-        process.kill()
-        left = subprocess.run(["pgrep", "-s", str(process.pid)], capture_output=True, text=True)
-        for pid in left.stdout.split():
-            os.kill(int(pid), signal.SIGKILL)
+    err, left = sessions.finish(process)
     assert process.returncode == status, err
     assert err.strip().splitlines() == [f"coop-manip: {what}; no video written"], err
-    assert list(tmp_path.iterdir()) == [] and left.stdout.split() == []
+    assert list(tmp_path.iterdir()) == [] and left == []

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+import sessions
 
 from coop_manip import sweep as sw
 from coop_manip.lockstep import run_lockstep, run_one
@@ -418,28 +419,17 @@ def test_sigterm_ends_the_sweep_and_its_workers_and_keeps_the_finished_rows(
     spec = write(tmp_path, LONG)
     out = tmp_path / "out"
     command = [sys.executable, "-m", "coop_manip", "sweep", str(spec), "--workers", "2"]
-    process = subprocess.Popen(
-        [*command, "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    process = sessions.start([*command, "--out", str(out)])
     deadline = time.monotonic() + 120
     while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
         time.sleep(0.05)
     os.kill(process.pid, signal.SIGTERM)
-    try:
-        _, err = process.communicate(timeout=60)
-    finally:
-        left = subprocess.run(["pgrep", "-s", str(process.pid)], capture_output=True, text=True)
-        for pid in left.stdout.split():
-            os.kill(int(pid), signal.SIGKILL)
+    err, left = sessions.finish(process)
     assert process.returncode == 143, err
     assert err.strip().splitlines() == [
         "coop-manip: terminated (finished runs are kept; run again to resume)"
     ]
-    assert left.stdout.split() == []
+    assert left == []
     finished = {p.stem for p in (out / "runs").glob("*.json")}
     assert finished and {row["run_id"] for row in rows_of(out)} >= finished
 
@@ -453,31 +443,19 @@ def test_ctrl_c_twice_ends_the_sweep_and_its_workers(tmp_path: Path, gap: float)
     spec = write(tmp_path, LONG)
     out = tmp_path / "out"
     command = [sys.executable, "-m", "coop_manip", "sweep", str(spec), "--workers", "2"]
-    process = subprocess.Popen(
-        [*command, "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    process = sessions.start([*command, "--out", str(out)])
     deadline = time.monotonic() + 120
     while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
         time.sleep(0.05)
     os.killpg(process.pid, signal.SIGINT)
     time.sleep(gap)
     os.killpg(process.pid, signal.SIGINT)
-    try:
-        _, err = process.communicate(timeout=60)
-    finally:
-        process.kill()
-        left = subprocess.run(["pgrep", "-s", str(process.pid)], capture_output=True, text=True)
-        for pid in left.stdout.split():
-            os.kill(int(pid), signal.SIGKILL)
+    err, left = sessions.finish(process)
     assert process.returncode == 130, err
     assert err.strip().splitlines() == [
         "coop-manip: interrupted (finished runs are kept; run again to resume)"
     ], err
-    assert left.stdout.split() == []
+    assert left == []
     finished = {p.stem for p in (out / "runs").glob("*.json")}
     assert finished and {row["run_id"] for row in rows_of(out)} >= finished
 
@@ -491,31 +469,6 @@ set = ["sim.duration=6", "log.foxglove=false"]
 """
 SOAK_ROUNDS = 20
 SOAK_SIGNALS = ("SIGINT", "SIGINT twice", "SIGTERM", "SIGKILL")
-
-
-def running_in_session(session: int, grace: float = 2.0) -> list[str]:
-    """The processes of a session that still run `grace` seconds on (a zombie, dead but not
-    yet reaped by init in a container, runs nothing and holds no pipe): what outlives its
-    sweep's death by kill -9 ends as it notices (a fork server at its parent's pipe)."""
-    deadline = time.monotonic() + grace
-    while True:
-        running = _running_in_session(session)
-        if not running or time.monotonic() > deadline:
-            return running
-        time.sleep(0.05)
-
-
-def _running_in_session(session: int) -> list[str]:
-    found = subprocess.run(["pgrep", "-s", str(session)], capture_output=True, text=True)
-    running = []
-    for pid in found.stdout.split():
-        try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except (OSError, IndexError):
-            continue  # gone meanwhile
-        if state != "Z":
-            running.append(pid)
-    return running
 
 
 def test_soak_a_sweep_interrupted_every_way_and_resumed(tmp_path: Path) -> None:
@@ -541,13 +494,7 @@ def test_soak_a_sweep_interrupted_every_way_and_resumed(tmp_path: Path) -> None:
     started, interrupted, completed = time.monotonic(), 0, 0
     for round_ in range(SOAK_ROUNDS):
         how = SOAK_SIGNALS[round_ % len(SOAK_SIGNALS)]
-        process = subprocess.Popen(
-            [*command, "--out", str(out)],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        )
+        process = sessions.start([*command, "--out", str(out)], stdout=subprocess.DEVNULL)
         time.sleep(rng.uniform(0.3, 2.5))
         try:
             if how.startswith("SIGINT"):
@@ -559,13 +506,7 @@ def test_soak_a_sweep_interrupted_every_way_and_resumed(tmp_path: Path) -> None:
                 os.kill(process.pid, getattr(signal, how))
         except ProcessLookupError:
             pass  # it had finished
-        try:
-            _, err = process.communicate(timeout=60)
-        finally:
-            process.kill()
-            left = running_in_session(process.pid)
-            for pid in left:
-                os.kill(int(pid), signal.SIGKILL)
+        err, left = sessions.finish(process)
         assert left == [], (round_, how, err)
         assert "Traceback" not in err, (round_, how, err)
         assert process.returncode in (0, 130, 143, -9), (round_, how, process.returncode, err)
