@@ -3,8 +3,8 @@
 Where each hostile case (the robustness issue's numbered items) is kept fixed (here unless
 another file is named):
  1 two runs, one --out: test_two_runs_with_the_same_out_lose_no_log
- 2 sweep, Ctrl-C twice: test_sweep.py, test_ctrl_c_twice_ends_the_sweep_and_its_workers
- 3 sweep, SIGTERM: test_sweep.py, test_sigterm_ends_the_sweep_and_its_workers_and_keeps_...
+ 2 sweep, Ctrl-C twice: test_sweep.py, test_a_signalled_sweep_ends_with_its_workers_...
+ 3 sweep, SIGTERM: the same test
  4 Ray, nothing listening: test_sweep.py, test_an_unreachable_ray_address_is_one_line_...
  5 a storm of signals: test_cli.py, test_a_storm_of_signals_loses_nothing
  6 Ctrl-C during start-up: test_cli.py, test_ctrl_c_during_start_up_is_one_line_and_status_130

@@ -410,12 +410,19 @@ set = ["sim.duration=30", "log.foxglove=false"]
 """
 
 
-def test_sigterm_ends_the_sweep_and_its_workers_and_keeps_the_finished_rows(
-    tmp_path: Path,
+@pytest.mark.parametrize(
+    ("how", "status", "what"),
+    [("SIGTERM", 143, "terminated"), ("Ctrl-C twice", 130, "interrupted"),
+     ("Ctrl-C twice, 0.1 s apart", 130, "interrupted")],
+)  # fmt: skip
+def test_a_signalled_sweep_ends_with_its_workers_and_keeps_the_finished_rows(
+    tmp_path: Path, how: str, status: int, what: str
 ) -> None:
-    # SIGTERM (what a scheduler or `kill` sends) during a 2-worker sweep: exit 143 with one
-    # line, no worker left in the sweep's session, and the runs finished so far in
-    # results.csv (a resume then redoes none of them).
+    # During a 2-worker sweep: SIGTERM (what a scheduler or `kill` sends), or Ctrl-C twice
+    # in quick succession (a terminal signals the sweep and its workers together): exit 143
+    # or 130 with one line, no worker left in the sweep's session, and the runs finished so
+    # far in results.csv (a resume then redoes none of them). (SIGTERM used to leave both
+    # workers running and no table; Ctrl-C twice to block for ever on the workers.)
     spec = write(tmp_path, LONG)
     out = tmp_path / "out"
     command = [sys.executable, "-m", "coop_manip", "sweep", str(spec), "--workers", "2"]
@@ -423,37 +430,16 @@ def test_sigterm_ends_the_sweep_and_its_workers_and_keeps_the_finished_rows(
     deadline = time.monotonic() + 120
     while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
         time.sleep(0.05)
-    os.kill(process.pid, signal.SIGTERM)
+    if how == "SIGTERM":
+        os.kill(process.pid, signal.SIGTERM)
+    else:
+        os.killpg(process.pid, signal.SIGINT)
+        time.sleep(0.1 if how.endswith("apart") else 0.0)
+        os.killpg(process.pid, signal.SIGINT)
     err, left = sessions.finish(process)
-    assert process.returncode == 143, err
+    assert process.returncode == status, err
     assert err.strip().splitlines() == [
-        "coop-manip: terminated (finished runs are kept; run again to resume)"
-    ]
-    assert left == []
-    finished = {p.stem for p in (out / "runs").glob("*.json")}
-    assert finished and {row["run_id"] for row in rows_of(out)} >= finished
-
-
-@pytest.mark.parametrize("gap", [0.0, 0.1])
-def test_ctrl_c_twice_ends_the_sweep_and_its_workers(tmp_path: Path, gap: float) -> None:
-    # Ctrl-C on a terminal signals the sweep and its workers together; twice in quick
-    # succession (`gap` s apart) it still ends at once: exit 130 with one line, no worker
-    # left in the sweep's session, the finished runs in results.csv. (It used to print
-    # "interrupted" and then block for ever on its workers.)
-    spec = write(tmp_path, LONG)
-    out = tmp_path / "out"
-    command = [sys.executable, "-m", "coop_manip", "sweep", str(spec), "--workers", "2"]
-    process = sessions.start([*command, "--out", str(out)])
-    deadline = time.monotonic() + 120
-    while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    os.killpg(process.pid, signal.SIGINT)
-    time.sleep(gap)
-    os.killpg(process.pid, signal.SIGINT)
-    err, left = sessions.finish(process)
-    assert process.returncode == 130, err
-    assert err.strip().splitlines() == [
-        "coop-manip: interrupted (finished runs are kept; run again to resume)"
+        f"coop-manip: {what} (finished runs are kept; run again to resume)"
     ], err
     assert left == []
     finished = {p.stem for p in (out / "runs").glob("*.json")}
