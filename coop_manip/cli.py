@@ -419,6 +419,28 @@ def _figures(log: Any) -> tuple[dict[str, float], str]:
         return {}, f"cannot compute the figures: {_describe(exc)}"
 
 
+def _changed_from_built_in(scenario: dict[str, str]) -> dict[str, Any] | None:
+    """Where a run's description is a built-in's (a `run NAME --set ...`), that built-in's
+    name and the keys the run changed, key -> [the built-in's value, the run's]; None for a
+    run of a scenario file of its own (or of a built-in since changed beyond recognition)."""
+    from coop_manip.scenario import builtin_scenarios, load_scenario
+
+    description = scenario.get("description")
+    names = [name for name, text in builtin_scenarios().items() if text == description]
+    if len(names) != 1:
+        return None
+    try:
+        base = load_scenario(names[0]).flat()
+    except ScenarioError:
+        return None
+    keys = {
+        key: [base[key], value]
+        for key, value in sorted(scenario.items())
+        if key in base and base[key] != value and key != "seed"
+    }
+    return {"built_in": names[0], "keys": keys}
+
+
 def _inspect_data(path: str) -> dict[str, Any]:
     """Everything `inspect` shows; raises BadInput for a file that is not a readable log."""
     from coop_manip.log import LogError, log_summary, read_log, schemas
@@ -459,6 +481,7 @@ def _inspect_data(path: str) -> dict[str, Any]:
 
         notes, verdict = analysis.not_applicable(log), analysis.criterion(log, figures)
     run = log.metadata.get("summary", {})
+    changed = _changed_from_built_in(log.scenario)
     return {
         "path": path,
         # how the run ended (the summary record): completed, diverged, interrupted, failed
@@ -476,6 +499,8 @@ def _inspect_data(path: str) -> dict[str, Any]:
         "attachments": list(summary["attachments"]),
         "metadata_records": sorted(log.metadata),
         "scenario": dict(log.scenario),
+        # the built-in whose description the run carries, and the keys the run changed
+        "changed_from": changed,
         "metrics": {key: _finite(value) for key, value in figures.items()},
         "metrics_note": note,
         # predictions that do not apply over the last half, and why; the run's own criterion
@@ -551,6 +576,12 @@ def _print_inspect(data: dict[str, Any]) -> None:
         shown = [k for k in shown if k != "object.mu_k"]
     if scenario.get("followers.law") != "p-ants":
         shown = [k for k in shown if k != "followers.gain"]
+    changed = data["changed_from"]
+    if changed and changed["keys"]:
+        print(f"  as changed from the built-in {changed['built_in']}:")
+        width = max(len(k) for k in changed["keys"])
+        for key, (before, after) in changed["keys"].items():
+            print(f"    {key:<{width}}  {after}  (was {before})")
     kw = max((len(k) for k in shown), default=0)
     for key in shown:
         print(f"  {key:<{kw}}  {scenario[key]}")

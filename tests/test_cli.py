@@ -517,3 +517,21 @@ def test_inspect_of_a_log_cut_before_its_first_chunk_is_one_line_exit_2(tmp_path
     assert main(["inspect", str(cut)]) == 2
     message = one_error_line(capsys.readouterr().err)
     assert message == f"{cut} was cut before its first complete chunk (3000 bytes): nothing to read"
+
+
+def test_inspect_says_what_a_run_changed_from_its_built_in(tmp_path, capsys):
+    # `run cb-ants --set robots.count=6` carries cb-ants' description ("4 robots ..."):
+    # inspect names the built-in and every key the run changed, in text and in --json.
+    out = tmp_path / "six.mcap"
+    run_ok(capsys, *SHORT, "--set", "robots.count=6", "--out", str(out), "-q")
+    assert main(["inspect", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "  as changed from the built-in cb-ants:" in text
+    assert re.search(r"robots\.count\s+6\s+\(was 4\)", text)
+    assert re.search(r"sim\.duration\s+1\.0\s+\(was 20\.0\)", text)
+    assert main(["inspect", str(out), "--json"]) == 0
+    changed = json.loads(capsys.readouterr().out)["changed_from"]
+    assert changed == {
+        "built_in": "cb-ants",
+        "keys": {"robots.count": ["4", "6"], "sim.duration": ["20.0", "1.0"]},
+    }
