@@ -469,15 +469,17 @@ def _top_view(d: _Data) -> tuple[Any, str]:
             fontsize=8,
         )
     idx = _every(len(d.t))
+    # the object's path broad and light underneath, the reference dashed on top: where the
+    # object tracks it, both show (drawn the other way the path hid the reference)
+    ax.plot(*d.position[idx].T, color=OBJECT_COLOR, linewidth=4.0, alpha=0.45, zorder=4)
     if len(d.ref_t):
-        ax.plot(*d.ref_position[_every(len(d.ref_t))].T, zorder=4, **THEORY_STYLE)
-    ax.plot(*d.position[idx].T, color=OBJECT_COLOR, linewidth=1.5, zorder=4)
+        ax.plot(*d.ref_position[_every(len(d.ref_t))].T, zorder=4.5, **THEORY_STYLE)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
     handles = [
         Line2D([], [], label="leader's reference path", **THEORY_STYLE),
-        Line2D([], [], color=OBJECT_COLOR, lw=1.5, label="object centre path"),
+        Line2D([], [], color=OBJECT_COLOR, lw=4.0, alpha=0.45, label="object centre path"),
         Line2D([], [], marker="o", ls="", color=LEADER_COLOR, ms=9, label="leader"),
         Line2D([], [], marker="o", ls="", color=FOLLOWER_COLOR, ms=9, label="followers"),
     ]
