@@ -73,44 +73,55 @@ def cannot_write_in(directory: object) -> OSError | None:
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM during a command that stops as on Ctrl-C (`terminate_stops`): it then exits
+    """SIGTERM during a command that stops as on Ctrl-C (`interrupts_once`): it then exits
     with EXIT_TERMINATED."""
 
 
-def _terminated(number: int, frame: object) -> None:
-    raise Terminated(number)
+def _deaf() -> None:
+    """Ctrl-C and SIGTERM ignored from now on (main thread only)."""
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, signal.SIG_IGN)
 
 
-@contextlib.contextmanager
-def terminate_stops() -> Iterator[None]:
-    """While inside, SIGTERM raises Terminated where Ctrl-C raises KeyboardInterrupt (main
-    thread only; elsewhere SIGTERM keeps its own handling)."""
-    try:
-        previous = signal.signal(signal.SIGTERM, _terminated)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+def _interrupted_once(number: int, frame: object) -> None:
+    _deaf()  # the first signal decides: a second must not interrupt the clean-up
+    raise Terminated(number) if number == signal.SIGTERM else KeyboardInterrupt
 
 
 @contextlib.contextmanager
 def signals_handled(handler: Any) -> Iterator[None]:
     """Ctrl-C and SIGTERM go to `handler` (a function, or signal.SIG_IGN) while inside; main
-    thread only (elsewhere they keep their handling: signals go to the main thread)."""
+    thread only (elsewhere they keep their handling: signals go to the main thread). Once
+    a signal has come to a function `handler`, both stay ignored after the block too: the
+    command is ending, and a later signal must not turn its status into a traceback."""
+    came: list[int] = []
+
+    def noted(number: int, frame: object) -> Any:
+        came.append(number)
+        return handler(number, frame)
+
+    installed = noted if callable(handler) else handler
     previous = {}
     try:
         for number in (signal.SIGINT, signal.SIGTERM):
-            previous[number] = signal.signal(number, handler)
+            previous[number] = signal.signal(number, installed)
     except (ValueError, OSError):  # not the main thread
         pass
     try:
         yield
     finally:
-        for number, old in previous.items():
-            signal.signal(number, old)
+        if came and previous:
+            _deaf()
+        else:
+            for number, old in previous.items():
+                signal.signal(number, old)
+
+
+def interrupts_once() -> contextlib.AbstractContextManager[None]:
+    """While inside, the first Ctrl-C raises KeyboardInterrupt and the first SIGTERM
+    Terminated; from then on both are ignored, inside the block and after it (a second
+    Ctrl-C must not interrupt the clean-up: the workers stopped, a partial file removed)."""
+    return signals_handled(_interrupted_once)
 
 
 def signals_held() -> contextlib.AbstractContextManager[None]:

@@ -60,8 +60,8 @@ from coop_manip.console import (
     Terminated,
     cannot_write_in,
     fitting_name,
+    interrupts_once,
     signals_held,
-    terminate_stops,
 )
 from coop_manip.console import describe as _describe
 from coop_manip.console import error as _error
@@ -950,7 +950,7 @@ def run(args: argparse.Namespace) -> int:
     partial video). Errors are one line ``coop-manip: error: ...``."""
     progress = _Progress(sys.stderr)
     try:
-        with warnings.catch_warnings(record=True) as caught, terminate_stops():
+        with warnings.catch_warnings(record=True) as caught, interrupts_once():
             warnings.simplefilter("always", RenderWarning)
             out = _run(args, progress)
         progress.clear()

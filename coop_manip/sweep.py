@@ -66,8 +66,8 @@ from coop_manip.console import (
     Terminated,
     clock,
     describe,
+    interrupts_once,
     signals_held,
-    terminate_stops,
 )
 from coop_manip.console import error as _error
 from coop_manip.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
@@ -1099,7 +1099,7 @@ def run(args: argparse.Namespace) -> int:
     is printed), 2 for a bad spec or option, 130 on Ctrl-C and 143 on SIGTERM (finished
     runs are kept: the same command resumes)."""
     try:
-        with terminate_stops():
+        with interrupts_once():
             summary = sweep(
                 args.spec,
                 workers=args.workers,
