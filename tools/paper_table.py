@@ -1,6 +1,10 @@
 """Measure the README's "Measured against the paper" table (Markdown on stdout).
 
     python tools/paper_table.py > /tmp/table.md
+    python tools/paper_table.py --write README.md    # the README's table, in place
+
+The README's table is this tool's output, between its `paper-table` markers, never edited
+by hand (tests/test_docs.py checks that it is what the tool prints).
 
 Runs the calibrations and the default scenarios and prints each figure beside its prediction:
 the floor's kinetic friction and normal force, the platform's viscous resistance, CB-ANTS
@@ -29,8 +33,30 @@ def row(what: str, predicted: str, measured: str, error: float) -> str:
     return f"| {what} | {predicted} | {measured} | {100 * error:+.2f} % |"
 
 
+BEGIN = "<!-- paper-table: written by .venv/bin/python tools/paper_table.py --write README.md -->"
+END = "<!-- paper-table end -->"
+
+
+def write_into(path: Path, table: str) -> None:
+    """Replace the table between the BEGIN and END markers of `path` by `table`."""
+    text = path.read_text()
+    start, end = text.index(BEGIN) + len(BEGIN), text.index(END)
+    path.write_text(text[:start] + "\n" + table + "\n" + text[end:])
+
+
 def main(argv: list[str] | None = None) -> None:
-    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args(argv)  # --help
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--write", type=Path, metavar="FILE", help="write the table into FILE")
+    args = parser.parse_args(argv)
+    table = measured_table()
+    if args.write:
+        write_into(args.write, table)
+    else:
+        print(table)
+
+
+def measured_table() -> str:
+    """The table, Markdown (its header and rows)."""
     rows = []
     cb = load_scenario("cb-ants")
     cb_scene = build_scene(cb)
@@ -103,9 +129,7 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(row("eq. 10 alone (K_p = 60), steady speed",
                         f"\\|v_d\\| - mu_k*M*g/(N*K_p) = {expected:.4f} m/s",
                         f"{speed:.4f} m/s", speed / expected - 1))  # fmt: skip
-    print("| what | predicted | measured | error |")
-    print("|---|---|---|---|")
-    print("\n".join(rows))
+    return "\n".join(["| what | predicted | measured | error |", "|---|---|---|---|", *rows])
 
 
 if __name__ == "__main__":
