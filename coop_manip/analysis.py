@@ -409,6 +409,8 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
         released = _release_criterion(log, ticks)
         if released is not None:
             return released
+        if float(np.hypot(*log.object["velocity"][ticks - 1])) < REST_SPEED:
+            return "none: the object is at rest at the end, held by friction", None
         return _share_criterion(figures, "the person's push")
     roles = log.robots["role"][:ticks]
     if np.isin(roles[-1], ("detached", "failed")).any() and "boost_predicted" in figures:
