@@ -404,7 +404,6 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
     ticks = min(len(log.robots["t"]), len(log.object["t"]))
     if ticks == 0:
         return None
-    t = log.robots["t"][:ticks]
     if scenario.get("leader.kind", "robot") == "human":
         released = _release_criterion(log, ticks)
         if released is not None:
@@ -412,19 +411,9 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
         if float(np.hypot(*log.object["velocity"][ticks - 1])) < REST_SPEED:
             return "none: the object is at rest at the end, held by friction", None
         return _share_criterion(figures, "the person's push")
-    roles = log.robots["role"][:ticks]
-    if np.isin(roles[-1], ("detached", "failed")).any() and "boost_predicted" in figures:
-        window = t >= t[-1] * (1.0 - STEADY_FRACTION)
-        follow = roles[window] == "follower"
-        magnitude = np.hypot(*log.robots["force_measured"][:ticks][window].transpose(2, 0, 1))
-        shares = (magnitude * follow).sum(axis=0) / np.maximum(follow.sum(axis=0), 1)
-        pushing = follow.all(axis=0)
-        worst = float(np.max(np.abs(shares[pushing] / figures["boost_predicted"] - 1.0)))
-        return (
-            f"the remaining followers at their share mu_k*M*g/N within "
-            f"{100 * SHARE_TOLERANCE:g} %: worst {100 * worst:.2f} %",
-            worst <= SHARE_TOLERANCE,
-        )
+    gone = np.isin(log.robots["role"][ticks - 1], ("detached", "failed")).any()
+    if gone and "follower_force_error" in figures:  # the shares are of those still following
+        return _share_criterion(figures, "", subject="the remaining followers at their share")
     law = scenario.get("followers.law")
     if law in ("comm", "cb-ants-com"):
         return (
@@ -461,14 +450,16 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
     )
 
 
-def _share_criterion(figures: dict[str, float], what: str) -> tuple[str, bool] | None:
+def _share_criterion(
+    figures: dict[str, float], what: str, *, subject: str = "every follower at its share"
+) -> tuple[str, bool] | None:
     """CB-ANTS: every follower at its share mu_k*M*g/N within SHARE_TOLERANCE; P-ANTS: the
     amplification (of `what`) within it; over the last half of the run."""
     if "follower_force_error" in figures:
         error = figures["follower_force_error"]
         return (
-            f"every follower at its share mu_k*M*g/N within {100 * SHARE_TOLERANCE:g} % "
-            f"({what}): worst {100 * error:.2f} %",
+            f"{subject} mu_k*M*g/N within {100 * SHARE_TOLERANCE:g} %"
+            f"{f' ({what})' if what else ''}: worst {100 * error:.2f} %",
             error <= SHARE_TOLERANCE,
         )
     if "amplification_error" in figures:

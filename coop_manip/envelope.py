@@ -125,7 +125,6 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     overrides = [
         f"robots.count={count}",
         f"robots.radius={radius:.6g}",
-        f"robots.placement={_placement(shape, size, scale, count, radius)}",
         f"object.shape={shape}",
         f"object.size=[{', '.join(f'{scale * s:.6g}' for s in size)}]",
         f"object.mass={mass:.6g}",
@@ -138,6 +137,7 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     ]
     if scheme == "p-ants":
         overrides += [f"object.mu_v={mu_v:.6g}", f"followers.gain={p_ants_gain(count, mu_v):.9g}"]
+    overrides.insert(2, f"robots.placement={_placement(overrides, scheme)}")
     if path == "circle":
         overrides.append("leader.trajectory=circle")
     elif path == "square":
@@ -149,24 +149,16 @@ def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants"
     return overrides
 
 
-def _placement(shape: str, size: tuple[float, ...], scale: float, count: int, radius: float) -> str:
-    """`balanced` where it exists (the followers' grips balance about the centre, Assumption
+def _placement(overrides: list[str], scheme: str) -> str:
+    """`balanced` where it fits (the followers' grips balance about the centre, Assumption
     3 on any shape: equal shares then turn nothing; uniform spacing put the L's 6 % of its
     radius off), else `uniform` (2 robots; 4, whose spacing would have to vary more than
     twofold; 8 on the L, whose bases it would crowd)."""
-    from coop_manip import shapes
-    from coop_manip.scene import GAP
+    from coop_manip.scenario import load_scenario
+    from coop_manip.scene import placement_fits
 
-    scaled = tuple(scale * s for s in size)
-    outline = shapes.shape_outline(shape, scaled, sides=6, vertices=np.zeros((0, 2)))
-    try:
-        points, normals = shapes.attachment_points(
-            shape, scaled, outline, count, "balanced", radius=radius, offset=radius + GAP
-        )
-    except ValueError:
-        return "uniform"
-    bases = points + (radius + GAP) * normals
-    return "balanced" if shapes.overlaps(bases, radius, outline) is None else "uniform"
+    balanced = load_scenario(scheme, [*overrides, "robots.placement=balanced"])
+    return "balanced" if placement_fits(balanced) else "uniform"
 
 
 def _area(outline: np.ndarray) -> float:

@@ -454,9 +454,9 @@ def _place(
     placement: str,
     *,
     attempt: int = 0,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The scenario's robots around `outline` (its object at `size`): attachment points,
-    outward normals and base centres (`robots.radius` + GAP out)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """The scenario's robots around `outline` (its object at `size`): attachment points and
+    base centres (`robots.radius` + GAP out)."""
     robots = scenario.robots
     offset = robots.radius + GAP
     points, normals = shapes.attachment_points(
@@ -472,7 +472,7 @@ def _place(
         offset=offset,
         centre=np.array(scenario.object.com_offset, dtype=float),
     )
-    return points, normals, points + offset * normals
+    return points, points + offset * normals
 
 
 def _placed(
@@ -482,16 +482,14 @@ def _placed(
     (an odd count, a shape without a centre of symmetry) `balanced`, and where that does
     not either `uniform`: attachment points, base centres and the note that says so."""
     try:
-        points, _, bases = _place(
-            scenario, size, outline, scenario.robots.placement, attempt=attempt
-        )
+        points, bases = _place(scenario, size, outline, scenario.robots.placement, attempt=attempt)
         return points, bases, ""
     except shapes.NotCentrosymmetric as error:
         try:
-            points, _, bases = _place(scenario, size, outline, "balanced")
+            points, bases = _place(scenario, size, outline, "balanced")
             instead = "balanced instead (the followers' sum r_i = 0)"
         except ValueError:
-            points, _, bases = _place(scenario, size, outline, "uniform")
+            points, bases = _place(scenario, size, outline, "uniform")
             instead = (
                 f"uniformly instead (sum r_i = {error.imbalance:.3g} m: Assumption 3 holds "
                 "only roughly)"
@@ -530,6 +528,22 @@ def _refuse_overlaps(found: tuple | None, scenario: Scenario) -> None:
     )
 
 
+def placement_fits(scenario: Scenario, size: tuple[float, ...] | None = None) -> bool:
+    """Whether the scenario's robots, placed as the builder places them (`_placed`), fit
+    around its object at `size` (default: its own) without overlapping; False where the
+    placement cannot be had at all."""
+    obj = scenario.object
+    size = tuple(obj.size) if size is None else size
+    try:
+        outline = shapes.shape_outline(
+            obj.shape, size, sides=obj.sides, vertices=np.array(obj.vertices)
+        )
+        _, bases, _ = _placed(scenario, size, outline)
+    except ValueError:
+        return False
+    return shapes.overlaps(bases, scenario.robots.radius, outline) is None
+
+
 def fitting_size(scenario: Scenario) -> tuple[float, ...] | None:
     """The smallest object.size, scaled alike, around whose outline the scenario's robots
     fit without overlapping (rounded up to 3 significant digits), or None where the size
@@ -542,13 +556,7 @@ def fitting_size(scenario: Scenario) -> tuple[float, ...] | None:
         return None
 
     def fits(scale: float) -> bool:
-        size = tuple(scale * s for s in obj.size)
-        outline = shapes.shape_outline(obj.shape, size, sides=obj.sides, vertices=np.zeros((0, 2)))
-        try:
-            _, bases, _ = _placed(scenario, size, outline)
-        except ValueError:
-            return False
-        return shapes.overlaps(bases, robots.radius, outline) is None
+        return placement_fits(scenario, tuple(scale * s for s in obj.size))
 
     low, high = 1.0, 2.0
     while not fits(high):
