@@ -12,11 +12,14 @@ frames per second of simulated time, linearly interpolated between the log's tic
 and every robot are put where the log says (``LogReplay``), then MuJoCo's offscreen renderer
 draws the scene with one arrow per robot from its attachment point along its measured force
 (``FORCE_ARROW_SCALE`` = 0.05 m per N, the scale of the log's Foxglove arrows; leader red,
-followers blue).
+followers blue). In a wide view of a small frame the arrows are lengthened and widened so that
+they stay visible: the median force at least ``ARROW_LENGTH_PIXELS`` long and every shaft
+``ARROW_PIXELS`` in radius on screen (``LogRenderer.arrow_scale``).
 
 Cameras: ``track`` (default) follows the object's centre at a fixed azimuth, elevation and
-distance (the distance from the size of the object and its team); ``fixed`` looks at the
-bounding box of the whole run's path.
+distance (the distance from the size of the object and its team); ``fixed`` frames everything
+drawn over the whole run (``LogReplay.footprint``: the slab's corners at every logged pose, the
+robots with their arrows).
 
 OpenGL: rendering needs an offscreen context. ``choose_gl_backend()`` keeps ``MUJOCO_GL`` if
 it is set, else picks the first of ``egl`` and ``osmesa`` that works (each tried in a
@@ -35,13 +38,11 @@ import importlib
 import math
 import os
 import re
-import struct
 import subprocess
 import sys
 import tempfile
 import time
 import warnings
-import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -101,6 +102,8 @@ PROBE_TIMEOUT = 60.0  # s, for one backend probe
 CAMERAS = ("track", "fixed")
 FORCE_ARROW_SCALE = DEFAULT_FORCE_ARROW_SCALE  # m of arrow per N of measured force (0.05)
 ARROW_WIDTH = 0.012  # m, shaft radius of the force arrows
+ARROW_PIXELS = 1.5  # px, the least shaft radius on screen (small frames: arrows stay visible)
+ARROW_LENGTH_PIXELS = 16.0  # px, the least length on screen of the median force's arrow
 ARROW_LIFT = 0.015  # m, arrows are drawn this far above the slab's and the robots' tops
 MIN_ARROW = 1e-4  # m, shorter arrows are not drawn
 LEADER_RGBA = (0.95, 0.1, 0.05, 1.0)
@@ -227,25 +230,13 @@ def _sync_mujoco_gl(backend: str) -> None:
 
 
 def write_png(path: str | os.PathLike[str], image: np.ndarray, *, level: int = 6) -> None:
-    """Write an (H, W, 3) uint8 image as an RGB PNG (standard library only: zlib)."""
+    """Write an (H, W, 3) uint8 image as an RGB PNG (imageio; zlib `level` 0-9)."""
+    import imageio.v3 as iio
+
     image = np.ascontiguousarray(image, dtype=np.uint8)
     if image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"expected an (H, W, 3) image, got shape {image.shape}")
-    height, width, _ = image.shape
-    rows = np.zeros((height, 1 + 3 * width), dtype=np.uint8)  # filter byte 0 on every row
-    rows[:, 1:] = image.reshape(height, 3 * width)
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        crc = struct.pack(">I", zlib.crc32(kind + data))
-        return struct.pack(">I", len(data)) + kind + data + crc
-
-    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    Path(path).write_bytes(
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", header)
-        + chunk(b"IDAT", zlib.compress(rows.tobytes(), level))
-        + chunk(b"IEND", b"")
-    )
+    iio.imwrite(Path(path), image, extension=".png", compress_level=level)
 
 
 @functools.cache
@@ -431,6 +422,15 @@ class LogReplay:
         )
         reach = np.linalg.norm(base0 - centre0[:2], axis=1) + self.robot_radius
         self.radius = float(max(model.geom_rbound[slab], *reach, 0.1))
+        # the slab's bounding box in the object's frame, as its corners' (x, y)
+        box = model.geom_aabb[slab]
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        world = (
+            data.geom_xpos[slab]
+            + (box[:3] + corners * box[3:]) @ data.geom_xmat[slab].reshape(3, 3).T
+        )
+        self.slab_outline = (world - centre0) @ data.xmat[self.object_body].reshape(3, 3)
+        self.slab_outline = self.slab_outline[:, :2]
 
         # Directional lights move with the object, so that its shadows stay inside their small
         # shadow box: a box the size of the team avoids the speckles of a large one.
@@ -471,6 +471,33 @@ class LogReplay:
     def object_path(self) -> np.ndarray:
         """(T, 2) logged object centre positions."""
         return self.log.object["position"]
+
+    def median_force(self) -> float:
+        """The median magnitude (N) of the measured forces over the log (finite, non-zero
+        ones; 0 when there are none)."""
+        force = np.hypot(*np.moveaxis(self._force, -1, 0)).ravel()
+        force = force[np.isfinite(force) & (force > 0)]
+        return float(np.median(force)) if len(force) else 0.0
+
+    def footprint(self, arrow_scale: float = FORCE_ARROW_SCALE) -> np.ndarray:
+        """(K, 2) points that bound everything the frames draw over the whole log (finite
+        ones only): the slab's corners at every logged pose, and every robot position padded
+        by its radius and by its force arrow's length at `arrow_scale` m per N (the 99th
+        percentile of the measured forces, at most the team's radius, so that a spike does
+        not shrink the team on screen)."""
+        obj, robots = self.log.object, self.log.robots
+        x, y, yaw = obj["position"][:, 0], obj["position"][:, 1], obj["yaw"]
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        ox, oy = self.slab_outline[:, 0], self.slab_outline[:, 1]
+        slab = np.stack([x[:, None] + c * ox - s * oy, y[:, None] + s * ox + c * oy], axis=-1)
+        force = np.hypot(*np.moveaxis(self._force, -1, 0)).ravel()
+        force = force[np.isfinite(force)]
+        arrow = arrow_scale * float(np.percentile(force, 99)) if len(force) else 0.0
+        pad = self.robot_radius + min(arrow, self.radius)
+        base = robots["position"].reshape(-1, 2)
+        offsets = np.array([[-pad, -pad], [-pad, pad], [pad, -pad], [pad, pad]])
+        points = np.vstack([slab.reshape(-1, 2), (base[:, None, :] + offsets).reshape(-1, 2)])
+        return points[np.all(np.isfinite(points), axis=1)]
 
     def set_time(self, t: float) -> FrameState:
         """Put the model in the logged state at time t (s) and return the frame's forces."""
@@ -535,9 +562,27 @@ class LogRenderer:
         self.camera_mode = camera
         self.option = mujoco.MjvOption()
         self.option.sitegroup[:] = 0  # no site markers (attachment points, object centre)
-        self.camera = self._make_camera()
+        # The arrows: FORCE_ARROW_SCALE, and at least ARROW_PIXELS wide and the median force
+        # ARROW_LENGTH_PIXELS long on screen (a wide view of a small frame); the fixed camera
+        # is then framed again for the longer arrows.
+        self.camera = self._make_camera(FORCE_ARROW_SCALE)
+        self.arrow_scale, self.arrow_width = self._arrow_size()
+        if camera == "fixed" and self.arrow_scale > FORCE_ARROW_SCALE:
+            self.camera = self._make_camera(self.arrow_scale)
+            self.arrow_scale, self.arrow_width = self._arrow_size()
 
-    def _make_camera(self) -> Any:
+    def _arrow_size(self) -> tuple[float, float]:
+        """The force arrows' scale (m per N) and shaft radius (m) for the current camera,
+        from a pixel's size at its lookat."""
+        half_fovy = math.radians(float(self.replay.model.vis.global_.fovy)) / 2.0
+        pixel = 2.0 * float(self.camera.distance) * math.tan(half_fovy) / self.height
+        median = self.replay.median_force()
+        scale = FORCE_ARROW_SCALE
+        if median > 0:
+            scale = max(scale, ARROW_LENGTH_PIXELS * pixel / median)
+        return scale, max(ARROW_WIDTH, ARROW_PIXELS * pixel)
+
+    def _make_camera(self, arrow_scale: float) -> Any:
         mujoco, replay = self._mujoco, self.replay
         model = replay.model
         camera = mujoco.MjvCamera()
@@ -547,13 +592,11 @@ class LogRenderer:
             camera.elevation = float(model.vis.global_.elevation)
             camera.distance = TRACK_DISTANCE * replay.radius
             return camera
-        # fixed: the bounding box of every logged position, padded by the team's radius
-        points = [replay.object_path(), replay.log.robots["position"].reshape(-1, 2)]
-        xy = np.vstack([p[np.all(np.isfinite(p), axis=1)] for p in points])
+        # fixed: the bounding box of everything drawn over the log (the team framed tightly)
+        xy = replay.footprint(arrow_scale)
         if len(xy) == 0:
             xy = np.zeros((1, 2))
-        low = xy.min(axis=0) - replay.radius
-        high = xy.max(axis=0) + replay.radius
+        low, high = xy.min(axis=0), xy.max(axis=0)
         top = replay.object_height + replay.slab_half_thickness
         span = high - low
         camera.azimuth = 90.0 if span[0] >= span[1] else 180.0  # the long side across the view
@@ -596,11 +639,12 @@ class LogRenderer:
         z = replay.arrow_height
         for i, site in enumerate(replay.attachment):
             force = state.force[i]
-            length = FORCE_ARROW_SCALE * float(np.hypot(*force))
+            scale = self.arrow_scale
+            length = scale * float(np.hypot(*force))
             if not math.isfinite(length) or length < MIN_ARROW or scene.ngeom >= scene.maxgeom:
                 continue
             start = np.array([data.site_xpos[site, 0], data.site_xpos[site, 1], z])
-            end = start + np.array([FORCE_ARROW_SCALE * force[0], FORCE_ARROW_SCALE * force[1], 0])
+            end = start + np.array([scale * force[0], scale * force[1], 0.0])
             geom = scene.geoms[scene.ngeom]
             rgba = LEADER_RGBA if state.leader[i] else FOLLOWER_RGBA
             mujoco.mjv_initGeom(
@@ -611,7 +655,7 @@ class LogRenderer:
                 np.eye(3).ravel(),
                 np.array(rgba, dtype=np.float32),
             )
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, ARROW_WIDTH, start, end)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, self.arrow_width, start, end)
             scene.ngeom += 1
         return renderer.render()
 
@@ -836,7 +880,8 @@ def add_parser(subparsers: Any) -> None:
         help="render a run log or a scenario to an MP4 video (or PNG frames)",
         description="Render a run log (FILE.mcap: its logged states, replayed on its "
         "model) or a scenario (simulated first) to an H.264 MP4 or to numbered PNG frames, "
-        "with each robot's measured force drawn as an arrow (0.05 m per N; leader red, "
+        "with each robot's measured force drawn as an arrow (0.05 m per N, longer in a wide "
+        "view of a small frame; leader red, "
         "followers blue). Needs an offscreen OpenGL backend: MUJOCO_GL, else egl, else osmesa.",
         allow_abbrev=False,
     )

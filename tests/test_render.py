@@ -8,13 +8,12 @@ import math
 import os
 import re
 import signal
-import struct
 import subprocess
 import sys
 import time
-import zlib
 from pathlib import Path
 
+import imageio.v3 as imageio_v3
 import numpy as np
 import pytest
 import sessions
@@ -58,26 +57,11 @@ def _restore_gl_environment(monkeypatch):
 
 
 def read_png(path: Path) -> np.ndarray:
-    """Decode the PNGs render.write_png writes (8-bit RGB, filter 0 on every row)."""
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    offset, idat, size = 8, b"", None
-    while offset < len(data):
-        (length,) = struct.unpack(">I", data[offset : offset + 4])
-        kind = data[offset + 4 : offset + 8]
-        body = data[offset + 8 : offset + 8 + length]
-        (crc,) = struct.unpack(">I", data[offset + 8 + length : offset + 12 + length])
-        assert crc == zlib.crc32(kind + body)
-        if kind == b"IHDR":
-            size = struct.unpack(">II", body[:8])
-            assert body[8:] == bytes([8, 2, 0, 0, 0])
-        elif kind == b"IDAT":
-            idat += body
-        offset += 12 + length
-    width, height = size
-    rows = np.frombuffer(zlib.decompress(idat), dtype=np.uint8).reshape(height, 1 + 3 * width)
-    assert not rows[:, 0].any()
-    return rows[:, 1:].reshape(height, width, 3)
+    """Decode a frame: an 8-bit RGB PNG."""
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    image = imageio_v3.imread(path)
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    return image
 
 
 @pytest.fixture(scope="module")
@@ -128,11 +112,13 @@ def test_png_frames_show_the_scene(frames, cb_log):
         assert leader_mask(floor).sum() == 0
 
 
-@needs_gl
-def test_png_frames_are_standard_pngs(frames):
-    imageio = pytest.importorskip("imageio.v2")
-    path = frames / "frame_00010.png"
-    np.testing.assert_array_equal(imageio.imread(path)[..., :3], read_png(path))
+def test_write_png_is_lossless_and_refuses_other_shapes(tmp_path):
+    image = np.random.default_rng(7).integers(0, 256, size=(24, 32, 3), dtype=np.uint8)
+    write = render.write_png
+    write(tmp_path / "a.png", image, level=3)
+    np.testing.assert_array_equal(read_png(tmp_path / "a.png"), image)
+    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
+        write(tmp_path / "b.png", image[..., 0])
 
 
 @needs_gl
@@ -155,13 +141,37 @@ def test_force_arrows_are_drawn(cb_log, tmp_path, monkeypatch):
     log = read_log(cb_log)
     t = float(log.robots["t"][-1])
     with_arrows = render.render_frame(log, t, width=2 * W, height=2 * H)
-    monkeypatch.setattr(render, "FORCE_ARROW_SCALE", 0.0)
+    monkeypatch.setattr(render, "MIN_ARROW", math.inf)  # no arrow is long enough
     without = render.render_frame(log, t, width=2 * W, height=2 * H)
     arrows = np.any(np.abs(with_arrows.astype(int) - without) > 30, axis=2)
     assert arrows.sum() > 40
     r, g, b = (with_arrows[..., k].astype(int) for k in range(3))
     assert (arrows & leader_mask(with_arrows)).sum() > 5  # the leader's arrow is red
     assert (arrows & (b > 150) & (r < 90) & (b - g > 60)).sum() > 15  # the followers' blue
+
+
+@needs_gl
+def test_a_small_fixed_view_frames_the_team_and_its_arrows(tmp_path, monkeypatch):
+    """The fixed camera over the default 4 m line at 320 x 240: the view fits what is drawn
+    (the slab's corners and the robots with their arrows), and each follower's arrow is at
+    least ARROW_LENGTH_PIXELS long at the median force: at least that many pixels each
+    (at 0.05 m per N they were 17 pixels for the three together)."""
+    path = tmp_path / "line.mcap"
+    simulate(load_scenario("cb-ants"), out=path, analyse=False)
+    log = read_log(path)
+    t = float(log.robots["t"][-1]) / 2
+    with render.LogRenderer(log, width=320, height=240, camera="fixed") as fixed:
+        drawn = fixed.render(t)
+        footprint = fixed.replay.footprint(fixed.arrow_scale)
+        assert fixed.arrow_scale > render.FORCE_ARROW_SCALE  # the small frame lengthened them
+    span = footprint.max(axis=0) - footprint.min(axis=0)
+    path_length = np.ptp(log.object["position"][:, 0])
+    assert path_length + 1.0 <= span[0] < path_length + 1.0 + 2 * 0.72  # slab 1 m; team 0.72 m
+    monkeypatch.setattr(render, "MIN_ARROW", math.inf)
+    without = render.render_frame(log, t, width=320, height=240, camera="fixed")
+    arrows = np.any(np.abs(drawn.astype(int) - without) > 30, axis=2)
+    followers = len(log.robots["id"]) - 1
+    assert arrows.sum() >= followers * render.ARROW_LENGTH_PIXELS
 
 
 @needs_gl
