@@ -8,16 +8,21 @@
 
 Every front end runs its steps through an Episode: `simulation.simulate` (which adds the log,
 the progress and the stop requests) and `coop_manip.env` (a dm_env environment whose agent
-replaces the leader's command). The team's laws live in `coop_manip.team.Team`; the sensor
-pipeline (noise, bias, latency, stuck sensors) in `coop_manip.sensing`.
+replaces the leader's command). `EpisodeBatch` steps S of them together on `mujoco.batch`
+(`simulation.simulate_batch`, the sweep's engine): each simulation is an Episode on its rows of
+the batch, taking the same steps on the same values, so S = 1 and S = k give the same runs bit
+for bit (mujoco.batch is bit-identical to mj_step). The team's laws live in
+`coop_manip.team.Team`; the sensor pipeline (noise, bias, latency, stuck sensors) in
+`coop_manip.sensing`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from coop_manip.scenario import Scenario
@@ -85,8 +90,11 @@ def bound_warnings(scenario: Scenario) -> list[str]:
 def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[str]) -> str:
     """The likely cause of a blow-up, for the log and the error message."""
     reasons = [f"MuJoCo: {message.strip().rstrip('.')}" for message in messages[:1]]
+    counts = getattr(data, "warning", None)  # a batch's rows carry no warning counters
     for warning in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"):
-        if not reasons and data.warning[int(getattr(mujoco.mjtWarning, warning))].number > 0:
+        if counts is None:
+            break
+        if not reasons and counts[int(getattr(mujoco.mjtWarning, warning))].number > 0:
             reasons.append(f"MuJoCo {warning[7:].lower()} warning (the state was reset)")
     if not reasons:
         reasons.append("non-finite or exploding wrist forces")
@@ -105,14 +113,19 @@ class Episode:
 
     `team`, `data`, `sensors` (the robots' sensors) and `state` (the true object state, for
     logging and analysis) are rebuilt by `reset`. `steps` is the run's length in physics
-    steps (sim.duration / sim.timestep); `step` counts the steps taken.
+    steps (sim.duration / sim.timestep); `step` counts the steps taken. `data` is the
+    episode's own MjData, or (`rows`, from `EpisodeBatch`) its rows of a batch, which the
+    batch resets and steps.
     """
 
-    def __init__(self, scenario: Scenario, scene: Scene | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, scene: Scene | None = None, *, rows: BatchRows | None = None
+    ) -> None:
         self.scenario = scenario
         self.scene = scene or build_scene(scenario)
         self.model = self.scene.model
-        self.data = mujoco.MjData(self.model)
+        self.data = mujoco.MjData(self.model) if rows is None else rows
+        self._own_data = rows is None
         self.timestep = float(self.model.opt.timestep)
         self.steps = round(scenario.sim.duration / self.timestep)
         self.control_every = control_steps(scenario)
@@ -128,8 +141,8 @@ class Episode:
     def reset(self) -> None:
         """Back to the scenario's initial state, with a fresh team and sensor pipeline."""
         scenario, data = self.scenario, self.data
-        mujoco.mj_resetData(self.model, data)
-        self.scene.reset(data)
+        if self._own_data:
+            self.scene.reset(data)  # a batch's rows: the batch resets them (EpisodeBatch)
         if self.stiction is not None:
             self.stiction.reset()
         self.team = Team(scenario, self.scene)
@@ -210,6 +223,12 @@ class Episode:
         if self.stiction is not None:
             self.stiction.update(data)
         mujoco.mj_step(self.model, data)
+        self.stepped()
+
+    def stepped(self) -> None:
+        """Count the physics step just taken (and its obstacle contacts): `advance` after
+        mj_step, `EpisodeBatch.advance` after the batch's step."""
+        data = self.data
         self.step += 1
         if len(self.obstacles) and data.ncon:
             hit = bool(np.isin(data.contact.geom[: data.ncon], self.obstacles).any())
@@ -218,3 +237,135 @@ class Episode:
             self._touching = hit
         elif self._touching:
             self._touching = False
+
+
+def unbatchable(scenario: Scenario, scene: Scene) -> str | None:
+    """Why `scenario` cannot be one simulation of an `EpisodeBatch` (it then runs alone on
+    its own MjData: the same loop), or None. The batch's rows hold the state, the controls,
+    the sensors and the bodies' poses, not the contacts or a model of each simulation's own
+    to change while it runs."""
+    if Stiction.of(scenario, scene) is not None:
+        return "static friction (object.mu_s > mu_k) switches the model's joint damping"
+    if len(obstacle_geoms(scene.model)):
+        return "obstacle contacts are counted from MjData.contact"
+    return None
+
+
+class BatchRows:
+    """One simulation's rows of a `mujoco.batch.Batch`: the MjData fields an Episode reads
+    and writes (views of the batch's bound arrays, refreshed by its every call)."""
+
+    __slots__ = ("_clock", "_k", "ctrl", "eq_active", "qpos", "qvel", "sensordata", "xpos")
+    ncon = 0  # no obstacles in a batch (`unbatchable`)
+
+    def __init__(self, bound: dict[str, np.ndarray], k: int) -> None:
+        self._clock, self._k = bound["time"], k
+        for name in ("ctrl", "eq_active", "qpos", "qvel", "sensordata", "xpos"):
+            setattr(self, name, bound[name][k])
+
+    @property
+    def time(self) -> float:
+        return float(self._clock[self._k])
+
+
+class EpisodeBatch:
+    """S >= 1 Episodes of scenes of one model structure (`structure_key`), stepped together
+    on one `mujoco.batch.Batch`, each on its own model where their parameters differ:
+
+        batch = EpisodeBatch(scenarios)
+        for episode in batch.episodes: ...      # sense and control each, as one Episode
+        batch.advance(commands, ids)            # their motors, then one step of those `ids`
+
+    Raises ValueError when a scenario cannot be batched (`unbatchable`) or the structures
+    differ."""
+
+    def __init__(
+        self,
+        scenarios: Sequence[Scenario],
+        scenes: Sequence[Scene | None] | None = None,
+        *,
+        nthread: int = 1,
+    ) -> None:
+        if not scenarios:
+            raise ValueError("an EpisodeBatch needs at least one scenario")
+        given = list(scenes) if scenes is not None else [None] * len(scenarios)
+        built = [
+            scene or build_scene(scenario) for scenario, scene in zip(scenarios, given, strict=True)
+        ]
+        for scenario, scene in zip(scenarios, built, strict=True):
+            reason = unbatchable(scenario, scene)
+            if reason is not None:
+                raise ValueError(f"this scenario cannot be batched: {reason}")
+        key = structure_key(built[0])
+        if any(structure_key(scene) != key for scene in built[1:]):
+            raise ValueError("the scenes of an EpisodeBatch must share one model structure")
+        self.scenes = built
+        first = built[0]
+        self.batch = mujoco.batch.Batch(first.model, len(built), nthread=nthread)
+        if any(scene.xml != first.xml for scene in built[1:]):
+            self.batch.set_models([scene.model for scene in built])
+        # outputs are refreshed in place by the calls after they are bound: bind them first
+        names = ("sensordata", "xpos", "qpos", "qvel", "time", "ctrl", "eq_active")
+        self._bound = {name: self.batch.bind(name) for name in names}
+        if not np.shares_memory(self._bound["ctrl"], self.batch.state):
+            raise AssertionError("the batch's ctrl must be a view of its state rows")
+        self._reset_physics()
+        self.episodes = [
+            Episode(scenario, scene, rows=BatchRows(self._bound, k))
+            for k, (scenario, scene) in enumerate(zip(scenarios, built, strict=True))
+        ]
+
+    def _reset_physics(self) -> None:
+        """Every simulation at its scene's initial state (`Scene.reset`, batched)."""
+        self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._bound["qpos"][:] = np.stack([scene.initial_qpos for scene in self.scenes])
+        self.batch.forward()
+
+    def reset(self) -> None:
+        """Every simulation back to its initial state, with fresh teams and sensors."""
+        self._reset_physics()
+        for episode in self.episodes:
+            episode.reset()
+
+    def advance(self, commands: Sequence[np.ndarray], ids: Sequence[int]) -> None:
+        """Write `commands[j]` (N, 6) to simulation `ids[j]`'s motors and step those
+        simulations once. Raises `mujoco.batch.SimulationError` for the ones MuJoCo refuses
+        (the others have stepped)."""
+        episodes = self.episodes
+        for k, command in zip(ids, commands, strict=True):
+            actuate(episodes[k].scene, episodes[k].data, command)
+        every = len(ids) == len(episodes)
+        try:
+            self.batch.step(ids=None if every else np.asarray(ids))
+        except mujoco.batch.SimulationError as error:
+            refused = set(np.asarray(error.ids).tolist())
+            for k in ids:
+                if k not in refused:
+                    episodes[k].stepped()
+            raise
+        for k in ids:
+            episodes[k].stepped()
+
+
+def structure_key(scene: Scene) -> tuple:
+    """What must be equal for two scenes to share a batch: every size of the model (the
+    layout of MjData) and the sensor, motor and joint addresses the loop reads."""
+    model = scene.model
+    sizes = tuple(
+        (name, getattr(model, name))
+        for name in sorted(dir(model))
+        if name.startswith("n") and isinstance(getattr(model, name, None), int)
+    )
+    ix = scene.indices
+    layout = tuple(
+        np.ascontiguousarray(a).tobytes()
+        for a in (
+            ix.sensors,
+            ix.actuator,
+            ix.object_qpos,
+            ix.object_qvel,
+            ix.robot_qpos,
+            ix.robot_body,
+        )
+    )
+    return (sizes, layout)

@@ -60,6 +60,7 @@ __all__ = [
     "LogError",
     "LogSample",
     "LogWriter",
+    "MemoryLog",
     "SceneGeometry",
     "log_summary",
     "messages",
@@ -834,6 +835,104 @@ class LogWriter:
             self._out.finish()
         finally:
             self._file.close()
+
+
+class MemoryLog:
+    """A run's log kept in memory: the sink `LogWriter` is, without the file. Its `log()` is
+    the `Log` that `read_log` would return for the same ticks (the same values: the MCAP
+    keeps float64 as they are), so the metrics come from it with no file written."""
+
+    def __init__(
+        self, *, scenario: Mapping[str, str], model_xml: str, robots: int, foxglove: bool = True
+    ) -> None:
+        self.scenario = dict(sorted(_string_map("scenario", scenario).items()))
+        self.model_xml = model_xml
+        self._n = robots
+        self._topics = [*STATE_TOPICS, TOPIC_TF, TOPIC_SCENE] if foxglove else list(STATE_TOPICS)
+        self._shapes = _tick_shapes(robots)
+        self._blocks: list[dict[str, np.ndarray]] = []
+        self._roles: list[np.ndarray] = []
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.closed = False
+
+    def write_block(self, t: Any, roles: Sequence[str], **values: Any) -> None:
+        """As `LogWriter.write_block` (the values are copied at once)."""
+        if self.closed:
+            raise ValueError("MemoryLog is closed")
+        t = np.array(t, dtype=np.float64)
+        count = len(t)
+        block = {"t": t}
+        block |= {
+            name: _vec(values[name], (count, *shape), name).copy()
+            for name, shape in self._shapes.items()
+        }
+        for name in ("object_yaw", "object_omega"):
+            block[name] = _vec(values[name], (count,), name).copy()
+        if len(roles) != self._n:
+            raise ValueError(f"expected {self._n} roles, got {len(roles)}")
+        self._blocks.append(block)
+        self._roles.append(np.array([list(roles)] * count, dtype=str).reshape(count, self._n))
+
+    def flush_due(self, t: float) -> bool:
+        """Never: nothing is handed to the OS."""
+        return False
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        self.metadata[name] = _string_map(name, data)
+
+    def close(self) -> None:
+        self.closed = True
+
+    def log(self) -> Log:
+        """The ticks so far as a `Log` (complete once closed)."""
+        import mujoco
+
+        names = ["t", *self._shapes, "object_yaw", "object_omega"]
+        if self._blocks:
+            column = {k: np.concatenate([b[k] for b in self._blocks]) for k in names}
+            roles = np.concatenate(self._roles)
+        else:
+            column = {"t": np.zeros(0)}
+            column |= {k: np.zeros((0, *v)) for k, v in self._shapes.items()}
+            column |= {"object_yaw": np.zeros(0), "object_omega": np.zeros(0)}
+            roles = np.zeros((0, self._n), dtype=str)
+        t, count = column["t"], len(column["t"])
+        return Log(
+            scenario=dict(self.scenario),
+            versions={
+                "format_version": FORMAT_VERSION,
+                "coop_manip": __version__,
+                "mujoco": mujoco.__version__,
+                "numpy": np.__version__,
+            },
+            metadata={"scenario": dict(self.scenario), **self.metadata},
+            model_xml=self.model_xml,
+            object={
+                "t": t,
+                "position": column["object_position"],
+                "yaw": column["object_yaw"],
+                "velocity": column["object_velocity"],
+                "omega": column["object_omega"],
+            },
+            robots={
+                "t": t,
+                "id": np.arange(1, self._n + 1, dtype=np.int64),
+                "role": roles,
+                "force_command": column["force_command"],
+                "force_measured": column["force_measured"],
+                "contact_velocity": column["contact_velocity"],
+                "torque_command": column["torque_command"],
+                "position": column["robot_position"],
+                "yaw": column["robot_yaw"],
+            },
+            reference={
+                "t": t,
+                "position": column["reference_position"],
+                "velocity": column["reference_velocity"],
+            },
+            complete=self.closed,
+            message_counts={topic: count for topic in self._topics},
+        )
 
 
 # --------------------------------------------------------------------------------------------

@@ -20,6 +20,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import mujoco
+import mujoco.batch
 import numpy as np
 
 from coop_manip import analysis
@@ -27,12 +29,13 @@ from coop_manip.episode import (  # noqa: F401 - re-exported: the loop's public 
     EXPLODED_FORCE_FACTOR,
     Diverged,
     Episode,
+    EpisodeBatch,
     Interrupted,
     StopRequest,
     actuate,
     bound_warnings,
 )
-from coop_manip.log import LogWriter, SceneGeometry, read_log
+from coop_manip.log import Log, LogWriter, MemoryLog, SceneGeometry, read_log
 from coop_manip.scenario import Scenario
 from coop_manip.scene import Scene
 from coop_manip.sensing import (
@@ -71,26 +74,36 @@ def scene_geometry(scene: Scene) -> SceneGeometry:
 
 
 class RunLog:
-    """The MCAP log of an Episode: `add(t)` every physics step records a tick every
-    1/log.rate seconds; `finish` hands over the last ticks and writes the run's summary
-    (status, steps, simulated time, obstacle contacts, and what `summary` adds)."""
+    """The log of an Episode, an MCAP file at `out` or (None) a `MemoryLog`: `add(t)` every
+    physics step records a tick every 1/log.rate seconds; `finish` hands over the last ticks
+    and writes the run's summary (status, steps, simulated time, obstacle contacts, and what
+    `summary` adds). Both sinks receive the same ticks."""
 
-    def __init__(self, out: str | Path, episode: Episode) -> None:
+    def __init__(self, out: str | Path | None, episode: Episode) -> None:
         scenario, scene = episode.scenario, episode.scene
         self.episode = episode
         self.every = max(round(1.0 / (scenario.log.rate * episode.timestep)), 1)
-        self.writer = LogWriter(
-            out,
-            scenario=scenario.flat(),
-            model_xml=scene.xml,
-            geometry=scene_geometry(scene),
-            foxglove=scenario.log.foxglove,
-            foxglove_every=(
-                max(round(scenario.log.rate / scenario.log.foxglove_rate), 1)
-                if scenario.log.foxglove_rate > 0
-                else 1
-            ),
-        )
+        self.writer: LogWriter | MemoryLog
+        if out is None:
+            self.writer = MemoryLog(
+                scenario=scenario.flat(),
+                model_xml=scene.xml,
+                robots=scene.robot_count,
+                foxglove=scenario.log.foxglove,
+            )
+        else:
+            self.writer = LogWriter(
+                out,
+                scenario=scenario.flat(),
+                model_xml=scene.xml,
+                geometry=scene_geometry(scene),
+                foxglove=scenario.log.foxglove,
+                foxglove_every=(
+                    max(round(scenario.log.rate / scenario.log.foxglove_rate), 1)
+                    if scenario.log.foxglove_rate > 0
+                    else 1
+                ),
+            )
         # about a second of ticks, at most ~1 MB of them
         capacity = max(2, min(round(scenario.log.rate) + 1, 2**17 // (10 * scene.robot_count)))
         self.recorder = _LogRecorder(
@@ -121,6 +134,16 @@ class RunLog:
             self.writer.close()
 
 
+def tick(episode: Episode, log: RunLog | None) -> np.ndarray:
+    """One step's work before the physics, the same for every driver: the events due, the
+    sensors (raises Diverged), the team's commands (returned) and the log's tick."""
+    t = episode.data.time
+    command = episode.control(episode.sense())
+    if log is not None:
+        log.add(t)
+    return command
+
+
 def simulate(
     scenario: Scenario,
     *,
@@ -132,16 +155,17 @@ def simulate(
 ) -> RunResult:
     """Run `scenario` and log it to `out` (MCAP); returns the run's figures.
 
-    `progress(t, duration)` is called about once per simulated second. Without `out`
-    nothing is written and the metrics are empty; `analyse=False` skips reading the log back
-    for the metrics. A prebuilt `scene` (from `build_scene(scenario)`) saves the build.
+    `progress(t, duration)` is called about once per simulated second. Without `out` the
+    log is kept in memory (`MemoryLog`) for the metrics; `analyse=False` skips the metrics
+    (and, without `out`, the log). A prebuilt `scene` (from `build_scene(scenario)`) saves
+    the build.
     """
     episode = Episode(scenario, scene)
     data = episode.data
     progress_every = max(round(1.0 / episode.timestep), 1)
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)  # as the command line does
-    log = RunLog(out, episode) if out is not None else None
+    log = RunLog(out, episode) if out is not None or analyse else None
     started = time.perf_counter()
     status = "failed"
     summary: dict[str, str] = {}
@@ -149,10 +173,7 @@ def simulate(
         with episode.capturing_warnings():
             while True:  # the steps 0 .. episode.steps, the last one sensed and logged only
                 t = data.time
-                measured = episode.sense()
-                command = episode.control(measured)
-                if log is not None:
-                    log.add(t)
+                command = tick(episode, log)
                 if progress is not None and episode.step % progress_every == 0:
                     progress(t, scenario.sim.duration)
                 if stop is not None and stop.signal_number:
@@ -180,20 +201,120 @@ def simulate(
         sim_time=float(data.time),
         wall_time=time.perf_counter() - started,
     )
-    if out is not None and analyse:
-        log = read_log(out)
-        result.metrics = analysis.metrics(log)
-        result.notes = analysis.not_applicable(log)
-        result.verdict = analysis.criterion(log, result.metrics)
+    if analyse and log is not None:
+        _analyse(result, read_log(out) if out is not None else log.writer.log())
     return result
+
+
+def _analyse(result: RunResult, log: Log) -> None:
+    """The run's figures from its log: metrics, what does not apply, its own criterion."""
+    result.metrics = analysis.metrics(log)
+    result.notes = analysis.not_applicable(log)
+    result.verdict = analysis.criterion(log, result.metrics)
+
+
+def simulate_batch(
+    scenarios: Sequence[Scenario],
+    *,
+    outs: Sequence[str | Path | None] | None = None,
+    scenes: Sequence[Scene | None] | None = None,
+    nthread: int = 1,
+    analyse: bool = True,
+) -> list[RunResult | Diverged]:
+    """Run `scenarios` together on one `EpisodeBatch` (their scenes must share a model
+    structure, `episode.structure_key`): each is what `simulate` gives for it, bit for bit.
+
+    `outs[k]` is run k's MCAP log (None: in memory, for the metrics). A run that blows up
+    is dropped from the batch and its entry is the `Diverged` (its log finished as
+    "diverged"); the others go on. A run that MuJoCo refuses mid-step becomes a Diverged
+    naming MuJoCo's message. `wall_time` is each run's share of the batch's time."""
+    batch = EpisodeBatch(scenarios, scenes, nthread=nthread)
+    episodes = batch.episodes
+    paths = list(outs) if outs is not None else [None] * len(episodes)
+    for path in paths:
+        if path is not None:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+    logs = [
+        RunLog(path, episode) if path is not None or analyse else None
+        for path, episode in zip(paths, episodes, strict=True)
+    ]
+    results: list[RunResult | Diverged | None] = [None] * len(episodes)
+    active = list(range(len(episodes)))
+    started = time.perf_counter()
+
+    ended: set[int] = set()
+
+    def end(k: int, status: str, summary: dict[str, str] | None = None) -> None:
+        """Finish run k's log (once)."""
+        if logs[k] is not None and k not in ended:
+            ended.add(k)
+            logs[k].finish(status, summary)
+
+    messages: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
+    try:
+        while active:
+            going, commands = [], []
+            for k in active:
+                episode = episodes[k]
+                try:
+                    command = tick(episode, logs[k])
+                except Diverged as error:
+                    results[k] = error
+                    end(k, "diverged", {"diverged_at": repr(error.t), "cause": error.cause})
+                    continue
+                if episode.done:
+                    end(k, "completed")
+                    results[k] = RunResult(
+                        path=Path(paths[k]) if paths[k] is not None else None,
+                        steps=episode.step,
+                        sim_time=episode.data.time,
+                        wall_time=0.0,
+                    )
+                    continue
+                going.append(k)
+                commands.append(command)
+            active = going
+            if not active:
+                break
+            try:
+                batch.advance(commands, active)
+            except mujoco.batch.SimulationError as error:
+                refused = set(np.asarray(error.ids).tolist())
+                cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
+                for k in refused & set(active):
+                    t = episodes[k].step * episodes[k].timestep
+                    results[k] = Diverged(t, cause)
+                    end(k, "diverged", {"diverged_at": repr(t), "cause": cause})
+                active = [k for k in active if k not in refused]
+    except BaseException as error:
+        status = (
+            "interrupted"
+            if isinstance(error, KeyboardInterrupt)
+            else f"failed: {type(error).__name__}: {error}"
+        )
+        for k in range(len(episodes)):
+            end(k, status)
+        raise
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    share = (time.perf_counter() - started) / len(episodes)
+    for k, result in enumerate(results):
+        if isinstance(result, RunResult):
+            result.wall_time = share
+            if analyse:
+                log = logs[k]
+                _analyse(result, read_log(paths[k]) if paths[k] is not None else log.writer.log())
+    return results  # type: ignore[return-value]
 
 
 class _LogRecorder:
     """The log's ticks, collected in arrays and handed to the writer a block at a time
     (`LogWriter.write_block`): at the ticks where the writer flushes, when the roles change,
     when full, and at the end; the same file as one `LogWriter.write` per tick, with less
-    Python per tick. A tick is three copies: one gather of every MuJoCo value (the object's
-    joints, the robots' poses and wrist readings, see `_joint_view`) and the two commands;
+    Python per tick. A tick is a gather from each of qpos, qvel, xpos and sensordata (the
+    object's joints, the robots' poses and wrist readings) and the two commands;
     what follows from them (the wrist forces in the world frame, the leader's reference) is
     computed a block at a time, after MuJoCo's step has left the caches. The measurements
     are the sensors' true readings (what the physics produced); noise, bias, delay and
@@ -201,7 +322,7 @@ class _LogRecorder:
 
     def __init__(
         self,
-        writer: LogWriter,
+        writer: LogWriter | MemoryLog,
         state: StateReader,
         sensors: SensorReader,
         team: Team,
@@ -212,17 +333,20 @@ class _LogRecorder:
         self.writer, self.team = writer, team
         self.roles = list(team.roles)
         self.count = 0
-        sources = (state.qpos, state.qvel, state.xpos.reshape(-1), sensors.data.sensordata)
-        self.source, (qpos, qvel, xpos, sensordata) = _joint_view(sources)
         # a row: object x, y, z, yaw, robot yaws | object velocities | robot base x, y |
-        # wrist readings (site frame) x, y | contact velocities x, y | robot headings
-        state_index = [
-            qpos + np.concatenate([state.object_qpos, state.robot_yaw]),
-            qvel + state.object_qvel,
-            xpos + (3 * state.robot_body[:, None] + np.arange(2)).ravel(),
-        ]
+        # wrist readings (site frame) x, y | contact velocities x, y | robot headings;
+        # (source, its indices, the row's columns) per source array
         sensor_index = [ix.force[:, :2].ravel(), ix.contact_velocity[:, :2].ravel(), ix.yaw]
-        self.index = np.concatenate(state_index + [sensordata + i for i in sensor_index])
+        parts = [
+            (state.qpos, np.concatenate([state.object_qpos, state.robot_yaw])),
+            (state.qvel, np.asarray(state.object_qvel)),
+            (state.xpos.reshape(-1), (3 * state.robot_body[:, None] + np.arange(2)).ravel()),
+            (sensors.data.sensordata, np.concatenate(sensor_index)),
+        ]
+        self.gathers, start = [], 0
+        for source, index in parts:
+            self.gathers.append((source, index, slice(start, start + len(index))))
+            start += len(index)
         self.rows = np.empty((capacity, 8 + 8 * n))
         self.t = np.empty(capacity)
         self.force_command = np.empty((capacity, n, 2))
@@ -236,7 +360,9 @@ class _LogRecorder:
             self.roles = list(team.roles)
         i = self.count
         self.t[i] = t
-        self.source.take(self.index, out=self.rows[i], mode="clip")
+        row = self.rows[i]
+        for source, index, columns in self.gathers:
+            row[columns] = source[index]
         self.force_command[i] = team.force
         self.torque_command[i] = team.torque
         self.count = i + 1
@@ -269,17 +395,3 @@ class _LogRecorder:
             robot_position=xy.reshape(k, n, 2),
             robot_yaw=q[:, 4:],
         )
-
-
-def _joint_view(arrays: Sequence[np.ndarray]) -> tuple[np.ndarray, list[int]]:
-    """One float64 view from the lowest to the highest of the C-contiguous float64 `arrays`
-    and the offset of each one's first element in it, so that one `take` gathers elements
-    of all of them (MjData keeps its arrays in one allocation, a few kB apart for a small
-    scene). Only the arrays' own elements are read through it."""
-    starts = [a.__array_interface__["data"][0] for a in arrays]
-    low, high = min(starts), max(start + a.nbytes for start, a in zip(starts, arrays, strict=True))
-    if any((start - low) % 8 for start in starts):
-        raise ValueError("the arrays are not 8-byte aligned with each other")
-    lowest = arrays[starts.index(low)].reshape(-1)
-    view = np.lib.stride_tricks.as_strided(lowest, ((high - low) // 8,), (8,), writeable=False)
-    return view, [(start - low) // 8 for start in starts]

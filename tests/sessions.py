@@ -1,8 +1,10 @@
-"""Helpers for the tests that start a command in a session of its own and signal it: start
-it, wait for it to end, and find (then kill) whatever of its session outlives it."""
+"""Helpers of the tests: a command started in a session of its own and signalled (start it,
+wait for it to end, and find (then kill) whatever of its session outlives it); metrics
+compared to the last bit."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -55,3 +57,13 @@ def _running_in_session(session: int) -> list[str]:
         if state != "Z":
             running.append(pid)
     return running
+
+
+def same_metrics(a: dict[str, float], b: dict[str, float]) -> bool:
+    """Equal to the last bit (NaN equal to NaN)."""
+    if a.keys() != b.keys():
+        return False
+    return all(
+        x == y or (math.isnan(x) and math.isnan(y))
+        for x, y in zip(a.values(), b.values(), strict=True)
+    )

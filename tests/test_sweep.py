@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import random
 import shutil
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import pytest
 import sessions
+from sessions import same_metrics
 
 from coop_manip import sweep as sw
 from coop_manip.lockstep import run_lockstep, run_one
@@ -60,16 +60,6 @@ def rows_of(directory: Path) -> list[dict[str, str]]:
 
 def without(rows: list[dict[str, str]], *columns: str) -> list[dict[str, str]]:
     return [{k: v for k, v in row.items() if k not in columns} for row in rows]
-
-
-def same_metrics(a: dict[str, float], b: dict[str, float]) -> bool:
-    """Equal to the last bit (NaN equal to NaN)."""
-    if a.keys() != b.keys():
-        return False
-    return all(
-        x == y or (math.isnan(x) and math.isnan(y))
-        for x, y in zip(a.values(), b.values(), strict=True)
-    )
 
 
 def reference_metrics(scenario, tmp_path: Path) -> dict[str, float]:
@@ -232,12 +222,18 @@ def test_lockstep_mcap_reads_back_the_same(tmp_path: Path) -> None:
         assert same_metrics(run_one(scenario).metrics, outcome.metrics)
 
 
-def test_unsupported_features_run_alone_with_simulate() -> None:
-    noisy = load_scenario("cb-ants", ["sim.duration=0.5", "sensing.velocity_noise=0.01"])
+def test_what_a_batch_cannot_hold_runs_alone_with_simulate() -> None:
+    """Static friction (it switches the model's joint damping) and obstacles (counted from
+    MjData.contact) run alone; noise, a human leader and the rest run in lockstep."""
     plain = load_scenario("cb-ants", ["sim.duration=0.5"])
-    outcomes = run_lockstep([noisy, plain, plain.with_overrides({"seed": 3})])
-    assert [o.mode for o in outcomes] == ["single", "lockstep:2", "lockstep:2"]
-    assert same_metrics(outcomes[0].metrics, run_one(noisy).metrics)
+    sticking = plain.with_overrides({"object.mu_s": 0.8})
+    corridor = load_scenario("corridor", ["sim.duration=0.5"])
+    noisy = plain.with_overrides({"sensing.velocity_noise": 0.01, "seed": 3})
+    outcomes = run_lockstep([sticking, plain, corridor, noisy])
+    assert [o.mode for o in outcomes] == ["single", "lockstep:2", "single", "lockstep:2"]
+    for scenario, outcome in zip([sticking, plain, corridor, noisy], outcomes, strict=True):
+        assert outcome.status == "ok"
+        assert same_metrics(outcome.metrics, run_one(scenario).metrics)
 
 
 # --------------------------------------------------------------------------------------------

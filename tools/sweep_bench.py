@@ -11,10 +11,11 @@ every run has its own model parameters (the batch runs each simulation on its ow
 It times, in this order:
   sweep      `coop_manip.sweep` end to end (worker start-up, scene builds, lockstep, the
              per-run JSON files and results.csv), `--workers` processes;
-  simulate   the same runs one after another in this process with `simulate(scenario)`:
-             the bare closed loop, without a log, so without metrics;
-  simulate+metrics  `simulate(scenario, out=tmp.mcap)`: the loop plus the MCAP log its metrics
-             are computed from, i.e. what it takes to get the sweep's table from `simulate`.
+  simulate   the same runs one after another in this process with
+             `simulate(scenario, analyse=False)`: the bare closed loop, without a log, so
+             without metrics;
+  simulate+metrics  `simulate(scenario)`: the loop plus the in-memory log its metrics are
+             computed from, i.e. what it takes to get the sweep's table from `simulate`.
 The serial baselines run on the first `--serial-runs` runs (default: all) and are given in
 runs/s; CPU s/run (this process and its workers) is the work per run, which other jobs on the
 machine do not change. `--repeats` keeps the best of several rounds. It checks that the
@@ -82,15 +83,14 @@ def time_sweep(spec: sw.SweepSpec, workers: int, out: Path) -> tuple[float, floa
     return wall, cpu
 
 
-def time_serial(runs: list[sw.RunSpec], with_metrics: bool, scratch: Path):
+def time_serial(runs: list[sw.RunSpec], with_metrics: bool):
     metrics = {}
     wall, cpu = time.perf_counter(), cpu_seconds()
     for run in runs:
         if with_metrics:
-            result = simulate(run.scenario, out=scratch / "serial.mcap")
-            metrics[run.run_id] = result.metrics
+            metrics[run.run_id] = simulate(run.scenario).metrics
         else:
-            simulate(run.scenario)
+            simulate(run.scenario, analyse=False)
     return time.perf_counter() - wall, cpu_seconds() - cpu, metrics
 
 
@@ -116,7 +116,7 @@ def breakdown(runs: list[sw.RunSpec]) -> None:
     steps = sum(round(s.sim.duration / s.sim.timestep) for s in scenarios)
     started = time.perf_counter()
     for scenario, scene in zip(scenarios[:4], scenes[:4], strict=False):
-        simulate(scenario, scene=scene)
+        simulate(scenario, scene=scene, analyse=False)
     serial = (time.perf_counter() - started) / sum(
         round(s.sim.duration / s.sim.timestep) for s in scenarios[:4]
     )
@@ -180,9 +180,9 @@ def main() -> None:
             loads.append(os.getloadavg()[0])
             with open(scratch / "sweep" / sw.RESULTS_CSV, newline="") as f:
                 table = {row["run_id"]: row for row in csv.DictReader(f)}
-            wall, cpu, _ = time_serial(serial_runs, False, scratch)
+            wall, cpu, _ = time_serial(serial_runs, False)
             keep("simulate, one after another (no log, no metrics)", wall, cpu, len(serial_runs))
-            wall, cpu, metrics = time_serial(serial_runs, True, scratch)
+            wall, cpu, metrics = time_serial(serial_runs, True)
             keep("simulate + MCAP + metrics, one after another", wall, cpu, len(serial_runs))
             loads.append(os.getloadavg()[0])
             same = sum(
