@@ -183,7 +183,7 @@ def main() -> None:
             wall, cpu, _ = time_serial(serial_runs, False)
             keep("simulate, one after another (no log, no metrics)", wall, cpu, len(serial_runs))
             wall, cpu, metrics = time_serial(serial_runs, True)
-            keep("simulate + MCAP + metrics, one after another", wall, cpu, len(serial_runs))
+            keep("simulate + metrics, one after another", wall, cpu, len(serial_runs))
             loads.append(os.getloadavg()[0])
             same = sum(
                 all(table[rid][name] == repr(value) for name, value in figures.items())
