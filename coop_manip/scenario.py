@@ -573,6 +573,14 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             note="at most 1e9 steps in sim.duration",
         ),
         "sim.gravity": _key(FLOAT, 9.81, "g, gravitational acceleration.", "m/s^2", gt=0, le=100),
+        "sim.integrator": _key(
+            STR,
+            "implicitfast",
+            "MuJoCo's integrator. `implicitfast` (the models' own) integrates the robots' "
+            "velocity servos implicitly, which their large dampings need; `euler` does so "
+            "only for joint damping (docs/performance.md, the step size).",
+            choices=("implicitfast", "implicit", "euler", "rk4"),
+        ),
         "log.rate": _key(FLOAT, 50.0, "Logging rate.", "Hz", gt=0, note="<= 1/`sim.timestep`"),
         "log.foxglove": _key(BOOL, True, "Write the Foxglove 3D channels."),
         "log.foxglove_rate": _key(
@@ -754,6 +762,7 @@ class SimConfig:
     duration: float
     timestep: float
     gravity: float
+    integrator: str
 
 
 @dataclass(frozen=True)
@@ -853,12 +862,20 @@ class Scenario:
         return {key: _flat_str(value) for key, value in self._values().items()}
 
     def digest(self) -> str:
-        """The SHA-256 (hex) of every resolved key, the seed included: runs that differ in
-        any key differ here (a sweep's run ids, `run`'s default log names)."""
+        """The SHA-256 (hex) of every resolved key that is not at its schema default, the
+        seed included: runs that differ in any key differ here (a sweep's run ids, `run`'s
+        default log names), and a key added later, whose default keeps what runs did
+        before, leaves the digests of earlier runs as they were."""
         import hashlib
         import json
 
-        text = json.dumps(sorted(self.flat().items()), separators=(",", ":"))
+        unset = object()
+        changed = [
+            (key, value)
+            for key, value in self.flat().items()
+            if key not in SCHEMA or value != _flat_str(getattr(SCHEMA[key], "default", unset))
+        ]
+        text = json.dumps(sorted(changed), separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
     def to_toml(self) -> str:

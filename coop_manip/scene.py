@@ -36,6 +36,14 @@ ROBOT_FILE = MODELS / "robot" / "holonomic_robot.xml"
 WELD_SOLREF = (0.004, 1.0)  # stiff weld: time constant 2 physics steps at the default 2 ms
 
 
+INTEGRATORS = {
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+
+
 def weld_solref(timestep: float) -> tuple[float, float]:
     """The welds' solref at `timestep`: WELD_SOLREF's 4 ms time constant, or two steps where
     the step is longer (MuJoCo's soft constraints need a time constant of at least two steps
@@ -285,6 +293,7 @@ def build_scene(scenario: Scenario) -> Scene:
 
     spec = mujoco.MjSpec.from_file(str(SCENE_FILES[obj.support]))
     spec.option.timestep = scenario.sim.timestep
+    spec.option.integrator = INTEGRATORS[scenario.sim.integrator]
     spec.option.gravity = [0.0, 0.0, -scenario.sim.gravity]
     body = spec.body("object")
     _shape_object(spec, body, obj.shape, outline, obj.thickness)

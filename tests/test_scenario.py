@@ -543,3 +543,33 @@ def test_static_friction_is_checked() -> None:
     assert message.startswith("object.mu_s: static friction is the floor's")
     assert load_scenario("cb-ants", ["object.mu_s=0.9"]).object.mu_s == 0.9
     assert load_scenario("p-ants").object.mu_s == "auto"
+
+
+def test_the_integrator_is_mujocos_and_checked() -> None:
+    import mujoco
+
+    from coop_manip.scene import build_scene
+
+    assert load_scenario("cb-ants").sim.integrator == "implicitfast"
+    for name, value in (("euler", "mjINT_EULER"), ("implicitfast", "mjINT_IMPLICITFAST")):
+        model = build_scene(load_scenario("p-ants", [f"sim.integrator={name}"])).model
+        assert model.opt.integrator == int(getattr(mujoco.mjtIntegrator, value))
+    assert "sim.integrator" in error(load_scenario, "cb-ants", ["sim.integrator=verlet"])
+
+
+def test_a_key_at_its_default_leaves_the_digest_as_before(monkeypatch) -> None:
+    """Run ids and default log names hash only the keys that differ from their defaults,
+    so a key added later (at a default that keeps the old behaviour) renames nothing: the
+    digest of a scenario seen without `sim.integrator` (as before that key) is the same."""
+    base = load_scenario("cb-ants", ["robots.count=6"])
+    euler = base.with_overrides({"sim.integrator": "euler"})
+    now = (base.digest(), euler.digest())
+    flat = sc_mod.Scenario.flat
+    monkeypatch.setattr(
+        sc_mod.Scenario,
+        "flat",
+        lambda self: {k: v for k, v in flat(self).items() if k != "sim.integrator"},
+    )
+    assert base.digest() == now[0]  # the key at its default did not count
+    assert euler.digest() != now[1]  # a key that differs from its default does
+    assert base.digest() != base.with_overrides({"seed": 1}).digest()

@@ -2,6 +2,7 @@
 
     python tools/paper_table.py > /tmp/table.md
     python tools/paper_table.py --write README.md    # the README's table, in place
+    python tools/paper_table.py --set sim.timestep=0.005   # the same rows at another setting
 
 The README's table is this tool's output, between its `paper-table` markers, never edited
 by hand (tests/test_docs.py checks that it is what the tool prints).
@@ -47,18 +48,28 @@ def write_into(path: Path, table: str) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", type=Path, metavar="FILE", help="write the table into FILE")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scenario key for every row's scenario (repeatable), e.g. sim.timestep=0.005",
+    )
     args = parser.parse_args(argv)
-    table = measured_table()
+    if args.write and args.set:
+        parser.error("--write renews the README's table, which is at the defaults: no --set")
+    table = measured_table(args.set)
     if args.write:
         write_into(args.write, table)
     else:
         print(table)
 
 
-def measured_table() -> str:
-    """The table, Markdown (its header and rows)."""
+def measured_table(overrides: list[str] | None = None) -> str:
+    """The table, Markdown (its header and rows), each scenario with `overrides` applied."""
+    given = list(overrides or [])
     rows = []
-    cb = load_scenario("cb-ants")
+    cb = load_scenario("cb-ants", given)
     cb_scene = build_scene(cb)
     friction = cb.object.mu_k * cb.object.mass * cb.sim.gravity
     worst, normal = 0.0, 0.0
@@ -74,7 +85,7 @@ def measured_table() -> str:
     weight = cb.object.mass * cb.sim.gravity
     rows.append(row("floor normal force", f"M*g = {weight:.2f} N", f"{normal:.2f} N",
                     normal / weight - 1))  # fmt: skip
-    pa = load_scenario("p-ants")
+    pa = load_scenario("p-ants", given)
     pa_scene = build_scene(pa)
     for speed in (0.1, 0.3):
         measured, _ = drive_object(pa, np.array([speed, 0.0]), seconds=6.0, scene=pa_scene)
@@ -118,7 +129,7 @@ def measured_table() -> str:
         )  # fmt: skip
         paper = load_scenario(
             "cb-ants", ["leader.law=paper", "leader.gain=60", "leader.position_gain=0",
-                        "sim.duration=12"]
+                        "sim.duration=12", *given]
         )  # fmt: skip
         path = Path(tmp) / "paper.mcap"
         simulate(paper, out=path)
