@@ -815,6 +815,12 @@ class CommConfig:
     rate: float
 
 
+# Keys added after digests (`Scenario.digest`: run ids, default log names) were first given
+# out, at defaults that keep what runs did before: at their default they are left out of the
+# digest, so that earlier runs keep their ids. Add each new key of that kind here.
+DIGEST_OMITS_AT_DEFAULT = frozenset({"sim.integrator"})
+
+
 _SECTIONS: Mapping[str, type] = MappingProxyType(
     {
         "robots": RobotsConfig,
@@ -862,18 +868,18 @@ class Scenario:
         return {key: _flat_str(value) for key, value in self._values().items()}
 
     def digest(self) -> str:
-        """The SHA-256 (hex) of every resolved key that is not at its schema default, the
-        seed included: runs that differ in any key differ here (a sweep's run ids, `run`'s
-        default log names), and a key added later, whose default keeps what runs did
-        before, leaves the digests of earlier runs as they were."""
+        """The SHA-256 (hex) of every resolved key, the seed included: runs that differ in
+        any key differ here (a sweep's run ids, `run`'s default log names), and so do runs
+        of a version whose defaults differ. A key of `DIGEST_OMITS_AT_DEFAULT` (added later,
+        at a default that keeps what runs did before) counts only away from its default, so
+        that the runs before it keep their digests."""
         import hashlib
         import json
 
-        unset = object()
         changed = [
             (key, value)
             for key, value in self.flat().items()
-            if key not in SCHEMA or value != _flat_str(getattr(SCHEMA[key], "default", unset))
+            if key not in DIGEST_OMITS_AT_DEFAULT or value != _flat_str(SCHEMA[key].default)
         ]
         text = json.dumps(sorted(changed), separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()

@@ -557,19 +557,17 @@ def test_the_integrator_is_mujocos_and_checked() -> None:
     assert "sim.integrator" in error(load_scenario, "cb-ants", ["sim.integrator=verlet"])
 
 
-def test_a_key_at_its_default_leaves_the_digest_as_before(monkeypatch) -> None:
-    """Run ids and default log names hash only the keys that differ from their defaults,
-    so a key added later (at a default that keeps the old behaviour) renames nothing: the
-    digest of a scenario seen without `sim.integrator` (as before that key) is the same."""
+def test_a_key_added_later_leaves_the_digests_as_before() -> None:
+    """Run ids and default log names: a key of DIGEST_OMITS_AT_DEFAULT at its default does
+    not count, so a scenario's digest is the SHA-256 of its keys as they were before the
+    key existed; away from its default it counts, and so does every other key."""
+    import hashlib
+    import json
+
     base = load_scenario("cb-ants", ["robots.count=6"])
-    euler = base.with_overrides({"sim.integrator": "euler"})
-    now = (base.digest(), euler.digest())
-    flat = sc_mod.Scenario.flat
-    monkeypatch.setattr(
-        sc_mod.Scenario,
-        "flat",
-        lambda self: {k: v for k, v in flat(self).items() if k != "sim.integrator"},
-    )
-    assert base.digest() == now[0]  # the key at its default did not count
-    assert euler.digest() != now[1]  # a key that differs from its default does
+    before = {k: v for k, v in base.flat().items() if k not in sc_mod.DIGEST_OMITS_AT_DEFAULT}
+    text = json.dumps(sorted(before.items()), separators=(",", ":"))
+    assert base.digest() == hashlib.sha256(text.encode()).hexdigest()
+    assert base.digest() != base.with_overrides({"sim.integrator": "euler"}).digest()
     assert base.digest() != base.with_overrides({"seed": 1}).digest()
+    assert base.digest() != base.with_overrides({"followers.rotation_hold": 4.5}).digest()
