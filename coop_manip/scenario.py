@@ -540,7 +540,7 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         ),
         "followers.rotation_hold": _key(
             FLOAT,
-            4.0,
+            6.0,
             "Each follower's share of a PD that holds the object's yaw, both poles at minus "
             "this bandwidth on J (stiffness lambda^2 J/N on the turn from the heading it "
             "started with, with leader.yaw_mode = hold; damping 2 lambda J/N on its "
