@@ -62,7 +62,15 @@ def test_l_shape_cell_of_20_meets_the_targets(path: str, tmp_path) -> None:
 
 @pytest.mark.parametrize(
     ("count", "path"),
-    [(4, "line"), (4, "circle"), (4, "square"), (20, "line"), (20, "square"), (50, "circle")],
+    [
+        (4, "line"),
+        (4, "circle"),
+        (4, "square"),
+        (20, "line"),
+        (20, "square"),
+        (50, "circle"),
+        (50, "square"),
+    ],
 )
 def test_p_ants_cell_amplifies_along_the_motion(count: int, path: str, tmp_path) -> None:
     """P-ANTS: the team's force along the motion on steady legs is mu_v/(mu_v-(N-1)K) times
@@ -70,7 +78,8 @@ def test_p_ants_cell_amplifies_along_the_motion(count: int, path: str, tmp_path)
     (the cell scales K to mu_v/(2(N-1)), `p_ants_gain`); the path and the yaw are held as
     for CB-ANTS. At N = 50 on the circle the yaw is held by the followers' moments at a
     distance (followers.rotation_hold): the leader's torque barely reaches the object through
-    its light base's weld."""
+    its light base's weld. At N = 50 on the square the 594 kg platform, which only the leader
+    stops, is at rest within 3 s of each stop (3.6 s with the hold at 4 rad/s)."""
     overrides = cell_overrides(count, "rectangle", path, scheme="p-ants")
     scenario = load_scenario("p-ants", overrides)
     out = tmp_path / "cell.mcap"
