@@ -1,4 +1,4 @@
-"""``python -m coop_manip``: the ``coop-manip`` command line (see ``coop_manip.cli``)."""
+"""``python -m coop_manip``: the ``coop-manip`` command line (see ``coop_manip.cli.main``)."""
 
 import sys
 

@@ -6,7 +6,7 @@ runs, still ends as Python ends it.)
 Importing numpy, MuJoCo and the rest takes a few tenths of a second, and an interrupt there
 would otherwise end in a traceback (or, inside a compiled module's initialisation, in an
 ImportError). Until the command's own handling is in place, SIGINT prints one line and
-exits with status 130 (coop_manip.cli.EXIT_INTERRUPTED); nothing has been written yet.
+exits with status 130 (coop_manip.cli.main.EXIT_INTERRUPTED); nothing has been written yet.
 Once the command has returned its status, SIGINT and SIGTERM are ignored while the
 interpreter exits.
 """
@@ -30,14 +30,18 @@ def main() -> int:
     """Import the command line under a start-up SIGINT handler, then run it."""
     previous = _signal.signal(_signal.SIGINT, _interrupted)
     try:
-        from coop_manip import cli, plots, render, sweep  # noqa: F401 - the parser's imports
+        from coop_manip.cli import main as cli
+        from coop_manip.evaluation import plots  # noqa: F401 - the parser's imports
+        from coop_manip.runner import sweep  # noqa: F401
+        from coop_manip.view import render  # noqa: F401
 
         if len(sys.argv) > 1 and sys.argv[1] in _HEAVY:
             import mujoco  # noqa: F401
             import numpy  # noqa: F401
 
-            import coop_manip.scene
-            import coop_manip.simulation  # noqa: F401
+            import coop_manip.runner.simulation
+            import coop_manip.world.scene  # noqa: F401
+
     finally:
         _signal.signal(_signal.SIGINT, previous)
     status = None

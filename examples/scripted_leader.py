@@ -1,8 +1,8 @@
-"""A scripted agent leads the CB-ANTS team through coop_manip.env for a whole episode.
+"""A scripted agent leads the CB-ANTS team through coop_manip.runner.env for a whole episode.
 
     .venv/bin/python examples/scripted_leader.py [--out runs/scripted_leader.mcap]
 
-The agent sees only what the leader's own sensors give (coop_manip.env.LeaderEnv's
+The agent sees only what the leader's own sensors give (coop_manip.runner.env.LeaderEnv's
 observation) and the shared constants of Assumption 1 (M, mu_k, g, N). Its law: its friction
 share mu_k*M*g/N along the reference velocity (all of mu_k*M*g until the object moves: the
 followers push nothing at rest), plus a PD on the position and velocity of its attachment
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_manip.env import LeaderEnv
+from coop_manip.runner.env import LeaderEnv
 
 POSITION_GAIN = 60.0  # N/m
 VELOCITY_GAIN = 40.0  # N s/m

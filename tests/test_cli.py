@@ -1,4 +1,4 @@
-"""Tests of the command line (coop_manip.cli): run, scenarios, inspect, errors, Ctrl-C."""
+"""Tests of the command line (coop_manip.cli.main): run, scenarios, inspect, errors, Ctrl-C."""
 
 from __future__ import annotations
 
@@ -17,11 +17,11 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from coop_manip import cli
-from coop_manip.cli import main
-from coop_manip.log import read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
+from coop_manip.cli import main as cli
+from coop_manip.cli.main import main
+from coop_manip.config.scenario import load_scenario
+from coop_manip.record.log import read_log
+from coop_manip.world.scene import build_scene
 
 SHORT = ["--set", "sim.duration=1"]
 PREFIX = "coop-manip: error:"
@@ -175,7 +175,7 @@ def test_help_and_version(capsys):
 
 def _failing_simulate(monkeypatch, exc: BaseException) -> None:
     """Make simulate raise `exc` from its progress callback at t >= 1 s (after logging)."""
-    import coop_manip.simulation as simulation
+    import coop_manip.runner.simulation as simulation
 
     real = simulation.simulate
 
@@ -365,7 +365,7 @@ def test_inspect_json(logs, capsys):
 
 
 def test_inspect_json_non_finite_is_null(logs, capsys, monkeypatch):
-    import coop_manip.analysis as analysis
+    import coop_manip.evaluation.analysis as analysis
 
     monkeypatch.setattr(analysis, "metrics", lambda log: {"speed": float("nan"), "x": 1e400})
     assert main(["inspect", str(logs["cb-ants"]), "--json"]) == 0

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from coop_manip.controllers import (
+from coop_manip.agents.controllers import (
     FEW_ROWS,
     LeaderCommand,
     SharedConstants,
@@ -22,10 +22,10 @@ from coop_manip.controllers import (
     rotation_hold_gains,
     rotation_levers,
 )
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
-from coop_manip.sensing import Measurements
-from coop_manip.team import Team
+from coop_manip.agents.sensing import Measurements
+from coop_manip.agents.team import Team
+from coop_manip.config.scenario import load_scenario
+from coop_manip.world.scene import build_scene
 
 CONSTANTS = SharedConstants(mass=2.0, mu_k=0.59, mu_v=20.0, gravity=9.81, robot_count=6)
 LOCAL_LAWS = ["cb-ants", "p-ants"]

@@ -72,7 +72,7 @@ def workdir(tmp_path_factory) -> Path:
 
 
 def _can_render() -> bool:
-    from coop_manip import render
+    from coop_manip.view import render
 
     chosen = os.environ.get("MUJOCO_GL", "").strip()
     return bool(chosen) or any(render._probe_backend(b) for b in render.BACKENDS)

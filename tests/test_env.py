@@ -1,4 +1,4 @@
-"""coop_manip.env: the dm_env environment whose agent is the leader.
+"""coop_manip.runner.env: the dm_env environment whose agent is the leader.
 
 dm_env's own conformance tests (EnvironmentTestMixin) on a short episode; the physics under
 an agent's push (the followers keep their local law); the refusals; the example episode."""
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from dm_env import test_utils
 
-from coop_manip.env import LeaderEnv
-from coop_manip.log import read_log
+from coop_manip.record.log import read_log
+from coop_manip.runner.env import LeaderEnv
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "scripted_leader.py"
 

@@ -1,4 +1,4 @@
-"""The closed loop across the small cells of the envelope (coop_manip.envelope): N = 2, 8
+"""The closed loop across the small cells of the envelope (coop_manip.evaluation.envelope): N = 2, 8
 and 20 on the line, the circle and the paper's square, at the default 2 ms step, with the
 automatic tuning and no hand-set gain. Each cell asserts the targets of the scale issue:
 
@@ -19,10 +19,10 @@ import math
 
 import pytest
 
-from coop_manip.envelope import TARGETS, cell_overrides, envelope_figures, missed_targets
-from coop_manip.log import read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.evaluation.envelope import TARGETS, cell_overrides, envelope_figures, missed_targets
+from coop_manip.record.log import read_log
+from coop_manip.runner.simulation import simulate
 
 # Cells that miss a target today, with the measured miss: none (tools/envelope.py).
 MISSES: dict[tuple[int, str], str] = {}

@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 from sessions import same_metrics
 
-from coop_manip.episode import EpisodeBatch, unbatchable
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
-from coop_manip.simulation import Diverged, RunResult, simulate, simulate_batch
+from coop_manip.config.scenario import load_scenario
+from coop_manip.runner.episode import EpisodeBatch, unbatchable
+from coop_manip.runner.simulation import Diverged, RunResult, simulate, simulate_batch
+from coop_manip.world.scene import build_scene
 
 BUILT_IN = sorted(
     p.stem for p in (Path(__file__).parent.parent / "coop_manip" / "scenarios").glob("*.toml")

@@ -11,11 +11,11 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from coop_manip import shapes
-from coop_manip.cli import main
-from coop_manip.controllers import Leader, SharedConstants, cb_ants_local, p_ants
-from coop_manip.scenario import SCHEMA, ScenarioError, load_scenario
-from coop_manip.trajectory import make_trajectory
+from coop_manip.agents.controllers import Leader, SharedConstants, cb_ants_local, p_ants
+from coop_manip.agents.trajectory import make_trajectory
+from coop_manip.cli.main import main
+from coop_manip.config.scenario import SCHEMA, ScenarioError, load_scenario
+from coop_manip.geometry import shapes
 
 # The number of examples comes from the profile (tests/conftest.py): 150 in CI, 2000 in
 # `make fuzz`.

@@ -9,11 +9,11 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from coop_manip import analysis
-from coop_manip.log import read_log
-from coop_manip.scenario import builtin_scenarios, load_scenario
-from coop_manip.sensing import Measurements, SensorPipeline
-from coop_manip.simulation import simulate
+from coop_manip.agents.sensing import Measurements, SensorPipeline
+from coop_manip.config.scenario import builtin_scenarios, load_scenario
+from coop_manip.evaluation import analysis
+from coop_manip.record.log import read_log
+from coop_manip.runner.simulation import simulate
 
 
 def _run(tmp_path_factory, name: str, overrides=()):

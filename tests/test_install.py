@@ -55,7 +55,7 @@ def test_the_wheel_installs_and_runs_a_scenario(tmp_path: Path) -> None:
     )
 
     where = subprocess.run(
-        [python, "-c", "import coop_manip.scene as s; print(s.__file__); print(s.MODELS)"],
+        [python, "-c", "import coop_manip.world.scene as s; print(s.__file__); print(s.MODELS)"],
         cwd=tmp_path,
         env=clean,
         check=True,

@@ -1,4 +1,4 @@
-"""Tests of the MCAP log (coop_manip.log): format, Foxglove compatibility, robustness."""
+"""Tests of the MCAP log (coop_manip.record.log): format, Foxglove compatibility, robustness."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 import coop_manip
-from coop_manip import cdr
-from coop_manip import log as logmod
-from coop_manip.log import (
+from coop_manip.record import cdr
+from coop_manip.record import log as logmod
+from coop_manip.record.log import (
     STATE_TOPICS,
     TOPIC_OBJECT,
     TOPIC_REFERENCE,
@@ -187,7 +187,7 @@ def stack(samples: list[LogSample], name: str) -> np.ndarray:
 def decoded_messages(path: Path) -> list[tuple[str, object, dict]]:
     """(topic, mcap message, decoded message as dicts) of every message, decoded by the
     independent mcap-ros2-support decoder from the schemas in the file; the same as
-    `coop_manip.log.messages` gives."""
+    `coop_manip.record.log.messages` gives."""
     out = []
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
@@ -795,8 +795,8 @@ def test_a_corrupt_chunk_is_skipped_and_the_others_read(tmp_path: Path) -> None:
 def test_foxglove_channels_at_a_lower_rate(tmp_path) -> None:
     """log.foxglove_rate = 10 Hz with a 50 Hz log: /scene and /tf on every 5th tick, the
     state channels on every tick."""
-    from coop_manip.scenario import load_scenario
-    from coop_manip.simulation import simulate
+    from coop_manip.config.scenario import load_scenario
+    from coop_manip.runner.simulation import simulate
 
     path = tmp_path / "fox.mcap"
     scenario = load_scenario("cb-ants", ["sim.duration=2", "log.foxglove_rate=10"])
@@ -809,9 +809,9 @@ def test_foxglove_channels_at_a_lower_rate(tmp_path) -> None:
 def test_a_chunk_that_fails_its_crc_is_skipped_and_named(tmp_path) -> None:
     """One flipped bit in the first chunk: the other chunks are still read, the log is not
     taken for a cut one, and the failure is named with what it cost."""
-    from coop_manip.cli import main
-    from coop_manip.scenario import load_scenario
-    from coop_manip.simulation import simulate
+    from coop_manip.cli.main import main
+    from coop_manip.config.scenario import load_scenario
+    from coop_manip.runner.simulation import simulate
 
     path = tmp_path / "bit.mcap"
     simulate(load_scenario("cb-ants", ["sim.duration=4"]), out=path)

@@ -8,9 +8,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from coop_manip import shapes
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
+from coop_manip.config.scenario import load_scenario
+from coop_manip.geometry import shapes
+from coop_manip.world.scene import build_scene
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 

@@ -12,12 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from coop_manip import analysis, shapes
-from coop_manip.calibration import break_away, drive_object, spin_object
-from coop_manip.log import read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import STICK_SPEED, Stiction, build_scene, piano_for
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.evaluation import analysis
+from coop_manip.geometry import shapes
+from coop_manip.record.log import read_log
+from coop_manip.runner.simulation import simulate
+from coop_manip.world.calibration import break_away, drive_object, spin_object
+from coop_manip.world.scene import STICK_SPEED, Stiction, build_scene, piano_for
 
 
 @pytest.mark.parametrize("heading", [0.0, 90.0, 225.0])

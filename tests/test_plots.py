@@ -1,5 +1,5 @@
-"""Tests of the figures (coop_manip.plots): PNGs that decode and show data, cut and bad logs,
-the exponential fit, and the ``plot`` subcommand."""
+"""Tests of the figures (coop_manip.evaluation.plots): PNGs that decode and show data, cut and
+bad logs, the exponential fit, and the ``plot`` subcommand."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from coop_manip import plots
-from coop_manip.log import LogError, LogSample, LogWriter, SceneGeometry, read_log
-from coop_manip.plots import fit_exponential_rate, plot_log
-from coop_manip.scenario import load_scenario
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.evaluation import plots
+from coop_manip.evaluation.plots import fit_exponential_rate, plot_log
+from coop_manip.record.log import LogError, LogSample, LogWriter, SceneGeometry, read_log
+from coop_manip.runner.simulation import simulate
 
 COMMON = ["forces.png", "velocity.png", "top_view.png", "consensus.png"]
 

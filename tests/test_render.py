@@ -1,4 +1,5 @@
-"""Rendering of run logs (coop_manip.render) and the Foxglove layout (docs/foxglove-layout.json)."""
+"""Rendering of run logs (coop_manip.view.render) and the Foxglove layout
+(docs/foxglove-layout.json)."""
 
 from __future__ import annotations
 
@@ -18,11 +19,11 @@ import numpy as np
 import pytest
 import sessions
 
-from coop_manip import render
-from coop_manip.log import messages as log_messages
-from coop_manip.log import read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.record.log import messages as log_messages
+from coop_manip.record.log import read_log
+from coop_manip.runner.simulation import simulate
+from coop_manip.view import render
 
 ROOT = Path(__file__).resolve().parent.parent
 LAYOUT = ROOT / "docs" / "foxglove-layout.json"
@@ -358,7 +359,7 @@ def test_backend_is_chosen_in_a_fresh_process(cb_log, tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     code = (
         "import sys, mujoco\n"
-        "from coop_manip import render\n"
+        "from coop_manip.view import render\n"
         "image = render.render_frame(sys.argv[1], 0.5, width=64, height=48)\n"
         "print(render.os.environ['MUJOCO_GL'], image.shape, int(image.std() > 5))\n"
     )
@@ -545,7 +546,7 @@ def test_a_backend_mujoco_cannot_load_is_one_line_exit_1(cb_log, tmp_path):
     env = dict(os.environ, MUJOCO_GL="no-such-backend")
     code = (
         "import sys, argparse\n"
-        "from coop_manip import render\n"
+        "from coop_manip.view import render\n"
         "p = argparse.ArgumentParser(prog='coop-manip')\n"
         "render.add_parser(p.add_subparsers(dest='command'))\n"
         "args = p.parse_args(['render', sys.argv[1], '--out', sys.argv[2]])\n"

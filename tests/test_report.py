@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import pytest
 
-from coop_manip import analysis
-from coop_manip.log import read_log
-from coop_manip.scenario import builtin_scenarios, load_scenario
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import builtin_scenarios, load_scenario
+from coop_manip.evaluation import analysis
+from coop_manip.record.log import read_log
+from coop_manip.runner.simulation import simulate
 
 # swarm-piano is the envelope's N = 1000 piano cell (tests/test_envelope.py checks that it
 # is): 1000 robots for 42 s, too long for the suite.

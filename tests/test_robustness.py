@@ -39,10 +39,10 @@ from pathlib import Path
 
 import pytest
 
-from coop_manip.cli import EXIT_DIVERGED, EXIT_TERMINATED, main
-from coop_manip.log import log_summary, read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.simulation import Diverged, bound_warnings, simulate
+from coop_manip.cli.main import EXIT_DIVERGED, EXIT_TERMINATED, main
+from coop_manip.config.scenario import load_scenario
+from coop_manip.record.log import log_summary, read_log
+from coop_manip.runner.simulation import Diverged, bound_warnings, simulate
 
 # A light robot pushed by a huge gain with a 20 ms step: MuJoCo's acceleration blows up.
 UNSTABLE = [
@@ -103,8 +103,8 @@ def test_kill_9_loses_at_most_a_second(tmp_path: Path) -> None:
         tmp_path,
         f"""
         import os, signal
-        from coop_manip.scenario import load_scenario
-        from coop_manip.simulation import simulate
+        from coop_manip.config.scenario import load_scenario
+        from coop_manip.runner.simulation import simulate
 
         def progress(t, duration):
             if t >= 10.0:
@@ -179,7 +179,7 @@ def test_absurd_sizes_are_refused_up_front(tmp_path: Path, capsys) -> None:
 
 def test_a_deeply_nested_toml_is_a_one_line_error(tmp_path) -> None:
     """3000 nested tables exhaust tomllib's recursion: a ScenarioError, not a RecursionError."""
-    from coop_manip.scenario import ScenarioError, load_scenario
+    from coop_manip.config.scenario import ScenarioError, load_scenario
 
     path = tmp_path / "deep.toml"
     path.write_text("a = " + "[" * 3000 + "]" * 3000 + "\n")
@@ -189,7 +189,7 @@ def test_a_deeply_nested_toml_is_a_one_line_error(tmp_path) -> None:
 
 
 def test_object_vertices_are_bounded() -> None:
-    from coop_manip.scenario import MAX_VERTICES, ScenarioError, load_scenario
+    from coop_manip.config.scenario import MAX_VERTICES, ScenarioError, load_scenario
 
     ring = [[math.cos(k), math.sin(k)] for k in range(MAX_VERTICES + 1)]
     with pytest.raises(ScenarioError, match=f"at most {MAX_VERTICES} points"):
@@ -197,7 +197,7 @@ def test_object_vertices_are_bounded() -> None:
 
 
 def test_sweep_plot_of_a_results_file_that_is_not_utf8(tmp_path, capsys) -> None:
-    from coop_manip import sweep
+    from coop_manip.runner import sweep
 
     (tmp_path / "results.csv").write_bytes(b"run_id,speed\n\xff\xfe,1\n")
     assert sweep.main(["sweep-plot", str(tmp_path)]) == 2
@@ -220,7 +220,7 @@ def test_a_fifo_is_neither_read_by_inspect_nor_replaced_by_run(tmp_path, capsys)
 
 
 def test_a_run_of_more_than_1e9_steps_is_refused() -> None:
-    from coop_manip.scenario import ScenarioError
+    from coop_manip.config.scenario import ScenarioError
 
     with pytest.raises(ScenarioError, match="physics steps, more than 1e"):
         load_scenario("cb-ants", ["sim.timestep=1e-9"])
@@ -249,7 +249,7 @@ def test_inspect_heads_a_diverged_log_with_its_status_and_cause(tmp_path: Path, 
 def test_two_runs_with_the_same_out_lose_no_log(tmp_path: Path, capsys, monkeypatch) -> None:
     """The overwrite check runs at the start; a second run that finishes after the first
     one wrote the same --out must not replace it: exit 2, its log kept under a printed name."""
-    import coop_manip.simulation as simulation
+    import coop_manip.runner.simulation as simulation
 
     out = tmp_path / "same.mcap"
     original = simulation.simulate
@@ -315,7 +315,7 @@ def test_run_mentions_a_log_cut_earlier(tmp_path: Path, capsys) -> None:
 def test_the_disk_space_estimate_covers_a_1000_sided_outline(tmp_path: Path) -> None:
     """Its outline is written once in model.xml and on every /scene tick: the estimate the
     run checks the free space with must cover it (it undershot by a quarter)."""
-    from coop_manip.log import estimated_log_bytes
+    from coop_manip.record.log import estimated_log_bytes
 
     overrides = ["object.shape=polygon", "object.sides=1000", "sim.duration=4"]
     out = tmp_path / "poly.mcap"
@@ -354,7 +354,7 @@ def test_soak_a_run_stopped_every_way_keeps_its_log_to_the_second(
         tmp_path,
         f"""
         import os, signal, sys
-        from coop_manip import cli
+        from coop_manip.cli import main as cli
 
         sent = []
         show = cli.Progress.__call__

@@ -1,4 +1,4 @@
-"""Tests for the scenario configuration layer (coop_manip.scenario)."""
+"""Tests for the scenario configuration layer (coop_manip.config.scenario)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from coop_manip import scenario as sc_mod
-from coop_manip.scenario import (
+from coop_manip.config import scenario as sc_mod
+from coop_manip.config.scenario import (
     SCHEMA,
     Key,
     Scenario,
@@ -489,7 +489,8 @@ def test_with_overrides_size_follows_shape_unless_customised():
 def test_doc_matches_schema_markdown():
     expected = schema_markdown()
     assert DOC.read_text(encoding="utf-8") == expected, (
-        "docs/scenario-keys.md is stale: python -m coop_manip.scenario > docs/scenario-keys.md"
+        "docs/scenario-keys.md is stale: "
+        "python -m coop_manip.config.scenario > docs/scenario-keys.md"
     )
 
 
@@ -548,7 +549,7 @@ def test_static_friction_is_checked() -> None:
 def test_the_integrator_is_mujocos_and_checked() -> None:
     import mujoco
 
-    from coop_manip.scene import build_scene
+    from coop_manip.world.scene import build_scene
 
     assert load_scenario("cb-ants").sim.integrator == "implicitfast"
     for name, value in (("euler", "mjINT_EULER"), ("implicitfast", "mjINT_IMPLICITFAST")):

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from coop_manip import shapes
-from coop_manip.shapes import counter_clockwise, triangulate
+from coop_manip.geometry import shapes
+from coop_manip.geometry.shapes import counter_clockwise, triangulate
 
 
 @pytest.mark.parametrize(

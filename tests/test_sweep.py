@@ -1,5 +1,5 @@
-"""Sweeps (coop_manip.sweep, coop_manip.lockstep): expansion, validation, the local lockstep
-backend against `simulate`, Ray, resuming, failed runs, plots."""
+"""Sweeps (coop_manip.runner.sweep, coop_manip.runner.lockstep): expansion, validation, the
+local lockstep backend against `simulate`, Ray, resuming, failed runs, plots."""
 
 from __future__ import annotations
 
@@ -19,11 +19,11 @@ import pytest
 import sessions
 from sessions import same_metrics
 
-from coop_manip import sweep as sw
-from coop_manip.lockstep import run_lockstep, run_one
-from coop_manip.log import read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.record.log import read_log
+from coop_manip.runner import sweep as sw
+from coop_manip.runner.lockstep import run_lockstep, run_one
+from coop_manip.runner.simulation import simulate
 
 PREFIX = "coop-manip: error:"
 
@@ -216,7 +216,7 @@ def test_lockstep_mcap_reads_back_the_same(tmp_path: Path) -> None:
     for path, outcome, scenario in zip(paths, outcomes, scenarios, strict=True):
         log = read_log(path)
         assert log.complete and log.metadata["summary"]["status"] == "completed"
-        from coop_manip import analysis
+        from coop_manip.evaluation import analysis
 
         assert same_metrics(analysis.metrics(log), outcome.metrics)
         assert same_metrics(run_one(scenario).metrics, outcome.metrics)
@@ -362,7 +362,7 @@ def test_mcap_output_keeps_one_log_per_run(tmp_path: Path) -> None:
     out = sw.run_sweep(spec, out_dir=tmp_path / "out")
     for row in rows_of(out):
         log = read_log(out / "mcap" / f"{row['run_id']}.mcap")
-        from coop_manip import analysis
+        from coop_manip.evaluation import analysis
 
         assert {k: repr(v) for k, v in analysis.metrics(log).items()}.items() <= row.items()
 

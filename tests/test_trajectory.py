@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from coop_manip.log import read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.simulation import simulate
-from coop_manip.trajectory import make_trajectory, trapezoid, trapezoid_duration
+from coop_manip.agents.trajectory import make_trajectory, trapezoid, trapezoid_duration
+from coop_manip.config.scenario import load_scenario
+from coop_manip.record.log import read_log
+from coop_manip.runner.simulation import simulate
 
 
 def _path(kind: str, **kw):

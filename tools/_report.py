@@ -50,10 +50,10 @@ class JobResult:
 def run_job(job: Job) -> JobResult:
     """Run one job (in a worker process): simulate, read the metrics, apply `post`."""
     # Imported here so that the parent process stays light and the workers pay the import.
-    from coop_manip.log import read_log
-    from coop_manip.scenario import load_scenario
-    from coop_manip.scene import build_scene
-    from coop_manip.simulation import simulate
+    from coop_manip.config.scenario import load_scenario
+    from coop_manip.record.log import read_log
+    from coop_manip.runner.simulation import simulate
+    from coop_manip.world.scene import build_scene
 
     started = time.perf_counter()
     scenario = load_scenario(job.scenario, [*job.overrides, "log.foxglove=false"])

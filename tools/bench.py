@@ -31,10 +31,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from coop_manip.episode import Episode
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene, piano_for
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.runner.episode import Episode
+from coop_manip.runner.simulation import simulate
+from coop_manip.world.scene import build_scene, piano_for
 
 
 def recorded_controls(scenario, scene) -> np.ndarray:

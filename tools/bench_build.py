@@ -4,7 +4,7 @@
 
 Three ways to put N copies of models/robot/holonomic_robot.xml into models/cb_ants/scene.xml,
 each welded to a contact site on the slab, then get the scene's XML and a compiled MjModel:
-  text     what coop_manip.scene does: ElementTree copies of the robot's MJCF, compiled with
+  text     what coop_manip.world.scene does: ElementTree copies of the robot's MJCF, compiled with
            MjModel.from_xml_string (the whole build_scene, object shaping included);
   mjspec   MjSpec.attach of the robot spec once per robot, MjSpec.compile and MjSpec.to_xml;
   pymjcf   dm_control's PyMJCF: RootElement.attach of a fresh robot element per robot,
@@ -25,8 +25,8 @@ MODELS = Path(__file__).resolve().parent.parent / "models"
 
 
 def build_text(count: int) -> float:
-    from coop_manip.scenario import load_scenario
-    from coop_manip.scene import build_scene, piano_for
+    from coop_manip.config.scenario import load_scenario
+    from coop_manip.world.scene import build_scene, piano_for
 
     scenario = load_scenario("cb-ants", piano_for(count, 0.01))
     start = time.perf_counter()

@@ -4,11 +4,12 @@
     python tools/envelope.py --counts 2,8,20 --shapes rectangle --paths line,square
     python tools/envelope.py --set leader.tuning=fixed --set control.wrist_loop=false  # before
 
-Each cell (`coop_manip.envelope.cell_overrides`) runs the `cb-ants` scenario (and `p-ants`
-with --schemes) at the default 2 ms step and prints the figures of
-`coop_manip.envelope.envelope_figures` with the wall time, then the worst cell of each figure,
-then one summary table per scheme (N x shape rows, a column per path) whose cells say `met`
-or which targets (`coop_manip.envelope.TARGETS`) they missed and by how much.
+Each cell (`coop_manip.evaluation.envelope.cell_overrides`) runs the `cb-ants` scenario (and
+`p-ants` with --schemes) at the default 2 ms step and prints the figures of
+`coop_manip.evaluation.envelope.envelope_figures` with the wall time, then the worst cell of
+each figure, then one summary table per scheme (N x shape rows, a column per path) whose cells
+say `met` or which targets (`coop_manip.evaluation.envelope.TARGETS`) they missed and by how
+much.
 Cells run in --workers processes. Not a test: nothing is asserted (tests/test_envelope.py
 asserts the targets on the small cells).
 """
@@ -24,11 +25,17 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from coop_manip.envelope import PATHS, SHAPES, cell_overrides, envelope_figures, missed_targets
-from coop_manip.log import read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
-from coop_manip.simulation import Diverged, simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.evaluation.envelope import (
+    PATHS,
+    SHAPES,
+    cell_overrides,
+    envelope_figures,
+    missed_targets,
+)
+from coop_manip.record.log import read_log
+from coop_manip.runner.simulation import Diverged, simulate
+from coop_manip.world.scene import build_scene
 
 # key: (the table's header, the summary's label and unit, scale, format)
 COLUMNS = {

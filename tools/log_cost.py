@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_manip.log import LogSample, LogWriter, SceneGeometry, read_log
+from coop_manip.record.log import LogSample, LogWriter, SceneGeometry, read_log
 
 
 def samples(n: int, ticks: int, rate: float) -> list[LogSample]:

@@ -3,7 +3,7 @@
     python tools/make_figures.py [--out docs/images]
 
 Runs the stock scenarios into a temporary directory and plots each log with
-``coop_manip.plots.plot_log``; every figure is saved as ``<run>_<figure>.png`` (P-ANTS's
+``coop_manip.evaluation.plots.plot_log``; every figure is saved as ``<run>_<figure>.png`` (P-ANTS's
 ``p_ants_forces.png`` as ``p-ants_amplification.png``):
 
 - ``cb-ants``: the default CB-ANTS scenario with 8 robots (``robots.count=8``),
@@ -22,9 +22,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from coop_manip.plots import plot_log
-from coop_manip.scenario import load_scenario
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.evaluation.plots import plot_log
+from coop_manip.runner.simulation import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 

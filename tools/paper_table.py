@@ -22,12 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_manip import analysis, shapes
-from coop_manip.calibration import drive_object, spin_object
-from coop_manip.log import read_log
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
-from coop_manip.simulation import simulate
+from coop_manip.config.scenario import load_scenario
+from coop_manip.evaluation import analysis
+from coop_manip.geometry import shapes
+from coop_manip.record.log import read_log
+from coop_manip.runner.simulation import simulate
+from coop_manip.world.calibration import drive_object, spin_object
+from coop_manip.world.scene import build_scene
 
 
 def row(what: str, predicted: str, measured: str, error: float) -> str:

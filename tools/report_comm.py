@@ -45,9 +45,9 @@ def delay_limit() -> float:
     N-1 followers apply the same command tau later, so the characteristic equation is
     M_tot s^2 + C(s) (1 + (N-1) e^{-s tau}) = 0. A root reaches s = j w where
     |M_tot w^2 / C(j w) - 1| = N-1; the smallest such tau is returned."""
-    from coop_manip.scenario import load_scenario
-    from coop_manip.scene import build_scene, robot_mass
-    from coop_manip.team import resolved_gains, shared_constants
+    from coop_manip.agents.team import resolved_gains, shared_constants
+    from coop_manip.config.scenario import load_scenario
+    from coop_manip.world.scene import build_scene, robot_mass
 
     scenario = load_scenario("comm")
     count = scenario.robots.count

@@ -20,8 +20,8 @@ K_p = leader.gain, K_i = leader.integral_gain, k = leader.position_gain). A wris
 the command minus the robot's own m*a, so the force error decays with the slowest oscillatory
 root. A second series scales K_p and K_i with the team mass (equal to the stock gains at
 N = 4), which should make the rate independent of N. Then "at scale": today's defaults on
-the envelope's rectangle-on-a-line cells (`coop_manip.envelope.cell_overrides`: the object
-grows so that N robots fit, the robots shrink) for N = 2 to 1000. Prints two Markdown
+the envelope's rectangle-on-a-line cells (`coop_manip.evaluation.envelope.cell_overrides`: the
+object grows so that N robots fit, the robots shrink) for N = 2 to 1000. Prints two Markdown
 tables, writes docs/images/report_convergence.png. About 3 min on 2 cores (--quick: N = 2
 and 8, shorter).
 """
@@ -58,7 +58,7 @@ def team_mass(scenario, count: int) -> float:
 
 def stability_limit(scenario) -> float:
     """Largest N for which the stock speed loop is stable (Routh: a2 a1 > a3 a0), as a real."""
-    from coop_manip.controllers import FIXED_GAINS
+    from coop_manip.agents.controllers import FIXED_GAINS
 
     gain, integral, k = (FIXED_GAINS[n] for n in ("gain", "integral_gain", "position_gain"))
     heaviest = gain * (gain * k + integral) / (integral * k)
@@ -67,7 +67,7 @@ def stability_limit(scenario) -> float:
 
 def predicted_rates(scenario, count: int, gain: float, integral_gain: float) -> tuple[float, float]:
     """(-Re of the oscillatory pair, -real root) of the linearised speed loop, 1/s."""
-    from coop_manip.controllers import FIXED_GAINS
+    from coop_manip.agents.controllers import FIXED_GAINS
 
     k = FIXED_GAINS["position_gain"]
     roots = np.roots(
@@ -82,10 +82,10 @@ def predicted_rates(scenario, count: int, gain: float, integral_gain: float) -> 
 
 def main(argv=None) -> int:
     args = parse_args(__doc__.splitlines()[0], argv)
-    from coop_manip.scenario import load_scenario
+    from coop_manip.config.scenario import load_scenario
 
     base = load_scenario("cb-ants", list(FIRST_RELEASE))
-    from coop_manip.controllers import FIXED_GAINS
+    from coop_manip.agents.controllers import FIXED_GAINS
 
     counts = (2, 8) if args.quick else (*COUNTS, BEYOND)
     duration, scaled_duration = (30.0, 20.0) if args.quick else (DURATION, SCALED_DURATION)
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
             f"sim.duration={scaled_duration:g}",
         )
         jobs.append(Job(("scaled", n), "cb-ants", (*stock, *scaled)))
-    from coop_manip.envelope import cell_overrides, robot_radius
+    from coop_manip.evaluation.envelope import cell_overrides, robot_radius
 
     scale_counts = (2, 8) if args.quick else SCALE_COUNTS
     for n in scale_counts:

@@ -4,7 +4,7 @@
 
 Runs the scenario's closed loop up to `--at` seconds, then renders the scene with MuJoCo's
 offscreen renderer from a camera that looks at the object (PNG written by
-coop_manip.render.write_png).
+coop_manip.view.render.write_png).
 """
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ from pathlib import Path
 
 import mujoco
 
-from coop_manip.render import write_png
-from coop_manip.scenario import load_scenario
-from coop_manip.scene import build_scene
-from coop_manip.sensing import sense
-from coop_manip.simulation import actuate
-from coop_manip.team import Team
+from coop_manip.agents.sensing import sense
+from coop_manip.agents.team import Team
+from coop_manip.config.scenario import load_scenario
+from coop_manip.runner.simulation import actuate
+from coop_manip.view.render import write_png
+from coop_manip.world.scene import build_scene
 
 
 def main() -> None:

@@ -9,7 +9,7 @@ The sweep: one base scenario (cb-ants, N robots, `--duration` s, Foxglove channe
 every run has its own model parameters (the batch runs each simulation on its own model).
 
 It times, in this order:
-  sweep      `coop_manip.sweep` end to end (worker start-up, scene builds, lockstep, the
+  sweep      `coop_manip.runner.sweep` end to end (worker start-up, scene builds, lockstep, the
              per-run JSON files and results.csv), `--workers` processes;
   simulate   the same runs one after another in this process with
              `simulate(scenario, analyse=False)`: the bare closed loop, without a log, so
@@ -42,10 +42,10 @@ from pathlib import Path
 import mujoco
 import mujoco.batch
 
-from coop_manip import sweep as sw
-from coop_manip.lockstep import run_lockstep
-from coop_manip.scene import build_scene
-from coop_manip.simulation import simulate
+from coop_manip.runner import sweep as sw
+from coop_manip.runner.lockstep import run_lockstep
+from coop_manip.runner.simulation import simulate
+from coop_manip.world.scene import build_scene
 
 
 def spec_for(runs: int, duration: float, robots: int) -> sw.SweepSpec:

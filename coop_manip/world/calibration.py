@@ -18,8 +18,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from coop_manip.scenario import Scenario
-from coop_manip.scene import STICK_SPEED, Scene, Stiction, build_scene
+from coop_manip.config.scenario import Scenario
+from coop_manip.world.scene import STICK_SPEED, Scene, Stiction, build_scene
 
 SERVO_GAINS = (400.0, 4000.0)  # proportional N s/m, integral N/m: stiff enough for 50 kg
 

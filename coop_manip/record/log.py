@@ -2,7 +2,7 @@
 
 Write one log per run::
 
-    from coop_manip.log import LogSample, LogWriter, SceneGeometry
+    from coop_manip.record.log import LogSample, LogWriter, SceneGeometry
 
     with LogWriter("run.mcap", scenario={"controller.kind": "cb-ants"}, model_xml=xml,
                    geometry=geometry) as log:
@@ -12,7 +12,7 @@ Write one log per run::
 
 Read it back as numpy arrays (the file may be cut: ``log.complete`` tells)::
 
-    from coop_manip.log import read_log
+    from coop_manip.record.log import read_log
 
     log = read_log("run.mcap")
     log.robots["force_measured"][:, 0, 0]   # leader's measured force, x component, N
@@ -42,11 +42,11 @@ from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from . import __version__
-from .cdr import CDR_LE_HEADER, Layout, Slot, read_strings, schema_text
-from .mcap_writer import MAGIC as _MAGIC
-from .mcap_writer import ChunkWriter
-from .shapes import counter_clockwise, triangulate
+from coop_manip import __version__
+from coop_manip.geometry.shapes import counter_clockwise, triangulate
+from coop_manip.record.cdr import CDR_LE_HEADER, Layout, Slot, read_strings, schema_text
+from coop_manip.record.mcap_writer import MAGIC as _MAGIC
+from coop_manip.record.mcap_writer import ChunkWriter
 
 __all__ = [
     "FORMAT_VERSION",
@@ -170,9 +170,9 @@ class LogSample:
 
 
 # --------------------------------------------------------------------------------------------
-# Channels: CDR messages with ROS 2 schemas (coop_manip.cdr), laid out once per run
+# Channels: CDR messages with ROS 2 schemas (coop_manip.record.cdr), laid out once per run
 
-# topic -> message type (its ros2msg schema is coop_manip.cdr.schema_text of it)
+# topic -> message type (its ros2msg schema is coop_manip.record.cdr.schema_text of it)
 _CHANNELS: dict[str, str] = {
     TOPIC_OBJECT: "coop_manip/ObjectState",
     TOPIC_ROBOTS: "coop_manip/RobotsState",
@@ -437,7 +437,7 @@ class LogWriter:
     the block, also on an exception or KeyboardInterrupt. Each ``write`` adds one message to
     every channel; ``/scene`` draws force arrows ``force_arrow_scale`` m long per N.
 
-    The ticks are kept in arrays and encoded a block at a time (`coop_manip.cdr`): a block
+    The ticks are kept in arrays and encoded a block at a time (`coop_manip.record.cdr`): a block
     ends, and becomes one chunk of the file, when it reaches ``chunk_size`` bytes, when the
     roles change, and every ``flush_interval`` seconds of log time, when the file is also
     handed to the OS. With ``background`` the chunks are compressed and written on a thread

@@ -2,7 +2,7 @@
 
 Usage::
 
-    from coop_manip.scenario import ScenarioError, load_scenario
+    from coop_manip.config.scenario import ScenarioError, load_scenario
 
     sc = load_scenario("p-ants", ["robots.count=8", "object.shape=disc"], seed=3)
     sc.robots.count        # 8
@@ -18,7 +18,7 @@ ending in ``.toml`` or an existing file). A file may start from a built-in with 
 
 ``SCHEMA`` is the single source of truth for keys, types, defaults, units and constraints;
 ``docs/scenario-keys.md`` is ``schema_markdown()`` (regenerate it with
-``python -m coop_manip.scenario > docs/scenario-keys.md``; a test checks it has not drifted).
+``python -m coop_manip.config.scenario > docs/scenario-keys.md``; a test checks it has not drifted).
 """
 
 from __future__ import annotations
@@ -1153,7 +1153,7 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
             f"object.vertices: at most {MAX_VERTICES} points, got {len(values['object.vertices'])}"
         )
     if values["object.shape"] == "vertices":
-        from coop_manip.shapes import check_outline  # numpy: imported only when needed
+        from coop_manip.geometry.shapes import check_outline  # numpy: imported only when needed
 
         try:
             check_outline(values["object.vertices"])
@@ -1335,8 +1335,8 @@ def schema_markdown() -> str:
     lines = [
         "# Scenario keys",
         "",
-        "<!-- Generated from coop_manip.scenario.SCHEMA by"
-        " `python -m coop_manip.scenario > docs/scenario-keys.md`; do not edit by hand. -->",
+        "<!-- Generated from coop_manip.config.scenario.SCHEMA by"
+        " `python -m coop_manip.config.scenario > docs/scenario-keys.md`; do not edit by hand. -->",
         "",
         "A scenario is a built-in name or a TOML file (nested tables such as `[robots]` or dotted",
         "keys such as `robots.count = 8`). A file may start from a built-in with a top-level",

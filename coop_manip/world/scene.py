@@ -1,6 +1,6 @@
 """Scene builder: scenario -> compiled MuJoCo model with named indices.
 
-    scene = build_scene(scenario)          # Scenario from coop_manip.scenario
+    scene = build_scene(scenario)          # Scenario from coop_manip.config.scenario
     data = mujoco.MjData(scene.model)
     scene.reset(data)                      # the initial state (keyframe "start")
 
@@ -21,11 +21,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from coop_manip import shapes
-from coop_manip.scenario import Scenario
+from coop_manip.config.scenario import Scenario
+from coop_manip.geometry import shapes
 
 # models/ ships in the wheel as coop_manip/models; a checkout keeps it beside the package.
-_PACKAGE = Path(__file__).resolve().parent
+_PACKAGE = Path(__file__).resolve().parent.parent  # coop_manip/
 MODELS = _PACKAGE / "models" if (_PACKAGE / "models").is_dir() else _PACKAGE.parent / "models"
 SCENE_FILES = {
     "floor": MODELS / "cb_ants" / "scene.xml",

@@ -1,6 +1,6 @@
 """Figures of a run log (PNG): measured forces and velocities beside the paper's predictions.
 
-    from coop_manip.plots import plot_log
+    from coop_manip.evaluation.plots import plot_log
 
     paths = plot_log("runs/cb-ants.mcap", "runs/cb-ants_figures")   # [Path, ...] written
 
@@ -40,7 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from coop_manip.analysis import (
+from coop_manip.console import error as _fail
+from coop_manip.evaluation.analysis import (
     FIT_FLOOR,
     STEADY_FRACTION,
     consensus_errors,
@@ -48,9 +49,8 @@ from coop_manip.analysis import (
     fit_exponential_rate,
     predictions,
 )
-from coop_manip.console import error as _fail
-from coop_manip.log import Log, LogError, read_log
-from coop_manip.shapes import shape_outline
+from coop_manip.geometry.shapes import shape_outline
+from coop_manip.record.log import Log, LogError, read_log
 
 __all__ = ["FIGURES", "add_parser", "fit_exponential_rate", "plot_log", "run"]
 

@@ -22,7 +22,7 @@ import warnings
 
 import numpy as np
 
-from coop_manip.log import Log
+from coop_manip.record.log import Log
 
 STEADY_FRACTION = 0.5  # the steady-state window is the last half of the run
 
@@ -237,7 +237,7 @@ STEADY_LEG_KEYS = {
 def _steady_leg_figures(log: Log) -> dict[str, float]:
     """The envelope's figures (after settling, on steady legs; `envelope.envelope_figures`),
     where they are finite: a run too short to settle, or with no steady leg, has none."""
-    from coop_manip.envelope import envelope_figures  # it builds on `predictions`
+    from coop_manip.evaluation.envelope import envelope_figures  # it builds on `predictions`
 
     figures = envelope_figures(log)
     return {
@@ -396,7 +396,7 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
     - noisy or late readings: the shares and the speed within SHARE_TOLERANCE;
     - the radio baseline and the eq. 9 oracle: none of their own (passed None);
     - otherwise a robot-led CB-ANTS or P-ANTS run: the envelope's targets
-      (coop_manip.envelope.TARGETS) on its steady legs."""
+      (coop_manip.evaluation.envelope.TARGETS) on its steady legs."""
     scenario = log.scenario
     if "obstacle_collisions" in figures:
         hits = int(figures["obstacle_collisions"])
@@ -437,7 +437,7 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
             f"{text}, the speed within {100 * SHARE_TOLERANCE:g} %: {100 * speed:+.2f} %",
             passed and abs(speed) <= SHARE_TOLERANCE,
         )
-    from coop_manip.envelope import missed_targets  # it builds on `predictions`
+    from coop_manip.evaluation.envelope import missed_targets  # it builds on `predictions`
 
     steady = {name: figures[key] for name, key in STEADY_LEG_KEYS.items() if key in figures}
     if not steady:

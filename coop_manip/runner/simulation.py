@@ -2,7 +2,7 @@
 
     scenario = load_scenario("cb-ants", ["robots.count=8"])
     result = simulate(scenario, out="runs/cb-ants.mcap")
-    result.metrics["follower_force_error"]       # see coop_manip.analysis
+    result.metrics["follower_force_error"]       # see coop_manip.evaluation.analysis
 
 Each physics step the loop (`episode.Episode`: the same steps as every other front end)
 reads every robot's own sensors (`sensing`), computes the leader's command from its
@@ -24,8 +24,16 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from coop_manip import analysis
-from coop_manip.episode import (  # noqa: F401 - re-exported: the loop's public names
+from coop_manip.agents.sensing import (
+    SensorReader,
+    StateReader,
+    world_force,
+)
+from coop_manip.agents.team import Team
+from coop_manip.config.scenario import Scenario
+from coop_manip.evaluation import analysis
+from coop_manip.record.log import Log, LogWriter, MemoryLog, SceneGeometry, read_log
+from coop_manip.runner.episode import (  # noqa: F401 - re-exported: the loop's public names
     EXPLODED_FORCE_FACTOR,
     Diverged,
     Episode,
@@ -35,15 +43,7 @@ from coop_manip.episode import (  # noqa: F401 - re-exported: the loop's public 
     actuate,
     bound_warnings,
 )
-from coop_manip.log import Log, LogWriter, MemoryLog, SceneGeometry, read_log
-from coop_manip.scenario import Scenario
-from coop_manip.scene import Scene
-from coop_manip.sensing import (
-    SensorReader,
-    StateReader,
-    world_force,
-)
-from coop_manip.team import Team
+from coop_manip.world.scene import Scene
 
 
 @dataclass

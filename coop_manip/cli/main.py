@@ -14,8 +14,8 @@ Usage::
 ``run`` simulates a scenario (default ``cb-ants``) and logs it to MCAP (default
 ``runs/<scenario>-<seed>.mcap``), then prints the measured figures beside the paper's
 predictions. ``scenarios`` lists the built-in scenarios. ``inspect`` describes a log.
-``plot`` writes the paper's figures of a log as PNGs (``coop_manip.plots``); ``render``
-makes a video of a log or a scenario with MuJoCo's renderer (``coop_manip.render``).
+``plot`` writes the paper's figures of a log as PNGs (``coop_manip.evaluation.plots``); ``render``
+makes a video of a log or a scenario with MuJoCo's renderer (``coop_manip.view.render``).
 
 Exit statuses: 0 ok, 1 the run (or an unexpected step) failed, 2 bad input (scenario,
 ``--set``, output path, unreadable log, usage), 3 the simulation diverged, 130 interrupted,
@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import IO, Any, NoReturn
 
 from coop_manip import __version__
+from coop_manip.config.scenario import ScenarioError
 from coop_manip.console import (
     DEBUG_ENV,
     EXIT_BAD_INPUT,
@@ -60,7 +61,6 @@ from coop_manip.console import clock as _clock
 from coop_manip.console import describe as _describe
 from coop_manip.console import error as _error
 from coop_manip.console import one_line as _one_line
-from coop_manip.scenario import ScenarioError
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -158,7 +158,7 @@ class Progress:
 
 
 def _is_file_source(source: str) -> bool:
-    # the rule of coop_manip.scenario: a path ends in .toml or names an existing file
+    # the rule of coop_manip.config.scenario: a path ends in .toml or names an existing file
     return source.lower().endswith(".toml") or os.path.isfile(source)
 
 
@@ -207,8 +207,8 @@ def _check_disk_space(scenario: Any, directory: Path) -> None:
 
     import numpy as np
 
-    from coop_manip.log import estimated_log_bytes
-    from coop_manip.shapes import shape_outline
+    from coop_manip.geometry.shapes import shape_outline
+    from coop_manip.record.log import estimated_log_bytes
 
     obj = scenario.object
     vertices = len(
@@ -267,7 +267,7 @@ def _keep(partial: Path, out: Path, *, force: bool = True) -> Path | None:
 
 def _end_time(path: Path, fallback: float) -> float:
     """The last logged time of a (possibly cut) log, from its summary or chunk records."""
-    from coop_manip.log import log_summary
+    from coop_manip.record.log import log_summary
 
     try:
         end = log_summary(path)["end_time"]
@@ -277,7 +277,7 @@ def _end_time(path: Path, fallback: float) -> float:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from coop_manip.scenario import load_scenario
+    from coop_manip.config.scenario import load_scenario
 
     try:
         scenario = load_scenario(args.scenario, args.set, seed=args.seed)
@@ -288,7 +288,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_output(out, args.force)
     _check_disk_space(scenario, out.parent)
 
-    from coop_manip.scene import build_scene  # MuJoCo is imported only here
+    from coop_manip.world.scene import build_scene  # MuJoCo is imported only here
 
     try:
         scene = build_scene(scenario)
@@ -296,7 +296,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise BadInput(f"scenario cannot be built: {_one_line(exc)}") from None
     _make_directory(out.parent)
 
-    from coop_manip.simulation import Diverged, Interrupted, StopRequest, bound_warnings, simulate
+    from coop_manip.runner.simulation import (
+        Diverged,
+        Interrupted,
+        StopRequest,
+        bound_warnings,
+        simulate,
+    )
 
     for warning in (*scene.notes, *bound_warnings(scenario)):
         print(f"{PROG}: warning: {warning}", file=sys.stderr)
@@ -359,7 +365,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.quiet:
             print(out)
             return EXIT_OK
-        from coop_manip.analysis import format_report
+        from coop_manip.evaluation.analysis import format_report
 
         wall = result.wall_time
         factor = f"{result.sim_time / wall:.1f}x" if wall > 0 else "infinite"
@@ -379,7 +385,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from coop_manip.scenario import builtin_scenarios
+    from coop_manip.config.scenario import builtin_scenarios
 
     table = builtin_scenarios()
     width = max((len(name) for name in table), default=0)
@@ -402,7 +408,7 @@ def _finite(value: Any) -> float | None:
 
 def _figures(log: Any) -> tuple[dict[str, float], str]:
     """``analysis.metrics`` of a log, or ({}, why not) when the log does not allow them."""
-    from coop_manip import analysis
+    from coop_manip.evaluation import analysis
 
     if not log.scenario:
         return {}, "no scenario metadata: not a coop_manip run log"
@@ -423,7 +429,7 @@ def _changed_from_built_in(scenario: dict[str, str]) -> dict[str, Any] | None:
     """Where a run's description is a built-in's (a `run NAME --set ...`), that built-in's
     name and the keys the run changed, key -> [the built-in's value, the run's]; None for a
     run of a scenario file of its own (or of a built-in since changed beyond recognition)."""
-    from coop_manip.scenario import builtin_scenarios, load_scenario
+    from coop_manip.config.scenario import builtin_scenarios, load_scenario
 
     description = scenario.get("description")
     names = [name for name, text in builtin_scenarios().items() if text == description]
@@ -443,7 +449,7 @@ def _changed_from_built_in(scenario: dict[str, str]) -> dict[str, Any] | None:
 
 def _inspect_data(path: str) -> dict[str, Any]:
     """Everything `inspect` shows; raises BadInput for a file that is not a readable log."""
-    from coop_manip.log import LogError, log_summary, read_log, schemas
+    from coop_manip.record.log import LogError, log_summary, read_log, schemas
 
     if Path(path).exists() and not Path(path).is_file():  # a FIFO would block the read
         raise BadInput(f"cannot read {path}: not a regular file (a FIFO, a socket or a device)")
@@ -477,7 +483,7 @@ def _inspect_data(path: str) -> dict[str, Any]:
     figures, note = _figures(log)
     notes, verdict = {}, None
     if figures:
-        from coop_manip import analysis
+        from coop_manip.evaluation import analysis
 
         notes, verdict = analysis.not_applicable(log), analysis.criterion(log, figures)
     run = log.metadata.get("summary", {})
@@ -532,7 +538,7 @@ def _incomplete_note(data: dict[str, Any]) -> str:
 
 
 def _print_inspect(data: dict[str, Any]) -> None:
-    from coop_manip.analysis import format_report
+    from coop_manip.evaluation.analysis import format_report
 
     print(data["path"])
     ended = _run_ending(data)
@@ -708,7 +714,9 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("--json", action="store_true", help="one JSON object on stdout")
     inspect.set_defaults(func=_cmd_inspect)
 
-    from coop_manip import plots, render, sweep  # matplotlib / GL / ray load only when used
+    from coop_manip.evaluation import plots
+    from coop_manip.runner import sweep  # matplotlib / GL / ray load only when used
+    from coop_manip.view import render
 
     plots.add_parser(sub)
     render.add_parser(sub)

@@ -21,7 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
-from coop_manip.trajectory import Trajectory
+from coop_manip.agents.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

@@ -27,9 +27,9 @@ import math
 
 import numpy as np
 
-from coop_manip.analysis import predictions
-from coop_manip.log import Log
-from coop_manip.scenario import SCHEMA
+from coop_manip.config.scenario import SCHEMA
+from coop_manip.evaluation.analysis import predictions
+from coop_manip.record.log import Log
 
 PATHS = ("line", "circle", "square")
 SHAPES = ("rectangle", "disc", "piano", "l-shape")
@@ -91,7 +91,7 @@ def p_ants_gain(count: int, mu_v: float | None = None) -> float:
 
 def cell_overrides(count: int, shape: str, path: str, *, scheme: str = "cb-ants") -> list[str]:
     """Scenario overrides (for `load_scenario(scheme, ...)`) of one envelope cell."""
-    from coop_manip import shapes  # numpy geometry, only when a cell is built
+    from coop_manip.geometry import shapes  # numpy geometry, only when a cell is built
 
     if shape not in SHAPES:
         raise ValueError(f"shape must be one of {', '.join(SHAPES)}, got {shape!r}")
@@ -154,8 +154,8 @@ def _placement(overrides: list[str], scheme: str) -> str:
     3 on any shape: equal shares then turn nothing; uniform spacing put the L's 6 % of its
     radius off), else `uniform` (2 robots; 4, whose spacing would have to vary more than
     twofold; 8 on the L, whose bases it would crowd)."""
-    from coop_manip.scenario import load_scenario
-    from coop_manip.scene import placement_fits
+    from coop_manip.config.scenario import load_scenario
+    from coop_manip.world.scene import placement_fits
 
     balanced = load_scenario(scheme, [*overrides, "robots.placement=balanced"])
     return "balanced" if placement_fits(balanced) else "uniform"

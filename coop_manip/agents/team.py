@@ -30,8 +30,8 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from coop_manip.comm import CommChannel
-from coop_manip.controllers import (
+from coop_manip.agents.comm import CommChannel
+from coop_manip.agents.controllers import (
     FEW_ROWS,
     HumanLeader,
     Leader,
@@ -47,10 +47,10 @@ from coop_manip.controllers import (
     wrist_loop,
     wrist_loop_gain,
 )
-from coop_manip.scenario import Scenario
-from coop_manip.scene import Scene
-from coop_manip.sensing import Measurements, world_force
-from coop_manip.trajectory import make_trajectory
+from coop_manip.agents.sensing import Measurements, world_force
+from coop_manip.agents.trajectory import make_trajectory
+from coop_manip.config.scenario import Scenario
+from coop_manip.world.scene import Scene
 
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law

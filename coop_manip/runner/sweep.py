@@ -5,7 +5,7 @@
 
 In Python::
 
-    from coop_manip.sweep import expand, load_spec, run_sweep
+    from coop_manip.runner.sweep import expand, load_spec, run_sweep
 
     runs = expand("examples/sweep-small.toml")    # list[RunSpec]: run_id, overrides, seed
     results = run_sweep("examples/sweep-small.toml", workers=2, out_dir="runs/sweeps/small")
@@ -35,7 +35,7 @@ command again skips the runs that have one, so an interrupted sweep resumes. DIR
 (and results.parquet when pyarrow is installed) is rebuilt from those files at the end.
 
 Backends: `local` runs the sweep on this machine in `--workers` processes; inside a process,
-runs whose models share a structure are stepped together in lockstep (`coop_manip.lockstep`,
+runs whose models share a structure are stepped together in lockstep (`coop_manip.runner.lockstep`,
 one `mujoco.batch.Batch`), with results identical to `simulate` run alone. `ray` sends each run
 to a Ray cluster as a task (`--address`, else a local cluster of `--workers` CPUs).
 """
@@ -58,6 +58,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from coop_manip.config.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
 from coop_manip.console import (
     EXIT_INTERRUPTED,
     EXIT_OK,
@@ -70,7 +71,6 @@ from coop_manip.console import (
     signals_held,
 )
 from coop_manip.console import error as _error
-from coop_manip.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
 
 __all__ = [
     "BACKENDS",
@@ -617,7 +617,7 @@ _Task = list[tuple[RunSpec, str | None]]
 
 def _run_task(task: _Task) -> list[dict[str, Any]]:
     """Run a task's runs (lockstep where their models share a structure); their rows."""
-    from coop_manip.lockstep import Outcome, run_lockstep
+    from coop_manip.runner.lockstep import Outcome, run_lockstep
 
     scenarios = [run.scenario for run, _ in task]
     try:
@@ -662,7 +662,7 @@ def _process_pool(workers: int):
     import threading
     from concurrent.futures import ProcessPoolExecutor
 
-    import coop_manip.lockstep  # noqa: F401 - loaded once, before the workers fork
+    import coop_manip.runner.lockstep  # noqa: F401 - loaded once, before the workers fork
 
     methods = multiprocessing.get_all_start_methods()
     if "fork" in methods and threading.active_count() == 1:
@@ -671,7 +671,7 @@ def _process_pool(workers: int):
         method = "forkserver" if "forkserver" in methods else "spawn"
     context = multiprocessing.get_context(method)
     if method == "forkserver":
-        context.set_forkserver_preload(["coop_manip.lockstep"])
+        context.set_forkserver_preload(["coop_manip.runner.lockstep"])
     return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_signals)
 
 
@@ -750,14 +750,14 @@ def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -
 
 
 def _failed(status: str):
-    from coop_manip.lockstep import Outcome
+    from coop_manip.runner.lockstep import Outcome
 
     return Outcome(status=status)
 
 
 def _ray_run(run: RunSpec, mcap: str | None) -> dict[str, Any]:
     """One run on a Ray worker: build and `simulate` (the reference loop), its row."""
-    from coop_manip.lockstep import run_one
+    from coop_manip.runner.lockstep import run_one
 
     return _row(run, run_one(run.scenario, mcap=mcap))
 
@@ -1148,7 +1148,7 @@ def run_plot(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m coop_manip.sweep {sweep,sweep-plot} ...` until the main CLI has them."""
+    """`python -m coop_manip.runner.sweep {sweep,sweep-plot} ...` until the main CLI has them."""
     parser = argparse.ArgumentParser(prog=f"{PROG}", allow_abbrev=False)
     add_parser(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))
     args = parser.parse_args(None if argv is None else list(argv))

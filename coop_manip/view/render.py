@@ -1,6 +1,6 @@
 """Videos of runs: replay a log's states on its own MuJoCo model and render them offscreen.
 
-    from coop_manip.render import render_log, render_scenario
+    from coop_manip.view.render import render_log, render_scenario
 
     render_log("runs/cb-ants-0.mcap", "runs/cb-ants-0.mp4")        # H.264 MP4
     render_log("runs/cb-ants-0.mcap", "frames")                    # frames/frame_00000.png ...
@@ -50,6 +50,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from coop_manip.config.scenario import ScenarioError
 from coop_manip.console import (
     DEBUG_ENV,
     EXIT_BAD_INPUT,
@@ -67,8 +68,7 @@ from coop_manip.console import (
 from coop_manip.console import describe as _describe
 from coop_manip.console import error as _error
 from coop_manip.console import one_line as _one_line
-from coop_manip.log import DEFAULT_FORCE_ARROW_SCALE, Log, LogError, read_log
-from coop_manip.scenario import ScenarioError
+from coop_manip.record.log import DEFAULT_FORCE_ARROW_SCALE, Log, LogError, read_log
 
 __all__ = [
     "BACKENDS",
@@ -819,15 +819,15 @@ def render_scenario(
 ) -> Path:
     """Simulate a scenario (a built-in name or a TOML file, with ``--set`` style `overrides`)
     into a temporary log, then ``render_log`` it to `out`."""
-    from coop_manip.scenario import load_scenario
+    from coop_manip.config.scenario import load_scenario
 
     scenario = load_scenario(scenario_name_or_path, list(overrides), seed=seed)
     _check_options(width, height, fps, camera)
     _plan_output(Path(out), width, height, warn=False)  # fail before simulating, not after
     choose_gl_backend()
     _import_mujoco()
-    from coop_manip.scene import build_scene
-    from coop_manip.simulation import simulate
+    from coop_manip.runner.simulation import simulate
+    from coop_manip.world.scene import build_scene
 
     try:
         scene = build_scene(scenario)
@@ -1037,7 +1037,7 @@ def _run(args: argparse.Namespace, progress: _Progress) -> Path:
         out = Path(args.out) if args.out else _default_out(args, None)
         _check_overwrite(out, args.force)
         return render_log(args.source, out, progress=progress, **options)
-    from coop_manip.scenario import load_scenario
+    from coop_manip.config.scenario import load_scenario
 
     scenario = load_scenario(args.source, args.set, seed=args.seed)  # validates early
     out = Path(args.out) if args.out else _default_out(args, scenario.seed)
@@ -1047,7 +1047,7 @@ def _run(args: argparse.Namespace, progress: _Progress) -> Path:
     )
 
 
-if __name__ == "__main__":  # python -m coop_manip.render ... (same as coop-manip render ...)
+if __name__ == "__main__":  # python -m coop_manip.view.render ... (same as coop-manip render ...)
     _parser = argparse.ArgumentParser(prog=f"{PROG}")
     add_parser(_parser.add_subparsers(dest="command", required=True))
     _args = _parser.parse_args(["render", *sys.argv[1:]])

@@ -38,9 +38,9 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from coop_manip.episode import Diverged, Episode
-from coop_manip.scenario import Scenario, load_scenario
-from coop_manip.sensing import Measurements, world_force
+from coop_manip.agents.sensing import Measurements, world_force
+from coop_manip.config.scenario import Scenario, load_scenario
+from coop_manip.runner.episode import Diverged, Episode
 
 AGENT_PERIOD = 0.02  # s, the agent's default step: 50 Hz, a typical learned-policy rate
 _OBSERVATIONS = {  # name: width
@@ -104,7 +104,7 @@ class LeaderEnv(dm_env.Environment):
         episode = self.episode
         episode.reset()
         if self.log_path is not None:
-            from coop_manip.simulation import RunLog
+            from coop_manip.runner.simulation import RunLog
 
             self._log = RunLog(self.log_path, episode)
         self._measured = episode.sense()

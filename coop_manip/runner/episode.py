@@ -7,13 +7,13 @@
         episode.advance(command)                # motors, then one MuJoCo step
 
 Every front end runs its steps through an Episode: `simulation.simulate` (which adds the log,
-the progress and the stop requests) and `coop_manip.env` (a dm_env environment whose agent
+the progress and the stop requests) and `coop_manip.runner.env` (a dm_env environment whose agent
 replaces the leader's command). `EpisodeBatch` steps S of them together on `mujoco.batch`
 (`simulation.simulate_batch`, the sweep's engine): each simulation is an Episode on its rows of
 the batch, taking the same steps on the same values, so S = 1 and S = k give the same runs bit
 for bit (mujoco.batch is bit-identical to mj_step). The team's laws live in
-`coop_manip.team.Team`; the sensor pipeline (noise, bias, latency, stuck sensors) in
-`coop_manip.sensing`.
+`coop_manip.agents.team.Team`; the sensor pipeline (noise, bias, latency, stuck sensors) in
+`coop_manip.agents.sensing`.
 """
 
 from __future__ import annotations
@@ -25,10 +25,16 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from coop_manip.scenario import Scenario
-from coop_manip.scene import Scene, Stiction, build_scene, obstacle_geoms
-from coop_manip.sensing import Measurements, SensorPipeline, SensorReader, StateReader, com_velocity
-from coop_manip.team import Team, control_steps
+from coop_manip.agents.sensing import (
+    Measurements,
+    SensorPipeline,
+    SensorReader,
+    StateReader,
+    com_velocity,
+)
+from coop_manip.agents.team import Team, control_steps
+from coop_manip.config.scenario import Scenario
+from coop_manip.world.scene import Scene, Stiction, build_scene, obstacle_geoms
 
 # A weld force this many times the largest force the physics should carry (motors plus the
 # object's weight) means the simulation has blown up.

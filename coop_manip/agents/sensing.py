@@ -21,7 +21,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from coop_manip.scene import Scene
+from coop_manip.world.scene import Scene
 
 
 @dataclass(slots=True)

@@ -1,0 +1,1 @@
+"""The command line: `coop-manip run | scenarios | inspect | plot | render | sweep`."""

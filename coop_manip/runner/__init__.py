@@ -1,0 +1,2 @@
+"""Running: the one stepping loop (Episode, EpisodeBatch), simulate and simulate_batch, the
+dm_env environment, the sweep."""

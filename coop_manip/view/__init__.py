@@ -1,0 +1,1 @@
+"""Rendering: a log replayed on its model to video or frames."""
