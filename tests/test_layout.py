@@ -1,0 +1,69 @@
+"""The layout: each stage of the data flow is a subpackage, and every import points down the
+stages (README, How it works): a module imports only its own stage and the ones below it."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).parent.parent / "coop_manip"
+# From the bottom up; the entry points (__init__, __main__, _start) sit above them all.
+STAGES = (
+    "console",
+    "geometry",
+    "config",
+    "world",
+    "agents",
+    "record",
+    "evaluation",
+    "runner",
+    "view",
+    "cli",
+)
+ENTRY = ("__init__", "__main__", "_start")
+
+
+def stage_of(module: str) -> str:
+    """`coop_manip.runner.episode` -> `runner`; `coop_manip` itself -> its __init__."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def imports(path: Path) -> set[str]:
+    """The coop_manip modules `path` imports (at its top or inside functions)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            if node.module == "coop_manip":
+                found |= {f"coop_manip.{alias.name}" for alias in node.names}
+            elif node.module.startswith("coop_manip."):
+                found.add(node.module)
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.startswith("coop_manip.")}
+        assert not (isinstance(node, ast.ImportFrom) and node.level), f"relative import in {path}"
+    return found
+
+
+def test_every_module_belongs_to_a_stage() -> None:
+    for path in PACKAGE.rglob("*.py"):
+        relative = path.relative_to(PACKAGE)
+        if relative.parts[0] in ("models", "scenarios"):
+            continue
+        stage = relative.parts[0].removesuffix(".py")
+        assert stage in STAGES or stage in ENTRY, relative
+
+
+def test_every_import_points_down_the_stages() -> None:
+    upward = []
+    for path in PACKAGE.rglob("*.py"):
+        relative = path.relative_to(PACKAGE)
+        stage = relative.parts[0].removesuffix(".py")
+        if stage in ENTRY or stage not in STAGES:
+            continue
+        for module in imports(path):
+            target = stage_of(module)
+            if target == "__version__" or module == "coop_manip.__version__":
+                continue  # the package's version, set in its __init__
+            if target not in STAGES or STAGES.index(target) > STAGES.index(stage):
+                upward.append(f"{relative} imports {module}")
+    assert not upward, upward
