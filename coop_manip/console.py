@@ -4,8 +4,10 @@ and the one-line error on stderr."""
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import sys
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -128,3 +130,34 @@ def signals_held() -> contextlib.AbstractContextManager[None]:
     """Ctrl-C and SIGTERM ignored while inside: for the clean-up that a second signal must
     not leave half done (a log or a video moved into place, workers stopped)."""
     return signals_handled(signal.SIG_IGN)
+
+
+class ProgressLine:
+    """One updating line (``\\r``) on a terminal: `show(text)` redraws it, `clear()` erases
+    it; nothing is written unless `stream` is a TTY and `enabled` is left true. With
+    `interval` (s), `show` redraws at most that often, but always when `final`."""
+
+    def __init__(self, stream: Any, *, interval: float = 0.0) -> None:
+        self.stream = stream
+        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
+        self.interval = interval
+        self._last = -math.inf
+        self._width = 0
+
+    def show(self, text: str, *, final: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not final and now - self._last < self.interval:
+            return
+        self._last = now
+        self.stream.write("\r" + text + " " * max(self._width - len(text), 0))
+        self.stream.flush()
+        self._width = len(text)
+
+    def clear(self) -> None:
+        """Erase the line (if one was drawn)."""
+        if self.enabled and self._width:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self.stream.flush()
+            self._width = 0

@@ -535,3 +535,25 @@ def test_inspect_says_what_a_run_changed_from_its_built_in(tmp_path, capsys):
         "built_in": "cb-ants",
         "keys": {"robots.count": ["4", "6"], "sim.duration": ["20.0", "1.0"]},
     }
+
+
+def test_the_one_progress_line_redraws_pads_throttles_and_clears(monkeypatch):
+    """console.ProgressLine draws every command's progress (run, sweep, render): nothing off a
+    terminal; a shorter line pads over the longer one; with an interval it redraws at most
+    that often but always on the final update."""
+    from coop_manip.console import ProgressLine
+
+    quiet = io.StringIO()
+    ProgressLine(quiet).show("nothing")
+    assert quiet.getvalue() == ""
+    stream = FakeTTY()
+    now = [100.0]
+    monkeypatch.setattr("coop_manip.console.time.monotonic", lambda: now[0])
+    line = ProgressLine(stream, interval=0.2)
+    line.show("frame 1 / 3")
+    now[0] += 0.1
+    line.show("frame 2 / 3")  # too soon: skipped
+    line.show("frame 3", final=True)
+    line.clear()
+    # (the padding already blanked the longer line's tail: clearing covers the last text)
+    assert stream.getvalue() == "\rframe 1 / 3\rframe 3    \r       \r"

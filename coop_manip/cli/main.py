@@ -52,6 +52,7 @@ from coop_manip.console import (
     EXIT_OK,
     EXIT_TERMINATED,
     PROG,
+    ProgressLine,
     cannot_write_in,
     fitting_name,
     signals_handled,
@@ -123,15 +124,13 @@ class Progress:
     """
 
     def __init__(self, stream: IO[str]) -> None:
-        self.stream = stream
-        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
+        self.line = ProgressLine(stream)
         self.last_t = 0.0
         self._started: float | None = None
-        self._width = 0
 
     def __call__(self, t: float, duration: float) -> None:
         self.last_t = t
-        if not self.enabled:
+        if not self.line.enabled:
             return
         now = time.perf_counter()
         if self._started is None:
@@ -139,18 +138,11 @@ class Progress:
         fraction = min(max(t / duration, 0.0), 1.0) if duration > 0 else 1.0
         elapsed = now - self._started
         eta = _clock(elapsed * (1.0 - fraction) / fraction) if fraction > 0 else "?"
-        line = f"{100 * fraction:5.1f}%  t = {t:.1f} / {duration:g} s  ETA {eta}"
-        pad = " " * max(self._width - len(line), 0)
-        self._width = len(line)
-        self.stream.write("\r" + line + pad)
-        self.stream.flush()
+        self.line.show(f"{100 * fraction:5.1f}%  t = {t:.1f} / {duration:g} s  ETA {eta}")
 
     def clear(self) -> None:
         """Erase the line (if one was drawn)."""
-        if self.enabled and self._width:
-            self.stream.write("\r" + " " * self._width + "\r")
-            self.stream.flush()
-            self._width = 0
+        self.line.clear()
 
 
 # --------------------------------------------------------------------------------------------
@@ -313,7 +305,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     duration = scenario.sim.duration
     progress = Progress(sys.stderr)
-    progress.enabled = progress.enabled and not args.quiet and duration >= PROGRESS_MIN_DURATION
+    progress.line.enabled &= not args.quiet and duration >= PROGRESS_MIN_DURATION
     # Until the command ends a signal only asks the run to stop (at a step boundary, or not
     # at all once it has finished): a storm of them never leaves the log at its hidden
     # temporary name, nor cuts the report short.

@@ -64,6 +64,7 @@ from coop_manip.console import (
     EXIT_OK,
     EXIT_TERMINATED,
     PROG,
+    ProgressLine,
     Terminated,
     clock,
     describe,
@@ -568,34 +569,27 @@ class Progress:
     """One updating line on a terminal: done/total, failures, ETA; nothing elsewhere."""
 
     def __init__(self, stream: IO[str], total: int, done: int) -> None:
-        self.stream = stream
-        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
+        self.line = ProgressLine(stream)
         self.total, self.done, self.failed = total, done, 0
         self.first = done
         self.started = time.perf_counter()
-        self.width = 0
 
     def __call__(self, row: dict[str, Any]) -> None:
         self.done += 1
         self.failed += row["status"] != "ok"
-        if not self.enabled:
+        if not self.line.enabled:
             return
         elapsed = time.perf_counter() - self.started
         ran = self.done - self.first
         left = self.total - self.done
         eta = clock(elapsed / ran * left) if ran else "?"
-        line = f"sweep: {self.done}/{self.total} runs"
-        line += f", {self.failed} failed" if self.failed else ""
-        line += f", ETA {eta}" if left else ""
-        self.stream.write("\r" + line + " " * max(self.width - len(line), 0))
-        self.stream.flush()
-        self.width = len(line)
+        text = f"sweep: {self.done}/{self.total} runs"
+        text += f", {self.failed} failed" if self.failed else ""
+        text += f", ETA {eta}" if left else ""
+        self.line.show(text)
 
     def clear(self) -> None:
-        if self.enabled and self.width:
-            self.stream.write("\r" + " " * self.width + "\r")
-            self.stream.flush()
-            self.width = 0
+        self.line.clear()
 
 
 @dataclass

@@ -41,12 +41,11 @@ import re
 import subprocess
 import sys
 import tempfile
-import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
@@ -59,6 +58,7 @@ from coop_manip.console import (
     EXIT_OK,
     EXIT_TERMINATED,
     PROG,
+    ProgressLine,
     Terminated,
     cannot_write_in,
     fitting_name,
@@ -964,69 +964,48 @@ def _check_writable(directory: Path) -> None:
         raise RenderInputError(f"cannot write in {existing}: {refused.strerror or refused}")
 
 
-class _Progress:
-    """``frame k / n`` on one updating line, only when `stream` is a terminal."""
-
-    def __init__(self, stream: IO[str]) -> None:
-        self.stream = stream
-        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
-        self.shown = False
-        self._last = 0.0
-
-    def __call__(self, done: int, total: int) -> None:
-        now = time.monotonic()
-        if not self.enabled or (done < total and now - self._last < 0.2):
-            return
-        self._last = now
-        self.stream.write(f"\rrendering frame {done} / {total}")
-        self.stream.flush()
-        self.shown = True
-
-    def clear(self) -> None:
-        if self.shown:
-            self.stream.write("\r" + " " * 40 + "\r")
-            self.stream.flush()
-            self.shown = False
-
-
 def run(args: argparse.Namespace) -> int:
     """``coop-manip render``: prints the output path; returns the exit status (0 ok, 1 render
     failure, 2 bad input, 130 interrupted, 143 terminated: then nothing is left, not even a
     partial video). Errors are one line ``coop-manip: error: ...``."""
-    progress = _Progress(sys.stderr)
+    line = ProgressLine(sys.stderr, interval=0.2)  # ``rendering frame k / n``
+
+    def progress(done: int, total: int) -> None:
+        line.show(f"rendering frame {done} / {total}", final=done == total)
+
     try:
         with warnings.catch_warnings(record=True) as caught, interrupts_once():
             warnings.simplefilter("always", RenderWarning)
             out = _run(args, progress)
-        progress.clear()
+        line.clear()
         for warning in caught:
             if issubclass(warning.category, RenderWarning):
                 print(f"{PROG}: warning: {_one_line(warning.message)}", file=sys.stderr)
         print(out)
         return EXIT_OK
     except (RenderInputError, ScenarioError, LogError) as exc:
-        progress.clear()
+        line.clear()
         _error(exc)
         return EXIT_BAD_INPUT
     except RenderError as exc:
-        progress.clear()
+        line.clear()
         _error(exc)
         return EXIT_FAILED
     except KeyboardInterrupt as exc:
-        progress.clear()
+        line.clear()
         terminated = isinstance(exc, Terminated)
         what = "terminated" if terminated else "interrupted"
         print(f"{PROG}: {what}; no video written", file=sys.stderr)
         return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     except Exception as exc:
-        progress.clear()
+        line.clear()
         if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
             raise
         _error(f"render failed: {_describe(exc)} (set {DEBUG_ENV}=1 for the traceback)")
         return EXIT_FAILED
 
 
-def _run(args: argparse.Namespace, progress: _Progress) -> Path:
+def _run(args: argparse.Namespace, progress: Callable[[int, int], None]) -> Path:
     width, height = args.size
     options = {"width": width, "height": height, "fps": args.fps, "camera": args.camera}
     if _is_log(args.source):
