@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
+from coop_manip.cli import plot as plot_cli
 from coop_manip.config.scenario import load_scenario
 from coop_manip.evaluation import plots
 from coop_manip.evaluation.plots import fit_exponential_rate, plot_log
@@ -205,7 +206,7 @@ def test_long_series_are_decimated():
 
 def parse(*argv: str) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="coop-manip")
-    plots.add_parser(parser.add_subparsers(dest="command"))
+    plot_cli.add_parser(parser.add_subparsers(dest="command"))
     return parser.parse_args(["plot", *argv])
 
 
@@ -222,7 +223,7 @@ def test_plot_command_prints_the_files_written(logs, tmp_path, capsys):
 
 def test_plot_command_out_option(logs, tmp_path, capsys):
     args = parse(str(logs["cb-ants"]), "--out", str(tmp_path / "here"))
-    assert plots.run(args) == 0
+    assert plot_cli.run(args) == 0
     assert len(capsys.readouterr().out.splitlines()) == 4
     assert sorted(p.name for p in (tmp_path / "here").iterdir()) == sorted(COMMON)
 
@@ -234,7 +235,7 @@ def test_plot_command_errors_are_one_line(tmp_path, capsys, content):
         write(path, 1)
     elif content is not None:
         path.write_bytes(content)
-    assert plots.run(parse(str(path))) == 2
+    assert plot_cli.run(parse(str(path))) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
     lines = captured.err.splitlines()

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import sessions
 
+from coop_manip.cli import render as render_cli
 from coop_manip.config.scenario import load_scenario
 from coop_manip.record.log import messages as log_messages
 from coop_manip.record.log import read_log
@@ -381,7 +382,7 @@ def test_backend_is_chosen_in_a_fresh_process(cb_log, tmp_path):
 
 def _parse(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="coop-manip")
-    render.add_parser(parser.add_subparsers(dest="command", required=True))
+    render_cli.add_parser(parser.add_subparsers(dest="command", required=True))
     return parser.parse_args(argv)
 
 
@@ -413,9 +414,9 @@ def test_cli_renders_a_scenario(tmp_path, capsys):
 
 def test_cli_default_outputs(cb_log):
     args = _parse(["render", str(cb_log)])
-    assert render._default_out(args, None) == cb_log.with_suffix(".mp4")
+    assert render_cli._default_out(args, None) == cb_log.with_suffix(".mp4")
     args = _parse(["render", "p-ants", "--seed", "3"])
-    assert render._default_out(args, 3) == Path("runs/p-ants-3.mp4")
+    assert render_cli._default_out(args, 3) == Path("runs/p-ants-3.mp4")
     assert (args.fps, args.size, args.camera, args.force) == (25.0, (640, 480), "track", False)
 
 
@@ -546,7 +547,7 @@ def test_a_backend_mujoco_cannot_load_is_one_line_exit_1(cb_log, tmp_path):
     env = dict(os.environ, MUJOCO_GL="no-such-backend")
     code = (
         "import sys, argparse\n"
-        "from coop_manip.view import render\n"
+        "from coop_manip.cli import render\n"
         "p = argparse.ArgumentParser(prog='coop-manip')\n"
         "render.add_parser(p.add_subparsers(dest='command'))\n"
         "args = p.parse_args(['render', sys.argv[1], '--out', sys.argv[2]])\n"

@@ -197,7 +197,7 @@ def test_object_vertices_are_bounded() -> None:
 
 
 def test_sweep_plot_of_a_results_file_that_is_not_utf8(tmp_path, capsys) -> None:
-    from coop_manip.runner import sweep
+    from coop_manip.cli import sweep
 
     (tmp_path / "results.csv").write_bytes(b"run_id,speed\n\xff\xfe,1\n")
     assert sweep.main(["sweep-plot", str(tmp_path)]) == 2

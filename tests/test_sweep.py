@@ -19,6 +19,7 @@ import pytest
 import sessions
 from sessions import same_metrics
 
+from coop_manip.cli import sweep as sweep_cli
 from coop_manip.config.scenario import load_scenario
 from coop_manip.record.log import read_log
 from coop_manip.runner import sweep as sw
@@ -150,7 +151,7 @@ def test_bad_spec_is_one_line_error(tmp_path: Path, text: str, message: str) -> 
 def test_bad_spec_exits_2_before_running(tmp_path: Path, capsys) -> None:
     path = write(tmp_path, SMALL + '"object.mas" = [1.0]\n')
     out = tmp_path / "out"
-    assert sw.main(["sweep", str(path), "--out", str(out)]) == 2
+    assert sweep_cli.main(["sweep", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith(PREFIX) and "object.mas" in err[0]
     assert not out.exists()  # nothing ran, nothing written
@@ -271,7 +272,7 @@ def test_ray_missing_is_one_line_error(small, monkeypatch, capsys) -> None:
 
     monkeypatch.setattr(builtins, "__import__", no_ray)
     spec, _ = small
-    assert sw.main(["sweep", str(spec), "--backend", "ray"]) == 2
+    assert sweep_cli.main(["sweep", str(spec), "--backend", "ray"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith(PREFIX) and "pip install" in err[0]
 
@@ -296,7 +297,7 @@ def test_resume_runs_only_what_is_missing(small, tmp_path: Path, capsys) -> None
     assert {p.name: p.stat().st_mtime_ns for p in jsons if p != removed} == kept
     assert without(rows_of(out), "wall_time") == without(rows_of(finished), "wall_time")
     # all done: the command runs nothing and rebuilds the same table
-    assert sw.main(["sweep", str(spec), "--out", str(out)]) == 0
+    assert sweep_cli.main(["sweep", str(spec), "--out", str(out)]) == 0
     assert "6 runs: 6 ok, 0 failed, 6 already done (0 run" in capsys.readouterr().out
     assert without(rows_of(out), "wall_time") == without(rows_of(finished), "wall_time")
 
@@ -304,7 +305,7 @@ def test_resume_runs_only_what_is_missing(small, tmp_path: Path, capsys) -> None
 def test_failed_runs_are_rows_and_the_others_complete(tmp_path: Path, capsys) -> None:
     spec = write(tmp_path, FAILING)
     out = tmp_path / "out"
-    assert sw.main(["sweep", str(spec), "--workers", "2", "--out", str(out)]) == 0
+    assert sweep_cli.main(["sweep", str(spec), "--workers", "2", "--out", str(out)]) == 0
     captured = capsys.readouterr()
     assert "8 runs: 2 ok, 6 failed" in captured.out
     assert "6 of 8 runs failed" in captured.err
@@ -373,12 +374,12 @@ def test_mcap_output_keeps_one_log_per_run(tmp_path: Path) -> None:
 
 def test_sweep_plot_writes_pngs(small, capsys) -> None:
     _, out = small
-    assert sw.main(["sweep-plot", str(out), "--metric", "follower_force_error"]) == 0
+    assert sweep_cli.main(["sweep-plot", str(out), "--metric", "follower_force_error"]) == 0
     printed = capsys.readouterr().out.split()
     assert printed == [str(out / "plots" / "follower_force_error-vs-robots.count.png")]
     written = sw.plot_sweep(out)
     assert written and all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
-    assert sw.main(["sweep-plot", str(out), "--x", "robots.cont"]) == 2
+    assert sweep_cli.main(["sweep-plot", str(out), "--x", "robots.cont"]) == 2
     assert "did you mean 'robots.count'" in capsys.readouterr().err
 
 
@@ -391,7 +392,7 @@ def test_an_unreachable_ray_address_is_one_line_exit_2_and_writes_nothing(
     spec = write(tmp_path, FAILING)
     out = tmp_path / "out"
     args = ["sweep", str(spec), "--backend", "ray", "--address", "127.0.0.1:1", "--out", str(out)]
-    assert sw.main(args) == 2
+    assert sweep_cli.main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot reach Ray at 127.0.0.1:1 within 10 s" in err[0], err
     assert not out.exists()

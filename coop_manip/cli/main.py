@@ -706,11 +706,9 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("--json", action="store_true", help="one JSON object on stdout")
     inspect.set_defaults(func=_cmd_inspect)
 
-    from coop_manip.evaluation import plots
-    from coop_manip.runner import sweep  # matplotlib / GL / ray load only when used
-    from coop_manip.view import render
+    from coop_manip.cli import plot, render, sweep  # matplotlib / GL / ray load only when used
 
-    plots.add_parser(sub)
+    plot.add_parser(sub)
     render.add_parser(sub)
     sweep.add_parser(sub)
     return parser

@@ -28,7 +28,6 @@ headless: every figure has its own Agg canvas (no pyplot, no global backend chan
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -40,7 +39,6 @@ from typing import Any
 
 import numpy as np
 
-from coop_manip.console import error as _fail
 from coop_manip.evaluation.analysis import (
     FIT_FLOOR,
     STEADY_FRACTION,
@@ -50,9 +48,9 @@ from coop_manip.evaluation.analysis import (
     predictions,
 )
 from coop_manip.geometry.shapes import shape_outline
-from coop_manip.record.log import Log, LogError, read_log
+from coop_manip.record.log import Log, read_log
 
-__all__ = ["FIGURES", "add_parser", "fit_exponential_rate", "plot_log", "run"]
+__all__ = ["FIGURES", "fit_exponential_rate", "plot_log"]
 
 FIGURES = ("forces", "velocity", "top_view", "consensus", "p_ants_forces")
 MAX_POINTS = 2000  # per plotted series; longer series are decimated
@@ -93,38 +91,6 @@ def plot_log(path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> l
             fig.savefig(target, dpi=DPI)
             written.append(target)
     return written
-
-
-def add_parser(subparsers: Any) -> None:
-    """Add the ``plot FILE.mcap [--out DIR]`` subcommand (calls ``run``) to ``subparsers``."""
-    parser = subparsers.add_parser(
-        "plot",
-        help="plot a run log to PNG figures",
-        description="Plot a run log: forces, velocities, top view, consensus error (and the "
-        "P-ANTS sums) beside the paper's predictions, as PNG files. See docs/figures.md.",
-        allow_abbrev=False,
-    )
-    parser.add_argument("file", metavar="FILE.mcap", help="the log to plot")
-    parser.add_argument(
-        "--out", metavar="DIR", help="output directory (default: <log stem>_figures/ next to it)"
-    )
-    parser.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    """The ``plot`` subcommand: print each file written, 0; one error line on stderr, 2."""
-    source = Path(args.file)
-    out = Path(args.out) if args.out else source.with_name(f"{source.stem}_figures")
-    try:
-        written = plot_log(source, out)
-    except (LogError, ValueError) as exc:
-        return _fail(exc)
-    except OSError as exc:
-        where = exc.filename or source
-        return _fail(f"cannot read or write {where}: {exc.strerror or exc}")
-    for path in written:
-        print(path)
-    return 0
 
 
 # --------------------------------------------------------------------------------------------

@@ -42,7 +42,6 @@ to a Ray cluster as a task (`--address`, else a local cluster of `--workers` CPU
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import itertools
@@ -60,18 +59,11 @@ from typing import IO, Any
 
 from coop_manip.config.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
 from coop_manip.console import (
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    EXIT_TERMINATED,
-    PROG,
     ProgressLine,
-    Terminated,
     clock,
     describe,
-    interrupts_once,
     signals_held,
 )
-from coop_manip.console import error as _error
 
 __all__ = [
     "BACKENDS",
@@ -79,15 +71,11 @@ __all__ = [
     "SweepError",
     "SweepSpec",
     "SweepSummary",
-    "add_parser",
     "expand",
     "load_spec",
-    "main",
     "plot_sweep",
     "read_results",
-    "run",
     "run_id",
-    "run_plot",
     "run_sweep",
     "sweep",
 ]
@@ -1039,119 +1027,3 @@ def plot_sweep(
 
 def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
-
-
-# --------------------------------------------------------------------------------------------
-# Command line
-
-
-def add_parser(subparsers: Any) -> None:
-    """Add the `sweep` and `sweep-plot` subcommands (calling `run` / `run_plot`)."""
-    parser = subparsers.add_parser(
-        "sweep",
-        help="run a parameter sweep into a results table",
-        description="Run every run of a sweep spec (grid x random samples x seeds over a base "
-        "scenario) and write DIR/results.csv, one row per run. Finished runs are kept in "
-        "DIR/runs/<run_id>.json: running the same command again resumes. See docs/sweeps.md.",
-        allow_abbrev=False,
-    )
-    parser.add_argument("spec", metavar="SPEC.toml", help="the sweep spec")
-    parser.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, metavar="K",
-        help="worker processes (local) or CPUs of a local Ray cluster (default: all CPUs)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--backend", choices=BACKENDS, default="local", help="where the runs run (default: local)"
-    )
-    parser.add_argument("--address", metavar="A", help="Ray cluster address (backend ray)")
-    parser.add_argument(
-        "--out", metavar="DIR", help=f"results directory (default: {DEFAULT_OUT}/<spec stem>)"
-    )
-    parser.add_argument(
-        "--retry-failed", action="store_true", help="run again the runs whose row is an error"
-    )
-    parser.set_defaults(func=run)
-
-    plot = subparsers.add_parser(
-        "sweep-plot",
-        help="plot a sweep's metrics against a swept key",
-        description="PNG plots of each metric of DIR/results.csv against a swept key: mean "
-        "over seeds and random samples, with their min..max band. Written to DIR/plots.",
-        allow_abbrev=False,
-    )
-    plot.add_argument("dir", metavar="DIR", help="a sweep's results directory")
-    plot.add_argument("--x", metavar="KEY", help="the swept key on the x axis (default: first)")
-    plot.add_argument(
-        "--metric", action="append", metavar="NAME",
-        help="a metric to plot (repeatable; default: the main errors)",
-    )  # fmt: skip
-    plot.set_defaults(func=run_plot)
-
-
-def run(args: argparse.Namespace) -> int:
-    """The `sweep` subcommand: 0 when the table is written (failed runs are rows; their count
-    is printed), 2 for a bad spec or option, 130 on Ctrl-C and 143 on SIGTERM (finished
-    runs are kept: the same command resumes)."""
-    try:
-        with interrupts_once():
-            summary = sweep(
-                args.spec,
-                workers=args.workers,
-                backend=args.backend,
-                address=args.address,
-                out_dir=args.out,
-                retry_failed=args.retry_failed,
-            )
-    except SweepError as error:
-        return _error(error)
-    except Terminated:
-        print(f"{PROG}: terminated (finished runs are kept; run again to resume)", file=sys.stderr)
-        return EXIT_TERMINATED
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted (finished runs are kept; run again to resume)", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    print(summary.out_dir)
-    for path in summary.tables:
-        print(f"  {path}")
-    ok = summary.total - summary.failed
-    note = f", {summary.skipped} already done" if summary.skipped else ""
-    print(
-        f"  {summary.total} runs: {ok} ok, {summary.failed} failed{note} "
-        f"({summary.ran} run in {summary.wall_time:.1f} s)"
-    )
-    if summary.failed:
-        print(
-            f"{PROG}: warning: {summary.failed} of {summary.total} runs failed (see the status "
-            "column)",
-            file=sys.stderr,
-        )
-    return EXIT_OK
-
-
-def run_plot(args: argparse.Namespace) -> int:
-    """The `sweep-plot` subcommand: prints each PNG written, 0; one error line, 2."""
-    try:
-        written = plot_sweep(args.dir, x=args.x, metrics=args.metric)
-    except SweepError as error:
-        return _error(error)
-    except OSError as error:
-        return _error(f"cannot write plots in {args.dir}: {error.strerror or error}")
-    for path in written:
-        print(path)
-    return EXIT_OK
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m coop_manip.runner.sweep {sweep,sweep-plot} ...` until the main CLI has them."""
-    parser = argparse.ArgumentParser(prog=f"{PROG}", allow_abbrev=False)
-    add_parser(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))
-    args = parser.parse_args(None if argv is None else list(argv))
-    try:
-        return args.func(args)
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted (finished runs are kept; run again to resume)", file=sys.stderr)
-        return EXIT_INTERRUPTED
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -32,7 +32,6 @@ This module does not import MuJoCo at import time, so that ``choose_gl_backend``
 
 from __future__ import annotations
 
-import argparse
 import functools
 import importlib
 import math
@@ -49,24 +48,11 @@ from typing import Any
 
 import numpy as np
 
-from coop_manip.config.scenario import ScenarioError
+from coop_manip.console import describe as _describe
 from coop_manip.console import (
-    DEBUG_ENV,
-    EXIT_BAD_INPUT,
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    EXIT_TERMINATED,
-    PROG,
-    ProgressLine,
-    Terminated,
-    cannot_write_in,
     fitting_name,
-    interrupts_once,
     signals_held,
 )
-from coop_manip.console import describe as _describe
-from coop_manip.console import error as _error
 from coop_manip.console import one_line as _one_line
 from coop_manip.record.log import DEFAULT_FORCE_ARROW_SCALE, Log, LogError, read_log
 
@@ -81,13 +67,11 @@ __all__ = [
     "RenderError",
     "RenderInputError",
     "RenderWarning",
-    "add_parser",
     "choose_gl_backend",
     "mp4_encoder",
     "render_frame",
     "render_log",
     "render_scenario",
-    "run",
     "write_png",
 ]
 
@@ -846,188 +830,3 @@ def render_scenario(
             progress=progress,
             multisamples=multisamples,
         )
-
-
-# --------------------------------------------------------------------------------------------
-# Command line: coop-manip render
-
-
-def _size(text: str) -> tuple[int, int]:
-    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
-    if not match or int(match.group(1)) < 1 or int(match.group(2)) < 1:
-        raise argparse.ArgumentTypeError(
-            f"expected WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}"
-        )
-    return int(match.group(1)), int(match.group(2))
-
-
-def _fps(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(
-            f"expected a positive number of frames per second, got {text!r}"
-        )
-    return value
-
-
-def add_parser(subparsers: Any) -> None:
-    """Add the ``render`` subcommand to `subparsers` (``parser.add_subparsers()``)."""
-    p = subparsers.add_parser(
-        "render",
-        help="render a run log or a scenario to an MP4 video (or PNG frames)",
-        description="Render a run log (FILE.mcap: its logged states, replayed on its "
-        "model) or a scenario (simulated first) to an H.264 MP4 or to numbered PNG frames, "
-        "with each robot's measured force drawn as an arrow (0.05 m per N, longer in a wide "
-        "view of a small frame; leader red, "
-        "followers blue). Needs an offscreen OpenGL backend: MUJOCO_GL, else egl, else osmesa.",
-        allow_abbrev=False,
-    )
-    p.add_argument(
-        "source",
-        metavar="FILE.mcap|SCENARIO",
-        help="a run log (ends in .mcap), or a built-in scenario name or TOML file",
-    )
-    p.add_argument(
-        "--out",
-        metavar="FILE.mp4|DIR",
-        help="an MP4 file, or a directory for PNG frames (default: the log's path with .mp4, "
-        f"or {RUNS_DIR}/<scenario>-<seed>.mp4)",
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key (repeatable; scenarios only)",
-    )
-    p.add_argument("--seed", type=int, metavar="N", help="random seed (scenarios only)")
-    p.add_argument(
-        "--fps",
-        type=_fps,
-        default=DEFAULT_FPS,
-        metavar="N",
-        help=f"frames per second of simulated time (default: {DEFAULT_FPS:g})",
-    )
-    p.add_argument(
-        "--size",
-        type=_size,
-        default=DEFAULT_SIZE,
-        metavar="WxH",
-        help=f"frame size in pixels (default: {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})",
-    )
-    p.add_argument(
-        "--camera",
-        choices=CAMERAS,
-        default="track",
-        help="track: follow the object (default); fixed: the whole path in view",
-    )
-    p.add_argument("-f", "--force", action="store_true", help="overwrite an existing output")
-    p.set_defaults(func=run)
-
-
-def _is_log(source: str) -> bool:
-    return source.lower().endswith(".mcap")
-
-
-def _default_out(args: argparse.Namespace, seed: int | None) -> Path:
-    if _is_log(args.source):
-        return Path(args.source).with_suffix(VIDEO_SUFFIX)
-    source = args.source
-    is_file = source.lower().endswith(".toml") or os.path.isfile(source)
-    name = Path(source).stem if is_file else source
-    return Path(RUNS_DIR) / f"{name}-{seed}{VIDEO_SUFFIX}"
-
-
-def _check_overwrite(out: Path, force: bool) -> None:
-    _check_writable(out.resolve() if out.is_dir() else out.resolve().parent)
-    if force:
-        return
-    if out.is_dir():
-        if any(_FRAME_RE.fullmatch(p.name) for p in out.iterdir()):
-            raise RenderInputError(f"refusing to overwrite the frames in {out} (use --force)")
-    elif out.exists() or out.is_symlink():
-        raise RenderInputError(f"refusing to overwrite {out} (use --force)")
-
-
-def _check_writable(directory: Path) -> None:
-    """A RenderInputError unless a file can be created in `directory` (or in the nearest of
-    its parents that exists, where the render would create it): tried, not guessed from
-    permission bits (root may write nowhere in /proc)."""
-    existing = directory
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    refused = cannot_write_in(existing)
-    if refused is not None:
-        raise RenderInputError(f"cannot write in {existing}: {refused.strerror or refused}")
-
-
-def run(args: argparse.Namespace) -> int:
-    """``coop-manip render``: prints the output path; returns the exit status (0 ok, 1 render
-    failure, 2 bad input, 130 interrupted, 143 terminated: then nothing is left, not even a
-    partial video). Errors are one line ``coop-manip: error: ...``."""
-    line = ProgressLine(sys.stderr, interval=0.2)  # ``rendering frame k / n``
-
-    def progress(done: int, total: int) -> None:
-        line.show(f"rendering frame {done} / {total}", final=done == total)
-
-    try:
-        with warnings.catch_warnings(record=True) as caught, interrupts_once():
-            warnings.simplefilter("always", RenderWarning)
-            out = _run(args, progress)
-        line.clear()
-        for warning in caught:
-            if issubclass(warning.category, RenderWarning):
-                print(f"{PROG}: warning: {_one_line(warning.message)}", file=sys.stderr)
-        print(out)
-        return EXIT_OK
-    except (RenderInputError, ScenarioError, LogError) as exc:
-        line.clear()
-        _error(exc)
-        return EXIT_BAD_INPUT
-    except RenderError as exc:
-        line.clear()
-        _error(exc)
-        return EXIT_FAILED
-    except KeyboardInterrupt as exc:
-        line.clear()
-        terminated = isinstance(exc, Terminated)
-        what = "terminated" if terminated else "interrupted"
-        print(f"{PROG}: {what}; no video written", file=sys.stderr)
-        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
-    except Exception as exc:
-        line.clear()
-        if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
-            raise
-        _error(f"render failed: {_describe(exc)} (set {DEBUG_ENV}=1 for the traceback)")
-        return EXIT_FAILED
-
-
-def _run(args: argparse.Namespace, progress: Callable[[int, int], None]) -> Path:
-    width, height = args.size
-    options = {"width": width, "height": height, "fps": args.fps, "camera": args.camera}
-    if _is_log(args.source):
-        if args.set or args.seed is not None:
-            raise RenderInputError("--set and --seed apply to a scenario, not to a log")
-        if not os.path.isfile(args.source):
-            raise RenderInputError(f"no such log: {args.source}")
-        out = Path(args.out) if args.out else _default_out(args, None)
-        _check_overwrite(out, args.force)
-        return render_log(args.source, out, progress=progress, **options)
-    from coop_manip.config.scenario import load_scenario
-
-    scenario = load_scenario(args.source, args.set, seed=args.seed)  # validates early
-    out = Path(args.out) if args.out else _default_out(args, scenario.seed)
-    _check_overwrite(out, args.force)
-    return render_scenario(
-        args.source, out, overrides=args.set, seed=args.seed, progress=progress, **options
-    )
-
-
-if __name__ == "__main__":  # python -m coop_manip.view.render ... (same as coop-manip render ...)
-    _parser = argparse.ArgumentParser(prog=f"{PROG}")
-    add_parser(_parser.add_subparsers(dest="command", required=True))
-    _args = _parser.parse_args(["render", *sys.argv[1:]])
-    sys.exit(_args.func(_args))
