@@ -67,3 +67,20 @@ def test_every_import_points_down_the_stages() -> None:
             if target not in STAGES or STAGES.index(target) > STAGES.index(stage):
                 upward.append(f"{relative} imports {module}")
     assert not upward, upward
+
+
+def test_the_package_names_its_entry_points_and_loads_them_on_use() -> None:
+    """`from coop_manip import simulate` and the like: each name is its stage's own object,
+    and importing the package alone loads neither numpy nor MuJoCo."""
+    import subprocess
+    import sys
+
+    import coop_manip
+    from coop_manip.runner import simulation
+
+    assert coop_manip.simulate is simulation.simulate
+    for name in coop_manip.__all__:
+        assert getattr(coop_manip, name) is not None, name
+    code = "import sys, coop_manip; print('numpy' in sys.modules, 'mujoco' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.stdout.split() == ["False", "False"], done
