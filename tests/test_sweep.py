@@ -231,7 +231,12 @@ def test_what_a_batch_cannot_hold_runs_alone_with_simulate() -> None:
     corridor = load_scenario("corridor", ["sim.duration=0.5"])
     noisy = plain.with_overrides({"sensing.velocity_noise": 0.01, "seed": 3})
     outcomes = run_lockstep([sticking, plain, corridor, noisy])
-    assert [o.mode for o in outcomes] == ["single", "lockstep:2", "single", "lockstep:2"]
+    assert [o.mode for o in outcomes] == [
+        "single: static friction (object.mu_s > mu_k) switches the model's joint damping",
+        "lockstep:2",
+        "single: obstacle contacts are counted from MjData.contact",
+        "lockstep:2",
+    ]
     for scenario, outcome in zip([sticking, plain, corridor, noisy], outcomes, strict=True):
         assert outcome.status == "ok"
         assert same_metrics(outcome.metrics, run_one(scenario).metrics)
@@ -245,9 +250,10 @@ def test_ray_backend_gives_the_same_table(small, tmp_path: Path) -> None:
     pytest.importorskip("ray", reason="ray is not installed (pip install 'coop-manip[ray]')")
     spec, out = small
     ray_out = sw.run_sweep(spec, workers=2, backend="ray", out_dir=tmp_path / "ray")
-    assert without(rows_of(ray_out), "wall_time") == without(rows_of(out), "wall_time")
-    modes = {json.loads(p.read_text())["mode"] for p in (ray_out / "runs").glob("*.json")}
-    assert modes == {"single"}  # each run a Ray task through simulate
+    same = ("wall_time", "mode")
+    assert without(rows_of(ray_out), *same) == without(rows_of(out), *same)
+    modes = {row["mode"] for row in rows_of(ray_out)}
+    assert modes == {"ray: one task per run"}  # each run a Ray task through simulate
 
 
 def test_parquet_table_when_pyarrow_is_installed(small) -> None:
@@ -295,11 +301,15 @@ def test_resume_runs_only_what_is_missing(small, tmp_path: Path, capsys) -> None
     assert (summary.ran, summary.skipped, summary.failed) == (1, 5, 0)
     assert removed.exists()
     assert {p.name: p.stat().st_mtime_ns for p in jsons if p != removed} == kept
-    assert without(rows_of(out), "wall_time") == without(rows_of(finished), "wall_time")
+    assert without(rows_of(out), "wall_time", "mode") == without(
+        rows_of(finished), "wall_time", "mode"
+    )
     # all done: the command runs nothing and rebuilds the same table
     assert sweep_cli.main(["sweep", str(spec), "--out", str(out)]) == 0
     assert "6 runs: 6 ok, 0 failed, 6 already done (0 run" in capsys.readouterr().out
-    assert without(rows_of(out), "wall_time") == without(rows_of(finished), "wall_time")
+    assert without(rows_of(out), "wall_time", "mode") == without(
+        rows_of(finished), "wall_time", "mode"
+    )
 
 
 def test_failed_runs_are_rows_and_the_others_complete(tmp_path: Path, capsys) -> None:
@@ -323,6 +333,8 @@ def test_failed_runs_are_rows_and_the_others_complete(tmp_path: Path, capsys) ->
         assert rows[key]["status"].startswith("diverged: simulation diverged at t=")
         # the likely cause: MuJoCo's own warning (its state reset) or the wrist forces
         assert "QACC" in rows[key]["status"] or "exploding wrist forces" in rows[key]["status"]
+        assert rows[key]["mode"] == "single: failed in a batch, rerun alone for its own message"
+    assert stable["mode"].startswith("lockstep:")
     # the stable run shared its batch with runs that blew up: still exactly simulate's figures
     run = next(r for r in sw.expand(spec) if r.run_id == stable["run_id"])
     for name, value in reference_metrics(run.scenario, tmp_path).items():
@@ -459,7 +471,8 @@ def test_soak_a_sweep_interrupted_every_way_and_resumed(tmp_path: Path) -> None:
     # fixed seed, stopped by Ctrl-C (to its process group, as a terminal sends it), Ctrl-C
     # twice, SIGTERM or kill -9. After every round no process of its session runs on. Once
     # a resume completes it, and at the end, results.csv holds every run once, equal to an
-    # uninterrupted sweep's but for the wall times (and a new sweep starts afresh).
+    # uninterrupted sweep's but for the wall times and modes (the batches a resume makes)
+    # (and a new sweep starts afresh).
     rng = random.Random(2026)
     spec = write(tmp_path, SOAK)
     reference, out = tmp_path / "reference", tmp_path / "out"
@@ -467,12 +480,12 @@ def test_soak_a_sweep_interrupted_every_way_and_resumed(tmp_path: Path) -> None:
     done = subprocess.run([*command, "--out", str(reference)], capture_output=True, timeout=120)
     assert done.returncode == 0, done.stderr
     key = lambda row: row["run_id"]  # noqa: E731
-    expected = sorted(without(rows_of(reference), "wall_time"), key=key)
+    expected = sorted(without(rows_of(reference), "wall_time", "mode"), key=key)
 
     def check_complete() -> None:
         rows = rows_of(out)
         assert len({row["run_id"] for row in rows}) == len(rows) == len(expected)
-        assert sorted(without(rows, "wall_time"), key=key) == expected
+        assert sorted(without(rows, "wall_time", "mode"), key=key) == expected
 
     started, interrupted, completed = time.monotonic(), 0, 0
     for round_ in range(SOAK_ROUNDS):

@@ -44,7 +44,8 @@ class Outcome:
     steps: int = 0
     sim_time: float = 0.0
     wall_time: float = 0.0
-    mode: str = "single"  # "lockstep:<group size>" or "single"
+    # "lockstep:<group size>", or "single" with why it ran alone ("single: obstacles ...")
+    mode: str = "single"
 
     @property
     def ok(self) -> bool:
@@ -131,6 +132,7 @@ def run_lockstep(
     build_share = (time.perf_counter() - started) / max(count, 1)
     for i in alone:
         outcomes[i] = run_one(scenarios[i], scene=built[i], mcap=paths[i])
+        outcomes[i].mode = f"single: {unbatchable(scenarios[i], built[i])}"
     for members in groups.values():
         try:
             results = simulate_batch(
@@ -151,5 +153,6 @@ def run_lockstep(
             else:  # rerun alone, for simulate's own message
                 outcome = run_one(scenarios[i], scene=built[i], mcap=paths[i])
                 outcome.wall_time += build_share
+                outcome.mode = "single: failed in a batch, rerun alone for its own message"
             outcomes[i] = outcome
     return [o for o in outcomes if o is not None]

@@ -114,7 +114,7 @@ STRUCTURE_KEYS = tuple(
 _SPEC_KEYS = ("base", "description", "set", "seeds", "repeats", "grid", "random", "output")
 _OUTPUT_KEYS = ("mcap",)
 _ID_LENGTH = 12
-_FIXED_COLUMNS = ("run_id", "seed", "status", "wall_time")
+_FIXED_COLUMNS = ("run_id", "seed", "status", "wall_time", "mode")
 
 
 class SweepError(ValueError):
@@ -475,7 +475,7 @@ def table(spec: SweepSpec, rows: Sequence[dict[str, Any]]) -> tuple[list[str], l
     for row in rows:
         for name in row.get("metrics", {}):
             metric_names.setdefault(name, None)
-    columns = ["run_id", *spec.swept, "seed", "status", "wall_time", *metric_names]
+    columns = ["run_id", *spec.swept, "seed", "status", "wall_time", "mode", *metric_names]
     body = []
     for row in rows:
         overrides, metrics = row.get("overrides", {}), row.get("metrics", {})
@@ -486,6 +486,7 @@ def table(spec: SweepSpec, rows: Sequence[dict[str, Any]]) -> tuple[list[str], l
                 row.get("seed"),
                 row.get("status"),
                 row.get("wall_time"),
+                row.get("mode"),
                 *(metrics.get(name) for name in metric_names),
             ]
         )
@@ -741,7 +742,9 @@ def _ray_run(run: RunSpec, mcap: str | None) -> dict[str, Any]:
     """One run on a Ray worker: build and `simulate` (the reference loop), its row."""
     from coop_manip.runner.lockstep import run_one
 
-    return _row(run, run_one(run.scenario, mcap=mcap))
+    outcome = run_one(run.scenario, mcap=mcap)
+    outcome.mode = "ray: one task per run"
+    return _row(run, outcome)
 
 
 def _import_ray():
