@@ -27,6 +27,7 @@ _PUBLIC = {
     "simulate_batch": "coop_manip.runner.simulation",
     "read_log": "coop_manip.record.log",
     "LeaderEnv": "coop_manip.runner.env",
+    "TeamEnv": "coop_manip.runner.env",
     "run_sweep": "coop_manip.runner.sweep",
 }
 __all__ = ["__version__", *_PUBLIC]

@@ -1,10 +1,11 @@
-"""coop_manip.runner.env: the dm_env environment whose agent is the leader.
+"""coop_manip.runner.env: the dm_env environments, the leader as the agent, and every robot.
 
 dm_env's own conformance tests (EnvironmentTestMixin) on a short episode; the physics under
 an agent's push (the followers keep their local law); the refusals; the example episode."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 import unittest
@@ -15,7 +16,7 @@ import pytest
 from dm_env import test_utils
 
 from coop_manip.record.log import read_log
-from coop_manip.runner.env import LeaderEnv
+from coop_manip.runner.env import _ROBOT_OBSERVATIONS, LeaderEnv, TeamEnv
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "scripted_leader.py"
 
@@ -94,3 +95,80 @@ def test_the_example_episode_runs_and_logs_the_agents_command(tmp_path) -> None:
     assert len(log.robots["t"]) == 201  # 4 s at 50 Hz, both ends
     leader = log.robots["force_command"][:, 0]
     assert np.all(np.isfinite(leader)) and np.abs(leader).max() > 0
+
+
+# --------------------------------------------------------------------------------------------
+# TeamEnv: every robot an agent
+
+
+class TeamEnvConformance(test_utils.EnvironmentTestMixin, unittest.TestCase):
+    """dm_env's contract for the multi-agent variant: (N, 3) actions, per-robot rows."""
+
+    def make_object_under_test(self):
+        return TeamEnv("cb-ants", ["sim.duration=0.2", "log.foxglove=false"])
+
+    def make_action_sequence(self):
+        for _ in range(25):
+            yield self.make_action()
+
+
+def test_each_robot_sees_only_its_own_sensors() -> None:
+    """Row i of every observation is robot i's own reading: changing robot j's sensors
+    changes row j and nothing else; the path's reference is a field of the leader's own."""
+    env = TeamEnv("cb-ants", ["sim.duration=0.5", "log.foxglove=false"], action_repeat=1)
+    env.reset()
+    measured = env.episode.sense()
+    base = env._observe(dataclasses.replace(measured))
+    rows = len(measured.yaw)
+    for j in range(rows):
+        changed = dataclasses.replace(
+            measured,
+            **{
+                f.name: np.array(getattr(measured, f.name), dtype=float)
+                for f in dataclasses.fields(measured)
+                if f.name != "load"
+            },
+        )
+        for f in dataclasses.fields(changed):
+            if f.name != "load":
+                getattr(changed, f.name)[j] += 1.0
+        seen = env._observe(changed)
+        for name in _ROBOT_OBSERVATIONS:
+            others = [i for i in range(rows) if i != j]
+            np.testing.assert_array_equal(seen[name][others], base[name][others])
+            assert not np.array_equal(seen[name][j], base[name][j]), (name, j)
+    assert set(env.observation_spec()) - set(_ROBOT_OBSERVATIONS) == {
+        "leader_reference_position",
+        "leader_reference_velocity",
+        "time",
+    }
+
+
+def test_agents_that_push_the_cb_ants_law_drive_the_slab_as_the_theory_says() -> None:
+    """Each follower agent pushes mu_k*M*g/N along its own attachment velocity (eq. 16, from
+    its own row only) and the leader agent a constant 20 N: once the slab moves it
+    accelerates at (F + (N-1) b - mu_k M g) / (M + sum m), every base now carried by the
+    agents' raw commands (no wrist loops)."""
+    env = TeamEnv("cb-ants", ["log.foxglove=false"], action_repeat=1)
+    sc = env.scenario
+    friction = sc.object.mu_k * sc.object.mass * sc.sim.gravity
+    n = sc.robots.count
+    boost = friction / n
+    timestep = env.reset()
+    velocities = []
+    for _ in range(300):  # 0.6 s
+        v = timestep.observation["attachment_velocity"]
+        speed = np.hypot(*v.T)[:, None]
+        action = np.zeros((n, 3))
+        action[:, :2] = np.where(speed > 1e-3, boost * v / np.maximum(speed, 1e-12), 0.0)
+        action[0] = [20.0, 0.0, 0.0]
+        timestep = env.step(action)
+        velocities.append(env.episode.state.object().velocity[0])
+    dt = sc.sim.timestep
+    measured = (velocities[-1] - velocities[-101]) / (100 * dt)
+    ix = env.episode.scene.indices
+    bases = float(env.episode.model.body_subtreemass[ix.robot_body].sum())
+    predicted = (20.0 + (n - 1) * boost - friction) / (sc.object.mass + bases)
+    assert measured == pytest.approx(predicted, rel=0.03), (measured, predicted)
+    with pytest.raises(ValueError, match=r"\(4, 3\) finite numbers"):
+        env.step(np.zeros(3))

@@ -26,6 +26,16 @@
 
 Not offered: a human leader (`leader.kind = "human"`, which the agent replaces) and the radio
 baseline (`followers.law = "comm"`, which relays the scripted leader's force).
+
+`TeamEnv` is the multi-agent variant: every robot is an agent, and robot i's observation is
+only its own sensors (row i of each array; the leader's row of the reference alone is
+robot 1's, who alone knows the path). Its action is (N, 3): each robot's motor force and
+torque, replacing every law. The reward, discount, episode end and log are LeaderEnv's.
+
+    env = TeamEnv("cb-ants")
+    timestep = env.reset()
+    while not timestep.last():
+        timestep = env.step(policies(timestep.observation))   # (N, 3)
 """
 
 from __future__ import annotations
@@ -56,17 +66,19 @@ _OBSERVATIONS = {  # name: width
 }
 
 
-class LeaderEnv(dm_env.Environment):
-    """The agent leads the team (see the module). `scenario` is a Scenario, or a built-in
-    name or TOML path given with `overrides` (KEY=VALUE, as `--set`)."""
+class _AgentEnv(dm_env.Environment):
+    """What LeaderEnv and TeamEnv share: the scenario, the episode and its log, the step loop
+    (the agents' action held for `action_repeat` physics steps), the reward, the discount
+    and the episode's end. A subclass says what its agents see (`_observe`), what they
+    command (`action_spec`) and how that reaches the motors (`_apply`)."""
 
     def __init__(
         self,
-        scenario: Scenario | str = "cb-ants",
-        overrides: Sequence[str] = (),
+        scenario: Scenario | str,
+        overrides: Sequence[str],
         *,
-        action_repeat: int | None = None,
-        log: str | Path | None = None,
+        action_repeat: int | None,
+        log: str | Path | None,
     ) -> None:
         if isinstance(scenario, str):
             scenario = load_scenario(scenario, list(overrides))
@@ -74,10 +86,6 @@ class LeaderEnv(dm_env.Environment):
             raise ValueError("overrides go with a scenario name or path, not a Scenario")
         if scenario.leader.kind == "human":
             raise ValueError("leader.kind = 'human': the agent is the leader; use a robot leader")
-        if scenario.followers.law == "comm":
-            raise ValueError(
-                "followers.law = 'comm' relays the scripted leader's force: use a local law"
-            )
         timestep = scenario.sim.timestep
         if action_repeat is None:
             action_repeat = max(1, round(AGENT_PERIOD / timestep))
@@ -112,24 +120,17 @@ class LeaderEnv(dm_env.Environment):
         return self._last
 
     def step(self, action: np.ndarray) -> dm_env.TimeStep:
-        """Hold `action` on the leader's motors for `action_repeat` physics steps."""
+        """Hold `action` on the agents' motors for `action_repeat` physics steps."""
         if self._last is None or self._last.last():
             return self.reset()
-        action = np.asarray(action, dtype=float)
-        if action.shape != (3,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be 3 finite numbers [fx, fy, torque], got {action!r}")
-        action = np.clip(action, self._low, self._high)
-        episode, team, command = self.episode, self.episode.team, self._command
+        action = np.clip(self._checked(np.asarray(action, dtype=float)), self._low, self._high)
+        episode, command = self.episode, self._command
         measured = self._measured  # read at this time by the last step (or the reset)
         try:
             with episode.capturing_warnings():
                 for _ in range(self.action_repeat):
                     np.copyto(command, episode.control(measured))
-                    lead = team.leader_index
-                    command[lead, :3] = action
-                    command[lead, 3:] = 0.0  # the agent's command, not a velocity servo's
-                    team.force[lead] = action[:2]  # what the log records as its command
-                    team.torque[lead] = action[2]
+                    self._apply(command, action)
                     self._record()
                     episode.advance(command)
                     measured = episode.sense()
@@ -141,8 +142,10 @@ class LeaderEnv(dm_env.Environment):
             return self._last
         self._measured = measured
         observation = self._observe(measured)
-        # minus the centre's distance to the reference (the observation's, at this time)
-        offset = episode.state.object().position - observation["reference_position"]
+        # minus the centre's distance to the reference (at this time)
+        t = float(episode.data.time)
+        reference = np.array(episode.team.trajectory.reference_xy(t)[:2])
+        offset = episode.state.object().position - reference
         reward = -math.hypot(offset[0], offset[1])
         if episode.done:
             self._record()
@@ -151,17 +154,6 @@ class LeaderEnv(dm_env.Environment):
         else:
             self._last = dm_env.transition(reward, observation)
         return self._last
-
-    def observation_spec(self) -> dict[str, specs.Array]:
-        return {
-            name: specs.Array((width,), np.float64, name=name)
-            for name, width in _OBSERVATIONS.items()
-        }
-
-    def action_spec(self) -> specs.BoundedArray:
-        return specs.BoundedArray(
-            (3,), np.float64, minimum=self._low, maximum=self._high, name="force_torque"
-        )
 
     def reward_spec(self) -> specs.Array:
         return specs.Array((), np.float64, name="reward")
@@ -173,24 +165,24 @@ class LeaderEnv(dm_env.Environment):
         """Finish the log of an episode still running (its status says so)."""
         self._close_log("interrupted")
 
-    # helpers -------------------------------------------------------------------------------
+    # what a subclass says ------------------------------------------------------------------
+
+    def _checked(self, action: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _apply(self, command: np.ndarray, action: np.ndarray) -> None:
+        raise NotImplementedError
 
     def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
-        lead = self.episode.team.leader_index
+        raise NotImplementedError
+
+    # helpers -------------------------------------------------------------------------------
+
+    def _reference(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """The time and the path's reference for the object's centre (position, velocity)."""
         t = float(self.episode.data.time)
         px, py, vx, vy = self.episode.team.trajectory.reference_xy(t)
-        force = world_force(measured.force_site[lead], measured.yaw[lead])
-        return {
-            "force": np.array(force, dtype=float),
-            "torque": np.array([measured.torque[lead]]),
-            "contact_velocity": np.array(measured.contact_velocity[lead], dtype=float),
-            "angular_velocity": np.array([measured.angular_velocity[lead]]),
-            "position": np.array(measured.position[lead], dtype=float),
-            "heading": np.array([measured.yaw[lead]]),
-            "reference_position": np.array([px, py]),
-            "reference_velocity": np.array([vx, vy]),
-            "time": np.array([t]),
-        }
+        return t, np.array([px, py]), np.array([vx, vy])
 
     def _last_reward(self) -> float:
         reward = self._last.reward if self._last is not None else None
@@ -204,3 +196,151 @@ class LeaderEnv(dm_env.Environment):
         if self._log is not None:
             log, self._log = self._log, None
             log.finish(status, summary)
+
+
+class LeaderEnv(_AgentEnv):
+    """The agent leads the team (see the module). `scenario` is a Scenario, or a built-in
+    name or TOML path given with `overrides` (KEY=VALUE, as `--set`)."""
+
+    def __init__(
+        self,
+        scenario: Scenario | str = "cb-ants",
+        overrides: Sequence[str] = (),
+        *,
+        action_repeat: int | None = None,
+        log: str | Path | None = None,
+    ) -> None:
+        super().__init__(scenario, overrides, action_repeat=action_repeat, log=log)
+        if self.scenario.followers.law == "comm":
+            raise ValueError(
+                "followers.law = 'comm' relays the scripted leader's force: use a local law"
+            )
+
+    def observation_spec(self) -> dict[str, specs.Array]:
+        return {
+            name: specs.Array((width,), np.float64, name=name)
+            for name, width in _OBSERVATIONS.items()
+        }
+
+    def action_spec(self) -> specs.BoundedArray:
+        return specs.BoundedArray(
+            (3,), np.float64, minimum=self._low, maximum=self._high, name="force_torque"
+        )
+
+    def _checked(self, action: np.ndarray) -> np.ndarray:
+        if action.shape != (3,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be 3 finite numbers [fx, fy, torque], got {action!r}")
+        return action
+
+    def _apply(self, command: np.ndarray, action: np.ndarray) -> None:
+        """The leader's row: the agent's command, not a velocity servo's; the followers' rows
+        keep their laws' commands."""
+        team = self.episode.team
+        lead = team.leader_index
+        command[lead, :3] = action
+        command[lead, 3:] = 0.0
+        team.force[lead] = action[:2]  # what the log records as its command
+        team.torque[lead] = action[2]
+
+    def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
+        lead = self.episode.team.leader_index
+        t, position, velocity = self._reference()
+        force = world_force(measured.force_site[lead], measured.yaw[lead])
+        return {
+            "force": np.array(force, dtype=float),
+            "torque": np.array([measured.torque[lead]]),
+            "contact_velocity": np.array(measured.contact_velocity[lead], dtype=float),
+            "angular_velocity": np.array([measured.angular_velocity[lead]]),
+            "position": np.array(measured.position[lead], dtype=float),
+            "heading": np.array([measured.yaw[lead]]),
+            "reference_position": position,
+            "reference_velocity": velocity,
+            "time": np.array([t]),
+        }
+
+
+# TeamEnv: every robot's own sensors, one row each: name -> width per robot
+_ROBOT_OBSERVATIONS = {
+    "force": 2,  # its wrist force on the object, world frame (N)
+    "torque": 1,
+    "contact_velocity": 2,  # its attachment point's velocity (m/s)
+    "angular_velocity": 1,
+    "position": 2,
+    "heading": 1,
+    "attachment_velocity": 2,  # the object's velocity where it holds it (the laws' input)
+    "attachment_omega": 1,
+}
+
+
+class TeamEnv(_AgentEnv):
+    """Every robot is an agent (see the module): observation row i is robot i's own sensors,
+    and the path's reference (`leader_reference_position`, `_velocity`) is the leader's
+    alone; the action's row i is robot i's motor force x, y and torque. The agents replace
+    every law, the leader's included."""
+
+    def __init__(
+        self,
+        scenario: Scenario | str = "cb-ants",
+        overrides: Sequence[str] = (),
+        *,
+        action_repeat: int | None = None,
+        log: str | Path | None = None,
+    ) -> None:
+        super().__init__(scenario, overrides, action_repeat=action_repeat, log=log)
+        self.robot_count = self.episode.scene.robot_count
+
+    def observation_spec(self) -> dict[str, specs.Array]:
+        n = self.robot_count
+        robots = {
+            name: specs.Array((n, width), np.float64, name=name)
+            for name, width in _ROBOT_OBSERVATIONS.items()
+        }
+        return robots | {
+            "leader_reference_position": specs.Array((2,), np.float64, name="reference"),
+            "leader_reference_velocity": specs.Array((2,), np.float64, name="reference_v"),
+            "time": specs.Array((1,), np.float64, name="time"),
+        }
+
+    def action_spec(self) -> specs.BoundedArray:
+        n = self.robot_count
+        return specs.BoundedArray(
+            (n, 3),
+            np.float64,
+            minimum=np.broadcast_to(self._low, (n, 3)),
+            maximum=np.broadcast_to(self._high, (n, 3)),
+            name="force_torque",
+        )
+
+    def _checked(self, action: np.ndarray) -> np.ndarray:
+        n = self.robot_count
+        if action.shape != (n, 3) or not np.all(np.isfinite(action)):
+            raise ValueError(
+                f"action must be ({n}, 3) finite numbers, a row [fx, fy, torque] per robot, "
+                f"got shape {action.shape}"
+            )
+        return action
+
+    def _apply(self, command: np.ndarray, action: np.ndarray) -> None:
+        """Every robot's motors: its agent's command, no velocity servo."""
+        team = self.episode.team
+        command[:, :3] = action
+        command[:, 3:] = 0.0
+        team.force[:] = action[:, :2]  # what the log records as the commands
+        team.torque[:] = action[:, 2]
+
+    def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
+        t, position, velocity = self._reference()
+        column = lambda a: np.array(a, dtype=float).reshape(-1, 1)  # noqa: E731
+        return {
+            "force": np.array(measured.force, dtype=float),
+            "torque": column(measured.torque),
+            "contact_velocity": np.array(measured.contact_velocity, dtype=float),
+            "angular_velocity": column(measured.angular_velocity),
+            "position": np.array(measured.position, dtype=float),
+            "heading": column(measured.yaw),
+            "attachment_velocity": np.array(measured.attachment_velocity, dtype=float),
+            "attachment_omega": column(measured.attachment_omega),
+            "leader_reference_position": position,
+            "leader_reference_velocity": velocity,
+            "time": np.array([t]),
+        }
