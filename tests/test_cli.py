@@ -538,17 +538,17 @@ def test_inspect_says_what_a_run_changed_from_its_built_in(tmp_path, capsys):
 
 
 def test_the_one_progress_line_redraws_pads_throttles_and_clears(monkeypatch):
-    """console.ProgressLine draws every command's progress (run, sweep, render): nothing off a
+    """common.ProgressLine draws every command's progress (run, sweep, render): nothing off a
     terminal; a shorter line pads over the longer one; with an interval it redraws at most
     that often but always on the final update."""
-    from coop_manip.console import ProgressLine
+    from coop_manip.common import ProgressLine
 
     quiet = io.StringIO()
     ProgressLine(quiet).show("nothing")
     assert quiet.getvalue() == ""
     stream = FakeTTY()
     now = [100.0]
-    monkeypatch.setattr("coop_manip.console.time.monotonic", lambda: now[0])
+    monkeypatch.setattr("coop_manip.common.time.monotonic", lambda: now[0])
     line = ProgressLine(stream, interval=0.2)
     line.show("frame 1 / 3")
     now[0] += 0.1

@@ -9,7 +9,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).parent.parent / "coop_manip"
 # From the bottom up; the entry points (__init__, __main__, _start) sit above them all.
 STAGES = (
-    "console",
+    "common",
     "geometry",
     "config",
     "world",

@@ -42,8 +42,7 @@ from pathlib import Path
 from typing import IO, Any, NoReturn
 
 from coop_manip import __version__
-from coop_manip.config.scenario import ScenarioError
-from coop_manip.console import (
+from coop_manip.cli.console import (
     DEBUG_ENV,
     EXIT_BAD_INPUT,
     EXIT_DIVERGED,
@@ -52,16 +51,19 @@ from coop_manip.console import (
     EXIT_OK,
     EXIT_TERMINATED,
     PROG,
+)
+from coop_manip.cli.console import error as _error
+from coop_manip.common import (
     ProgressLine,
     cannot_write_in,
     fitting_name,
     signals_handled,
     signals_held,
 )
-from coop_manip.console import clock as _clock
-from coop_manip.console import describe as _describe
-from coop_manip.console import error as _error
-from coop_manip.console import one_line as _one_line
+from coop_manip.common import clock as _clock
+from coop_manip.common import describe as _describe
+from coop_manip.common import one_line as _one_line
+from coop_manip.config.scenario import ScenarioError
 
 __all__ = [
     "EXIT_BAD_INPUT",

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from coop_manip.console import error as _fail
+from coop_manip.cli.console import error as _fail
 from coop_manip.evaluation.plots import plot_log
 from coop_manip.record.log import LogError
 

@@ -12,8 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from coop_manip.config.scenario import ScenarioError
-from coop_manip.console import (
+from coop_manip.cli.console import (
     DEBUG_ENV,
     EXIT_BAD_INPUT,
     EXIT_FAILED,
@@ -21,14 +20,12 @@ from coop_manip.console import (
     EXIT_OK,
     EXIT_TERMINATED,
     PROG,
-    ProgressLine,
-    Terminated,
-    cannot_write_in,
-    interrupts_once,
 )
-from coop_manip.console import describe as _describe
-from coop_manip.console import error as _error
-from coop_manip.console import one_line as _one_line
+from coop_manip.cli.console import error as _error
+from coop_manip.common import ProgressLine, Terminated, cannot_write_in, interrupts_once
+from coop_manip.common import describe as _describe
+from coop_manip.common import one_line as _one_line
+from coop_manip.config.scenario import ScenarioError
 from coop_manip.record.log import LogError
 from coop_manip.view.render import (
     _FRAME_RE,

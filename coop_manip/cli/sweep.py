@@ -8,15 +8,9 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from coop_manip.console import (
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    EXIT_TERMINATED,
-    PROG,
-    Terminated,
-    interrupts_once,
-)
-from coop_manip.console import error as _error
+from coop_manip.cli.console import EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, PROG
+from coop_manip.cli.console import error as _error
+from coop_manip.common import Terminated, interrupts_once
 from coop_manip.runner.sweep import (
     BACKENDS,
     DEFAULT_OUT,

@@ -21,9 +21,9 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from coop_manip.common import describe as _describe
+from coop_manip.common import one_line as _one_line
 from coop_manip.config.scenario import Scenario
-from coop_manip.console import describe as _describe
-from coop_manip.console import one_line as _one_line
 from coop_manip.runner.episode import structure_key, unbatchable
 from coop_manip.runner.simulation import Diverged, RunResult, simulate, simulate_batch
 from coop_manip.world.scene import Scene, build_scene

@@ -57,13 +57,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from coop_manip.common import ProgressLine, clock, describe, signals_held
 from coop_manip.config.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
-from coop_manip.console import (
-    ProgressLine,
-    clock,
-    describe,
-    signals_held,
-)
 
 __all__ = [
     "BACKENDS",

@@ -48,12 +48,9 @@ from typing import Any
 
 import numpy as np
 
-from coop_manip.console import describe as _describe
-from coop_manip.console import (
-    fitting_name,
-    signals_held,
-)
-from coop_manip.console import one_line as _one_line
+from coop_manip.common import describe as _describe
+from coop_manip.common import fitting_name, signals_held
+from coop_manip.common import one_line as _one_line
 from coop_manip.record.log import DEFAULT_FORCE_ARROW_SCALE, Log, LogError, read_log
 
 __all__ = [

@@ -1,20 +1,15 @@
-"""The command line's conventions, shared by every subcommand: program name, exit statuses
-and the one-line error on stderr."""
+"""What every stage may use to talk to a person and to the process: an error on one line, a
+duration for humans, file names that fit, a progress line on a terminal, and signals held
+or handled once (the command line's own conventions are in coop_manip.cli.console)."""
 
 from __future__ import annotations
 
 import contextlib
 import math
 import signal
-import sys
 import time
 from collections.abc import Iterator
 from typing import Any
-
-PROG = "coop-manip"
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-EXIT_TERMINATED = 143  # 128 + SIGTERM
-DEBUG_ENV = "COOP_MANIP_DEBUG"  # set to 1 for tracebacks instead of one-line errors
 
 
 def one_line(text: object) -> str:
@@ -36,12 +31,6 @@ def clock(seconds: float) -> str:
     if s < 3600:
         return f"{s // 60} min {s % 60:02d} s"
     return f"{s // 3600} h {s % 3600 // 60:02d} min"
-
-
-def error(message: object) -> int:
-    """Print `coop-manip: error: <message>` on one line of stderr; returns EXIT_BAD_INPUT."""
-    print(f"{PROG}: error: {one_line(message)}", file=sys.stderr, flush=True)
-    return EXIT_BAD_INPUT
 
 
 NAME_MAX = 255  # bytes in one file name (ext4, xfs, btrfs, tmpfs)
@@ -76,7 +65,7 @@ def cannot_write_in(directory: object) -> OSError | None:
 
 class Terminated(KeyboardInterrupt):
     """SIGTERM during a command that stops as on Ctrl-C (`interrupts_once`): it then exits
-    with EXIT_TERMINATED."""
+    with 143 (128 + SIGTERM)."""
 
 
 def _deaf() -> None:
