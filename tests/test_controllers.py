@@ -13,6 +13,7 @@ from coop_manip.agents.controllers import (
     FEW_ROWS,
     LeaderCommand,
     SharedConstants,
+    balanced_levers,
     cb_ants_com,
     cb_ants_local,
     follower_law,
@@ -260,3 +261,28 @@ def test_rotation_hold_delivers_each_moment_share_as_a_force_at_its_grip() -> No
     assert (4 * stiffness, 4 * damping) == pytest.approx((16.0 * 3.0, 8.0 * 3.0))
     with pytest.raises(ValueError, match="no lever"):
         rotation_levers(np.array([[0.0, 0.0]]))
+
+
+def test_balanced_levers_leave_no_net_force_and_the_whole_moment() -> None:
+    """The followers' hold weighted so that, for the same moment on each (a rigid object:
+    one turn, one angular velocity), their forces sum to zero and their moments to the
+    whole; a centrosymmetric grip keeps its levers; the leader's row is left alone."""
+    angle = np.linspace(0.0, 2.0 * np.pi, 9, endpoint=False) + 0.1
+    grips = np.column_stack([1.2 * np.cos(angle), 0.7 * np.sin(angle)])
+    grips[1:4] *= 1.3  # lopsided: the uniform shares leave a net force
+    levers = rotation_levers(grips)
+    balanced = balanced_levers(levers, slice(1, 9))
+    np.testing.assert_array_equal(balanced[0], levers[0])
+    assert np.hypot(*levers[1:].sum(axis=0)) > 0.1
+    np.testing.assert_allclose(balanced[1:].sum(axis=0), 0.0, atol=1e-12)
+    weights = np.hypot(*balanced[1:].T) / np.hypot(*levers[1:].T)
+    assert weights.sum() == pytest.approx(8.0, rel=1e-12)
+    # every force stays perpendicular to its grip: its moment is weight * tau
+    np.testing.assert_allclose(np.einsum("ij,ij->i", grips[1:], balanced[1:]), 0.0, atol=1e-12)
+    square = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [2.0, 0.0]])
+    symmetric = rotation_levers(square)
+    np.testing.assert_allclose(balanced_levers(symmetric, slice(0, 4)), symmetric, atol=1e-12)
+    # grips all on one side: weights beyond [0, 3] would be needed, the levers stay as they are
+    one_side = np.array([[1.0, 0.1], [1.1, 0.3], [0.9, -0.2], [1.2, 0.0], [1.0, 0.5]])
+    lopsided = rotation_levers(one_side)
+    np.testing.assert_array_equal(balanced_levers(lopsided, slice(0, 5)), lopsided)

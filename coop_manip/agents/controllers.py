@@ -184,6 +184,28 @@ def rotation_levers(attachments: np.ndarray) -> np.ndarray:
     return np.column_stack([-r[:, 1], r[:, 0]]) / squared[:, None]
 
 
+def balanced_levers(levers: np.ndarray, rows: np.ndarray | slice) -> np.ndarray:
+    """`levers` with the rows `rows` (the followers) weighted so that their hold's forces
+    sum to zero while their moments still sum to the whole: w_i L_i with sum w_i L_i = 0 and
+    sum w_i = F (their count), the weights nearest to 1 (least squares). A centrosymmetric
+    grip keeps w = 1; on an L the uniform shares leave a net force that moves the object.
+    Each weight is a constant of its own robot, set with its grip (as r_i is). Where the
+    weights would leave [0, 3] (too few or too lopsided grips) the levers are kept as they
+    are."""
+    out = np.array(levers, dtype=float)
+    chosen = out[rows]
+    count = len(chosen)
+    if count < 4:
+        return out
+    a = np.vstack([chosen.T, np.ones(count)])  # (3, F): sum w L_x, sum w L_y, sum w
+    residual = np.array([0.0, 0.0, float(count)]) - a @ np.ones(count)
+    weights = 1.0 + a.T @ np.linalg.solve(a @ a.T, residual)
+    if not np.all((weights >= 0.0) & (weights <= 3.0)):
+        return out
+    out[rows] = chosen * weights[:, None]
+    return out
+
+
 def rotation_hold(
     levers: np.ndarray,
     heading: np.ndarray,

@@ -37,6 +37,7 @@ from coop_manip.agents.controllers import (
     Leader,
     LeaderCommand,
     SharedConstants,
+    balanced_levers,
     cb_ants_com,
     follower_damping,
     follower_law,
@@ -173,7 +174,11 @@ class Team:
         # The followers' yaw hold (rotation_hold): each knows its own grip r_i (as the
         # leader knows r_1) and the heading it started with (with the yaw held).
         bandwidth = followers.rotation_hold if followers.law in ("cb-ants", "p-ants") else 0.0
-        self.levers = rotation_levers(scene.contact_points) if bandwidth > 0 else None
+        self.levers = (
+            balanced_levers(rotation_levers(scene.contact_points), slice(1, count))
+            if bandwidth > 0
+            else None
+        )
         self._lever_rows = self.levers.tolist() if self.levers is not None else []
         self.hold_stiffness, self.hold_damping = rotation_hold_gains(self.constants, bandwidth)
         if lead.yaw_mode != "hold":
