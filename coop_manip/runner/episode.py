@@ -6,6 +6,9 @@
         command = episode.control(measured)     # the team's laws, held between updates
         episode.advance(command)                # motors, then one MuJoCo step
 
+    episode.run(sink)                           # the same, to the end, ticks into a sink
+    EpisodeBatch(scenarios).run(sinks)          # S of them together, one sink each
+
 Every front end runs its steps through an Episode: `simulation.simulate` (which adds the log,
 the progress and the stop requests) and `coop_manip.runner.env` (a dm_env environment whose agent
 replaces the leader's command). `EpisodeBatch` steps S of them together on `mujoco.batch`
@@ -18,8 +21,9 @@ for bit (mujoco.batch is bit-identical to mj_step). The team's laws live in
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from typing import Protocol
 
 import mujoco
 import mujoco.batch
@@ -106,6 +110,24 @@ def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[st
         reasons.append("non-finite or exploding wrist forces")
     reasons += bound_warnings(scenario)
     return "; ".join(reasons)
+
+
+class Sink(Protocol):
+    """Where a run's ticks go (`simulation.RunLog`: an MCAP file or memory): `add(t)` every
+    physics step before it is taken, `finish(status, summary)` once at the end."""
+
+    def add(self, t: float) -> None: ...
+
+    def finish(self, status: str, summary: dict[str, str] | None = None) -> None: ...
+
+
+def ending(error: BaseException) -> tuple[str, dict[str, str]]:
+    """The status (and the summary's extra records) of a run that `error` ended."""
+    if isinstance(error, KeyboardInterrupt):
+        return "interrupted", {}
+    if isinstance(error, Diverged):
+        return "diverged", {"diverged_at": repr(error.t), "cause": error.cause}
+    return f"failed: {type(error).__name__}: {error}", {}
 
 
 def actuate(scene: Scene, data: mujoco.MjData, command: np.ndarray) -> None:
@@ -231,6 +253,49 @@ class Episode:
         mujoco.mj_step(self.model, data)
         self.stepped()
 
+    def tick(self, sink: Sink | None = None) -> np.ndarray:
+        """One step's work before the physics, the same in every driver: the events due,
+        the sensors (raises Diverged), the team's commands (returned) and the sink's tick."""
+        t = self.data.time
+        command = self.control(self.sense())
+        if sink is not None:
+            sink.add(t)
+        return command
+
+    def run(
+        self,
+        sink: Sink | None = None,
+        *,
+        progress: Callable[[float, float], None] | None = None,
+        stop: StopRequest | None = None,
+    ) -> None:
+        """The whole run on its own MjData: the steps 0 .. `steps`, the last one sensed and
+        logged only. `progress(t, duration)` about once per simulated second; `stop` is
+        checked every step (Interrupted). The sink is finished with the run's status
+        whatever ends it (`ending`), and what ended it is raised."""
+        every = max(round(1.0 / self.timestep), 1)
+        duration = self.scenario.sim.duration
+        status, summary = "failed", {}
+        try:
+            with self.capturing_warnings():
+                while True:
+                    t = self.data.time
+                    command = self.tick(sink)
+                    if progress is not None and self.step % every == 0:
+                        progress(t, duration)
+                    if stop is not None and stop.signal_number:
+                        raise Interrupted(stop.signal_number)
+                    if self.done:
+                        break
+                    self.advance(command)
+            status = "completed"
+        except BaseException as error:
+            status, summary = ending(error)
+            raise
+        finally:
+            if sink is not None:
+                sink.finish(status, summary)
+
     def stepped(self) -> None:
         """Count the physics step just taken (and its obstacle contacts): `advance` after
         mj_step, `EpisodeBatch.advance` after the batch's step."""
@@ -351,6 +416,61 @@ class EpisodeBatch:
             raise
         for k in ids:
             episodes[k].stepped()
+
+    def run(self, sinks: Sequence[Sink | None]) -> list[Diverged | None]:
+        """Every simulation to its end, each with its own sink (finished once, with its
+        status), the same steps as `Episode.run`. A simulation that blows up, or that MuJoCo
+        refuses mid-step (a Diverged naming MuJoCo's message), leaves the batch and the
+        others go on: its entry is its Diverged, the others' None. Anything else ends them
+        all (each sink says so) and is raised."""
+        episodes = self.episodes
+        failures: list[Diverged | None] = [None] * len(episodes)
+        ended: set[int] = set()
+
+        def end(k: int, status: str, summary: dict[str, str] | None = None) -> None:
+            if sinks[k] is not None and k not in ended:
+                ended.add(k)
+                sinks[k].finish(status, summary)
+
+        messages: list[str] = []
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
+        active = list(range(len(episodes)))
+        try:
+            while active:
+                going, commands = [], []
+                for k in active:
+                    episode = episodes[k]
+                    try:
+                        command = episode.tick(sinks[k])
+                    except Diverged as error:
+                        failures[k] = error
+                        end(k, *ending(error))
+                        continue
+                    if episode.done:
+                        end(k, "completed")
+                        continue
+                    going.append(k)
+                    commands.append(command)
+                active = going
+                if not active:
+                    break
+                try:
+                    self.advance(commands, active)
+                except mujoco.batch.SimulationError as error:
+                    refused = set(np.asarray(error.ids).tolist()) & set(active)
+                    cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
+                    for k in refused:
+                        failures[k] = Diverged(episodes[k].step * episodes[k].timestep, cause)
+                        end(k, *ending(failures[k]))
+                    active = [k for k in active if k not in refused]
+        except BaseException as error:
+            for k in range(len(episodes)):
+                end(k, *ending(error))
+            raise
+        finally:
+            mujoco.set_mju_user_warning(previous)
+        return failures
 
 
 def structure_key(scene: Scene) -> tuple:

@@ -20,8 +20,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
-import mujoco.batch
 import numpy as np
 
 from coop_manip.agents.sensing import (
@@ -134,16 +132,6 @@ class RunLog:
             self.writer.close()
 
 
-def tick(episode: Episode, log: RunLog | None) -> np.ndarray:
-    """One step's work before the physics, the same for every driver: the events due, the
-    sensors (raises Diverged), the team's commands (returned) and the log's tick."""
-    t = episode.data.time
-    command = episode.control(episode.sense())
-    if log is not None:
-        log.add(t)
-    return command
-
-
 def simulate(
     scenario: Scenario,
     *,
@@ -161,44 +149,15 @@ def simulate(
     the build.
     """
     episode = Episode(scenario, scene)
-    data = episode.data
-    progress_every = max(round(1.0 / episode.timestep), 1)
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)  # as the command line does
     log = RunLog(out, episode) if out is not None or analyse else None
     started = time.perf_counter()
-    status = "failed"
-    summary: dict[str, str] = {}
-    try:
-        with episode.capturing_warnings():
-            while True:  # the steps 0 .. episode.steps, the last one sensed and logged only
-                t = data.time
-                command = tick(episode, log)
-                if progress is not None and episode.step % progress_every == 0:
-                    progress(t, scenario.sim.duration)
-                if stop is not None and stop.signal_number:
-                    raise Interrupted(stop.signal_number)
-                if episode.done:
-                    break
-                episode.advance(command)
-        status = "completed"
-    except KeyboardInterrupt:
-        status = "interrupted"
-        raise
-    except Diverged as error:
-        status = "diverged"
-        summary = {"diverged_at": repr(error.t), "cause": error.cause}
-        raise
-    except Exception as error:
-        status = f"failed: {type(error).__name__}: {error}"
-        raise
-    finally:
-        if log is not None:
-            log.finish(status, summary)
+    episode.run(log, progress=progress, stop=stop)
     result = RunResult(
         path=Path(out) if out is not None else None,
         steps=episode.step,
-        sim_time=float(data.time),
+        sim_time=float(episode.data.time),
         wall_time=time.perf_counter() - started,
     )
     if analyse and log is not None:
@@ -238,75 +197,24 @@ def simulate_batch(
         RunLog(path, episode) if path is not None or analyse else None
         for path, episode in zip(paths, episodes, strict=True)
     ]
-    results: list[RunResult | Diverged | None] = [None] * len(episodes)
-    active = list(range(len(episodes)))
     started = time.perf_counter()
-
-    ended: set[int] = set()
-
-    def end(k: int, status: str, summary: dict[str, str] | None = None) -> None:
-        """Finish run k's log (once)."""
-        if logs[k] is not None and k not in ended:
-            ended.add(k)
-            logs[k].finish(status, summary)
-
-    messages: list[str] = []
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
-    try:
-        while active:
-            going, commands = [], []
-            for k in active:
-                episode = episodes[k]
-                try:
-                    command = tick(episode, logs[k])
-                except Diverged as error:
-                    results[k] = error
-                    end(k, "diverged", {"diverged_at": repr(error.t), "cause": error.cause})
-                    continue
-                if episode.done:
-                    end(k, "completed")
-                    results[k] = RunResult(
-                        path=Path(paths[k]) if paths[k] is not None else None,
-                        steps=episode.step,
-                        sim_time=episode.data.time,
-                        wall_time=0.0,
-                    )
-                    continue
-                going.append(k)
-                commands.append(command)
-            active = going
-            if not active:
-                break
-            try:
-                batch.advance(commands, active)
-            except mujoco.batch.SimulationError as error:
-                refused = set(np.asarray(error.ids).tolist())
-                cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
-                for k in refused & set(active):
-                    t = episodes[k].step * episodes[k].timestep
-                    results[k] = Diverged(t, cause)
-                    end(k, "diverged", {"diverged_at": repr(t), "cause": cause})
-                active = [k for k in active if k not in refused]
-    except BaseException as error:
-        status = (
-            "interrupted"
-            if isinstance(error, KeyboardInterrupt)
-            else f"failed: {type(error).__name__}: {error}"
-        )
-        for k in range(len(episodes)):
-            end(k, status)
-        raise
-    finally:
-        mujoco.set_mju_user_warning(previous)
+    failures = batch.run(logs)
     share = (time.perf_counter() - started) / len(episodes)
-    for k, result in enumerate(results):
-        if isinstance(result, RunResult):
-            result.wall_time = share
-            if analyse:
-                log = logs[k]
-                _analyse(result, read_log(paths[k]) if paths[k] is not None else log.writer.log())
-    return results  # type: ignore[return-value]
+    results: list[RunResult | Diverged] = []
+    for k, (episode, failure) in enumerate(zip(episodes, failures, strict=True)):
+        if failure is not None:
+            results.append(failure)
+            continue
+        result = RunResult(
+            path=Path(paths[k]) if paths[k] is not None else None,
+            steps=episode.step,
+            sim_time=episode.data.time,
+            wall_time=share,
+        )
+        if analyse:
+            _analyse(result, read_log(paths[k]) if paths[k] is not None else logs[k].writer.log())
+        results.append(result)
+    return results
 
 
 class _LogRecorder:
