@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import math
 import signal
+import sys
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -79,6 +80,26 @@ def _interrupted_once(number: int, frame: object) -> None:
     raise Terminated(number) if number == signal.SIGTERM else KeyboardInterrupt
 
 
+def quiet_signal_races() -> None:
+    """Drop CPython's report of a signal that came just as its handler became SIG_IGN
+    ("Signal N ignored due to race condition", an unraisable OSError printed as a traceback
+    on stderr): that signal was meant to be ignored. Any other unraisable exception goes to
+    the hook that was there before. Installed once, for the rest of the process (a signal
+    tripped before the switch is processed at some later point)."""
+    previous = sys.unraisablehook
+    if getattr(previous, "quiet_signal_races", False):
+        return
+
+    def hook(unraisable: Any) -> None:
+        error = unraisable.exc_value
+        if isinstance(error, OSError) and "ignored due to race condition" in str(error):
+            return
+        previous(unraisable)
+
+    hook.quiet_signal_races = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
+
+
 @contextlib.contextmanager
 def signals_handled(handler: Any) -> Iterator[None]:
     """Ctrl-C and SIGTERM go to `handler` (a function, or signal.SIG_IGN) while inside; main
@@ -92,6 +113,7 @@ def signals_handled(handler: Any) -> Iterator[None]:
         return handler(number, frame)
 
     installed = noted if callable(handler) else handler
+    quiet_signal_races()
     previous = {}
     try:
         for number in (signal.SIGINT, signal.SIGTERM):

@@ -557,3 +557,22 @@ def test_the_one_progress_line_redraws_pads_throttles_and_clears(monkeypatch):
     line.clear()
     # (the padding already blanked the longer line's tail: clearing covers the last text)
     assert stream.getvalue() == "\rframe 1 / 3\rframe 3    \r       \r"
+
+
+def test_a_signal_racing_the_switch_to_ignore_prints_no_traceback(monkeypatch, capsys):
+    """In a storm of signals CPython may find a signal tripped whose handler has just become
+    SIG_IGN, and report it as an unraisable OSError (a traceback on stderr, seen once in CI):
+    once the commands handle signals, that report is dropped and every other one kept."""
+    import types
+
+    from coop_manip.common import signals_held
+
+    reported = []
+    monkeypatch.setattr(sys, "unraisablehook", reported.append)
+    with signals_held():
+        pass
+    race = OSError("Signal 2 ignored due to race condition")
+    other = RuntimeError("something else")
+    for error in (race, other):
+        sys.unraisablehook(types.SimpleNamespace(exc_value=error, exc_type=type(error)))
+    assert [u.exc_value for u in reported] == [other]
