@@ -74,11 +74,11 @@ class _AgentEnv(dm_env.Environment):
 
     def __init__(
         self,
-        scenario: Scenario | str,
-        overrides: Sequence[str],
+        scenario: Scenario | str = "cb-ants",
+        overrides: Sequence[str] = (),
         *,
-        action_repeat: int | None,
-        log: str | Path | None,
+        action_repeat: int | None = None,
+        log: str | Path | None = None,
     ) -> None:
         if isinstance(scenario, str):
             scenario = load_scenario(scenario, list(overrides))
@@ -86,6 +86,7 @@ class _AgentEnv(dm_env.Environment):
             raise ValueError("overrides go with a scenario name or path, not a Scenario")
         if scenario.leader.kind == "human":
             raise ValueError("leader.kind = 'human': the agent is the leader; use a robot leader")
+        self._refuse(scenario)
         timestep = scenario.sim.timestep
         if action_repeat is None:
             action_repeat = max(1, round(AGENT_PERIOD / timestep))
@@ -95,7 +96,7 @@ class _AgentEnv(dm_env.Environment):
         self.action_repeat = action_repeat
         self.log_path = Path(log) if log is not None else None
         self.episode = Episode(scenario)
-        n = self.episode.scene.robot_count
+        self.robot_count = n = self.episode.scene.robot_count
         self._command = np.zeros((n, 6))
         force, torque = scenario.robots.max_force, scenario.robots.max_torque
         self._low = np.array([-force, -force, -torque])
@@ -129,8 +130,7 @@ class _AgentEnv(dm_env.Environment):
         try:
             with episode.capturing_warnings():
                 for _ in range(self.action_repeat):
-                    np.copyto(command, episode.control(measured))
-                    self._apply(command, action)
+                    self._apply(command, action, measured)
                     self._record()
                     episode.advance(command)
                     measured = episode.sense()
@@ -167,10 +167,14 @@ class _AgentEnv(dm_env.Environment):
 
     # what a subclass says ------------------------------------------------------------------
 
+    def _refuse(self, scenario: Scenario) -> None:
+        """Raise ValueError for a scenario the agents cannot drive (none by default)."""
+
     def _checked(self, action: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
-    def _apply(self, command: np.ndarray, action: np.ndarray) -> None:
+    def _apply(self, command: np.ndarray, action: np.ndarray, measured: Measurements) -> None:
+        """Fill `command` (N, 6), this physics step's motor commands, from `action`."""
         raise NotImplementedError
 
     def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
@@ -202,16 +206,8 @@ class LeaderEnv(_AgentEnv):
     """The agent leads the team (see the module). `scenario` is a Scenario, or a built-in
     name or TOML path given with `overrides` (KEY=VALUE, as `--set`)."""
 
-    def __init__(
-        self,
-        scenario: Scenario | str = "cb-ants",
-        overrides: Sequence[str] = (),
-        *,
-        action_repeat: int | None = None,
-        log: str | Path | None = None,
-    ) -> None:
-        super().__init__(scenario, overrides, action_repeat=action_repeat, log=log)
-        if self.scenario.followers.law == "comm":
+    def _refuse(self, scenario: Scenario) -> None:
+        if scenario.followers.law == "comm":
             raise ValueError(
                 "followers.law = 'comm' relays the scripted leader's force: use a local law"
             )
@@ -232,9 +228,10 @@ class LeaderEnv(_AgentEnv):
             raise ValueError(f"action must be 3 finite numbers [fx, fy, torque], got {action!r}")
         return action
 
-    def _apply(self, command: np.ndarray, action: np.ndarray) -> None:
+    def _apply(self, command: np.ndarray, action: np.ndarray, measured: Measurements) -> None:
         """The leader's row: the agent's command, not a velocity servo's; the followers' rows
         keep their laws' commands."""
+        np.copyto(command, self.episode.control(measured))
         team = self.episode.team
         lead = team.leader_index
         command[lead, :3] = action
@@ -276,18 +273,7 @@ class TeamEnv(_AgentEnv):
     """Every robot is an agent (see the module): observation row i is robot i's own sensors,
     and the path's reference (`leader_reference_position`, `_velocity`) is the leader's
     alone; the action's row i is robot i's motor force x, y and torque. The agents replace
-    every law, the leader's included."""
-
-    def __init__(
-        self,
-        scenario: Scenario | str = "cb-ants",
-        overrides: Sequence[str] = (),
-        *,
-        action_repeat: int | None = None,
-        log: str | Path | None = None,
-    ) -> None:
-        super().__init__(scenario, overrides, action_repeat=action_repeat, log=log)
-        self.robot_count = self.episode.scene.robot_count
+    every law, the leader's included (their commands are not computed)."""
 
     def observation_spec(self) -> dict[str, specs.Array]:
         n = self.robot_count
@@ -320,7 +306,7 @@ class TeamEnv(_AgentEnv):
             )
         return action
 
-    def _apply(self, command: np.ndarray, action: np.ndarray) -> None:
+    def _apply(self, command: np.ndarray, action: np.ndarray, measured: Measurements) -> None:
         """Every robot's motors: its agent's command, no velocity servo."""
         team = self.episode.team
         command[:, :3] = action

@@ -100,10 +100,8 @@ def bound_warnings(scenario: Scenario) -> list[str]:
 def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[str]) -> str:
     """The likely cause of a blow-up, for the log and the error message."""
     reasons = [f"MuJoCo: {message.strip().rstrip('.')}" for message in messages[:1]]
-    counts = getattr(data, "warning", None)  # a batch's rows carry no warning counters
-    for warning in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"):
-        if counts is None:
-            break
+    counts = getattr(data, "warning", ())  # a batch's rows carry no warning counters
+    for warning in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL") if len(counts) else ():
         if not reasons and counts[int(getattr(mujoco.mjtWarning, warning))].number > 0:
             reasons.append(f"MuJoCo {warning[7:].lower()} warning (the state was reset)")
     if not reasons:
@@ -406,16 +404,16 @@ class EpisodeBatch:
         for k, command in zip(ids, commands, strict=True):
             actuate(episodes[k].scene, episodes[k].data, command)
         every = len(ids) == len(episodes)
+        refused: set[int] = set()
         try:
             self.batch.step(ids=None if every else np.asarray(ids))
         except mujoco.batch.SimulationError as error:
             refused = set(np.asarray(error.ids).tolist())
+            raise
+        finally:
             for k in ids:
                 if k not in refused:
                     episodes[k].stepped()
-            raise
-        for k in ids:
-            episodes[k].stepped()
 
     def run(self, sinks: Sequence[Sink | None]) -> list[Diverged | None]:
         """Every simulation to its end, each with its own sink (finished once, with its

@@ -120,19 +120,19 @@ def run_lockstep(
         given = scenes[i] if scenes is not None else None
         built.append(given if given is not None else build(scenario))
     groups: dict[tuple, list[int]] = {}
-    alone: list[int] = []
+    alone: dict[int, str] = {}  # run -> why it cannot be batched
     for i, scene in enumerate(built):
         if isinstance(scene, Outcome):
             scene.wall_time = time.perf_counter() - started
             outcomes[i] = scene
-        elif unbatchable(scenarios[i], scene) is not None:
-            alone.append(i)
+        elif (reason := unbatchable(scenarios[i], scene)) is not None:
+            alone[i] = reason
         else:
             groups.setdefault(structure_key(scene), []).append(i)
     build_share = (time.perf_counter() - started) / max(count, 1)
-    for i in alone:
+    for i, reason in alone.items():
         outcomes[i] = run_one(scenarios[i], scene=built[i], mcap=paths[i])
-        outcomes[i].mode = f"single: {unbatchable(scenarios[i], built[i])}"
+        outcomes[i].mode = f"single: {reason}"
     for members in groups.values():
         try:
             results = simulate_batch(
