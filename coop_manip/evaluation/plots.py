@@ -4,7 +4,7 @@
 
     paths = plot_log("runs/cb-ants.mcap", "runs/cb-ants_figures")   # [Path, ...] written
 
-or from the command line (``add_parser`` / ``run`` are the ``coop-manip plot`` subcommand)::
+or from the command line (coop_manip.cli.plot)::
 
     coop-manip plot runs/cb-ants.mcap [--out DIR]    # default DIR: runs/cb-ants_figures/
 

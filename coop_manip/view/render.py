@@ -25,7 +25,7 @@ OpenGL: rendering needs an offscreen context. ``choose_gl_backend()`` keeps ``MU
 it is set, else picks the first of ``egl`` and ``osmesa`` that works (each tried in a
 subprocess, since MuJoCo and PyOpenGL fix their backend at import time) and sets
 ``MUJOCO_GL``; ``render_log`` calls it itself. The command line is ``coop-manip render``
-(``add_parser`` / ``run``); see docs/rendering.md.
+(coop_manip.cli.render); see docs/rendering.md.
 
 This module does not import MuJoCo at import time, so that ``choose_gl_backend`` can run first.
 """
@@ -453,11 +453,17 @@ class LogReplay:
         """(T, 2) logged object centre positions."""
         return self.log.object["position"]
 
+    @functools.cached_property
+    def force_magnitudes(self) -> np.ndarray:
+        """Every finite measured force's magnitude over the log (N), flat."""
+        force = np.hypot(*np.moveaxis(self._force, -1, 0)).ravel()
+        return force[np.isfinite(force)]
+
     def median_force(self) -> float:
         """The median magnitude (N) of the measured forces over the log (finite, non-zero
         ones; 0 when there are none)."""
-        force = np.hypot(*np.moveaxis(self._force, -1, 0)).ravel()
-        force = force[np.isfinite(force) & (force > 0)]
+        force = self.force_magnitudes
+        force = force[force > 0]
         return float(np.median(force)) if len(force) else 0.0
 
     def footprint(self, arrow_scale: float = FORCE_ARROW_SCALE) -> np.ndarray:
@@ -471,8 +477,7 @@ class LogReplay:
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         ox, oy = self.slab_outline[:, 0], self.slab_outline[:, 1]
         slab = np.stack([x[:, None] + c * ox - s * oy, y[:, None] + s * ox + c * oy], axis=-1)
-        force = np.hypot(*np.moveaxis(self._force, -1, 0)).ravel()
-        force = force[np.isfinite(force)]
+        force = self.force_magnitudes
         arrow = arrow_scale * float(np.percentile(force, 99)) if len(force) else 0.0
         pad = self.robot_radius + min(arrow, self.radius)
         base = robots["position"].reshape(-1, 2)
