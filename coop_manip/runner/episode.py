@@ -100,7 +100,7 @@ def bound_warnings(scenario: Scenario) -> list[str]:
 def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[str]) -> str:
     """The likely cause of a blow-up, for the log and the error message."""
     reasons = [f"MuJoCo: {message.strip().rstrip('.')}" for message in messages[:1]]
-    counts = getattr(data, "warning", ())  # a batch's rows carry no warning counters
+    counts = data.warning  # empty for a batch's rows
     for warning in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL") if len(counts) else ():
         if not reasons and counts[int(getattr(mujoco.mjtWarning, warning))].number > 0:
             reasons.append(f"MuJoCo {warning[7:].lower()} warning (the state was reset)")
@@ -326,6 +326,7 @@ class BatchRows:
 
     __slots__ = ("_clock", "_k", "ctrl", "eq_active", "qpos", "qvel", "sensordata", "xpos")
     ncon = 0  # no obstacles in a batch (`unbatchable`)
+    warning = ()  # the batch keeps no warning counters per simulation
 
     def __init__(self, bound: dict[str, np.ndarray], k: int) -> None:
         self._clock, self._k = bound["time"], k
