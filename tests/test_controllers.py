@@ -11,7 +11,6 @@ import pytest
 
 from coop_manip.agents.controllers import (
     FEW_ROWS,
-    LeaderCommand,
     SharedConstants,
     balanced_levers,
     cb_ants_com,
@@ -23,8 +22,8 @@ from coop_manip.agents.controllers import (
     rotation_hold_gains,
     rotation_levers,
 )
-from coop_manip.agents.sensing import Measurements
-from coop_manip.agents.team import Team
+from coop_manip.agents.sensing import COLUMNS, Measurements, measurements_from
+from coop_manip.agents.team import ROW_COLUMNS, Team
 from coop_manip.config.scenario import load_scenario
 from coop_manip.world.scene import build_scene
 
@@ -81,14 +80,19 @@ def test_few_rows_and_many_rows_give_the_same_bits(name: str) -> None:
         np.testing.assert_array_equal(got.view(np.uint64), many.view(np.uint64))
 
 
+@pytest.mark.parametrize("count", [6, FEW_ROWS + 2])
 @pytest.mark.parametrize("law", ["cb-ants", "p-ants"])
-def test_the_loop_hands_each_follower_only_its_own_measurements(law: str) -> None:
+def test_the_loop_hands_each_follower_only_its_own_measurements(law: str, count: int) -> None:
     """In the running loop: perturbing every measurement of robot j (force, torque, velocity,
     position, heading, gyro, its motors' readings, the object's motion at its grip) leaves
     every other follower's whole motor command unchanged: the law's force with its yaw
     hold, the wrist loop's correction and the rotation damping asked of its servo (all six
-    actuators)."""
-    scenario = load_scenario("cb-ants", ["robots.count=6", f"followers.law={law}"])
+    actuators). For a few robots (floats, robot by robot) and for many (numpy), the
+    measurements as separate arrays and as views of one sensor block (as the loop reads
+    them)."""
+    scenario = load_scenario(
+        "cb-ants", [f"robots.count={count}", f"followers.law={law}", "robots.radius=0.05"]
+    )
     scene = build_scene(scenario)
     rng = np.random.default_rng(2)
     n = scene.robot_count
@@ -126,14 +130,22 @@ def test_the_loop_hands_each_follower_only_its_own_measurements(law: str) -> Non
                 "attachment_omega",
             )
         }
-        assert set(fields) == {f.name for f in dataclasses.fields(Measurements)} - {"load"}
+        # every reading (`block` is the same readings in one array, `load` their sum)
+        readings = {f.name for f in dataclasses.fields(Measurements)} - {"load", "block"}
+        assert set(fields) == readings
         for name, value in fields.items():
             value[j] = getattr(noise, name)[j]
         perturbed = dataclasses.replace(base, **fields)
-        command = Team(scenario, scene).control(0.0, perturbed, object_velocity)
-        assert not np.array_equal(command[j], reference[j])  # the perturbation reached it
         followers = [i for i in range(1, n) if i != j]
-        np.testing.assert_array_equal(command[followers], reference[followers])
+        for seen in (perturbed, measurements_from(_block(perturbed))):
+            command = Team(scenario, scene).control(0.0, seen, object_velocity)
+            assert not np.array_equal(command[j], reference[j])  # the perturbation reached it
+            np.testing.assert_array_equal(command[followers], reference[followers])
+
+
+def _block(measured: Measurements) -> np.ndarray:
+    """The (N, SENSOR_WIDTH) sensor block holding `measured`'s readings."""
+    return np.array(measured.rows())
 
 
 def test_cb_ants_local_is_eq_16() -> None:
@@ -203,20 +215,27 @@ def test_unknown_local_law_is_refused() -> None:
         ["robots.count=6"],
         ["robots.count=6", "followers.law=p-ants", "sensing.latency=0.01", "control.rate=100"],
         ["robots.count=6", "faults.events=[{t=0.0, robot=3, kind='detach'}]"],
+        ["robots.count=6", "faults.events=[{t=0.0, robot=1, kind='sensor-stuck'}]"],
+        ["robots.count=6", "leader.handover=[{t=0.0, to=4}]"],
+        ["robots.count=6", "leader.kind=human"],
+        ["robots.count=6", "followers.law=comm"],
     ],
 )
 def test_the_motor_commands_are_the_same_in_floats_and_in_numpy(overrides: list[str]) -> None:
-    """`Team._motors` runs in plain floats for a few robots and in numpy for many: the two
-    give the same commands (to rounding) and the same wrist-loop state, limits included."""
+    """`Team.control` runs robot by robot on plain floats for a few robots and in numpy for
+    many: the two give the same commands and the same laws' forces and torques (to
+    rounding), and the same wrist-loop state, limits, yaw hold and events included."""
     scenario = load_scenario("cb-ants", overrides)
     scene = build_scene(scenario)
     rng = np.random.default_rng(5)
     n = scene.robot_count
     few, many = Team(scenario, scene), Team(scenario, scene)
+    many._few = False  # the numpy path, as beyond FEW_ROWS robots
+    assert few._few and n <= FEW_ROWS
     data = mujoco.MjData(scene.model)
     for team in (few, many):
         team.apply_events(0.0, data)
-    for _ in range(4):
+    for step in range(4):
         measured = Measurements(
             force_site=rng.normal(scale=50.0, size=(n, 2)),
             torque=rng.normal(scale=30.0, size=n),
@@ -228,13 +247,12 @@ def test_the_motor_commands_are_the_same_in_floats_and_in_numpy(overrides: list[
             attachment_velocity=rng.normal(scale=0.2, size=(n, 2)),
             attachment_omega=rng.normal(scale=0.1, size=n),
         )
-        few.control(0.7, measured)  # the laws' forces and the leader's command
-        many.control(0.7, measured)
-        # a leader's command with servos and a bias (its own state is not the test's)
-        lead = LeaderCommand((2.3, 3.5), -13.0, (0.2, 0.07), 10.9, 16.0, (3.1, 0.6))
-        got = few._motors_few(measured, lead).copy()
-        want = many._motors_many(measured, lead).copy()
+        got = few.control(0.7 + 0.002 * step, measured).copy()
+        want = many.control(0.7 + 0.002 * step, measured).copy()
+        assert np.any(got[:, 3:] != 0.0)  # servos asked for
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(few.force, many.force, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(few.torque, many.torque, rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(few.correction, many.correction, rtol=1e-12, atol=1e-9)
 
 
@@ -286,3 +304,9 @@ def test_balanced_levers_leave_no_net_force_and_the_whole_moment() -> None:
     one_side = np.array([[1.0, 0.1], [1.1, 0.3], [0.9, -0.2], [1.2, 0.0], [1.0, 0.5]])
     lopsided = rotation_levers(one_side)
     np.testing.assert_array_equal(balanced_levers(lopsided, slice(0, 5)), lopsided)
+
+
+def test_the_float_path_reads_each_reading_from_its_own_column() -> None:
+    """`Team._control_few` unpacks each robot's row of floats by position (ROW_COLUMNS):
+    the sensor block's layout (`sensing.COLUMNS`)."""
+    assert ROW_COLUMNS == COLUMNS

@@ -42,6 +42,23 @@ class Measurements:
     attachment_velocity: np.ndarray  # (N, 2) world frame
     attachment_omega: np.ndarray  # (N,) about z
     load: float = 0.0
+    # the (N, SENSOR_WIDTH) sensor block the arrays above are views of, where they are
+    block: np.ndarray | None = None
+
+    def row(self, i: int) -> list[float]:
+        """Robot i+1's readings as plain floats, in the sensor block's column order."""
+        return self.block[i].tolist() if self.block is not None else self.rows()[i]
+
+    def rows(self) -> list[list[float]]:
+        """Every robot's readings as plain floats, one list per robot in the sensor block's
+        column order (FORCE_SITE, TORQUE, ... ATTACHMENT_OMEGA): one conversion for the
+        loops that run robot by robot on floats."""
+        if self.block is not None:
+            return self.block.tolist()
+        block = np.zeros((len(self.yaw), SENSOR_WIDTH))
+        for name, columns in COLUMNS.items():
+            block[:, columns] = getattr(self, name)
+        return block.tolist()
 
     @property
     def force(self) -> np.ndarray:
@@ -87,23 +104,23 @@ FORCE_SITE, TORQUE, CONTACT_VELOCITY = slice(0, 2), 5, slice(6, 8)
 ANGULAR_VELOCITY, POSITION, HEADING = 11, slice(12, 14), 15
 MOTOR, ATTACHMENT_VELOCITY, ATTACHMENT_OMEGA = slice(16, 19), slice(19, 21), 24
 SENSOR_WIDTH = 25
+COLUMNS = {
+    "force_site": FORCE_SITE,
+    "torque": TORQUE,
+    "contact_velocity": CONTACT_VELOCITY,
+    "angular_velocity": ANGULAR_VELOCITY,
+    "position": POSITION,
+    "yaw": HEADING,
+    "motor": MOTOR,
+    "attachment_velocity": ATTACHMENT_VELOCITY,
+    "attachment_omega": ATTACHMENT_OMEGA,
+}
 
 
 def measurements_from(block: np.ndarray) -> Measurements:
     """Measurements from a fresh (N, SENSOR_WIDTH) sensor block (see `SceneIndices.sensors`)."""
-    flat = block.ravel()
-    return Measurements(
-        load=sensor_load(flat),
-        force_site=block[:, FORCE_SITE],
-        torque=block[:, TORQUE],
-        contact_velocity=block[:, CONTACT_VELOCITY],
-        angular_velocity=block[:, ANGULAR_VELOCITY],
-        position=block[:, POSITION],
-        yaw=block[:, HEADING],
-        motor=block[:, MOTOR],
-        attachment_velocity=block[:, ATTACHMENT_VELOCITY],
-        attachment_omega=block[:, ATTACHMENT_OMEGA],
-    )
+    views = {name: block[:, columns] for name, columns in COLUMNS.items()}
+    return Measurements(**views, load=sensor_load(block.ravel()), block=block)
 
 
 class SensorReader:
@@ -171,7 +188,7 @@ def object_state(scene: Scene, data: mujoco.MjData) -> ObjectState:
     return StateReader(scene, data).object()
 
 
-_ROW_FIELDS = tuple(f for f in fields(Measurements) if f.name != "load")
+_ROW_FIELDS = tuple(f for f in fields(Measurements) if f.name not in ("load", "block"))
 
 
 class SensorPipeline:
@@ -216,7 +233,7 @@ class SensorPipeline:
         writes into arrays of its own, and what the delay keeps is copied."""
         if not self.active:
             return measured
-        seen = replace(measured)
+        seen = replace(measured, block=None)  # its arrays are no longer views of one block
         if self.noisy:
             n = len(measured.yaw)
             # one velocity error per robot, on both of its velocity readings

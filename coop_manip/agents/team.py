@@ -55,6 +55,19 @@ from coop_manip.world.scene import Scene
 
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
+# Where `_control_few` finds each reading in a robot's row of floats (`Measurements.rows`):
+# it unpacks the row by position, which tests/test_controllers.py checks against sensing's.
+ROW_COLUMNS = {
+    "force_site": slice(0, 2),
+    "torque": 5,
+    "contact_velocity": slice(6, 8),
+    "angular_velocity": 11,
+    "position": slice(12, 14),
+    "yaw": 15,
+    "motor": slice(16, 19),
+    "attachment_velocity": slice(19, 21),
+    "attachment_omega": 24,
+}
 
 
 def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstants:
@@ -152,9 +165,14 @@ class Team:
         events = [(h.t, "handover", h.to) for h in lead.handover]
         events += [(e.t, e.kind, e.robot) for e in scenario.faults.events]
         self.events = sorted(events, key=lambda e: e[0])  # stable: hand-overs first at a tie
-        self.force = np.zeros((count, 2))  # the laws' wrist forces (world frame)
-        self.torque = np.zeros(count)  # the laws' wrist torques
-        self.command = np.zeros((count, 6))  # motors: fx, fy, torque, dampers x, y, yaw
+        # One row per robot of what `control` makes, views of one array (`_control_few`
+        # writes a step's in one assignment): the motor commands (fx, fy, torque, the
+        # dampings of the x, y and yaw servos), the laws' wrist forces (world frame) and
+        # torques.
+        self._made = np.zeros((count, 9))
+        self.command = self._made[:, :6]
+        self.force = self._made[:, 6:8]
+        self.torque = self._made[:, 8]
         self.wrist_loop = scenario.control.wrist_loop
         self.max_force, self.max_torque = scenario.robots.max_force, scenario.robots.max_torque
         self.period = control_period(scenario)  # s between two updates
@@ -163,7 +181,11 @@ class Team:
             control_period=self.period,
             timestep=scenario.sim.timestep,
         )
-        self.correction = np.zeros((count, 3))  # each robot's wrist-loop correction
+        # each robot's wrist-loop correction (`correction`): floats up to FEW_ROWS robots
+        self._few = count <= FEW_ROWS
+        self._correction = np.zeros((count, 3))
+        self._correction_rows = self._correction.tolist()
+        self.push_gain = followers.gain  # P-ANTS's K
         self.wrist = np.zeros((count, 3))  # each robot's wrist reading, world frame
         omega = followers.omega_gain
         self.follower_damping = (
@@ -275,124 +297,155 @@ class Team:
 
         `self.force` (N, 2) and `self.torque` (N,) then hold the laws' wrist force and torque
         (what the object should receive). `object_velocity` (ground truth) is used only by
-        the `cb-ants-com` oracle."""
+        the `cb-ants-com` oracle. Up to FEW_ROWS robots the work runs robot by robot on
+        plain floats (`_control_few`; numpy's per-call overhead would dominate), beyond in
+        numpy: the same operations, row by row."""
         lead = self.leader_index
-        force, intact = self.force, self._intact
+        rows = measured.rows() if self._few else None
         if self.human is not None:
             command = self.human.command(t)
         else:  # the leader's own row of measurements, as plain floats
-            velocity, position = measured.contact_velocity, measured.position
+            own = rows[lead] if rows is not None else measured.row(lead)
             command = self.leader.command(
                 t,
-                contact_velocity=(velocity.item(lead, 0), velocity.item(lead, 1)),
-                position=(position.item(lead, 0), position.item(lead, 1)),
-                yaw=measured.yaw.item(lead),
-                angular_velocity=measured.angular_velocity.item(lead),
+                contact_velocity=(own[6], own[7]),  # the columns of ROW_COLUMNS
+                position=(own[12], own[13]),
+                yaw=own[15],
+                angular_velocity=own[11],
             )
-        if not intact:
+        leading = self._intact or self.roles[lead] in ("leader", "human")
+        if rows is not None and self.follower_law is not None:
+            return self._control_few(rows, measured, command if leading else None, law=self.law)
+        force = self.force
+        if not self._intact:
             force[:] = 0.0
             self.torque[:] = 0.0
-        leading = intact or self.roles[lead] in ("leader", "human")
         if leading:
             fx, fy = command.force
             force[lead, 0] = fx
             force[lead, 1] = fy
             self.torque[lead] = command.torque
-        rows = self._pushing
-        if intact or len(rows):
+        pushing = self._pushing
+        if self._intact or len(pushing):
             if self.follower_law is not None:
                 # Each follower sees its own row of measurements, nothing else.
-                velocity = measured.attachment_velocity[rows]
-                if intact:
+                velocity = measured.attachment_velocity[pushing]
+                if self._intact:
                     self.follower_law(velocity, self._follower_force)
                 else:
-                    force[rows] = self.follower_law(velocity)
+                    force[pushing] = self.follower_law(velocity)
                 if self.levers is not None:
-                    self._hold(measured, rows)
+                    self._hold(measured, pushing)
             elif self.channel is not None:
                 self.channel.send(t, self.force[lead])
-                self.force[rows] = self.channel.receive(t)
+                self.force[pushing] = self.channel.receive(t)
             else:
-                self.force[rows] = cb_ants_com(
+                self.force[pushing] = cb_ants_com(
                     object_velocity,
-                    len(self.force[rows]),
+                    len(self.force[pushing]),
                     self.constants,
                     speed_epsilon=self.speed_epsilon,
                 )
-        return self._motors(measured, command if leading else None)
+        if rows is not None:  # the radio baseline or the oracle: their forces are set
+            return self._control_few(rows, measured, command if leading else None, law=None)
+        return self._motors_many(measured, command if leading else None)
 
     def _hold(self, measured: Measurements, rows: slice | np.ndarray) -> None:
         """Add each pushing follower's yaw-hold force (`controllers.rotation_hold`) to its
-        row of `self.force`, after counting the object's turn from its own attachment gyro.
-        Up to FEW_ROWS robots in plain floats (the same arithmetic), beyond in numpy."""
-        omega, few = measured.attachment_omega, len(self.roles) <= FEW_ROWS
+        row of `self.force`, after counting the object's turn from its own attachment gyro
+        (`turned`, from its heading at the first update, `start_heading`)."""
+        omega = measured.attachment_omega
         period = self.period
         if self.turned is None:  # the first update: nothing has turned yet
             period = 0.0
-            self.turned = [0.0] * len(omega) if few else np.zeros(len(omega))
-            self.start_heading = measured.yaw.tolist() if few else measured.yaw.copy()
-        if not few:
-            self.turned += period * omega
-            turned = self.turned[rows]
-            self.force[rows] += rotation_hold(
-                self.levers[rows],
-                self.start_heading[rows] + turned,
-                turned,
-                omega[rows],
-                stiffness=self.hold_stiffness,
-                damping=self.hold_damping,
-            )
-            return
-        stiffness, damping, levers = self.hold_stiffness, self.hold_damping, self._lever_rows
-        turned, start, spin, force = self.turned, self.start_heading, omega.tolist(), self.force
-        for i in range(rows.start, rows.stop) if isinstance(rows, slice) else rows.tolist():
-            turned[i] += period * spin[i]
-            moment = -damping * spin[i] - stiffness * turned[i]
-            heading = start[i] + turned[i]
-            c, s = math.cos(heading), math.sin(heading)
-            lx, ly = levers[i]
-            force[i, 0] += moment * (c * lx - s * ly)
-            force[i, 1] += moment * (s * lx + c * ly)
+            self.turned = np.zeros(len(omega))
+            self.start_heading = measured.yaw.copy()
+        self.turned += period * omega
+        turned = self.turned[rows]
+        self.force[rows] += rotation_hold(
+            self.levers[rows],
+            self.start_heading[rows] + turned,
+            turned,
+            omega[rows],
+            stiffness=self.hold_stiffness,
+            damping=self.hold_damping,
+        )
 
-    def _motors(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
-        """The motor commands that deliver `self.force` and `self.torque`: each robot's law,
-        its servo damping, its own wrist loop (`controllers.wrist_loop`) and its motors'
-        limits (`_limited`). Up to FEW_ROWS robots in plain floats (numpy's per-call
-        overhead would dominate), beyond in numpy: the same operations, row by row."""
-        if len(self.roles) <= FEW_ROWS:
-            return self._motors_few(measured, leading)
-        return self._motors_many(measured, leading)
-
-    def _motors_few(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
-        """`_motors` in plain floats, robot by robot (each row from its own readings; the
-        clamps written as conditionals: what min(max(x, low), high) gives, cheaper)."""
+    def _control_few(
+        self,
+        rows: list[list[float]],
+        measured: Measurements,
+        leading: LeaderCommand | None,
+        *,
+        law: str | None,
+    ) -> np.ndarray:
+        """`control` for up to FEW_ROWS robots, robot by robot on plain floats: row i is
+        made of robot i's own readings `rows[i]` (`Measurements.rows`) alone. A follower's
+        law (`law`: cb-ants or p-ants; None: the forces already in `self.force`), its yaw
+        hold and rotation damping; the leader's command and servos; then every robot's
+        wrist loop and motor limits. The same IEEE operations as the numpy path
+        (`follower_law`, `rotation_hold`, `_motors_many`), the clamps written as
+        conditionals (what min(max(x, low), high) gives, cheaper)."""
         lead = self.leader_index
         leader_row = lead if leading is not None and self.roles[lead] == "leader" else -1
         looped = ("leader", "follower", "stuck") if self.wrist_loop else ()
         gain, limit, most = self.wrist_gain, self.max_force, self.max_torque
         deadbeat, follower_damping = gain >= 1.0, self.follower_damping
-        site, yaw = measured.force_site.tolist(), measured.yaw.tolist()
-        wrist_torque, motor = measured.torque.tolist(), measured.motor.tolist()
-        velocity, spin = measured.contact_velocity.tolist(), measured.angular_velocity.tolist()
-        correction = self.correction.tolist()
-        rows = []
-        for i, ((fx, fy), torque, role) in enumerate(
-            zip(self.force.tolist(), self.torque.tolist(), self.roles, strict=True)
-        ):
-            servo = 0.0
-            yaw_damping = follower_damping if role in PUSHING else 0.0
+        boost, push_gain, epsilon = self.constants.boost, self.push_gain, self.speed_epsilon
+        holding, period = self.levers is not None, self.period
+        if holding and self.turned is None:  # the first update: nothing has turned yet
+            period = 0.0
+            self.turned = [0.0] * len(rows)
+            self.start_heading = [row[15] for row in rows]  # the heading (ROW_COLUMNS)
+        turned, start, levers = self.turned, self.start_heading, self._lever_rows
+        stiffness, damping = self.hold_stiffness, self.hold_damping
+        speeds = self._speeds(measured) if law == "cb-ants" else ()
+        preset = self.force.tolist() if law is None else ()
+        correction = self._correction_rows
+        cos, sin, isfinite, inf = math.cos, math.sin, math.isfinite, math.inf
+        made = []
+        for i, (row, role) in enumerate(zip(rows, self.roles, strict=True)):
+            # robot i's own readings (the columns of `ROW_COLUMNS`)
+            (sx, sy, _, _, _, wrist_torque, vx, vy, _, _, _, omega, _, _, _, yaw, mx, my, mt,
+             ax, ay, _, _, _, spin) = row  # fmt: skip
+            fx = fy = torque = servo = yaw_damping = 0.0
+            if holding:  # its own count of the object's turn, from its attachment gyro
+                turned[i] += period * spin
+            if i == lead and leading is not None:
+                fx, fy = leading.force
+                torque = leading.torque
+            elif role in PUSHING:
+                yaw_damping = follower_damping
+                if law is None:
+                    fx, fy = preset[i]
+                    torque = self.torque.item(i)
+                elif law == "cb-ants":  # the law on its own attachment velocity
+                    v = speeds[i]
+                    if v < inf:  # else a broken sensor (inf or NaN): no push
+                        scale = boost / (v if v > epsilon else epsilon)
+                        fx, fy = ax * scale, ay * scale
+                else:
+                    fx, fy = push_gain * ax, push_gain * ay
+                    if not (isfinite(fx) and isfinite(fy)):
+                        fx = fy = 0.0
+                if holding:  # its share of the yaw hold, at its own grip
+                    moment = -damping * spin - stiffness * turned[i]
+                    heading = start[i] + turned[i]
+                    c, s = cos(heading), sin(heading)
+                    lx, ly = levers[i]
+                    fx += moment * (c * lx - s * ly)
+                    fy += moment * (s * lx + c * ly)
+            law_fx, law_fy, law_torque = fx, fy, torque
             if i == leader_row:
                 servo, yaw_damping = leading.servo, leading.damping
                 fx += leading.servo_bias[0]
                 fy += leading.servo_bias[1]
-            if role in looped:
-                c, s = math.cos(yaw[i]), math.sin(yaw[i])
-                sx, sy = site[i]
-                mx, my, mt = motor[i]
+            if role in looped:  # the wrist loop: carry its own base
+                c, s = cos(yaw), sin(yaw)
                 kept = correction[i]
                 took_x = mx - (c * sx - s * sy)  # what the base took: motor - wrist
                 took_y = my - (s * sx + c * sy)
-                took_t = mt - wrist_torque[i]
+                took_t = mt - wrist_torque
                 if deadbeat:
                     kept[0], kept[1], kept[2] = took_x, took_y, took_t
                 else:
@@ -400,18 +453,30 @@ class Team:
                     kept[1] += gain * (took_y - kept[1])
                     kept[2] += gain * (took_t - kept[2])
                 fx, fy, torque = fx + kept[0], fy + kept[1], torque + kept[2]
-            vx, vy = velocity[i]
             low, high = servo * vx - limit, servo * vx + limit
             fx = low if fx < low else (high if fx > high else fx)
             low, high = servo * vy - limit, servo * vy + limit
             fy = low if fy < low else (high if fy > high else fy)
-            brake = yaw_damping * spin[i]
+            brake = yaw_damping * omega
             low, high = brake - most, brake + most
             torque = low if torque < low else (high if torque > high else torque)
-            rows.append((fx, fy, torque, servo, servo, yaw_damping))
-        self.command[:] = rows
-        self.correction[:] = correction
+            made.append((fx, fy, torque, servo, servo, yaw_damping, law_fx, law_fy, law_torque))
+        self._made[:] = made
         return self.command
+
+    @staticmethod
+    def _speeds(measured: Measurements) -> list[float]:
+        """|v_i| of each robot's attachment velocity, by numpy's hypot (the bits the numpy
+        path's law gives)."""
+        velocity = measured.attachment_velocity
+        return np.hypot(velocity[:, 0], velocity[:, 1]).tolist()
+
+    @property
+    def correction(self) -> np.ndarray:
+        """Each robot's wrist-loop correction (N, 3): force x, y and torque."""
+        if self._few:
+            return np.array(self._correction_rows, dtype=float)
+        return self._correction
 
     def _motors_many(self, measured: Measurements, leading: LeaderCommand | None) -> np.ndarray:
         """`_motors` in numpy, all robots at once (rows never mixed)."""
@@ -436,7 +501,7 @@ class Team:
             wrist = self.wrist  # (N, 3): each wrist's force (world frame) and torque
             wrist[:, :2] = world_force(measured.force_site, measured.yaw)
             wrist[:, 2] = measured.torque
-            correction = self.correction[looped]  # a copy where `looped` is a mask
+            correction = self._correction[looped]  # a copy where `looped` is a mask
             motors[looped, :3] = wrist_loop(
                 motors[looped, :3],
                 wrist[looped],
@@ -444,7 +509,7 @@ class Team:
                 correction,
                 gain=self.wrist_gain,
             )
-            self.correction[looped] = correction
+            self._correction[looped] = correction
         return self._limited(motors, measured)
 
     def _limited(self, motors: np.ndarray, measured: Measurements) -> np.ndarray:
