@@ -56,6 +56,7 @@ __all__ = [
     "TOPIC_ROBOTS",
     "TOPIC_SCENE",
     "TOPIC_TF",
+    "BlockEncoder",
     "Log",
     "LogError",
     "LogSample",
@@ -430,7 +431,196 @@ def _finite(a: np.ndarray) -> np.ndarray:
 # Writer
 
 
-class LogWriter:
+class BlockEncoder:
+    """The log's CDR messages for a block of ticks, every channel's at once: a (T, stride)
+    row per message, laid out by the channels' `Layout`s (`coop_manip.record.cdr`), each row
+    `lead` bytes and then the message. `LogWriter` frames them into the file's chunks;
+    `messages` hands them over one by one (the live view, `coop_manip.runner.live`), the
+    same bytes. A block has one set of roles (`_roles`, set before encoding it);
+    ``foxglove_every = k`` gives ``/scene`` and ``/tf`` on every k-th tick only, counted from
+    the run's first tick."""
+
+    def __init__(
+        self,
+        geometry: SceneGeometry,
+        *,
+        foxglove: bool = True,
+        force_arrow_scale: float = DEFAULT_FORCE_ARROW_SCALE,
+        foxglove_every: int = 1,
+        lead: int = 8,
+    ) -> None:
+        self.geometry = geometry
+        self._n = len(geometry.robot_ids)
+        self._lead = lead
+        self._foxglove_every = max(int(foxglove_every), 1)
+        self._scale = float(force_arrow_scale)
+        self._roles: tuple[str, ...] | None = None
+        self._layouts = {
+            TOPIC_OBJECT: _object_layout(lead),
+            TOPIC_REFERENCE: _reference_layout(lead),
+        }
+        self._robot_layouts: dict[tuple[str, ...], Layout] = {}
+        if foxglove:
+            self._layouts[TOPIC_TF] = _tf_layout(geometry, lead)
+            self._layouts[TOPIC_SCENE] = _scene_layout(geometry, lead)
+        self._scratch_buffers: dict[str, np.ndarray] = {}
+
+    @property
+    def topics(self) -> list[str]:
+        """The channels encoded, in the order of a tick's messages."""
+        return [*STATE_TOPICS, *(t for t in (TOPIC_TF, TOPIC_SCENE) if t in self._layouts)]
+
+    def encode_block(
+        self, b: Mapping[str, np.ndarray], ns: np.ndarray, first: int
+    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """The rows of the T ticks `b` (every `LogSample` field and `t`, tick axis first) at
+        log times `ns`, the first being the run's tick `first`: topic -> (T or fewer, stride)
+        rows (reused buffers, valid until the next block), and which ticks have the Foxglove
+        channels' rows."""
+        rows = len(ns)
+        encoded = {
+            TOPIC_OBJECT: self._encode(
+                TOPIC_OBJECT,
+                {
+                    "t": b["t"],
+                    "position_x": b["object_position"][:, 0],
+                    "position_y": b["object_position"][:, 1],
+                    "yaw": b["object_yaw"],
+                    "velocity_x": b["object_velocity"][:, 0],
+                    "velocity_y": b["object_velocity"][:, 1],
+                    "omega": b["object_omega"],
+                },
+                rows,
+            ),
+            TOPIC_ROBOTS: self._robots_rows(b, rows),
+            TOPIC_REFERENCE: self._encode(
+                TOPIC_REFERENCE,
+                {
+                    "t": b["t"],
+                    "position_x": b["reference_position"][:, 0],
+                    "position_y": b["reference_position"][:, 1],
+                    "velocity_x": b["reference_velocity"][:, 0],
+                    "velocity_y": b["reference_velocity"][:, 1],
+                },
+                rows,
+            ),
+        }
+        fox = np.flatnonzero((first + np.arange(rows)) % self._foxglove_every == 0)
+        if TOPIC_SCENE in self._layouts and len(fox):
+            encoded |= self._foxglove_rows(b, ns, fox)
+        return encoded, fox
+
+    def messages(
+        self, t: np.ndarray, roles: Sequence[str], first: int, values: Mapping[str, Any]
+    ) -> list[tuple[str, int, bytes]]:
+        """(topic, log time in ns, CDR message) of the ticks at times `t`, tick by tick in the
+        log's order; `values` as `LogWriter.write_block`'s, `first` the run's index of the
+        first tick."""
+        t = np.asarray(t, dtype=np.float64)
+        ns = _times_ns(t)
+        self._roles = tuple(roles)
+        b = {name: np.asarray(value, dtype=np.float64) for name, value in values.items()}
+        encoded, fox = self.encode_block(b | {"t": t}, ns, first)
+        fox_row = np.full(len(t), -1)
+        fox_row[fox] = np.arange(len(fox))
+        layouts = {topic: self._layout(topic) for topic in encoded}
+        out = []
+        for k, time in enumerate(ns.tolist()):
+            for topic, block in encoded.items():
+                row = fox_row[k] if topic in (TOPIC_TF, TOPIC_SCENE) else k
+                if row >= 0:
+                    out.append((topic, time, layouts[topic].message(block[row])))
+        return out
+
+    def _laid_out(self, topic: str, layout: Layout) -> None:
+        """Called with each layout made for a new set of roles (the file stamps its records'
+        constant fields into it)."""
+
+    def _scratch(self, name: str, size: int, width: int = 1) -> np.ndarray:
+        """A reused uint8 buffer of at least `size` * `width` bytes, shaped (size, width):
+        fresh memory on every block costs page faults."""
+        buffer = self._scratch_buffers.get(name)
+        if buffer is None or buffer.size < size * width:
+            buffer = np.empty(size * width, np.uint8)
+            self._scratch_buffers[name] = buffer
+        view = buffer[: size * width]
+        return view if width == 1 else view.reshape(size, width)
+
+    def _layout(self, topic: str) -> Layout:
+        return self._robot_layouts[self._roles] if topic == TOPIC_ROBOTS else self._layouts[topic]
+
+    def _encode(self, topic: str, values: Mapping[str, Any], rows: int) -> np.ndarray:
+        layout = self._layout(topic)
+        return layout.encode(values, rows, self._scratch(topic, rows, layout.stride))
+
+    def _robots_rows(self, b: dict[str, np.ndarray], rows: int) -> np.ndarray:
+        layout = self._robot_layouts.get(self._roles)
+        if layout is None:
+            layout = _robots_layout(self._n, self.geometry.robot_ids, self._roles, _LEAD)
+            self._laid_out(TOPIC_ROBOTS, layout)
+            self._robot_layouts[self._roles] = layout
+        values = {
+            "t": b["t"],
+            "torque_command": b["torque_command"],
+            "yaw": b["robot_yaw"],
+            "position_x": b["robot_position"][:, :, 0],
+            "position_y": b["robot_position"][:, :, 1],
+        }
+        for name in ("force_command", "force_measured", "contact_velocity"):
+            values[name + "_x"] = b[name][:, :, 0]
+            values[name + "_y"] = b[name][:, :, 1]
+        return self._encode(TOPIC_ROBOTS, values, rows)
+
+    def _foxglove_rows(
+        self, b: dict[str, np.ndarray], ns: np.ndarray, fox: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """/tf and /scene rows for the ticks `fox` of the block."""
+        rows = len(fox)
+        sec, nanosec = np.divmod(ns[fox], 1_000_000_000)
+        yaw = _finite(b["object_yaw"][fox])
+        position = _finite(b["object_position"][fox])
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        r = self.geometry.contact_points
+        force = _finite(b["force_measured"][fox])
+        half_angle = 0.5 * np.arctan2(force[:, :, 1], force[:, :, 0])
+        length = self._scale * np.hypot(force[:, :, 0], force[:, :, 1])
+        robot = _finite(b["robot_position"][fox])
+        half_yaw = 0.5 * _finite(b["robot_yaw"][fox])
+        leader = np.array([role == "leader" for role in self._roles], dtype=bool)
+        rgb = np.where(leader[:, None], _LEADER_RGB, _FOLLOWER_RGB)
+        common = {
+            "sec": sec,
+            "nanosec": nanosec,
+            "object_x": position[:, 0],
+            "object_y": position[:, 1],
+            "object_qz": np.sin(yaw / 2),
+            "object_qw": np.cos(yaw / 2),
+            "robot_x": robot[:, :, 0],
+            "robot_y": robot[:, :, 1],
+            "robot_qz": np.sin(half_yaw),
+            "robot_qw": np.cos(half_yaw),
+        }
+        scene = (
+            common
+            | {
+                "arrow_x": position[:, :1] + c * r[:, 0] - s * r[:, 1],  # tail at the attachment
+                "arrow_y": position[:, 1:] + s * r[:, 0] + c * r[:, 1],
+                "arrow_qz": np.sin(half_angle),
+                "arrow_qw": np.cos(half_angle),
+                "shaft_length": 0.7 * length,
+                "head_length": 0.3 * length,
+                "r": np.broadcast_to(rgb[:, 0], (rows, self._n)),
+                "g": np.broadcast_to(rgb[:, 1], (rows, self._n)),
+                "b": np.broadcast_to(rgb[:, 2], (rows, self._n)),
+            }
+        )
+        return {
+            TOPIC_TF: self._encode(TOPIC_TF, common, rows),
+            TOPIC_SCENE: self._encode(TOPIC_SCENE, scene, rows),
+        }
+
+
+class LogWriter(BlockEncoder):
     """Writes a run to an MCAP file (zstd chunks, CDR messages, log_time = sim time in ns).
 
     Use as a context manager: the file is finished (summary and index written) on leaving
@@ -469,25 +659,20 @@ class LogWriter:
 
         scenario_map = _string_map("scenario", scenario)
         self.path = os.fspath(path)
-        self.geometry = geometry
-        n = self._n = len(geometry.robot_ids)
+        super().__init__(
+            geometry,
+            foxglove=foxglove,
+            force_arrow_scale=force_arrow_scale,
+            foxglove_every=foxglove_every,
+            lead=_LEAD,
+        )
+        n = self._n
         self._closed = False
         self._ticks = 0  # ticks written, all blocks
         self._last_ns = -1
         self._last_flush_ns = 0
         self._flushed: threading.Event | None = None
-        self._foxglove_every = max(int(foxglove_every), 1)
-        self._scale = float(force_arrow_scale)
-        self._roles: tuple[str, ...] | None = None
         self._shapes = _tick_shapes(n)
-        self._layouts = {
-            TOPIC_OBJECT: _object_layout(_LEAD),
-            TOPIC_REFERENCE: _reference_layout(_LEAD),
-        }
-        self._robot_layouts: dict[tuple[str, ...], Layout] = {}
-        if foxglove:
-            self._layouts[TOPIC_TF] = _tf_layout(geometry, _LEAD)
-            self._layouts[TOPIC_SCENE] = _scene_layout(geometry, _LEAD)
         tick_bytes = sum(layout.stride for layout in self._layouts.values()) + 100 * n
         capacity = int(min(max(chunk_size // tick_bytes, 1), 4096))
         self._buffer = {name: np.empty((capacity, *shape)) for name, shape in self._shapes.items()}
@@ -495,7 +680,6 @@ class LogWriter:
         self._columns = [(name, self._shapes[name], self._buffer[name]) for name in self._shapes]
         self._ns = np.empty(capacity, np.int64)
         self._fill = 0
-        self._scratch_buffers: dict[str, np.ndarray] = {}
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         try:
             if background is None:  # a thread pays off only for big chunks (GIL hand-overs)
@@ -634,6 +818,10 @@ class LogWriter:
             self._end_block()
             self._roles = roles
 
+    def _laid_out(self, topic: str, layout: Layout) -> None:
+        """A layout made for the roles of a block: its records' constant fields."""
+        _stamp_record(layout, self._channel[topic])
+
     def _rows_added(self, ns: int) -> None:
         """After rows up to log time `ns` are in: end the block when it is full, or flush."""
         if ns - self._last_flush_ns >= self._flush_interval_ns:
@@ -657,36 +845,7 @@ class LogWriter:
         first = self._ticks
         b = {name: array[:rows] for name, array in self._buffer.items()}
         ns = self._ns[:rows]
-        encoded = {
-            TOPIC_OBJECT: self._encode(
-                TOPIC_OBJECT,
-                {
-                    "t": b["t"],
-                    "position_x": b["object_position"][:, 0],
-                    "position_y": b["object_position"][:, 1],
-                    "yaw": b["object_yaw"],
-                    "velocity_x": b["object_velocity"][:, 0],
-                    "velocity_y": b["object_velocity"][:, 1],
-                    "omega": b["object_omega"],
-                },
-                rows,
-            ),
-            TOPIC_ROBOTS: self._robots_rows(b, rows),
-            TOPIC_REFERENCE: self._encode(
-                TOPIC_REFERENCE,
-                {
-                    "t": b["t"],
-                    "position_x": b["reference_position"][:, 0],
-                    "position_y": b["reference_position"][:, 1],
-                    "velocity_x": b["reference_velocity"][:, 0],
-                    "velocity_y": b["reference_velocity"][:, 1],
-                },
-                rows,
-            ),
-        }
-        fox = np.flatnonzero((first + np.arange(rows)) % self._foxglove_every == 0)
-        if TOPIC_SCENE in self._layouts and len(fox):
-            encoded |= self._foxglove_rows(b, ns, fox)
+        encoded, fox = self.encode_block(b, ns, first)
         # stamp the record headers, then lay the records out tick by tick
         sequence = (first + np.arange(rows)) & 0xFFFFFFFF
         lengths = {}
@@ -733,89 +892,6 @@ class LogWriter:
         self._out.add_chunk(body, index)
         self._ticks += rows
         self._fill = 0
-
-    def _scratch(self, name: str, size: int, width: int = 1) -> np.ndarray:
-        """A reused uint8 buffer of at least `size` * `width` bytes, shaped (size, width):
-        fresh memory on every block costs page faults."""
-        buffer = self._scratch_buffers.get(name)
-        if buffer is None or buffer.size < size * width:
-            buffer = np.empty(size * width, np.uint8)
-            self._scratch_buffers[name] = buffer
-        view = buffer[: size * width]
-        return view if width == 1 else view.reshape(size, width)
-
-    def _layout(self, topic: str) -> Layout:
-        return self._robot_layouts[self._roles] if topic == TOPIC_ROBOTS else self._layouts[topic]
-
-    def _encode(self, topic: str, values: Mapping[str, Any], rows: int) -> np.ndarray:
-        layout = self._layout(topic)
-        return layout.encode(values, rows, self._scratch(topic, rows, layout.stride))
-
-    def _robots_rows(self, b: dict[str, np.ndarray], rows: int) -> np.ndarray:
-        layout = self._robot_layouts.get(self._roles)
-        if layout is None:
-            layout = _robots_layout(self._n, self.geometry.robot_ids, self._roles, _LEAD)
-            _stamp_record(layout, self._channel[TOPIC_ROBOTS])
-            self._robot_layouts[self._roles] = layout
-        values = {
-            "t": b["t"],
-            "torque_command": b["torque_command"],
-            "yaw": b["robot_yaw"],
-            "position_x": b["robot_position"][:, :, 0],
-            "position_y": b["robot_position"][:, :, 1],
-        }
-        for name in ("force_command", "force_measured", "contact_velocity"):
-            values[name + "_x"] = b[name][:, :, 0]
-            values[name + "_y"] = b[name][:, :, 1]
-        return self._encode(TOPIC_ROBOTS, values, rows)
-
-    def _foxglove_rows(
-        self, b: dict[str, np.ndarray], ns: np.ndarray, fox: np.ndarray
-    ) -> dict[str, np.ndarray]:
-        """/tf and /scene rows for the ticks `fox` of the block."""
-        rows = len(fox)
-        sec, nanosec = np.divmod(ns[fox], 1_000_000_000)
-        yaw = _finite(b["object_yaw"][fox])
-        position = _finite(b["object_position"][fox])
-        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        r = self.geometry.contact_points
-        force = _finite(b["force_measured"][fox])
-        half_angle = 0.5 * np.arctan2(force[:, :, 1], force[:, :, 0])
-        length = self._scale * np.hypot(force[:, :, 0], force[:, :, 1])
-        robot = _finite(b["robot_position"][fox])
-        half_yaw = 0.5 * _finite(b["robot_yaw"][fox])
-        leader = np.array([role == "leader" for role in self._roles], dtype=bool)
-        rgb = np.where(leader[:, None], _LEADER_RGB, _FOLLOWER_RGB)
-        common = {
-            "sec": sec,
-            "nanosec": nanosec,
-            "object_x": position[:, 0],
-            "object_y": position[:, 1],
-            "object_qz": np.sin(yaw / 2),
-            "object_qw": np.cos(yaw / 2),
-            "robot_x": robot[:, :, 0],
-            "robot_y": robot[:, :, 1],
-            "robot_qz": np.sin(half_yaw),
-            "robot_qw": np.cos(half_yaw),
-        }
-        scene = (
-            common
-            | {
-                "arrow_x": position[:, :1] + c * r[:, 0] - s * r[:, 1],  # tail at the attachment
-                "arrow_y": position[:, 1:] + s * r[:, 0] + c * r[:, 1],
-                "arrow_qz": np.sin(half_angle),
-                "arrow_qw": np.cos(half_angle),
-                "shaft_length": 0.7 * length,
-                "head_length": 0.3 * length,
-                "r": np.broadcast_to(rgb[:, 0], (rows, self._n)),
-                "g": np.broadcast_to(rgb[:, 1], (rows, self._n)),
-                "b": np.broadcast_to(rgb[:, 2], (rows, self._n)),
-            }
-        )
-        return {
-            TOPIC_TF: self._encode(TOPIC_TF, common, rows),
-            TOPIC_SCENE: self._encode(TOPIC_SCENE, scene, rows),
-        }
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Add a metadata record (e.g. ``"summary"`` at the end of the run)."""
