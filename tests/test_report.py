@@ -25,11 +25,12 @@ def _log(tmp_path, name: str, overrides=()):
 @pytest.mark.parametrize("name", sorted(set(builtin_scenarios()) - LONG))
 def test_every_built_in_meets_its_own_criterion(tmp_path, name: str) -> None:
     """Every built-in's summary ends with its own criterion, and the built-in meets it (the
-    radio baseline, measured but not judged, has none of its own)."""
+    radio baseline, measured but not judged, and the live push, whatever a person gives,
+    have none of their own)."""
     _, result = _log(tmp_path, name)
     assert result.verdict is not None, name
     text, passed = result.verdict
-    assert passed is True or (passed is None and name == "comm"), (name, text)
+    assert passed is True or (passed is None and name in ("comm", "live-push")), (name, text)
     report = analysis.format_report(result.metrics, result.notes, result.verdict)
     assert report.splitlines()[-1].startswith("criterion: ")
 

@@ -17,11 +17,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from coop_manip.agents.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from coop_manip.agents.live import LivePush
 
 
 @dataclass(frozen=True)
@@ -576,12 +579,21 @@ class HumanLeader:
     The person knows nothing of the followers' laws; their push comes from a profile:
     `push` (`force` along `heading` throughout), `turn` (the push plus `torque` during the
     middle third of the run), `stop` (the push for the first half, then nothing), or rows
-    (t, fx, fy, tau) from a CSV file, interpolated linearly and held after the last row.
+    (t, fx, fy, tau) from a CSV file, interpolated linearly and held after the last row;
+    or, given `live` (`coop_manip.agents.live.LivePush`), whatever the person publishes now.
     """
 
     def __init__(
-        self, profile: str, *, force: float, torque: float, heading: float, duration: float
+        self,
+        profile: str,
+        *,
+        force: float,
+        torque: float,
+        heading: float,
+        duration: float,
+        live: LivePush | None = None,
     ) -> None:
+        self.live = live
         self.profile = profile
         self.force = force
         self.torque = torque
@@ -591,6 +603,9 @@ class HumanLeader:
 
     def command(self, t: float) -> LeaderCommand:
         """The person's force (2,) and torque at time t."""
+        if self.live is not None:
+            fx, fy, tau = self.live.wrench()
+            return LeaderCommand(force=(fx, fy), torque=tau, desired_velocity=(0.0, 0.0))
         if self.table is not None:
             times, values = self.table
             fx, fy, tau = (float(np.interp(t, times, values[:, k])) for k in range(3))

@@ -48,6 +48,7 @@ from coop_manip.agents.controllers import (
     wrist_loop,
     wrist_loop_gain,
 )
+from coop_manip.agents.live import LivePush
 from coop_manip.agents.sensing import Measurements, world_force
 from coop_manip.agents.trajectory import make_trajectory
 from coop_manip.config.scenario import Scenario
@@ -120,6 +121,7 @@ class Team:
                 torque=lead.torque,
                 heading=math.radians(lead.heading),
                 duration=scenario.sim.duration,
+                live=LivePush.of(lead),
             )
             if lead.kind == "human"
             else None

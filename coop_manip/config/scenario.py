@@ -505,6 +505,43 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         "leader.torque": _key(
             FLOAT, 0.5, "The human's torque for the `turn` profile.", "N m", ge=-1e5, le=1e5
         ),
+        "leader.force_source": _key(
+            STR,
+            "profile",
+            "Where the human's force and torque come from: `profile` (leader.force_profile) "
+            "or `live`, a person publishing geometry_msgs/msg/Twist on /human/push to a "
+            "`coop-manip run --live` server (Foxglove's Teleop panel; README, Live): linear.x "
+            "and linear.y give the force's direction and share of leader.live_force (their "
+            "length clamped to 1), angular.z the share of leader.live_torque (clamped to "
+            "[-1, 1]). Without a server, or once the publisher is silent for "
+            "leader.live_timeout, the person has let go: force 0.",
+            choices=("profile", "live"),
+        ),
+        "leader.live_force": _key(
+            FLOAT,
+            5.0,
+            "The live person's force at a Twist of unit length (force_source = live).",
+            "N",
+            ge=0,
+            le=1e5,
+        ),
+        "leader.live_torque": _key(
+            FLOAT,
+            0.5,
+            "The live person's torque at a Twist angular.z of 1 (force_source = live).",
+            "N m",
+            ge=0,
+            le=1e5,
+        ),
+        "leader.live_timeout": _key(
+            FLOAT,
+            0.5,
+            "A live publisher silent for longer than this (wall-clock time) has let go: the "
+            "person's force and torque drop to 0 (force_source = live).",
+            "s",
+            gt=0,
+            le=60,
+        ),
         "leader.handover": _key(
             TABLES,
             (),
@@ -741,6 +778,10 @@ class LeaderConfig:
     force_profile: str
     force: float
     torque: float
+    force_source: str
+    live_force: float
+    live_torque: float
+    live_timeout: float
     handover: tuple[Table, ...]
 
 
@@ -1188,6 +1229,8 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
         if handover.t <= last:
             raise ScenarioError(f"leader.handover[{i}].t: times must increase, got {handover.t}")
         last = handover.t
+    if values["leader.force_source"] == "live" and values["leader.kind"] != "human":
+        raise ScenarioError("leader.force_source: live needs leader.kind = human")
     if values["leader.handover"] and values["leader.kind"] == "human":
         raise ScenarioError("leader.handover: a human leader cannot hand over (leader.kind)")
     for i, event in enumerate(values["faults.events"]):

@@ -394,7 +394,8 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
       (`_share_criterion`);
     - after a detach: the remaining followers keep their share (within SHARE_TOLERANCE);
     - noisy or late readings: the shares and the speed within SHARE_TOLERANCE;
-    - the radio baseline and the eq. 9 oracle: none of their own (passed None);
+    - the radio baseline, the eq. 9 oracle and a person leading live: none of their own
+      (passed None);
     - otherwise a robot-led CB-ANTS or P-ANTS run: the envelope's targets
       (coop_manip.evaluation.envelope.TARGETS) on its steady legs."""
     scenario = log.scenario
@@ -404,6 +405,8 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
     ticks = min(len(log.robots["t"]), len(log.object["t"]))
     if ticks == 0:
         return None
+    if scenario.get("leader.force_source") == "live":
+        return "none of its own: a person led it live, with whatever push they gave", None
     if scenario.get("leader.kind", "robot") == "human":
         released = _release_criterion(log, ticks)
         if released is not None:
