@@ -1,11 +1,12 @@
 """Helpers of the tests: a command started in a session of its own and signalled (start it,
 wait for it to end, and find (then kill) whatever of its session outlives it); metrics
-compared to the last bit."""
+compared to the last bit; Foxglove message paths resolved in a log's messages."""
 
 from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import subprocess
 import time
@@ -67,3 +68,46 @@ def same_metrics(a: dict[str, float], b: dict[str, float]) -> bool:
         x == y or (math.isnan(x) and math.isnan(y))
         for x, y in zip(a.values(), b.values(), strict=True)
     )
+
+
+# Foxglove layouts: message paths checked against a real log
+
+
+def first_messages(path: Path) -> dict[str, dict]:
+    """Each topic's first message in the log at `path`, decoded (dicts and lists)."""
+    from coop_manip.record.log import messages as log_messages
+
+    first: dict[str, dict] = {}
+    for topic, _, message in log_messages(path):
+        first.setdefault(topic, message)
+    return first
+
+
+_STEP = re.compile(r"\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
+
+
+def resolve(path: str, messages: dict[str, dict]):
+    """The value of a Foxglove message path (``/topic.field.sub[3]``) in decoded messages."""
+    topics = [t for t in messages if path == t or path.startswith((t + ".", t + "["))]
+    assert topics, f"{path}: no such topic in the log"
+    topic = max(topics, key=len)
+    value, rest = messages[topic], path[len(topic) :]
+    while rest:
+        step = _STEP.match(rest)
+        assert step, f"{path}: cannot parse {rest!r}"
+        field, index = step.groups()
+        if field is not None:
+            assert isinstance(value, dict) and field in value, f"{path}: no field {field!r}"
+            value = value[field]
+        else:
+            assert isinstance(value, list) and int(index) < len(value), f"{path}: no [{index}]"
+            value = value[int(index)]
+        rest = rest[step.end() :]
+    return value
+
+
+def layout_leaves(node) -> list[str]:
+    """The panel ids of a Foxglove layout's tree (its "layout")."""
+    if isinstance(node, str):
+        return [node]
+    return layout_leaves(node["first"]) + layout_leaves(node["second"])

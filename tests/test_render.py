@@ -7,7 +7,6 @@ import argparse
 import json
 import math
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -18,10 +17,10 @@ import imageio.v3 as imageio_v3
 import numpy as np
 import pytest
 import sessions
+from sessions import first_messages, layout_leaves, resolve
 
 from coop_manip.cli import render as render_cli
 from coop_manip.config.scenario import load_scenario
-from coop_manip.record.log import messages as log_messages
 from coop_manip.record.log import read_log
 from coop_manip.runner.simulation import simulate
 from coop_manip.view import render
@@ -456,48 +455,12 @@ def test_cli_usage_errors(option, capsys):
 # Foxglove layout
 
 
-def _first_messages(path: Path) -> dict[str, dict]:
-    first: dict[str, dict] = {}
-    for topic, _, message in log_messages(path):
-        first.setdefault(topic, message)
-    return first
-
-
-_STEP = re.compile(r"\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
-
-
-def resolve(path: str, messages: dict[str, dict]):
-    """The value of a Foxglove message path (``/topic.field.sub[3]``) in decoded messages."""
-    topics = [t for t in messages if path == t or path.startswith((t + ".", t + "["))]
-    assert topics, f"{path}: no such topic in the log"
-    topic = max(topics, key=len)
-    value, rest = messages[topic], path[len(topic) :]
-    while rest:
-        step = _STEP.match(rest)
-        assert step, f"{path}: cannot parse {rest!r}"
-        field, index = step.groups()
-        if field is not None:
-            assert isinstance(value, dict) and field in value, f"{path}: no field {field!r}"
-            value = value[field]
-        else:
-            assert isinstance(value, list) and int(index) < len(value), f"{path}: no [{index}]"
-            value = value[int(index)]
-        rest = rest[step.end() :]
-    return value
-
-
-def _leaves(node) -> list[str]:
-    if isinstance(node, str):
-        return [node]
-    return _leaves(node["first"]) + _leaves(node["second"])
-
-
 def test_foxglove_layout_references_exist_in_a_real_log(cb_log):
     layout = json.loads(LAYOUT.read_text())
     assert set(layout) >= {"configById", "layout", "globalVariables", "userNodes"}
     panels = layout["configById"]
-    assert sorted(_leaves(layout["layout"])) == sorted(panels)
-    messages = _first_messages(cb_log)
+    assert sorted(layout_leaves(layout["layout"])) == sorted(panels)
+    messages = first_messages(cb_log)
     frames = {"world"} | {tf["child_frame_id"] for tf in messages["/tf"]["transforms"]}
     kinds = sorted(panel_id.split("!")[0] for panel_id in panels)
     assert kinds == ["3D", "Plot", "Plot", "Plot", "RawMessages"]
@@ -534,7 +497,7 @@ def test_foxglove_layout_references_exist_in_a_real_log(cb_log):
 
 
 def test_resolve_rejects_missing_paths(cb_log):
-    messages = _first_messages(cb_log)
+    messages = first_messages(cb_log)
     assert resolve("/robots/state.force_measured.x[3]", messages) == pytest.approx(
         messages["/robots/state"]["force_measured"]["x"][3]
     )

@@ -270,17 +270,43 @@ def _end_time(path: Path, fallback: float) -> float:
     return fallback if end is None else float(end)
 
 
+def _live_options(args: argparse.Namespace) -> None:
+    """Refuse the live options without --live, and a pace that is not a positive number."""
+    given = [
+        name
+        for name, value in (
+            ("--host", args.host),
+            ("--port", args.port),
+            ("--realtime", args.realtime),
+            ("--no-log", args.no_log or None),
+            ("--hold", args.hold or None),
+        )
+        if value is not None
+    ]
+    if given and not args.live:
+        raise BadInput(f"{', '.join(given)} go(es) with --live")
+    if args.realtime is not None and not (args.realtime > 0 and math.isfinite(args.realtime)):
+        raise BadInput(f"--realtime must be a positive number, got {args.realtime:g}")
+    if args.no_log and args.out:
+        raise BadInput("--out and --no-log contradict each other")
+    if args.port is not None and not 0 <= args.port <= 65535:
+        raise BadInput(f"--port must be 0..65535, got {args.port}")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from coop_manip.config.scenario import load_scenario
 
+    _live_options(args)
     try:
         scenario = load_scenario(args.scenario, args.set, seed=args.seed)
     except ScenarioError as exc:
         raise BadInput(str(exc)) from None
     name = _scenario_name(args.scenario)
-    out = Path(args.out) if args.out else default_output(name, scenario, force=args.force)
-    _check_output(out, args.force)
-    _check_disk_space(scenario, out.parent)
+    out = None
+    if not args.no_log:
+        out = Path(args.out) if args.out else default_output(name, scenario, force=args.force)
+        _check_output(out, args.force)
+        _check_disk_space(scenario, out.parent)
 
     from coop_manip.world.scene import build_scene  # MuJoCo is imported only here
 
@@ -288,90 +314,165 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scene = build_scene(scenario)
     except ValueError as exc:
         raise BadInput(f"scenario cannot be built: {_one_line(exc)}") from None
-    _make_directory(out.parent)
+    if out is not None:
+        _make_directory(out.parent)
 
-    from coop_manip.runner.simulation import (
-        Diverged,
-        Interrupted,
-        StopRequest,
-        bound_warnings,
-        simulate,
-    )
+    from coop_manip.runner.simulation import bound_warnings
 
     for warning in (*scene.notes, *bound_warnings(scenario)):
         print(f"{PROG}: warning: {warning}", file=sys.stderr)
-    partial = _partial_path(out)
-    for stale in sorted(out.parent.glob(f".{out.name}.*.partial")):  # a run killed earlier
+    if scenario.leader.force_source == "live" and not args.live:
         print(
-            f"{PROG}: warning: a log cut earlier is at {stale} (inspect reads it)", file=sys.stderr
+            f"{PROG}: warning: leader.force_source = live, but nobody can push without "
+            "--live: the person's force stays 0",
+            file=sys.stderr,
         )
+    if out is not None:
+        for stale in sorted(out.parent.glob(f".{out.name}.*.partial")):  # a run killed earlier
+            print(
+                f"{PROG}: warning: a log cut earlier is at {stale} (inspect reads it)",
+                file=sys.stderr,
+            )
+    if not args.live:
+        return _run(args, scenario, scene, out)
+    from coop_manip.runner import live
+
+    try:
+        server = live.LiveServer(
+            host=live.DEFAULT_HOST if args.host is None else args.host,
+            port=live.DEFAULT_PORT if args.port is None else args.port,
+        )
+    except live.LiveError as exc:
+        raise BadInput(str(exc)) from None
+    with _live_logging():
+        try:
+            print(
+                f"{PROG}: live: serving {server.url} (Foxglove: Open connection, Foxglove "
+                f"WebSocket; pushes on {live.PUSH_TOPIC}); layout docs/foxglove-live-layout.json",
+                file=sys.stderr,
+                flush=True,
+            )
+            return _run(args, scenario, scene, out, server)
+        finally:
+            server.stop()
+
+
+@contextlib.contextmanager
+def _live_logging() -> Any:
+    """The live server's notes (refused client input) on stderr, as `coop-manip: live: ...`."""
+    import logging
+
+    logger = logging.getLogger("coop_manip.runner.live")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(f"{PROG}: live: %(message)s"))
+    logger.addHandler(handler)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+
+
+def _run(
+    args: argparse.Namespace, scenario: Any, scene: Any, out: Path | None, server: Any = None
+) -> int:
+    """Simulate (served live by `server`, if given) to `out` (None: no log), report, and
+    with --hold keep serving until a signal."""
+    from coop_manip.runner.simulation import Diverged, Interrupted, StopRequest, simulate
+
+    partial = _partial_path(out) if out is not None else None
     duration = scenario.sim.duration
     progress = Progress(sys.stderr)
     progress.line.enabled &= not args.quiet and duration >= PROGRESS_MIN_DURATION
+    live = None if server is None else server.sink(realtime=args.realtime or 1.0)
+
+    def kept() -> Path | None:
+        return None if partial is None else _keep(partial, out, force=args.force)
+
     # Until the command ends a signal only asks the run to stop (at a step boundary, or not
     # at all once it has finished): a storm of them never leaves the log at its hidden
     # temporary name, nor cuts the report short.
     stop = StopRequest()
     with signals_handled(stop):  # SIGINT and SIGTERM ask the run to stop
         try:
-            result = simulate(scenario, out=partial, progress=progress, scene=scene, stop=stop)
+            served = {} if live is None else {"live": live, "analyse": partial is not None}
+            result = simulate(
+                scenario, out=partial, progress=progress, scene=scene, stop=stop, **served
+            )
         except KeyboardInterrupt as exc:
             progress.clear()
             terminated = isinstance(exc, Interrupted) and exc.signal_number == signal.SIGTERM
             status = EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
             what = "terminated" if terminated else "interrupted"
-            kept = _keep(partial, out, force=args.force)
-            if kept is None:
-                print(f"{PROG}: {what} before the log was opened; nothing written", file=sys.stderr)
+            where = kept()
+            if where is None:
+                nothing = "no log (--no-log)" if out is None else "nothing written"
+                before = (
+                    f"at t={progress.last_t:.2f} s" if out is None else "before the log was opened"
+                )
+                print(f"{PROG}: {what} {before}; {nothing}", file=sys.stderr)
                 return status
-            t = _end_time(kept, progress.last_t)
-            print(f"{PROG}: {what} at t={t:.2f} s; log kept at {kept}", file=sys.stderr)
+            t = _end_time(where, progress.last_t)
+            print(f"{PROG}: {what} at t={t:.2f} s; log kept at {where}", file=sys.stderr)
             return status
         except Diverged as exc:
             progress.clear()
-            kept = _keep(partial, out, force=args.force)
-            _error(f"{exc}; log kept at {kept}" if kept else str(exc))
+            where = kept()
+            _error(f"{exc}; log kept at {where}" if where else str(exc))
             return EXIT_DIVERGED
         except Exception as exc:
             progress.clear()
-            kept = _keep(partial, out, force=args.force)
-            if kept is None and isinstance(exc, OSError):
+            where = kept()
+            if where is None and isinstance(exc, OSError) and out is not None:
                 _error(f"cannot write {out}: {_os_reason(exc)}")
                 return EXIT_BAD_INPUT
-            where = f"at t={_end_time(kept, progress.last_t):.2f} s" if kept else "before logging"
-            tail = f"log kept at {kept}" if kept else "no log written"
-            _error(f"run failed {where}: {_describe(exc)}; {tail}")
+            at = f"at t={_end_time(where, progress.last_t):.2f} s" if where else "before logging"
+            tail = f"log kept at {where}" if where else "no log written"
+            _error(f"run failed {at}: {_describe(exc)}; {tail}")
             if _debug():
                 raise
             return EXIT_FAILED
         progress.clear()
-        kept = _keep(partial, out, force=args.force)
-        if kept != out:
-            if out.exists() and not args.force:
-                _error(
-                    f"{out} appeared while the run ran (refusing to overwrite it); log kept "
-                    f"at {kept}"
-                )
-                return EXIT_BAD_INPUT
-            _error(f"cannot move the finished log to {out}; log kept at {kept}")
-            return EXIT_FAILED
-
-        if args.quiet:
-            print(out)
-            return EXIT_OK
-        from coop_manip.evaluation.analysis import format_report
-
-        wall = result.wall_time
-        factor = f"{result.sim_time / wall:.1f}x" if wall > 0 else "infinite"
-        print(out)
-        print(
-            f"  {result.steps} steps, {result.sim_time:.3f} s simulated in {wall:.2f} s wall "
-            f"({factor} real time)"
-        )
-        if "speed" in result.metrics:
-            print()
-            print(format_report(result.metrics, result.notes, result.verdict))
+        if out is not None:
+            where = kept()
+            if where != out:
+                if out.exists() and not args.force:
+                    _error(
+                        f"{out} appeared while the run ran (refusing to overwrite it); log "
+                        f"kept at {where}"
+                    )
+                    return EXIT_BAD_INPUT
+                _error(f"cannot move the finished log to {out}; log kept at {where}")
+                return EXIT_FAILED
+        _report(args, result, out)
+        if server is not None and args.hold and not stop.signal_number:
+            print(
+                f"{PROG}: live: the run is over; still serving {server.url} until Ctrl-C",
+                file=sys.stderr,
+                flush=True,
+            )
+            while not stop.signal_number:
+                time.sleep(0.05)
         return EXIT_OK
+
+
+def _report(args: argparse.Namespace, result: Any, out: Path | None) -> None:
+    """The run's output: the log's path, then (unless --quiet) its figures."""
+    if out is not None:
+        print(out, flush=True)
+    if args.quiet:
+        return
+    from coop_manip.evaluation.analysis import format_report
+
+    wall = result.wall_time
+    factor = f"{result.sim_time / wall:.1f}x" if wall > 0 else "infinite"
+    print(
+        f"  {result.steps} steps, {result.sim_time:.3f} s simulated in {wall:.2f} s wall "
+        f"({factor} real time){'; no log (--no-log)' if out is None else ''}",
+        flush=True,
+    )
+    if "speed" in result.metrics:
+        print()
+        print(format_report(result.metrics, result.notes, result.verdict), flush=True)
 
 
 # --------------------------------------------------------------------------------------------
@@ -688,6 +789,29 @@ def build_parser() -> argparse.ArgumentParser:
         "-q", "--quiet", action="store_true", help="no progress, print only the output path"
     )
     run.add_argument("-f", "--force", action="store_true", help="overwrite an existing output")
+    live = run.add_argument_group(
+        "live", "serve the run to Foxglove while it runs (README: Live; docs/cli.md)"
+    )
+    live.add_argument(
+        "--live",
+        action="store_true",
+        help="serve the run over the Foxglove WebSocket protocol, paced at real time; a "
+        "person may push with leader.force_source = live",
+    )
+    live.add_argument(
+        "--host", metavar="HOST", help="address to serve on (default 127.0.0.1: this machine only)"
+    )
+    live.add_argument("--port", type=int, metavar="PORT", help="port (default 8765; 0: a free one)")
+    live.add_argument(
+        "--realtime",
+        type=float,
+        metavar="FACTOR",
+        help="simulated seconds per wall-clock second (default 1)",
+    )
+    live.add_argument("--no-log", action="store_true", help="write no log file")
+    live.add_argument(
+        "--hold", action="store_true", help="keep serving after the run ends, until Ctrl-C"
+    )
     run.set_defaults(func=_cmd_run)
 
     scenarios = sub.add_parser(

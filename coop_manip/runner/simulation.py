@@ -37,6 +37,7 @@ from coop_manip.runner.episode import (  # noqa: F401 - re-exported: the loop's 
     Episode,
     EpisodeBatch,
     Interrupted,
+    Sink,
     StopRequest,
     actuate,
     bound_warnings,
@@ -140,20 +141,23 @@ def simulate(
     scene: Scene | None = None,
     analyse: bool = True,
     stop: StopRequest | None = None,
+    live: Callable[[Episode, Sink | None], Sink] | None = None,
 ) -> RunResult:
     """Run `scenario` and log it to `out` (MCAP); returns the run's figures.
 
     `progress(t, duration)` is called about once per simulated second. Without `out` the
     log is kept in memory (`MemoryLog`) for the metrics; `analyse=False` skips the metrics
     (and, without `out`, the log). A prebuilt `scene` (from `build_scene(scenario)`) saves
-    the build.
+    the build. `live(episode, log)` makes the sink that takes the log's place and hands it
+    every tick (`coop_manip.runner.live.LiveServer.sink`: the run served while it runs).
     """
     episode = Episode(scenario, scene)
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)  # as the command line does
     log = RunLog(out, episode) if out is not None or analyse else None
+    sink = log if live is None else live(episode, log)
     started = time.perf_counter()
-    episode.run(log, progress=progress, stop=stop)
+    episode.run(sink, progress=progress, stop=stop)
     result = RunResult(
         path=Path(out) if out is not None else None,
         steps=episode.step,
