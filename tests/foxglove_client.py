@@ -6,7 +6,9 @@ message received, with the wall-clock time it came; every wait has a timeout."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import socket
 import struct
 import threading
 import time
@@ -51,7 +53,10 @@ class FoxgloveClient:
     messages are in `received` (under `lock`), the server's status notes in `statuses`."""
 
     def __init__(self, url: str, *, timeout: float = 10.0) -> None:
-        self.ws = connect(url, subprotocols=[SUBPROTOCOL], open_timeout=timeout)
+        self._stack = contextlib.ExitStack()
+        self.ws = self._stack.enter_context(
+            connect(url, subprotocols=[SUBPROTOCOL], open_timeout=timeout)
+        )
         self.lock = threading.Lock()
         self.channels: dict[int, dict[str, Any]] = {}  # advertised by the server, by id
         self.subscriptions: dict[int, dict[str, Any]] = {}
@@ -145,10 +150,11 @@ class FoxgloveClient:
         raise AssertionError(f"{count} messages on {topic} not received in {timeout} s")
 
     def close(self) -> None:
-        self.ws.close()
+        self._stack.close()
         self._reader.join(5.0)
 
     def drop(self) -> None:
         """Leave without a closing handshake: the socket just goes."""
+        self.ws.socket.shutdown(socket.SHUT_RDWR)
         self.ws.socket.close()
         self._reader.join(5.0)
