@@ -52,11 +52,13 @@ class FoxgloveClient:
     """Connects to `url`; `subscribe(topics)`, `advertise(...)`, `publish(...)`; received
     messages are in `received` (under `lock`), the server's status notes in `statuses`."""
 
-    def __init__(self, url: str, *, timeout: float = 10.0) -> None:
+    def __init__(self, url: str, *, timeout: float = 10.0, decode: bool = True) -> None:
         self._stack = contextlib.ExitStack()
         self.ws = self._stack.enter_context(
             connect(url, subprotocols=[SUBPROTOCOL], open_timeout=timeout)
         )
+        # no Nagle delay on what the client sends (as browsers' WebSockets do)
+        self.ws.socket.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.lock = threading.Lock()
         self.channels: dict[int, dict[str, Any]] = {}  # advertised by the server, by id
         self.subscriptions: dict[int, dict[str, Any]] = {}
@@ -65,6 +67,7 @@ class FoxgloveClient:
         self.statuses: list[dict[str, Any]] = []
         self.server_time = 0
         self.closed = False
+        self.decode = decode  # False: keep the raw CDR only (message None)
         self.server_info = json.loads(self.ws.recv(timeout=timeout))
         assert self.server_info["op"] == "serverInfo", self.server_info
         self._advertised = threading.Event()
@@ -86,7 +89,7 @@ class FoxgloveClient:
                     subscription, log_time = struct.unpack_from("<IQ", frame, 1)
                     data = bytes(frame[13:])
                     channel = self.subscriptions[subscription]
-                    message = as_dict(self.decoders[channel["id"]](data))
+                    message = as_dict(self.decoders[channel["id"]](data)) if self.decode else None
                     item = Received(channel["topic"], log_time, data, message, time.monotonic())
                     with self.lock:
                         self.received.append(item)

@@ -345,7 +345,8 @@ class LiveSink:
     paced, never ahead of `realtime` simulated seconds a wall second (a run that falls
     behind goes on at its own speed, and more than LAG behind is not caught up in a burst);
     every tick also goes to `log_sink` (the run's log), finished with the live counts in
-    its summary. `lateness` keeps the worst wall-clock time a tick came after its time."""
+    its summary. `lateness` keeps the worst wall-clock time a tick was published after its
+    time (the first tick's wall time plus its simulated time over `realtime`)."""
 
     def __init__(
         self,
@@ -362,6 +363,7 @@ class LiveSink:
         self.episode, self.server, self.log = episode, server, log_sink
         self.realtime, self.clock = float(realtime), clock
         self.every = max(round(1.0 / (scenario.log.rate * episode.timestep)), 1)
+        self.period = self.every * episode.timestep  # s of simulated time between ticks
         rate = scenario.log.foxglove_rate
         encoder = BlockEncoder(
             scene_geometry(scene),
@@ -381,7 +383,9 @@ class LiveSink:
         )
 
     def add(self, t: float) -> None:
-        """Hand the step on to the log; at a log tick publish it and keep the pace."""
+        """Hand the step on to the log; at a log tick publish it, then wait for the next
+        tick's time: the steps up to it are computed after the wait, with the latest push,
+        so a push shows on the next tick (at most one log period later)."""
         if self.log is not None:
             self.log.add(t)
         if self.episode.step % self.every:
@@ -390,14 +394,13 @@ class LiveSink:
         now = self.clock()
         if self.origin is None:
             self.origin = now - t / self.realtime
-        ahead = self.origin + t / self.realtime - now
+        late = now - (self.origin + t / self.realtime)
+        self.lateness = max(self.lateness, late)
+        if late > LAG:
+            self.origin += late - LAG  # forgive the lag beyond LAG: never catch up in a burst
+        ahead = self.origin + (t + self.period) / self.realtime - now
         if ahead > 0:
             time.sleep(ahead)
-        elif ahead < -LAG:
-            self.origin -= ahead + LAG  # forgive the lag beyond LAG
-            self.lateness = max(self.lateness, -ahead)
-        else:
-            self.lateness = max(self.lateness, -ahead)
 
     def finish(self, status: str, summary: dict[str, str] | None = None) -> None:
         """Publish the last ticks and finish the log with the live counts in its summary."""
