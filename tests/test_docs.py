@@ -48,6 +48,8 @@ def _commands() -> list[tuple[str, str]]:
                     continue  # a synopsis: placeholders and alternatives
                 if "|" in line.split("#")[0] or any(long in line for long in LONG):
                     continue
+                if "--hold" in words:
+                    continue  # serves until Ctrl-C: tests/test_live.py runs it
                 found.append((path.name, shlex.join(words[1:])))
     return found
 
@@ -90,6 +92,8 @@ def test_a_documented_command_runs(workdir: Path, doc: str, command: str) -> Non
     args = [a.replace("/data/", "runs/data/") for a in args]  # the docs' own folder
     if args[0] == "run" or (args[0] == "render" and not args[1].endswith(".mcap")):
         args += SHORT
+    if args[0] == "run" and "--live" in args:
+        args += ["--port", "0"]  # a free port: nothing else may be listening on 8765
     if args[0] == "run" and "--out" in args and "--force" not in args:
         args.append("--force")  # the docs' outputs may exist from an earlier command
     if args[0] == "render":

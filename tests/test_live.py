@@ -523,3 +523,29 @@ def test_the_live_layout_has_the_scene_a_teleop_on_the_push_topic_and_the_force_
             else:
                 assert isinstance(resolve(value, messages), float), value
     assert {f"{output}.person_x", f"{output}.followers_x"} <= set(plotted)
+
+
+def test_a_person_leads_cb_ants_live_too(stop_servers) -> None:
+    """CB-ANTS with a live person: the push moves the slab and the followers, who feel only
+    its motion, add their boost along it."""
+    scenario = load_scenario(
+        "cb-ants", ["leader.kind=human", "leader.force_source=live", "sim.duration=2"]
+    )
+    obj = scenario.object
+    push = 2.0 * obj.mu_k * obj.mass * scenario.sim.gravity  # twice the kinetic friction
+    scenario = scenario.with_overrides({"leader.live_force": push})
+    run = LiveRun(scenario, None, realtime=1.0)
+    stop_servers.append(run)
+    client = FoxgloveClient(run.server.url)
+    client.subscribe(["/object/state", "/robots/state"])
+    run.start()
+    client.advertise(1, PUSH_TOPIC, "json", TWIST)
+    _sim_now(client)
+    _push_for(client, 1, 1.2, 1.0, 0.0)
+    run.join()
+    client.close()
+    late = [m.message for m in client.messages("/robots/state") if 0.8 < m.message["t"] < 1.2]
+    assert late and all(m["force_command"]["x"][0] == pytest.approx(push) for m in late)
+    assert all(min(m["force_command"]["x"][1:]) > 0 for m in late)  # the followers' boost
+    speed = [m.message["velocity"]["x"] for m in client.messages("/object/state")]
+    assert max(speed) > 0.005  # the slab moved along the push
