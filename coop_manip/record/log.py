@@ -838,7 +838,7 @@ class LogWriter(BlockEncoder):
             self._end_block()
 
     def _end_block(self) -> None:
-        """Encode the buffered ticks and write them as one chunk."""
+        """Encode the buffered ticks (`encode_block`) and write them as one chunk."""
         rows = self._fill
         if rows == 0:
             return
@@ -846,6 +846,17 @@ class LogWriter(BlockEncoder):
         b = {name: array[:rows] for name, array in self._buffer.items()}
         ns = self._ns[:rows]
         encoded, fox = self.encode_block(b, ns, first)
+        self._frame_block(encoded, fox, ns, first)
+        self._ticks += rows
+        self._fill = 0
+
+    def _frame_block(
+        self, encoded: dict[str, np.ndarray], fox: np.ndarray, ns: np.ndarray, first: int
+    ) -> None:
+        """Make a block's rows (`encode_block`'s, of the ticks at log times `ns`, the first
+        being the run's tick `first`) MCAP Message records, tick by tick, and write them as
+        one chunk."""
+        rows = len(ns)
         # stamp the record headers, then lay the records out tick by tick
         sequence = (first + np.arange(rows)) & 0xFFFFFFFF
         lengths = {}
@@ -890,8 +901,6 @@ class LogWriter(BlockEncoder):
                 times = ns[fox] if topic in (TOPIC_TF, TOPIC_SCENE) else ns
                 index[self._channel[topic]] = (times, np.array(places, np.int64))
         self._out.add_chunk(body, index)
-        self._ticks += rows
-        self._fill = 0
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Add a metadata record (e.g. ``"summary"`` at the end of the run)."""
