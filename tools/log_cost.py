@@ -62,15 +62,22 @@ def geometry(n: int) -> SceneGeometry:
     )
 
 
-def measure(n: int, ticks: int, rate: float, foxglove: bool, repeats: int, path: Path):
+def measure(
+    n: int,
+    ticks: int,
+    rate: float,
+    foxglove: bool,
+    repeats: int,
+    path: Path,
+    writer: type[LogWriter] = LogWriter,
+) -> tuple[float, float, float]:
+    """(write s, file bytes, read s) per tick, each the best of `repeats`, through `writer`."""
     data = samples(n, ticks, rate)
     g = geometry(n)
     write = read = float("inf")
     for _ in range(repeats):
         started = time.perf_counter()
-        with LogWriter(
-            path, scenario={}, model_xml="<mujoco/>", geometry=g, foxglove=foxglove
-        ) as w:
+        with writer(path, scenario={}, model_xml="<mujoco/>", geometry=g, foxglove=foxglove) as w:
             for sample in data:
                 w.write(sample)
         write = min(write, time.perf_counter() - started)

@@ -1,12 +1,14 @@
 """An MCAP writer that takes a chunk's message records already built.
 
-The `mcap` library's writer costs several microseconds of Python per message; the log writes
-its messages a block at a time with numpy (`coop_manip.record.cdr`), so it needs a writer that takes
-a whole chunk of prebuilt message records at once. The records around them (header, schemas,
-channels, metadata, attachments, indexes, statistics, summary, footer) are the library's own
-record classes, so the file layout is the library's; only the chunk's contents are built
-here. The result is a standard indexed MCAP file (spec: https://mcap.dev/spec), read back by
-the library's readers, Foxglove and `coop_manip.record.log.read_log`.
+The `mcap` library's writer costs several microseconds of Python per message, and
+`foxglove-sdk`'s, one call a message, costs more per tick than this one at N=4 (measured in
+docs/log-format.md, "Why this writer"); the log writes its messages a block at a time with numpy
+(`coop_manip.record.cdr`), so it needs a writer that takes a whole chunk of prebuilt message
+records at once. The records around them (header, schemas, channels, metadata, attachments,
+indexes, statistics, summary, footer) are the library's own record classes, so the file layout
+is the library's; only the chunk's contents are built here. The result is a standard indexed
+MCAP file (spec: https://mcap.dev/spec), read back by the library's readers, Foxglove and
+`coop_manip.record.log.read_log`.
 
 With `background=True` the writing (compression, checksums, file writes: C code that releases
 the GIL) runs in order on a thread of its own, so that it overlaps the caller's work, e.g.
