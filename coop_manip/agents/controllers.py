@@ -357,9 +357,14 @@ class Leader:
     """Robot 1: tracks the trajectory with the paper's speed law and holds the object's yaw.
 
     The leader knows the path, its own attachment point r_1 in the object frame, and (by
-    Assumption 2) the object's angular velocity, measured by its own gyro since it is welded
-    to the object. From its own measurements it estimates the object's centre,
-    p_c = p_1 - R(yaw) r_1 and v_c = v_1 - omega x R(yaw) r_1, and commands:
+    Assumption 2) the object's angular velocity omega, measured by its own gyro where it
+    holds the object (`turn_rate`: the object's side of its mount). From its own
+    measurements it estimates the object's centre, p_c = p_1 - R(psi) r_1 and
+    v_c = v_1 - omega x R(psi) r_1, with p_1, v_1 its wrist's position and velocity and psi
+    the object's heading: its base's heading at the start, then omega integrated. Its base
+    twists on its weld under its own torque (0.3 degrees on a 1.2 t L-shaped platform, whose
+    r_1 of 2.2 m turned that into an 11 mm error of the centre at each stop, and its twist
+    rate into a speed error that rang for 3 s); the object does not. It commands:
 
     - desired velocity v_d = v_ref(t) + k_pos (p_ref(t) - p_c)  (path correction);
     - `law = "paper"`: eq. 10, F_1 = K_p max(|v_d| - |v_1|, 0) v_d/|v_d|;
@@ -369,9 +374,11 @@ class Leader:
     - torque T_1 = K_yaw (yaw_ref - yaw) - K_omega omega (Assumption 2), yaw_ref the initial
       yaw (`hold`) or the path's direction (`path`);
     - with `feedforward` (automatic tuning, law pi), F_1 also carries M a_ref (the
-      reference's acceleration) and, on the floor, its share mu_k*M*g/N along v_ref: the
-      integral then corrects only what the model misses (on a circle it would otherwise lag
-      while turning the share around);
+      reference's acceleration) and, on the floor, its share mu_k*M*g/N along v_ref, on a
+      rolling platform the part of its viscous resistance that the followers leave
+      (`resistance`, mu_v - (N-1)K for P-ANTS) times v_ref: the integral then corrects only
+      what the model misses (on a circle it would otherwise lag while turning the share
+      around);
     - with `feedforward`, T_1 also cancels the moment r_1 x F_s about the centre of the slow
       part F_s of its own force (all but the K_p term), up to MOMENT_SHARE of its torque
       limit and MOMENT_BASE I_base / dt^2, so that carrying its share does not turn the
@@ -381,8 +388,11 @@ class Leader:
       and, for law pi, the -K_p v part of F_1 of the x and y servos (`LeaderCommand.servo`,
       on the base's own velocity v_1 - omega x (r_1 - b_1), b_1 its base centre): a light
       base on its stiff weld then takes any K_p a heavy object needs;
-    - at break-away (the object starts to move) the integral is capped at the leader's share
-      mu_k*M*g/N of the friction (Assumption 1), which the followers cannot supply at rest;
+    - at break-away on the floor (the object starts to move) the integral is capped at the
+      leader's share mu_k*M*g/N of the friction (Assumption 1), which the followers cannot
+      supply at rest (a rolling platform has no friction to break away from: there the cap
+      cleared the integral each time the speed crossed speed_epsilon near a stop, a limit
+      cycle);
     - on the floor, once a path with an end (`waypoints`) has ended and the centre is
       within `arrival_tolerance` of it, no force and the integral cleared (otherwise the
       integral winds up against static friction and the object hunts around the goal); on
@@ -401,6 +411,7 @@ class Leader:
         omega_gain: float,
         arrival_tolerance: float = 0.02,
         share: float = 0.0,
+        resistance: float = 0.0,
         speed_epsilon: float = 0.01,
         trajectory: Trajectory,
         attachment: np.ndarray,
@@ -427,6 +438,7 @@ class Leader:
         self.arrival_tolerance = arrival_tolerance
         self.end_time = trajectory.duration()
         self.share = share
+        self.resistance = resistance
         self.speed_epsilon = speed_epsilon
         self.moving = False
         self.trajectory = trajectory
@@ -439,6 +451,7 @@ class Leader:
         self.max_torque = max_torque
         self.timestep = timestep
         self.integral = (0.0, 0.0)
+        self._turned: tuple[float, float] | None = None  # (t, the object's heading then)
         self._ahead: tuple[float, tuple[float, float, float, float]] = (math.nan, ())
         self.mass = mass
         self.count = count
@@ -454,24 +467,30 @@ class Leader:
         position: tuple[float, float],
         yaw: float,
         angular_velocity: float,
+        turn_rate: float | None = None,
     ) -> LeaderCommand:
-        """The leader's force and torque from its own measurements at time t.
+        """The leader's force and torque from its own measurements at time t: its wrist's
+        velocity, position and angular velocity, its base's heading (`yaw`, for its own yaw
+        loop) and the object's turn rate where it holds it (`turn_rate`; None: taken as its
+        wrist's `angular_velocity`).
 
         Plain float arithmetic: this runs every physics step on 2-vectors, where numpy's
         per-call overhead would dominate.
         """
         if not math.isfinite(
             contact_velocity[0] + contact_velocity[1] + position[0] + position[1] + yaw
-            + angular_velocity
+            + angular_velocity + (0.0 if turn_rate is None else turn_rate)
         ):  # fmt: skip
             # A broken sensor: push nothing rather than pass NaN to the motors.
             return LeaderCommand(force=(0.0, 0.0), torque=0.0, desired_velocity=(0.0, 0.0))
-        c, s = math.cos(yaw), math.sin(yaw)
+        heading = yaw if turn_rate is None else self._heading(t, yaw, turn_rate)
+        c, s = math.cos(heading), math.sin(heading)
         ax, ay = self.attachment
         rx, ry = c * ax - s * ay, s * ax + c * ay  # r_1 in the world frame
         vx, vy = contact_velocity
         cx, cy = position[0] - rx, position[1] - ry  # estimated centre
-        cvx, cvy = vx + angular_velocity * ry, vy - angular_velocity * rx  # v_1 - omega x r_1
+        spin = angular_velocity if turn_rate is None else turn_rate  # the object's
+        cvx, cvy = vx + spin * ry, vy - spin * rx  # v_1 - omega x r_1
         ahead = self._ahead  # the feedforward's look-ahead of the last step is this step's
         px, py, pvx, pvy = ahead[1] if ahead[0] == t else self.trajectory.reference_xy(t)
         dx = pvx + self.position_gain * (px - cx)  # desired velocity v_d
@@ -497,7 +516,7 @@ class Leader:
         else:
             ex, ey = dx - cvx, dy - cvy
             moving = math.hypot(cvx, cvy) > self.speed_epsilon
-            if moving and not self.moving:
+            if moving and not self.moving and self.share > 0.0:  # from rest on the floor
                 self._break_away()
             self.moving = moving
             ix, iy = self.integral
@@ -516,6 +535,7 @@ class Leader:
         bias = (0.0, 0.0)
         if servo:  # the servo's damping takes -K_p v_base: the motor adds K_p v_base
             ox, oy = self.wrist_offset
+            c, s = math.cos(yaw), math.sin(yaw)  # the base's own heading
             wx, wy = c * ox - s * oy, s * ox + c * oy  # wrist offset from the base centre
             bias = (servo * (vx + angular_velocity * wy), servo * (vy - angular_velocity * wx))
         yaw_reference = (
@@ -537,13 +557,26 @@ class Leader:
         damping = self.omega_gain if self.servo_damping else 0.0
         return LeaderCommand((fx, fy), torque, (dx, dy), damping, servo, bias)
 
+    def _heading(self, t: float, yaw: float, turn_rate: float) -> float:
+        """The object's heading: the base's at the first update, then the object's turn
+        rate where the leader holds it integrated (the base twists on its weld under the
+        leader's torque; the object does not)."""
+        if self._turned is None:
+            self._turned = (t, yaw)
+        else:
+            since, heading = self._turned
+            self._turned = (t, heading + (t - since) * turn_rate)
+        return self._turned[1]
+
     def _feedforward(
         self, t: float, pvx: float, pvy: float, speed: float, fx: float, fy: float
     ) -> tuple[float, float]:
         """F_1 plus M a_ref plus, on the floor, the friction the followers do not push along
         v_ref: its share b = mu_k*M*g/N while the object moves, and what the followers'
         ramp below speed_epsilon leaves (all of mu_k*M*g at rest, where they push nothing:
-        the leader breaks the object away). `speed` is the centre's estimated speed."""
+        the leader breaks the object away); on a rolling platform `resistance` v_ref, the
+        viscous resistance the followers leave it. `speed` is the centre's estimated
+        speed."""
         following = t + self.timestep
         self._ahead = (following, self.trajectory.reference_xy(following))
         qvx, qvy = self._ahead[1][2:]
@@ -557,6 +590,8 @@ class Leader:
             scale = friction * min(reference / self.speed_epsilon, 1.0) / reference
             fx += scale * pvx
             fy += scale * pvy
+        fx += self.resistance * pvx
+        fy += self.resistance * pvy
         return fx, fy
 
     def _break_away(self) -> None:

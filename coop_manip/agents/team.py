@@ -84,6 +84,16 @@ def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstant
     )
 
 
+def platform_resistance(scenario: Scenario, constants: SharedConstants) -> float:
+    """The viscous resistance a rolling platform's P-ANTS team leaves its leader, N s/m:
+    mu_v - (N-1)K (0 on the floor, for other laws, and past the bound, where there is no
+    steady state to feed forward). K is the followers' gain, a constant of the identical
+    robots' controller, as N is."""
+    if scenario.object.support != "platform" or scenario.followers.law != "p-ants":
+        return 0.0
+    return max(constants.mu_v - (constants.robot_count - 1) * scenario.followers.gain, 0.0)
+
+
 def control_steps(scenario: Scenario) -> int:
     """Physics steps between two controller updates (control.rate 0: every step); the
     commands are held in between."""
@@ -241,6 +251,7 @@ class Team:
             servo_damping=automatic,
             arrival_tolerance=lead.arrival_tolerance,
             share=self.constants.boost if scenario.object.support == "floor" else 0.0,
+            resistance=platform_resistance(scenario, self.constants),
             speed_epsilon=scenario.followers.speed_epsilon,
             trajectory=self.trajectory,
             attachment=self.scene.contact_points[index],
@@ -314,6 +325,7 @@ class Team:
                 position=(own[12], own[13]),
                 yaw=own[15],
                 angular_velocity=own[11],
+                turn_rate=own[24],
             )
         leading = self._intact or self.roles[lead] in ("leader", "human")
         if rows is not None and self.follower_law is not None:
