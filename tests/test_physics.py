@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -17,8 +18,15 @@ from coop_manip.evaluation import analysis
 from coop_manip.geometry import shapes
 from coop_manip.record.log import read_log
 from coop_manip.runner.simulation import simulate
-from coop_manip.world.calibration import break_away, drive_object, spin_object
-from coop_manip.world.scene import STICK_SPEED, Stiction, build_scene, piano_for
+from coop_manip.world.calibration import break_away, drive_object, drive_on_circle, spin_object
+from coop_manip.world.scene import (
+    MODELS,
+    PLATFORM_MASS,
+    STICK_SPEED,
+    Stiction,
+    build_scene,
+    piano_for,
+)
 
 
 @pytest.mark.parametrize("heading", [0.0, 90.0, 225.0])
@@ -111,6 +119,26 @@ def test_platform_resistance_is_viscous_mu_v() -> None:
         resistance, normal = drive_object(scenario, np.array([speed, 0.0]), seconds=6.0)
         assert resistance == pytest.approx(mu_v * speed, rel=0.05)
     assert normal == pytest.approx(scenario.object.mass * scenario.sim.gravity, rel=0.02)
+
+
+@pytest.mark.parametrize("mass", [50.0, 24500.0])
+def test_platform_resistance_holds_on_a_circle_whatever_the_load(mass: float) -> None:
+    """Driven around a 1 m circle at 0.2 m/s with its yaw held, the platform resists along
+    its motion with mu_v*v and takes m v^2/R across it, within 5 %, at the default 50 kg and
+    at the 24.5 t of the envelope's largest (60 kN on each caster; mu_v at 0.4 N s/m a kg):
+    the casters roll, and neither creep nor steer. m is all that moves: the object, its
+    casters and the idle robots welded to it."""
+    scenario = load_scenario("p-ants", [f"object.mass={mass}", f"object.mu_v={0.4 * mass}"])
+    scene = build_scene(scenario)
+    along, across = drive_on_circle(scenario, speed=0.2, radius=1.0, scene=scene)
+    assert along == pytest.approx(scenario.object.mu_v * 0.2, rel=0.05)
+    assert across == pytest.approx(scene.model.body_mass.sum() * 0.2**2 / 1.0, rel=0.05)
+
+
+def test_the_default_platform_mass_is_the_model_files() -> None:
+    """The casters' mass follows the load by the default slab's (scene.PLATFORM_MASS)."""
+    spec = mujoco.MjSpec.from_file(str(MODELS / "p_ants" / "platform.xml"))
+    assert spec.body("object").mass == PLATFORM_MASS
 
 
 def test_platform_yaw_resistance_is_proposition_1() -> None:

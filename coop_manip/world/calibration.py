@@ -2,6 +2,7 @@
 
     resistance, normal = drive_object(load_scenario("cb-ants"), velocity=[0.2, 0.0])
     torque, normal = spin_object(load_scenario("cb-ants"), yaw_rate=0.5)
+    along, across = drive_on_circle(load_scenario("p-ants"), speed=0.2, radius=1.0)
     force = break_away(load_scenario("cb-ants", ["object.mu_s=0.8"]), [1.0, 0.0], rate=2.0)
 
 An external force (MuJoCo's xfrc_applied on the object) servos the object at a constant
@@ -19,9 +20,10 @@ import mujoco
 import numpy as np
 
 from coop_manip.config.scenario import Scenario
-from coop_manip.world.scene import STICK_SPEED, Scene, Stiction, build_scene
+from coop_manip.world.scene import PLATFORM_MASS, STICK_SPEED, Scene, Stiction, build_scene
 
-SERVO_GAINS = (400.0, 4000.0)  # proportional N s/m, integral N/m: stiff enough for 50 kg
+# proportional N s/m, integral N/m: stiff enough for 50 kg, and scaled with a heavier mass
+SERVO_GAINS = (400.0, 4000.0)
 
 
 def drive_object(
@@ -48,6 +50,46 @@ def spin_object(
     `drive_object`."""
     wrench, normal = _servo(scenario, np.zeros(2), float(yaw_rate), seconds, scene)
     return float(abs(wrench[2])), normal
+
+
+def drive_on_circle(
+    scenario: Scenario,
+    *,
+    speed: float,
+    radius: float,
+    seconds: float = 12.0,
+    scene: Scene | None = None,
+) -> tuple[float, float]:
+    """Mean force along the object's motion and across it (toward the centre) that drives
+    the object (its yaw held) at `speed` around a circle of `radius`, over the last half of
+    `seconds` (after a 2 s ramp): mu_v*v and M v^2/R for the platform. `scene` as for
+    `drive_object`."""
+    scene = build_scene(scenario) if scene is None else scene
+    model, data = scene.model, mujoco.MjData(scene.model)
+    scene.reset(data)
+    body, qvel = model.body("object").id, scene.indices.object_qvel[[0, 1, 3]]
+    kp, ki = np.array(SERVO_GAINS) * max(1.0, scene.mass / PLATFORM_MASS)
+    turn, ramp, dt = speed / radius, 2.0, model.opt.timestep
+    integral, samples = np.zeros(2), []
+    steps = int(seconds / dt)
+    for k in range(steps):
+        t = data.time
+        angle = turn * t
+        heading = np.array([np.cos(angle), np.sin(angle)])
+        inward = np.array([-heading[1], heading[0]])
+        share = min(t / ramp, 1.0)
+        error = share * speed * heading - data.qvel[qvel[:2]]
+        integral += error * dt
+        force = kp * error + ki * integral + scene.mass * share * speed * turn * inward
+        data.xfrc_applied[body, :2] = force
+        data.xfrc_applied[body, 5] = -kp * scene.inertia / scene.mass * data.qvel[qvel[2]]
+        mujoco.mj_step(model, data)
+        if k > steps // 2:
+            velocity = data.qvel[qvel[:2]]
+            along = velocity / np.linalg.norm(velocity)
+            samples.append((force @ along, force @ np.array([-along[1], along[0]])))
+    along, across = np.mean(samples, axis=0)
+    return float(along), float(across)
 
 
 def break_away(
@@ -104,7 +146,7 @@ def _servo(
     body, qvel = model.body("object").id, scene.indices.object_qvel[[0, 1, 3]]
     target = np.array([velocity[0], velocity[1], yaw_rate])
     scale = np.array([1.0, 1.0, scene.inertia / scene.mass])
-    kp, ki = SERVO_GAINS
+    kp, ki = np.array(SERVO_GAINS) * max(1.0, scene.mass / PLATFORM_MASS)
     integral, wrenches, normals, contact = np.zeros(3), [], [], np.zeros(6)
     steps = int(seconds / model.opt.timestep)
     for k in range(steps):

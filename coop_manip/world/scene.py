@@ -55,6 +55,8 @@ GAP = 0.02  # m, clearance between a robot's chassis and the object's edge
 OBSTACLE_BIT = 2  # collision bit shared by obstacles (conaffinity) and what hits them (contype)
 OBSTACLE_HEIGHT = 0.3  # m
 RANDOM_ATTEMPTS = 100
+# The default slab's mass on its rolling platform (models/p_ants/platform.xml), kg.
+PLATFORM_MASS = 50.0
 # robots.mass = "auto": a robot base is a cylinder of radius r and height 0.8 r of this density
 # (3 kg at r = 0.1 m, about a plastic-bodied robot's), so mass and size scale together.
 ROBOT_DENSITY = 3.0 / (math.pi * 0.1**2 * 0.08)  # kg/m^3
@@ -403,6 +405,13 @@ def _add_supports(spec, body, obj, outline, props) -> float:
         return obj.thickness / 2.0 + radius
     caster = spec.find_default("caster")
     radius = float(caster.geom.size[0])
+    # Each ball's mass follows the load it carries, as under the default slab (0.05 kg a
+    # ball under 50 kg): MuJoCo's rolling contact is a soft constraint whose give grows as
+    # the ball gets lighter against its load. With 0.05 kg balls under a 24.5 t platform
+    # (60 kN each) the balls crept: 16 % less resistance on a 1 m circle, and a centripetal
+    # force of 680 of the 980 N the circle takes (the same run with load-scaled balls:
+    # +0.72 % and +0.5 %, as at 50 kg).
+    ball = float(caster.geom.mass) * obj.mass / PLATFORM_MASS
     a, b = np.sqrt(props.second_moment)  # mean |p|^2 of the casters = J/M (Proposition 1)
     cx, cy = obj.com_offset
     positions = [(cx + a, cy + b), (cx - a, cy + b), (cx - a, cy - b), (cx + a, cy - b)]
@@ -411,7 +420,7 @@ def _add_supports(spec, body, obj, outline, props) -> float:
     for k, (x, y) in enumerate(positions):
         wheel = body.add_body(name=f"caster{k}", pos=[x, y, z])
         wheel.add_joint(default=caster, name=f"caster{k}", damping=[damping])
-        wheel.add_geom(default=caster, name=f"caster{k}")
+        wheel.add_geom(default=caster, name=f"caster{k}", mass=ball)
     return obj.thickness / 2.0 + 2.0 * radius
 
 
