@@ -316,6 +316,11 @@ YAW_BANDWIDTH = 24.0  # rad/s
 # robots of 20 g diverged with 0.25 of a 4.2 kN m limit).
 MOMENT_SHARE = 0.25
 MOMENT_BASE = 0.1
+# The leader's estimate of the object's angular velocity takes its base's twist on the weld
+# (`Leader._spin`) below this, rad/s: twice the yaw loop's bandwidth (measured: 30 to 100
+# hold both the floor's 100-robot piano and the platform's 100-robot L; 10 left the L
+# ringing for 3.4 s, 300 spun the piano).
+TWIST_CUTOFF = 2.0 * YAW_BANDWIDTH
 # `leader.tuning = "fixed"`: the first release's gains, tuned for 4 robots and a 2 kg slab.
 FIXED_GAINS = {
     "gain": 30.0,
@@ -452,6 +457,7 @@ class Leader:
         self.timestep = timestep
         self.integral = (0.0, 0.0)
         self._turned: tuple[float, float] | None = None  # (t, the object's heading then)
+        self._twist: tuple[float, float] | None = None  # (t, its base's twist rate then)
         self._ahead: tuple[float, tuple[float, float, float, float]] = (math.nan, ())
         self.mass = mass
         self.count = count
@@ -489,7 +495,7 @@ class Leader:
         rx, ry = c * ax - s * ay, s * ax + c * ay  # r_1 in the world frame
         vx, vy = contact_velocity
         cx, cy = position[0] - rx, position[1] - ry  # estimated centre
-        spin = angular_velocity if turn_rate is None else turn_rate  # the object's
+        spin = angular_velocity if turn_rate is None else self._spin(t, angular_velocity, turn_rate)
         cvx, cvy = vx + spin * ry, vy - spin * rx  # v_1 - omega x r_1
         ahead = self._ahead  # the feedforward's look-ahead of the last step is this step's
         px, py, pvx, pvy = ahead[1] if ahead[0] == t else self.trajectory.reference_xy(t)
@@ -567,6 +573,22 @@ class Leader:
             since, heading = self._turned
             self._turned = (t, heading + (t - since) * turn_rate)
         return self._turned[1]
+
+    def _spin(self, t: float, angular_velocity: float, turn_rate: float) -> float:
+        """The object's angular velocity for the centre's velocity: the wrist's own gyro
+        (collocated with its motors) plus the twist rate of its base on the weld, the
+        object's turn rate minus the wrist's, through a first-order low-pass at
+        TWIST_CUTOFF: the slow twist the leader's torque holds is the object's, the fast
+        give of the weld is its own base's (the object's turn rate alone rang the 100-robot
+        piano's floor team into a 14 degree turn; the wrist's alone let a 1.2 t platform ring
+        after each stop)."""
+        twist = turn_rate - angular_velocity
+        if self._twist is None:
+            self._twist = (t, twist)
+        else:
+            since, kept = self._twist
+            self._twist = (t, kept + (1.0 - math.exp(-(t - since) * TWIST_CUTOFF)) * (twist - kept))
+        return angular_velocity + self._twist[1]
 
     def _feedforward(
         self, t: float, pvx: float, pvy: float, speed: float, fx: float, fy: float
