@@ -317,7 +317,7 @@ YAW_BANDWIDTH = 24.0  # rad/s
 MOMENT_SHARE = 0.25
 MOMENT_BASE = 0.1
 # The leader's estimate of the object's angular velocity takes its base's twist on the weld
-# (`Leader._spin`) below this, rad/s: twice the yaw loop's bandwidth (measured: 30 to 100
+# (`Leader._object_motion`) below this, rad/s: twice the yaw loop's bandwidth (measured: 30 to 100
 # hold both the floor's 100-robot piano and the platform's 100-robot L; 10 left the L
 # ringing for 3.4 s, 300 spun the piano).
 TWIST_CUTOFF = 2.0 * YAW_BANDWIDTH
@@ -456,8 +456,9 @@ class Leader:
         self.max_torque = max_torque
         self.timestep = timestep
         self.integral = (0.0, 0.0)
-        self._turned: tuple[float, float] | None = None  # (t, the object's heading then)
-        self._twist: tuple[float, float] | None = None  # (t, its base's twist rate then)
+        # (t, the object's heading, its base's smoothed twist rate) at the last update
+        self._object: tuple[float, float, float] | None = None
+        self._step, self._smooth = math.nan, 0.0  # an update period and its low-pass factor
         self._ahead: tuple[float, tuple[float, float, float, float]] = (math.nan, ())
         self.mass = mass
         self.count = count
@@ -489,13 +490,15 @@ class Leader:
         ):  # fmt: skip
             # A broken sensor: push nothing rather than pass NaN to the motors.
             return LeaderCommand(force=(0.0, 0.0), torque=0.0, desired_velocity=(0.0, 0.0))
-        heading = yaw if turn_rate is None else self._heading(t, yaw, turn_rate)
+        if turn_rate is None:
+            heading, spin = yaw, angular_velocity
+        else:
+            heading, spin = self._object_motion(t, yaw, angular_velocity, turn_rate)
         c, s = math.cos(heading), math.sin(heading)
         ax, ay = self.attachment
         rx, ry = c * ax - s * ay, s * ax + c * ay  # r_1 in the world frame
         vx, vy = contact_velocity
         cx, cy = position[0] - rx, position[1] - ry  # estimated centre
-        spin = angular_velocity if turn_rate is None else self._spin(t, angular_velocity, turn_rate)
         cvx, cvy = vx + spin * ry, vy - spin * rx  # v_1 - omega x r_1
         ahead = self._ahead  # the feedforward's look-ahead of the last step is this step's
         px, py, pvx, pvy = ahead[1] if ahead[0] == t else self.trajectory.reference_xy(t)
@@ -563,32 +566,32 @@ class Leader:
         damping = self.omega_gain if self.servo_damping else 0.0
         return LeaderCommand((fx, fy), torque, (dx, dy), damping, servo, bias)
 
-    def _heading(self, t: float, yaw: float, turn_rate: float) -> float:
-        """The object's heading: the base's at the first update, then the object's turn
-        rate where the leader holds it integrated (the base twists on its weld under the
-        leader's torque; the object does not)."""
-        if self._turned is None:
-            self._turned = (t, yaw)
-        else:
-            since, heading = self._turned
-            self._turned = (t, heading + (t - since) * turn_rate)
-        return self._turned[1]
+    def _object_motion(
+        self, t: float, yaw: float, angular_velocity: float, turn_rate: float
+    ) -> tuple[float, float]:
+        """The object's heading psi and angular velocity omega where the leader holds it.
 
-    def _spin(self, t: float, angular_velocity: float, turn_rate: float) -> float:
-        """The object's angular velocity for the centre's velocity: the wrist's own gyro
-        (collocated with its motors) plus the twist rate of its base on the weld, the
-        object's turn rate minus the wrist's, through a first-order low-pass at
-        TWIST_CUTOFF: the slow twist the leader's torque holds is the object's, the fast
-        give of the weld is its own base's (the object's turn rate alone rang the 100-robot
-        piano's floor team into a 14 degree turn; the wrist's alone let a 1.2 t platform ring
-        after each stop)."""
+        psi: its base's heading at the first update, then the object's turn rate
+        (`turn_rate`, the attachment gyro) integrated: the base twists on its weld under
+        the leader's torque, the object does not. omega: the wrist's own gyro (collocated
+        with its motors) plus its base's twist rate, the object's rate minus the wrist's,
+        through a first-order low-pass at TWIST_CUTOFF: the slow twist is the object's, the
+        weld's fast give its base's own (the object's rate alone rang the 100-robot piano's
+        floor team into a 14 degree turn; the wrist's alone let a 1.2 t platform ring after
+        each stop)."""
         twist = turn_rate - angular_velocity
-        if self._twist is None:
-            self._twist = (t, twist)
+        state = self._object
+        if state is None:
+            heading, kept = yaw, twist
         else:
-            since, kept = self._twist
-            self._twist = (t, kept + (1.0 - math.exp(-(t - since) * TWIST_CUTOFF)) * (twist - kept))
-        return angular_velocity + self._twist[1]
+            since, heading, kept = state
+            step = t - since
+            if step != self._step:  # the low-pass's factor for this update period
+                self._step, self._smooth = step, 1.0 - math.exp(-step * TWIST_CUTOFF)
+            heading += step * turn_rate
+            kept += self._smooth * (twist - kept)
+        self._object = (t, heading, kept)
+        return heading, angular_velocity + kept
 
     def _feedforward(
         self, t: float, pvx: float, pvy: float, speed: float, fx: float, fy: float
