@@ -23,7 +23,7 @@ from coop_manip.agents.controllers import (
     rotation_levers,
 )
 from coop_manip.agents.sensing import COLUMNS, Measurements, measurements_from
-from coop_manip.agents.team import ROW_COLUMNS, Team
+from coop_manip.agents.team import Team
 from coop_manip.config.scenario import load_scenario
 from coop_manip.world.scene import build_scene
 
@@ -307,6 +307,17 @@ def test_balanced_levers_leave_no_net_force_and_the_whole_moment() -> None:
 
 
 def test_the_float_path_reads_each_reading_from_its_own_column() -> None:
-    """`Team._control_few` unpacks each robot's row of floats by position (ROW_COLUMNS):
-    the sensor block's layout (`sensing.COLUMNS`)."""
-    assert ROW_COLUMNS == COLUMNS
+    """`Team._control_few` unpacks each robot's row of floats by position: these columns of
+    the sensor block (`sensing.COLUMNS`)."""
+    unpacked = {
+        "force_site": slice(0, 2),
+        "torque": 5,
+        "contact_velocity": slice(6, 8),
+        "angular_velocity": 11,
+        "position": slice(12, 14),
+        "yaw": 15,
+        "motor": slice(16, 19),
+        "attachment_velocity": slice(19, 21),
+        "attachment_omega": 24,
+    }
+    assert unpacked == COLUMNS

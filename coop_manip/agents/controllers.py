@@ -525,7 +525,7 @@ class Leader:
         else:
             ex, ey = dx - cvx, dy - cvy
             moving = math.hypot(cvx, cvy) > self.speed_epsilon
-            if moving and not self.moving and self.share > 0.0:  # from rest on the floor
+            if moving and not self.moving:
                 self._break_away()
             self.moving = moving
             ix, iy = self.integral
@@ -623,8 +623,9 @@ class Leader:
         """The object just started to move: from rest the leader alone had to overcome the
         whole static friction (the followers push nothing at v = 0), but once it moves the
         followers take (N-1)/N of it. Cap the integral at the leader's share mu_k*M*g/N so the
-        wound-up force does not throw the object forward."""
-        if self.integral_gain <= 0.0:
+        wound-up force does not throw the object forward. On a rolling platform (share 0)
+        there is no friction to break away from, and nothing to cap."""
+        if self.integral_gain <= 0.0 or self.share <= 0.0:
             return
         ix, iy = self.integral
         magnitude = math.hypot(ix, iy) * self.integral_gain

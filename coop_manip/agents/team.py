@@ -49,26 +49,22 @@ from coop_manip.agents.controllers import (
     wrist_loop_gain,
 )
 from coop_manip.agents.live import LivePush
-from coop_manip.agents.sensing import Measurements, world_force
+from coop_manip.agents.sensing import (
+    ANGULAR_VELOCITY,
+    ATTACHMENT_OMEGA,
+    CONTACT_VELOCITY,
+    HEADING,
+    POSITION,
+    Measurements,
+    world_force,
+)
 from coop_manip.agents.trajectory import make_trajectory
 from coop_manip.config.scenario import Scenario
 from coop_manip.world.scene import Scene
 
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
-# Where `_control_few` finds each reading in a robot's row of floats (`Measurements.rows`):
-# it unpacks the row by position, which tests/test_controllers.py checks against sensing's.
-ROW_COLUMNS = {
-    "force_site": slice(0, 2),
-    "torque": 5,
-    "contact_velocity": slice(6, 8),
-    "angular_velocity": 11,
-    "position": slice(12, 14),
-    "yaw": 15,
-    "motor": slice(16, 19),
-    "attachment_velocity": slice(19, 21),
-    "attachment_omega": 24,
-}
+VELOCITY_X, POSITION_X = CONTACT_VELOCITY.start, POSITION.start  # in a robot's row of floats
 
 
 def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstants:
@@ -321,11 +317,11 @@ class Team:
             own = rows[lead] if rows is not None else measured.row(lead)
             command = self.leader.command(
                 t,
-                contact_velocity=(own[6], own[7]),  # the columns of ROW_COLUMNS
-                position=(own[12], own[13]),
-                yaw=own[15],
-                angular_velocity=own[11],
-                turn_rate=own[24],
+                contact_velocity=(own[VELOCITY_X], own[VELOCITY_X + 1]),
+                position=(own[POSITION_X], own[POSITION_X + 1]),
+                yaw=own[HEADING],
+                angular_velocity=own[ANGULAR_VELOCITY],
+                turn_rate=own[ATTACHMENT_OMEGA],
             )
         leading = self._intact or self.roles[lead] in ("leader", "human")
         if rows is not None and self.follower_law is not None:
@@ -410,16 +406,17 @@ class Team:
         if holding and self.turned is None:  # the first update: nothing has turned yet
             period = 0.0
             self.turned = [0.0] * len(rows)
-            self.start_heading = [row[15] for row in rows]  # the heading (ROW_COLUMNS)
+            self.start_heading = [row[HEADING] for row in rows]
         turned, start, levers = self.turned, self.start_heading, self._lever_rows
         stiffness, damping = self.hold_stiffness, self.hold_damping
         speeds = self._speeds(measured) if law == "cb-ants" else ()
-        preset = self.force.tolist() if law is None else ()
+        preset = self._made[:, 6:].tolist() if law is None else ()  # the set force, torque
         correction = self._correction_rows
         cos, sin, isfinite, inf = math.cos, math.sin, math.isfinite, math.inf
         made = []
         for i, (row, role) in enumerate(zip(rows, self.roles, strict=True)):
-            # robot i's own readings (the columns of `ROW_COLUMNS`)
+            # robot i's own readings, unpacked by position (the order of `sensing.COLUMNS`;
+            # tests/test_controllers.py checks it)
             (sx, sy, _, _, _, wrist_torque, vx, vy, _, _, _, omega, _, _, _, yaw, mx, my, mt,
              ax, ay, _, _, _, spin) = row  # fmt: skip
             fx = fy = torque = servo = yaw_damping = 0.0
@@ -431,8 +428,7 @@ class Team:
             elif role in PUSHING:
                 yaw_damping = follower_damping
                 if law is None:
-                    fx, fy = preset[i]
-                    torque = self.torque.item(i)
+                    fx, fy, torque = preset[i]
                 elif law == "cb-ants":  # the law on its own attachment velocity
                     v = speeds[i]
                     if v < inf:  # else a broken sensor (inf or NaN): no push

@@ -64,11 +64,8 @@ def drive_on_circle(
     the object (its yaw held) at `speed` around a circle of `radius`, over the last half of
     `seconds` (after a 2 s ramp): mu_v*v and M v^2/R for the platform. `scene` as for
     `drive_object`."""
-    scene = build_scene(scenario) if scene is None else scene
-    model, data = scene.model, mujoco.MjData(scene.model)
-    scene.reset(data)
-    body, qvel = model.body("object").id, scene.indices.object_qvel[[0, 1, 3]]
-    kp, ki = np.array(SERVO_GAINS) * max(1.0, scene.mass / PLATFORM_MASS)
+    scene, data, body, qvel, (kp, ki) = _at_rest(scenario, scene)
+    model = scene.model
     turn, ramp, dt = speed / radius, 2.0, model.opt.timestep
     integral, samples = np.zeros(2), []
     steps = int(seconds / dt)
@@ -130,6 +127,18 @@ def break_away(
     return float("nan")
 
 
+def _at_rest(
+    scenario: Scenario, scene: Scene | None
+) -> tuple[Scene, mujoco.MjData, int, np.ndarray, np.ndarray]:
+    """The scene (built if not given), a fresh MjData at its initial state, the object's
+    body id, its qvel indices (x, y, yaw) and the servo's gains for its mass."""
+    scene = build_scene(scenario) if scene is None else scene
+    data = mujoco.MjData(scene.model)
+    scene.reset(data)
+    body, qvel = scene.model.body("object").id, scene.indices.object_qvel[[0, 1, 3]]
+    return scene, data, body, qvel, np.array(SERVO_GAINS) * max(1.0, scene.mass / PLATFORM_MASS)
+
+
 def _servo(
     scenario: Scenario,
     velocity: np.ndarray,
@@ -140,13 +149,10 @@ def _servo(
     """Servo the object at (velocity, yaw_rate) with an external force and torque at its
     centre of mass; their mean (fx, fy, tz) and the mean total normal force over the last half
     of `seconds`. The torque's gains are the force's scaled by J/M: the same time constants."""
-    scene = build_scene(scenario) if scene is None else scene
-    model, data = scene.model, mujoco.MjData(scene.model)
-    scene.reset(data)
-    body, qvel = model.body("object").id, scene.indices.object_qvel[[0, 1, 3]]
+    scene, data, body, qvel, (kp, ki) = _at_rest(scenario, scene)
+    model = scene.model
     target = np.array([velocity[0], velocity[1], yaw_rate])
     scale = np.array([1.0, 1.0, scene.inertia / scene.mass])
-    kp, ki = np.array(SERVO_GAINS) * max(1.0, scene.mass / PLATFORM_MASS)
     integral, wrenches, normals, contact = np.zeros(3), [], [], np.zeros(6)
     steps = int(seconds / model.opt.timestep)
     for k in range(steps):
