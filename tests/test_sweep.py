@@ -455,9 +455,13 @@ def test_a_signalled_sweep_ends_with_its_workers_and_keeps_the_finished_rows(
     assert finished and {row["run_id"] for row in rows_of(out)} >= finished
 
 
+# Long enough runs that the sweep (about 4.7 s on this project's machine, most of it the
+# simulation) outlasts the latest signal (2.5 s), so that most rounds are interrupted: at
+# 6 s a run, once the team's commands got cheaper, the sweep took 2.4 s and half the rounds
+# finished first.
 SOAK = """\
 base = "cb-ants"
-set = ["sim.duration=6", "log.foxglove=false"]
+set = ["sim.duration=20", "log.foxglove=false"]
 [grid]
 "robots.count" = [4, 6]
 "object.mass" = [2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5]
