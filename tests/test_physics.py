@@ -135,6 +135,34 @@ def test_platform_resistance_holds_on_a_circle_whatever_the_load(mass: float) ->
     assert across == pytest.approx(scene.model.body_mass.sum() * 0.2**2 / 1.0, rel=0.05)
 
 
+def _weld_stiffness(leader_mass: float) -> float:
+    """The leader's weld's stiffness in the plane, N/m: its wrist force over the stretch
+    between its wrist and its contact on a 5 t platform, 0.3 s into a pull of 20 N per kg
+    of its base by its x motor alone (so that both bases stretch their welds alike, and
+    MuJoCo's impedance, which varies with the stretch, is the same)."""
+    scenario = load_scenario(
+        "p-ants", ["object.mass=5000", "object.mu_v=2000", f"leader.mass={leader_mass}"]
+    )
+    scene = build_scene(scenario)
+    model, data = scene.model, mujoco.MjData(scene.model)
+    scene.reset(data)
+    data.actuator("robot1/x").ctrl = 20.0 * leader_mass
+    while data.time < 0.3:
+        mujoco.mj_step(model, data)
+    stretch = data.site("robot1/attachment").xpos - data.site("contact1").xpos
+    return float(np.linalg.norm(data.sensor("robot1/force").data) / np.hypot(*stretch[:2]))
+
+
+def test_the_leaders_weld_is_as_stiff_as_its_base() -> None:
+    """MuJoCo softens a weld by its diagonal approximation of the constraint's inverse mass,
+    so a weld's stiffness is proportional to the lighter body's mass: ten times the base,
+    ten times the stiffness (within 10 %: the 5 t platform's own inverse mass adds 0.1 %).
+    The approximation averages x, y and z: with the followers' 0.1 kg carriage on its
+    slide z, the leader's weld was 2.2 times stiffer for ten times the base (1.8e5 and
+    4.1e5 N/m), and a 16 t platform rang on it (docs/control.md)."""
+    assert _weld_stiffness(30.0) / _weld_stiffness(3.0) == pytest.approx(10.0, rel=0.1)
+
+
 def test_the_default_platform_mass_is_the_model_files() -> None:
     """The casters' mass follows the load by the default slab's (scene.PLATFORM_MASS)."""
     spec = mujoco.MjSpec.from_file(str(MODELS / "p_ants" / "platform.xml"))

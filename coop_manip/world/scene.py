@@ -677,6 +677,18 @@ def _attach_robots(
             body.find("geom").set("rgba", "0.85 0.2 0.2 1")
             if leader_mass is not None:  # robot 1's own base (leader.mass)
                 body.find("geom").set("mass", f"{leader_mass:.9g}")
+            # Its wrist's slide z carries its base's mass as armature (at least the
+            # followers' 0.1 kg). MuJoCo softens a weld by its diagonal approximation of the
+            # constraint's inverse mass, body_invweight0, which averages the wrist's x, y and
+            # z: with a 0.1 kg carriage under a 3 kg base that is 3.25 1/kg, so the weld gave
+            # like one on 0.3 kg whatever the base (3.9e5 N/m in the plane; measured 3.1e5
+            # with 3 kg, 4.2e5 with 100 kg), and the 16 t platform of 1000 robots rang on it
+            # at 3.4 rad/s. With the base's mass in z the approximation is the base's own
+            # 1/m: 3.75e6 N/m for 3 kg. The followers keep their light carriage: 1000 wrists
+            # of 3 kg would join a light slab's vertical mode (docs/performance.md).
+            carriage = wrist.find("joint")
+            armature = max(float(carriage.get("armature")), float(body.find("geom").get("mass")))
+            carriage.set("armature", f"{armature:.9g}")
         worldbody.append(body)
         for element in robot.find("actuator"):
             actuators.append(_prefixed(element, prefix))
