@@ -327,10 +327,10 @@ def test_the_float_path_reads_each_reading_from_its_own_column() -> None:
 
 
 def _platform_leader(base_inertia: float) -> Leader:
-    """A P-ANTS platform's leader gripping at r_1 = (2, 0) m, left 100 N s/m of resistance
-    at a 0.2 m/s cruise (the moment of its cruise force: 2 m * 20 N = 40 N m), at rest at
-    t = 0 with its yaw on the reference and no feedforward of mass."""
-    path = make_trajectory("line", speed=0.2, heading=0.0, radius=1.0, waypoints=())
+    """A P-ANTS platform's leader gripping at r_1 = (2, 0) m, left 100 N s/m of resistance,
+    on a line at 0.2 m/s from t = 0 (no ramp): its feedforward is 20 N along x, at r_1 a
+    moment of 0 about the centre; its yaw is on the reference."""
+    path = make_trajectory("line", speed=0.2, heading=math.pi / 2, radius=1.0, waypoints=())
     return Leader(
         law="pi", gain=10.0, integral_gain=5.0, position_gain=0.0, yaw_gain=1.0,
         omega_gain=1.0, resistance=100.0, trajectory=path, attachment=np.array([2.0, 0.0]),
@@ -340,22 +340,20 @@ def _platform_leader(base_inertia: float) -> Leader:
 
 
 @pytest.mark.parametrize("base_inertia", [1e-2, 1e-5])
-def test_the_leader_cancels_its_forces_moment_linearly(base_inertia: float) -> None:
-    """T_1 cancels the moment r_1 x F_s of its force's slow part (here its integral): all
-    of it where its limit (MOMENT_BASE I / dt^2: 2.5 kN m, or 0.25 N m on a light base)
-    holds the 40 N m of its cruise force, else the part limit / (40 N m) of it, in
-    proportion at any size (a clamp alone was a relay: a limit cycle at a stop)."""
-    leader = _platform_leader(base_inertia)
+def test_the_leader_cancels_the_moment_of_its_feedforward_alone(base_inertia: float) -> None:
+    """T_1 cancels the moment r_1 x F_f of its feedforward (the path along y: 100 N s/m *
+    0.2 m/s = 20 N at r_1 = (2, 0), 40 N m), up to its limit MOMENT_BASE I / dt^2 (2.5 kN m,
+    or 0.25 N m on a light base), and not its integral's: the feedback's moment inside a
+    clamp made a relay (docs/control.md)."""
     limit = MOMENT_BASE * base_inertia / 0.002**2
-    gain = min(1.0, limit / 40.0)
     torques = []
-    for lateral in (1e-4, 2e-4):  # the integral's lateral force, 5e-4 and 1e-3 N: moments below
-        leader.integral = (0.0, lateral)  # the limit, whose gain (not clamp) must show
+    for lateral in (0.0, 1.0, -3.0):  # the integral: a force K_i * integral along y
+        leader = _platform_leader(base_inertia)
+        leader.integral = (0.0, lateral)
         command = leader.command(
-            0.0, contact_velocity=(0.0, 0.0), position=(2.0, 0.0), yaw=0.0,
+            0.0, contact_velocity=(0.0, 0.2), position=(2.0, 0.0), yaw=0.0,
             angular_velocity=0.0,
         )  # fmt: skip
-        moment = 2.0 * 5.0 * lateral  # r_1 x F_s, F_s = K_i * integral
+        assert command.force[1] == pytest.approx(20.0 + 5.0 * lateral, rel=1e-12)
         torques.append(command.torque)
-        assert command.torque == pytest.approx(-gain * moment, rel=1e-12)
-    assert torques[1] == pytest.approx(2.0 * torques[0], rel=1e-12)
+    assert torques == pytest.approx([-min(40.0, limit)] * 3, rel=1e-12)

@@ -384,12 +384,13 @@ class Leader:
       (`resistance`, mu_v - (N-1)K for P-ANTS) times v_ref: the integral then corrects only
       what the model misses (on a circle it would otherwise lag while turning the share
       around);
-    - with `feedforward`, T_1 also cancels the moment r_1 x F_s about the centre of the slow
-      part F_s of its own force (all but the K_p term), up to MOMENT_SHARE of its torque
-      limit and MOMENT_BASE I_base / dt^2, so that carrying its share does not turn the
-      object (the fast K_p part is left to the yaw loop); where that limit is below the
-      moment of its cruise force, the cancellation's gain falls in proportion
-      (`moment_gain`), so that it stays linear;
+    - with `feedforward`, T_1 also cancels the moment r_1 x F_f about the centre of its
+      feedforward F_f, up to MOMENT_SHARE of its torque limit and MOMENT_BASE I_base / dt^2,
+      so that carrying its share does not turn the object. The feedback's part (the PI
+      terms) is left to the yaw loop: inside the cancellation, under its limit, it made a
+      relay (a limit cycle at 26 rad/s after the 1000-robot disc's stop, and 57 rad/s on
+      the 1000-robot rectangle's line, whose leader's wrist swung +-160 N about its 2.8 N
+      share);
     - with `servo_damping`, the -K_omega omega part of T_1 is asked of the yaw motor's
       velocity servo (`LeaderCommand.damping`) instead of computed from the last reading,
       and, for law pi, the -K_p v part of F_1 of the x and y servos (`LeaderCommand.servo`,
@@ -465,13 +466,6 @@ class Leader:
         self.mass = mass
         self.count = count
         self.moment_limit = min(MOMENT_SHARE * max_torque, MOMENT_BASE * base_inertia / timestep**2)
-        # The moment's gain: 1 where the limit holds the moment of its cruise force at r_1 (its
-        # share on the floor, the resistance it is left at the cruise speed on a platform),
-        # less in proportion where it does not. Clamped alone, a moment far past the limit
-        # made the cancellation a relay: +-13.5 N m on a 3 kg base of 19 mm held a 16 t disc
-        # of 1000 robots in a 26 rad/s limit cycle after its stop (1.5 mm/s, never at rest).
-        cruise = math.hypot(*self.attachment) * (share + resistance * trajectory.speed)
-        self.moment_gain = min(1.0, self.moment_limit / cruise) if cruise > 0.0 else 1.0
         self.feedforward = feedforward and law == "pi"
         self.servo_damping = servo_damping
 
@@ -541,9 +535,9 @@ class Leader:
             fx = self.gain * ex + self.integral_gain * ix
             fy = self.gain * ey + self.integral_gain * iy
             if self.feedforward:
+                feedback = (fx, fy)
                 fx, fy = self._feedforward(t, pvx, pvy, math.hypot(cvx, cvy), fx, fy)
-                # the slow part of F_1: all but its K_p term
-                steady = (fx - self.gain * ex, fy - self.gain * ey)
+                steady = (fx - feedback[0], fy - feedback[1])  # the feedforward alone
             if abs(fx) < limit and abs(fy) < limit:  # conditional integration (anti-windup)
                 self.integral = (ix + ex * self.timestep, iy + ey * self.timestep)
         # Clamped to the motors' range (conditionals: what min(max(x, -l), l) gives, cheaper).
@@ -561,8 +555,8 @@ class Leader:
         )
         yaw_error = math.remainder(yaw_reference - yaw, 2.0 * math.pi)
         torque = self.yaw_gain * yaw_error
-        if steady is not None:  # cancel the moment of F_1's slow part about the centre
-            moment = self.moment_gain * (rx * steady[1] - ry * steady[0])
+        if steady is not None:  # cancel the moment of F_1's feedforward about the centre
+            moment = rx * steady[1] - ry * steady[0]
             most = self.moment_limit
             torque -= -most if moment < -most else (most if moment > most else moment)
         if not self.servo_damping:

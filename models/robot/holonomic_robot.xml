@@ -13,6 +13,9 @@
            is gravity-compensated. With the slide on the base, 1000 robots put 3000 kg into a 2 kg slab's vertical mode: it
            bounces, the floor's normal force swings between 0.27 and 2.4 Mg. Much less
            armature lets the attachment points jitter on a slab held by static friction.
+           The composer gives the leader's slide its base's mass as armature: MuJoCo
+           softens a weld by an inverse mass averaged over x, y and z, and a light
+           carriage made the leader's weld give like one on 0.3 kg, whatever its base.
            The composer places the wrist at the object's perimeter and welds the site to a
            site on the object (weld site1/site2, see README).
 
