@@ -53,12 +53,17 @@ class Measurements:
         """Every robot's readings as plain floats, one list per robot in the sensor block's
         column order (FORCE_SITE, TORQUE, ... ATTACHMENT_OMEGA): one conversion for the
         loops that run robot by robot on floats."""
+        return self.as_block().tolist()
+
+    def as_block(self) -> np.ndarray:
+        """The (N, SENSOR_WIDTH) sensor block: `block` where the arrays are its views, else
+        one built from them (the columns no reading uses left at zero)."""
         if self.block is not None:
-            return self.block.tolist()
+            return self.block
         block = np.zeros((len(self.yaw), SENSOR_WIDTH))
         for name, columns in COLUMNS.items():
             block[:, columns] = getattr(self, name)
-        return block.tolist()
+        return block
 
     @property
     def force(self) -> np.ndarray:

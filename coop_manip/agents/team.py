@@ -25,12 +25,18 @@ the leader's last broadcast force, over `CommChannel`.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 
 from coop_manip.agents.comm import CommChannel
+
+try:  # PROTOTYPE (numba-proto): the compiled laws, where numba is installed
+    from coop_manip.agents import compiled as _compiled
+except ImportError:  # pragma: no cover
+    _compiled = None
 from coop_manip.agents.controllers import (
     FEW_ROWS,
     HumanLeader,
@@ -65,6 +71,8 @@ from coop_manip.world.scene import Scene
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
 VELOCITY_X, POSITION_X = CONTACT_VELOCITY.start, POSITION.start  # in a robot's row of floats
+# PROTOTYPE: the compiled kernel for every N where numba imports (COOP_MANIP_COMPILED=0: off)
+COMPILED = _compiled is not None and os.environ.get("COOP_MANIP_COMPILED", "1") != "0"
 
 
 def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstants:
@@ -227,6 +235,31 @@ class Team:
         self._follower_force = self.force[1:]  # a view of the followers' rows of `force`
         self.stuck_rows: list[int] = []  # for the sensor pipeline
 
+        # PROTOTYPE: the compiled path (`compiled.team_kernel`): every robot's own state in
+        # one float64 row, the team's constants in one array
+        self._compiled = COMPILED
+        if self._compiled:
+            c = _compiled
+            self._state = np.zeros((count, c.STATE_WIDTH))
+            if self.levers is not None:
+                self._state[:, [c.LEVER_X, c.LEVER_Y]] = self.levers
+            self._state[:, c.ROLE] = c.role_codes(self.roles)
+            self._started = False
+            self._law_code = {"cb-ants": c.LAW_CB_ANTS, "p-ants": c.LAW_P_ANTS}.get(
+                self.law, c.LAW_PRESET
+            )
+            k = np.zeros(c.CONSTANTS_WIDTH)
+            k[c.K_BOOST] = self.constants.boost
+            k[c.K_PUSH_GAIN] = self.push_gain
+            k[c.K_EPSILON] = self.speed_epsilon
+            k[c.K_FOLLOWER_DAMPING] = self.follower_damping
+            k[c.K_WRIST_GAIN] = self.wrist_gain
+            k[c.K_MAX_FORCE] = self.max_force
+            k[c.K_MAX_TORQUE] = self.max_torque
+            k[c.K_STIFFNESS] = self.hold_stiffness
+            k[c.K_DAMPING] = self.hold_damping
+            self._kernel_constants = k
+
     @property
     def oracle(self) -> bool:
         """Whether the followers need the object's true velocity (the eq. 9 oracle)."""
@@ -294,6 +327,8 @@ class Team:
             happened.append(f"t={t:.3f} s: robot {robot} {kind}")
             self._pushing = np.array([i for i, r in enumerate(self.roles) if r in PUSHING], int)
             self._intact = False
+            if self._compiled:
+                self._state[:, _compiled.ROLE] = _compiled.role_codes(self.roles)
         return happened
 
     # ---------------------------------------------------------------------------- control
@@ -310,11 +345,16 @@ class Team:
         plain floats (`_control_few`; numpy's per-call overhead would dominate), beyond in
         numpy: the same operations, row by row."""
         lead = self.leader_index
-        rows = measured.rows() if self._few else None
+        compiled = self._compiled
+        block = measured.as_block() if compiled else None
+        rows = measured.rows() if self._few and not compiled else None
         if self.human is not None:
             command = self.human.command(t)
         else:  # the leader's own row of measurements, as plain floats
-            own = rows[lead] if rows is not None else measured.row(lead)
+            if rows is not None:
+                own = rows[lead]
+            else:
+                own = block[lead].tolist() if block is not None else measured.row(lead)
             command = self.leader.command(
                 t,
                 contact_velocity=(own[VELOCITY_X], own[VELOCITY_X + 1]),
@@ -324,6 +364,8 @@ class Team:
                 turn_rate=own[ATTACHMENT_OMEGA],
             )
         leading = self._intact or self.roles[lead] in ("leader", "human")
+        if compiled and self.follower_law is not None:
+            return self._control_compiled(block, command if leading else None)
         if rows is not None and self.follower_law is not None:
             return self._control_few(rows, measured, command if leading else None, law=self.law)
         force = self.force
@@ -356,6 +398,8 @@ class Team:
                     self.constants,
                     speed_epsilon=self.speed_epsilon,
                 )
+        if compiled:  # the radio baseline or the oracle: their forces are set
+            return self._control_compiled(block, command if leading else None)
         if rows is not None:  # the radio baseline or the oracle: their forces are set
             return self._control_few(rows, measured, command if leading else None, law=None)
         return self._motors_many(measured, command if leading else None)
@@ -474,6 +518,34 @@ class Team:
         self._made[:] = made
         return self.command
 
+    def _control_compiled(self, block: np.ndarray, leading: LeaderCommand | None) -> np.ndarray:
+        """PROTOTYPE: `_control_few` / `_motors_many` as one compiled pass over every robot
+        (`compiled.team_kernel`), for any N."""
+        state = self._state
+        holding = self.levers is not None
+        period = self.period
+        if holding and not self._started:  # the first update: nothing has turned yet
+            period = 0.0
+            self._started = True
+            state[:, _compiled.TURNED] = 0.0
+            state[:, _compiled.START] = block[:, HEADING]
+        lead = self.leader_index
+        if leading is None:
+            _compiled.team_kernel(
+                block, state, self._made, self._kernel_constants, self._law_code, holding,
+                self.wrist_loop, period, lead, False, -1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            )  # fmt: skip
+        else:
+            fx, fy = leading.force
+            bx, by = leading.servo_bias
+            _compiled.team_kernel(
+                block, state, self._made, self._kernel_constants, self._law_code, holding,
+                self.wrist_loop, period, lead, True,
+                lead if self.roles[lead] == "leader" else -1,
+                fx, fy, leading.torque, leading.servo, leading.damping, bx, by,
+            )  # fmt: skip
+        return self.command
+
     @staticmethod
     def _speeds(measured: Measurements) -> list[float]:
         """|v_i| of each robot's attachment velocity, by numpy's hypot (the bits the numpy
@@ -484,6 +556,8 @@ class Team:
     @property
     def correction(self) -> np.ndarray:
         """Each robot's wrist-loop correction (N, 3): force x, y and torque."""
+        if self._compiled:
+            return self._state[:, _compiled.CORR_X : _compiled.CORR_T + 1].copy()
         if self._few:
             return np.array(self._correction_rows, dtype=float)
         return self._correction
