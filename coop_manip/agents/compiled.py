@@ -142,3 +142,217 @@ def team_kernel(
 
 def role_codes(roles) -> np.ndarray:
     return np.array([ROLE_CODES[r] for r in roles], dtype=float)
+
+
+# ------------------------------------------------------------------------------ the leader
+# `controllers.Leader.command` as a kernel: its state in one float64 array (L_*), its
+# constants in another (C_*), its command written to `out` (O_*). The path's references are
+# the caller's (the trajectory stays Python): at t, at t + dt (feedforward) and its headings.
+(L_HAS_OBJECT, L_SINCE, L_HEADING, L_KEPT, L_STEP, L_SMOOTH, L_IX, L_IY, L_MOVING) = range(9)
+LEADER_STATE_WIDTH = 9
+(
+    C_GAIN, C_INTEGRAL_GAIN, C_POSITION_GAIN, C_YAW_GAIN, C_OMEGA_GAIN, C_ARRIVAL, C_END,
+    C_SHARE, C_RESISTANCE, C_EPSILON, C_AX, C_AY, C_OX, C_OY, C_MAX_FORCE, C_MAX_TORQUE,
+    C_TIMESTEP, C_MASS, C_COUNT, C_MOMENT_LIMIT, C_FEEDFORWARD, C_SERVO_DAMPING, C_PI,
+    C_PATH_YAW, C_CUTOFF,
+) = range(25)  # fmt: skip
+LEADER_CONSTANTS_WIDTH = 25
+O_FX, O_FY, O_TORQUE, O_SERVO, O_DAMPING, O_BIAS_X, O_BIAS_Y, O_DX, O_DY = range(9)
+_TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True, nogil=True)
+def _remainder(x, y):
+    """math.remainder(x, y) for finite x and y > 0 (CPython's m_remainder: exact)."""
+    absx, absy = math.fabs(x), math.fabs(y)
+    m = absx % absy
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:
+        r = m - 2.0 * ((0.5 * (absx - m)) % absy)
+    return math.copysign(1.0, x) * r
+
+
+@numba.njit(cache=True, nogil=True)
+def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading):
+    """`Leader.command(t, ...)` from the leader's own sensor row `row` (the turn rate read:
+    its attachment gyro). (px, py, pvx, pvy): the path at t; (qvx, qvy) its velocity at
+    t + dt (feedforward); yaw_reference: the heading held (the path's at t in `path` mode);
+    next_heading: the path's heading at t + dt (`path` mode with the servo damping)."""
+    vx, vy = row[_VX], row[_VY]
+    posx, posy = row[12], row[13]
+    yaw, angular_velocity, turn_rate = row[_YAW], row[_OMEGA], row[_SPIN]
+    if not math.isfinite(vx + vy + posx + posy + yaw + angular_velocity + turn_rate):
+        for j in range(out.shape[0]):
+            out[j] = 0.0
+        return
+    # _object_motion
+    twist = turn_rate - angular_velocity
+    if st[L_HAS_OBJECT] == 0.0:
+        heading, kept = yaw, twist
+    else:
+        heading, kept = st[L_HEADING], st[L_KEPT]
+        step = t - st[L_SINCE]
+        if step != st[L_STEP]:
+            st[L_STEP] = step
+            st[L_SMOOTH] = 1.0 - math.exp(-step * k[C_CUTOFF])
+        heading += step * turn_rate
+        kept += st[L_SMOOTH] * (twist - kept)
+    st[L_HAS_OBJECT], st[L_SINCE], st[L_HEADING], st[L_KEPT] = 1.0, t, heading, kept
+    spin = angular_velocity + kept
+    c, s = math.cos(heading), math.sin(heading)
+    ax, ay = k[C_AX], k[C_AY]
+    rx, ry = c * ax - s * ay, s * ax + c * ay
+    cx, cy = posx - rx, posy - ry
+    cvx, cvy = vx + spin * ry, vy - spin * rx
+    dx = pvx + k[C_POSITION_GAIN] * (px - cx)
+    dy = pvy + k[C_POSITION_GAIN] * (py - cy)
+    limit = k[C_MAX_FORCE]
+    gain, integral_gain, share, epsilon = k[C_GAIN], k[C_INTEGRAL_GAIN], k[C_SHARE], k[C_EPSILON]
+    steady = False
+    steady_x = steady_y = 0.0
+    fx = fy = 0.0
+    if share > 0.0 and t >= k[C_END] and math.hypot(px - cx, py - cy) < k[C_ARRIVAL]:
+        st[L_IX] = st[L_IY] = 0.0
+    elif k[C_PI] == 0.0:  # the paper's law
+        desired_speed = math.hypot(dx, dy)
+        x = desired_speed - math.hypot(vx, vy)
+        magnitude = gain * (0.0 if 0.0 > x else x)
+        scale = magnitude / desired_speed if desired_speed > 0.0 else 0.0
+        if scale < math.inf:
+            fx, fy = scale * dx, scale * dy
+        else:
+            fx = math.copysign(limit, dx) if dx else 0.0
+            fy = math.copysign(limit, dy) if dy else 0.0
+    else:
+        ex, ey = dx - cvx, dy - cvy
+        speed = math.hypot(cvx, cvy)
+        moving = speed > epsilon
+        if moving and st[L_MOVING] == 0.0 and integral_gain > 0.0 and share > 0.0:
+            ix, iy = st[L_IX], st[L_IY]  # _break_away
+            magnitude = math.hypot(ix, iy) * integral_gain
+            if magnitude > share:
+                scale = share / magnitude
+                st[L_IX], st[L_IY] = ix * scale, iy * scale
+        st[L_MOVING] = 1.0 if moving else 0.0
+        ix, iy = st[L_IX], st[L_IY]
+        fx = gain * ex + integral_gain * ix
+        fy = gain * ey + integral_gain * iy
+        if k[C_FEEDFORWARD] != 0.0:  # _feedforward
+            inertia = k[C_MASS] / k[C_TIMESTEP]
+            fx += inertia * (qvx - pvx)
+            fy += inertia * (qvy - pvy)
+            reference = math.hypot(pvx, pvy)
+            if share > 0.0 and reference > 0.0:
+                x = 1.0 - speed / epsilon
+                resting = 0.0 if 0.0 > x else x
+                friction = share * (1.0 + (k[C_COUNT] - 1.0) * resting)
+                x = reference / epsilon
+                scale = friction * (1.0 if 1.0 < x else x) / reference
+                fx += scale * pvx
+                fy += scale * pvy
+            fx += k[C_RESISTANCE] * pvx
+            fy += k[C_RESISTANCE] * pvy
+            steady = True
+            steady_x, steady_y = fx - gain * ex, fy - gain * ey
+        if abs(fx) < limit and abs(fy) < limit:
+            st[L_IX], st[L_IY] = ix + ex * k[C_TIMESTEP], iy + ey * k[C_TIMESTEP]
+    fx = -limit if fx < -limit else (limit if fx > limit else fx)
+    fy = -limit if fy < -limit else (limit if fy > limit else fy)
+    servo_damping = k[C_SERVO_DAMPING] != 0.0
+    servo = gain if servo_damping and k[C_PI] != 0.0 else 0.0
+    bias_x = bias_y = 0.0
+    if servo != 0.0:
+        ox, oy = k[C_OX], k[C_OY]
+        c, s = math.cos(yaw), math.sin(yaw)
+        wx, wy = c * ox - s * oy, s * ox + c * oy
+        bias_x = servo * (vx + angular_velocity * wy)
+        bias_y = servo * (vy - angular_velocity * wx)
+    torque = k[C_YAW_GAIN] * _remainder(yaw_reference - yaw, _TWO_PI)
+    if steady:
+        moment = rx * steady_y - ry * steady_x
+        most = k[C_MOMENT_LIMIT]
+        torque -= -most if moment < -most else (most if moment > most else moment)
+    if not servo_damping:
+        torque -= k[C_OMEGA_GAIN] * angular_velocity
+    elif k[C_PATH_YAW] != 0.0:
+        turned = next_heading - yaw_reference
+        torque += k[C_OMEGA_GAIN] * _remainder(turned, _TWO_PI) / k[C_TIMESTEP]
+    most = k[C_MAX_TORQUE]
+    torque = -most if torque < -most else (most if torque > most else torque)
+    out[O_FX], out[O_FY], out[O_TORQUE] = fx, fy, torque
+    out[O_SERVO], out[O_DAMPING] = servo, k[C_OMEGA_GAIN] if servo_damping else 0.0
+    out[O_BIAS_X], out[O_BIAS_Y], out[O_DX], out[O_DY] = bias_x, bias_y, dx, dy
+
+
+class CompiledLeader:
+    """A `controllers.Leader`'s law run by `leader_kernel`: its constants read from it once,
+    its state in `state`; the path evaluated in Python."""
+
+    def __init__(self, leader) -> None:
+        from coop_manip.agents.controllers import TWIST_CUTOFF
+
+        self.leader = leader
+        self.trajectory = leader.trajectory
+        self.timestep = leader.timestep
+        self.feedforward = leader.feedforward
+        self.path_yaw = leader.yaw_mode == "path"
+        self.path_rate = self.path_yaw and leader.servo_damping
+        self.yaw_reference = leader.yaw_reference
+        k = np.zeros(LEADER_CONSTANTS_WIDTH)
+        k[C_GAIN], k[C_INTEGRAL_GAIN] = leader.gain, leader.integral_gain
+        k[C_POSITION_GAIN], k[C_YAW_GAIN] = leader.position_gain, leader.yaw_gain
+        k[C_OMEGA_GAIN], k[C_ARRIVAL] = leader.omega_gain, leader.arrival_tolerance
+        k[C_END], k[C_SHARE], k[C_RESISTANCE] = leader.end_time, leader.share, leader.resistance
+        k[C_EPSILON] = leader.speed_epsilon
+        k[C_AX], k[C_AY] = leader.attachment
+        k[C_OX], k[C_OY] = leader.wrist_offset
+        k[C_MAX_FORCE], k[C_MAX_TORQUE] = leader.max_force, leader.max_torque
+        k[C_TIMESTEP], k[C_MASS], k[C_COUNT] = leader.timestep, leader.mass, leader.count
+        k[C_MOMENT_LIMIT] = leader.moment_limit
+        k[C_FEEDFORWARD] = float(leader.feedforward)
+        k[C_SERVO_DAMPING] = float(leader.servo_damping)
+        k[C_PI] = float(leader.law == "pi")
+        k[C_PATH_YAW] = float(self.path_yaw)
+        k[C_CUTOFF] = TWIST_CUTOFF
+        self.constants = k
+        self.state = np.zeros(LEADER_STATE_WIDTH)
+        self.state[L_STEP] = math.nan
+        self.out = np.zeros(9)
+        self._ahead_t, self._ahead = math.nan, (0.0, 0.0, 0.0, 0.0)
+
+    def references(self, t: float) -> tuple[float, ...]:
+        """The path's values at t (and t + dt) that the kernel reads."""
+        trajectory = self.trajectory
+        px, py, pvx, pvy = self._ahead if self._ahead_t == t else trajectory.reference_xy(t)
+        qvx = qvy = 0.0
+        if self.feedforward:
+            following = t + self.timestep
+            self._ahead_t, self._ahead = following, trajectory.reference_xy(following)
+            qvx, qvy = self._ahead[2], self._ahead[3]
+        reference = trajectory.heading_at(t) if self.path_yaw else self.yaw_reference
+        after = trajectory.heading_at(t + self.timestep) if self.path_rate else 0.0
+        return px, py, pvx, pvy, qvx, qvy, reference, after
+
+
+@numba.njit(cache=True, nogil=True)
+def team_step(
+    block, state, made, constants, law, holding, looping, period, lead, leading, leader_row,
+    leader_state, leader_constants, leader_out,
+    t, px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading,
+):  # fmt: skip
+    """The leader's law (`leader_kernel`) on its own row, then every robot's
+    (`team_kernel`): a team led by a `Leader`, one call a step."""
+    leader_kernel(
+        leader_state, leader_constants, leader_out, t, block[lead],
+        px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading,
+    )  # fmt: skip
+    o = leader_out
+    team_kernel(
+        block, state, made, constants, law, holding, looping, period, lead, leading,
+        leader_row, o[O_FX], o[O_FY], o[O_TORQUE], o[O_SERVO], o[O_DAMPING], o[O_BIAS_X],
+        o[O_BIAS_Y],
+    )  # fmt: skip

@@ -259,6 +259,9 @@ class Team:
             k[c.K_STIFFNESS] = self.hold_stiffness
             k[c.K_DAMPING] = self.hold_damping
             self._kernel_constants = k
+        self._leader_kernel = (
+            _compiled.CompiledLeader(self.leader) if self._compiled and self.leader else None
+        )
 
     @property
     def oracle(self) -> bool:
@@ -309,6 +312,8 @@ class Team:
                 self.leader_index = row
                 self.roles[row] = "leader"
                 self.leader = self._make_leader(row)
+                if self._compiled:
+                    self._leader_kernel = _compiled.CompiledLeader(self.leader)
             elif kind == "detach":
                 data.eq_active[weld] = 0
                 self.roles[row] = "detached"
@@ -344,17 +349,14 @@ class Team:
         the `cb-ants-com` oracle. Up to FEW_ROWS robots the work runs robot by robot on
         plain floats (`_control_few`; numpy's per-call overhead would dominate), beyond in
         numpy: the same operations, row by row."""
+        if self._compiled:  # PROTOTYPE: numba
+            return self._control_compiled(t, measured, object_velocity)
         lead = self.leader_index
-        compiled = self._compiled
-        block = measured.as_block() if compiled else None
-        rows = measured.rows() if self._few and not compiled else None
+        rows = measured.rows() if self._few else None
         if self.human is not None:
             command = self.human.command(t)
         else:  # the leader's own row of measurements, as plain floats
-            if rows is not None:
-                own = rows[lead]
-            else:
-                own = block[lead].tolist() if block is not None else measured.row(lead)
+            own = rows[lead] if rows is not None else measured.row(lead)
             command = self.leader.command(
                 t,
                 contact_velocity=(own[VELOCITY_X], own[VELOCITY_X + 1]),
@@ -364,8 +366,6 @@ class Team:
                 turn_rate=own[ATTACHMENT_OMEGA],
             )
         leading = self._intact or self.roles[lead] in ("leader", "human")
-        if compiled and self.follower_law is not None:
-            return self._control_compiled(block, command if leading else None)
         if rows is not None and self.follower_law is not None:
             return self._control_few(rows, measured, command if leading else None, law=self.law)
         force = self.force
@@ -398,8 +398,6 @@ class Team:
                     self.constants,
                     speed_epsilon=self.speed_epsilon,
                 )
-        if compiled:  # the radio baseline or the oracle: their forces are set
-            return self._control_compiled(block, command if leading else None)
         if rows is not None:  # the radio baseline or the oracle: their forces are set
             return self._control_few(rows, measured, command if leading else None, law=None)
         return self._motors_many(measured, command if leading else None)
@@ -518,32 +516,70 @@ class Team:
         self._made[:] = made
         return self.command
 
-    def _control_compiled(self, block: np.ndarray, leading: LeaderCommand | None) -> np.ndarray:
-        """PROTOTYPE: `_control_few` / `_motors_many` as one compiled pass over every robot
-        (`compiled.team_kernel`), for any N."""
-        state = self._state
+    def _control_compiled(
+        self, t: float, measured: Measurements, object_velocity: np.ndarray | None
+    ) -> np.ndarray:
+        """PROTOTYPE: `control` with the laws compiled (`compiled.team_step`: the leader's
+        law and every robot's, one call), for any N. The human leader, the radio baseline's
+        channel and the oracle's forces stay Python (their forces then read by the kernel)."""
+        c = _compiled
+        block = measured.as_block()
+        lead, roles, state = self.leader_index, self.roles, self._state
+        leading = self._intact or roles[lead] in ("leader", "human")
+        leader_row = lead if leading and roles[lead] == "leader" else -1
         holding = self.levers is not None
         period = self.period
         if holding and not self._started:  # the first update: nothing has turned yet
             period = 0.0
             self._started = True
-            state[:, _compiled.TURNED] = 0.0
-            state[:, _compiled.START] = block[:, HEADING]
-        lead = self.leader_index
-        if leading is None:
-            _compiled.team_kernel(
+            state[:, c.TURNED] = 0.0
+            state[:, c.START] = block[:, HEADING]
+        leader = self._leader_kernel
+        if leader is not None and self.follower_law is not None:
+            c.team_step(
                 block, state, self._made, self._kernel_constants, self._law_code, holding,
-                self.wrist_loop, period, lead, False, -1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                self.wrist_loop, period, lead, leading, leader_row,
+                leader.state, leader.constants, leader.out, t, *leader.references(t),
             )  # fmt: skip
+            return self.command
+        if leader is None:
+            command = self.human.command(t)
         else:
-            fx, fy = leading.force
-            bx, by = leading.servo_bias
-            _compiled.team_kernel(
-                block, state, self._made, self._kernel_constants, self._law_code, holding,
-                self.wrist_loop, period, lead, True,
-                lead if self.roles[lead] == "leader" else -1,
-                fx, fy, leading.torque, leading.servo, leading.damping, bx, by,
+            c.leader_kernel(
+                leader.state, leader.constants, leader.out, t, block[lead],
+                *leader.references(t),
             )  # fmt: skip
+            o = leader.out.tolist()
+            command = LeaderCommand((o[c.O_FX], o[c.O_FY]), o[c.O_TORQUE], (o[c.O_DX], o[c.O_DY]),
+                                    o[c.O_DAMPING], o[c.O_SERVO], (o[c.O_BIAS_X], o[c.O_BIAS_Y]))  # fmt: skip
+        if self.follower_law is None:  # the radio baseline or the oracle: forces set here
+            force = self.force
+            if not self._intact:
+                force[:] = 0.0
+                self.torque[:] = 0.0
+            if leading:
+                force[lead, 0], force[lead, 1] = command.force
+                self.torque[lead] = command.torque
+            pushing = self._pushing
+            if self._intact or len(pushing):
+                if self.channel is not None:
+                    self.channel.send(t, force[lead])
+                    force[pushing] = self.channel.receive(t)
+                else:
+                    force[pushing] = cb_ants_com(
+                        object_velocity, len(force[pushing]), self.constants,
+                        speed_epsilon=self.speed_epsilon,
+                    )  # fmt: skip
+        if leading:
+            fx, fy = command.force
+            bx, by = command.servo_bias
+            values = (fx, fy, command.torque, command.servo, command.damping, bx, by)
+        else:
+            values = (0.0,) * 7
+        c.team_kernel(
+            block, state, self._made, self._kernel_constants, self._law_code, holding,
+            self.wrist_loop, period, lead, leading, leader_row, *values,
+        )  # fmt: skip
         return self.command
 
     @staticmethod
