@@ -70,3 +70,20 @@ def test_the_compiled_kernel_gives_the_same_commands(overrides: list[str]) -> No
         for name, got in out.items():
             for a, b in zip(got, want, strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9, err_msg=name)
+
+
+def test_the_kernels_hypot_is_pythons() -> None:
+    """The leader's kernel uses CPython's math.hypot (not the C library's), bit for bit."""
+    import math
+
+    from coop_manip.agents.compiled import _py_hypot
+
+    rng = np.random.default_rng(3)
+    values = np.concatenate([
+        rng.normal(size=(20000, 2)),
+        rng.normal(size=(5000, 2)) * np.exp(rng.uniform(-700, 700, size=(5000, 2))),
+        [[0.0, 0.0], [-0.0, 5.0], [3.0, 4.0], [1e-310, 3e-310], [np.inf, np.nan], [np.nan, 1.0]],
+    ])  # fmt: skip
+    for a, b in values.tolist():
+        want = math.hypot(a, b)
+        assert _py_hypot(a, b) == want or (math.isnan(want) and math.isnan(_py_hypot(a, b)))

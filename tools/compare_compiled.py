@@ -76,6 +76,14 @@ CASES = {
     ]),
     "cell 20 piano square": ("cb-ants", cell_overrides(20, "piano", "square")),
     "cell 20 p-ants disc circle": ("p-ants", cell_overrides(20, "disc", "circle", scheme="p-ants")),
+    "cb-ants human leader (N=4)": ("cb-ants", ["leader.kind=human"]),
+    "comm baseline (N=4)": ("cb-ants", ["followers.law=comm"]),
+    "cb-ants-com oracle (N=4)": ("cb-ants", ["followers.law=cb-ants-com"]),
+    "paper law, fixed gains (N=4)": ("cb-ants", ["leader.law=paper", "leader.tuning=fixed"]),
+    "yaw path, circle (N=8)": ("cb-ants", ["robots.count=8", "leader.yaw_mode=path",
+                                            "leader.trajectory=circle"]),
+    "noise+latency+rate (N=4)": ("cb-ants", ["sensing.latency=0.01", "control.rate=100",
+                                             "sensing.velocity_noise=0.01"]),
     "cell 1000 rectangle line": ("cb-ants", cell_overrides(1000, "rectangle", "line")),
 }
 

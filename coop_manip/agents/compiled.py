@@ -177,6 +177,62 @@ def _remainder(x, y):
 
 
 @numba.njit(cache=True, nogil=True)
+def _two_product(x, y):
+    """x*y as hi + lo exactly (Dekker, with Veltkamp's splitting: what fma(x, y, -x*y)
+    gives, for the products of numbers below 1 in magnitude that `_py_hypot` takes)."""
+    z = x * y
+    t = x * 134217729.0
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    return z, ((xh * yh - z) + xh * yl + xl * yh) + xl * yl
+
+
+@numba.njit(cache=True, nogil=True)
+def _py_hypot(a, b):
+    """CPython's math.hypot (Modules/mathmodule.c vector_norm: scaled exact squares, a
+    compensated sum, one differential correction), not the C library's hypot that numba's
+    math.hypot and numpy's np.hypot call: the two differ by an ulp in about 0.6% of cases,
+    and the leader's law (`controllers.Leader`) uses Python's."""
+    x0, x1 = math.fabs(a), math.fabs(b)
+    big = 0.0
+    if x0 > big:
+        big = x0
+    if x1 > big:
+        big = x1
+    if math.isinf(big):
+        return big
+    if math.isnan(x0) or math.isnan(x1):
+        return math.nan
+    if big == 0.0:
+        return big
+    _, e = math.frexp(big)
+    if e < -1023:  # pragma: no cover (subnormals: ldexp(1, -e) would overflow)
+        least = 2.2250738585072014e-308
+        return least * _py_hypot(x0 / least, x1 / least)
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for x in (x0, x1):
+        x *= scale
+        hi, lo = _two_product(x, x)
+        total = csum + hi
+        frac2 += (csum - total) + hi
+        csum = total
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _two_product(-h, h)
+    total = csum + hi
+    frac2 += (csum - total) + hi
+    csum = total
+    frac1 += lo
+    x = csum - 1.0 + (frac1 + frac2)
+    h += x / (2.0 * h)
+    return h / scale
+
+
+@numba.njit(cache=True, nogil=True)
 def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading):
     """`Leader.command(t, ...)` from the leader's own sensor row `row` (the turn rate read:
     its attachment gyro). (px, py, pvx, pvy): the path at t; (qvx, qvy) its velocity at
@@ -215,11 +271,11 @@ def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference,
     steady = False
     steady_x = steady_y = 0.0
     fx = fy = 0.0
-    if share > 0.0 and t >= k[C_END] and math.hypot(px - cx, py - cy) < k[C_ARRIVAL]:
+    if share > 0.0 and t >= k[C_END] and _py_hypot(px - cx, py - cy) < k[C_ARRIVAL]:
         st[L_IX] = st[L_IY] = 0.0
     elif k[C_PI] == 0.0:  # the paper's law
-        desired_speed = math.hypot(dx, dy)
-        x = desired_speed - math.hypot(vx, vy)
+        desired_speed = _py_hypot(dx, dy)
+        x = desired_speed - _py_hypot(vx, vy)
         magnitude = gain * (0.0 if 0.0 > x else x)
         scale = magnitude / desired_speed if desired_speed > 0.0 else 0.0
         if scale < math.inf:
@@ -229,11 +285,11 @@ def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference,
             fy = math.copysign(limit, dy) if dy else 0.0
     else:
         ex, ey = dx - cvx, dy - cvy
-        speed = math.hypot(cvx, cvy)
+        speed = _py_hypot(cvx, cvy)
         moving = speed > epsilon
         if moving and st[L_MOVING] == 0.0 and integral_gain > 0.0 and share > 0.0:
             ix, iy = st[L_IX], st[L_IY]  # _break_away
-            magnitude = math.hypot(ix, iy) * integral_gain
+            magnitude = _py_hypot(ix, iy) * integral_gain
             if magnitude > share:
                 scale = share / magnitude
                 st[L_IX], st[L_IY] = ix * scale, iy * scale
@@ -245,7 +301,7 @@ def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference,
             inertia = k[C_MASS] / k[C_TIMESTEP]
             fx += inertia * (qvx - pvx)
             fy += inertia * (qvy - pvy)
-            reference = math.hypot(pvx, pvy)
+            reference = _py_hypot(pvx, pvy)
             if share > 0.0 and reference > 0.0:
                 x = 1.0 - speed / epsilon
                 resting = 0.0 if 0.0 > x else x
