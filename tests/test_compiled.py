@@ -9,10 +9,10 @@ import pytest
 
 pytest.importorskip("numba")
 
-from coop_manip.agents.sensing import Measurements  # noqa: E402
-from coop_manip.agents.team import Team  # noqa: E402
-from coop_manip.config.scenario import load_scenario  # noqa: E402
-from coop_manip.world.scene import build_scene, piano_for  # noqa: E402
+from coop_manip.agents.sensing import Measurements
+from coop_manip.agents.team import Team
+from coop_manip.config.scenario import load_scenario
+from coop_manip.world.scene import build_scene, piano_for
 
 CASES = [
     ["robots.count=6"],
@@ -64,8 +64,10 @@ def test_the_compiled_kernel_gives_the_same_commands(overrides: list[str]) -> No
             measured.attachment_velocity[2, 0] = np.nan
         t = 0.7 + 0.002 * step
         velocity = rng.normal(size=2)
-        out = {k: (team.control(t, measured, velocity).copy(), team.force.copy(),
-                   team.torque.copy(), team.correction.copy()) for k, team in teams.items()}  # fmt: skip
+        out = {}
+        for k, team in teams.items():
+            command = team.control(t, measured, velocity).copy()
+            out[k] = (command, team.force.copy(), team.torque.copy(), team.correction.copy())
         want = out["compiled"]
         for name, got in out.items():
             for a, b in zip(got, want, strict=True):

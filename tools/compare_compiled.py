@@ -70,20 +70,28 @@ def closed(scheme, overrides, duration, compiled):
 CASES = {
     "cb-ants (N=4)": ("cb-ants", []),
     "p-ants (N=4)": ("p-ants", []),
-    "cb-ants handover+detach+stuck (N=6)": ("cb-ants", [
-        "robots.count=6", "leader.handover=[{t=1.0, to=3}]",
-        "faults.events=[{t=0.5, robot=5, kind='detach'}, {t=1.5, robot=2, kind='sensor-stuck'}]",
-    ]),
+    "cb-ants handover+detach+stuck (N=6)": (
+        "cb-ants",
+        [
+            "robots.count=6",
+            "leader.handover=[{t=1.0, to=3}]",
+            "faults.events=[{t=0.5, robot=5, kind='detach'}, {t=1.5, robot=2, kind='sensor-stuck'}]",
+        ],
+    ),
     "cell 20 piano square": ("cb-ants", cell_overrides(20, "piano", "square")),
     "cell 20 p-ants disc circle": ("p-ants", cell_overrides(20, "disc", "circle", scheme="p-ants")),
     "cb-ants human leader (N=4)": ("cb-ants", ["leader.kind=human"]),
     "comm baseline (N=4)": ("cb-ants", ["followers.law=comm"]),
     "cb-ants-com oracle (N=4)": ("cb-ants", ["followers.law=cb-ants-com"]),
     "paper law, fixed gains (N=4)": ("cb-ants", ["leader.law=paper", "leader.tuning=fixed"]),
-    "yaw path, circle (N=8)": ("cb-ants", ["robots.count=8", "leader.yaw_mode=path",
-                                            "leader.trajectory=circle"]),
-    "noise+latency+rate (N=4)": ("cb-ants", ["sensing.latency=0.01", "control.rate=100",
-                                             "sensing.velocity_noise=0.01"]),
+    "yaw path, circle (N=8)": (
+        "cb-ants",
+        ["robots.count=8", "leader.yaw_mode=path", "leader.trajectory=circle"],
+    ),
+    "noise+latency+rate (N=4)": (
+        "cb-ants",
+        ["sensing.latency=0.01", "control.rate=100", "sensing.velocity_noise=0.01"],
+    ),
     "cell 1000 rectangle line": ("cb-ants", cell_overrides(1000, "rectangle", "line")),
 }
 
@@ -95,8 +103,10 @@ if __name__ == "__main__":
         q_compiled = closed(scheme, overrides, d, True)
         q_python = closed(scheme, overrides, d, False)
         same = np.array_equal(q_compiled, q_python)
-        print(f"{name:40s} {d:.1f}s  worst rel: " +
-              " ".join(f"{k} {v:.1e}" for k, v in worst.items()) +
-              f"  closed-loop qpos identical: {same}"
-              + ("" if same else f" (max |dq| {np.max(np.abs(q_compiled - q_python)):.1e})"),
-              flush=True)
+        print(
+            f"{name:40s} {d:.1f}s  worst rel: "
+            + " ".join(f"{k} {v:.1e}" for k, v in worst.items())
+            + f"  closed-loop qpos identical: {same}"
+            + ("" if same else f" (max |dq| {np.max(np.abs(q_compiled - q_python)):.1e})"),
+            flush=True,
+        )

@@ -19,5 +19,7 @@ episode.team.control(episode.data.time, measured)
 t4 = time.perf_counter()
 episode.team.control(episode.data.time, measured)
 t5 = time.perf_counter()
-print(f"import numba {t1 - t0:.3f} s; import coop_manip (compiled + runner) {t2 - t1:.3f} s; "
-      f"first Team.control {t4 - t3:.3f} s; second {1e6 * (t5 - t4):.1f} us")
+print(
+    f"import numba {t1 - t0:.3f} s; import coop_manip (compiled + runner) {t2 - t1:.3f} s; "
+    f"first Team.control {t4 - t3:.3f} s; second {1e6 * (t5 - t4):.1f} us"
+)

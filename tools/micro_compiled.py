@@ -33,7 +33,9 @@ if __name__ == "__main__":
         team, t = episode.team, episode.data.time
         measured = episode.sense()
         number = 20000 if count <= 64 else 500
-        paths = {"python": False, "compiled": True} if hasattr(team, "_compiled") else {"main": None}
+        paths = (
+            {"python": False, "compiled": True} if hasattr(team, "_compiled") else {"main": None}
+        )
         for name, compiled in paths.items():
             if compiled is not None:
                 team._compiled = compiled
@@ -60,7 +62,11 @@ if __name__ == "__main__":
                     c.leader_kernel(kernel.state, kernel.constants, kernel.out, t, block[0],
                                     *kernel.references(t))  # fmt: skip
 
-                print(f"N={count:5d}  leader_kernel+references {per_call(lead_kernel, number):8.2f} us")
+                print(
+                    f"N={count:5d}  leader_kernel+references {per_call(lead_kernel, number):8.2f} us"
+                )
                 refs = kernel.references(t)
-                print(f"N={count:5d}  references alone          "
-                      f"{per_call(lambda: kernel.references(t), number):8.2f} us")
+                print(
+                    f"N={count:5d}  references alone          "
+                    f"{per_call(lambda: kernel.references(t), number):8.2f} us"
+                )

@@ -276,7 +276,7 @@ def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference,
     elif k[C_PI] == 0.0:  # the paper's law
         desired_speed = _py_hypot(dx, dy)
         x = desired_speed - _py_hypot(vx, vy)
-        magnitude = gain * (0.0 if 0.0 > x else x)
+        magnitude = gain * (0.0 if x < 0.0 else x)
         scale = magnitude / desired_speed if desired_speed > 0.0 else 0.0
         if scale < math.inf:
             fx, fy = scale * dx, scale * dy
@@ -304,10 +304,10 @@ def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference,
             reference = _py_hypot(pvx, pvy)
             if share > 0.0 and reference > 0.0:
                 x = 1.0 - speed / epsilon
-                resting = 0.0 if 0.0 > x else x
+                resting = 0.0 if x < 0.0 else x
                 friction = share * (1.0 + (k[C_COUNT] - 1.0) * resting)
                 x = reference / epsilon
-                scale = friction * (1.0 if 1.0 < x else x) / reference
+                scale = friction * (1.0 if x > 1.0 else x) / reference
                 fx += scale * pvx
                 fy += scale * pvy
             fx += k[C_RESISTANCE] * pvx

@@ -550,8 +550,14 @@ class Team:
                 *leader.references(t),
             )  # fmt: skip
             o = leader.out.tolist()
-            command = LeaderCommand((o[c.O_FX], o[c.O_FY]), o[c.O_TORQUE], (o[c.O_DX], o[c.O_DY]),
-                                    o[c.O_DAMPING], o[c.O_SERVO], (o[c.O_BIAS_X], o[c.O_BIAS_Y]))  # fmt: skip
+            command = LeaderCommand(
+                (o[c.O_FX], o[c.O_FY]),
+                o[c.O_TORQUE],
+                (o[c.O_DX], o[c.O_DY]),
+                o[c.O_DAMPING],
+                o[c.O_SERVO],
+                (o[c.O_BIAS_X], o[c.O_BIAS_Y]),
+            )
         if self.follower_law is None:  # the radio baseline or the oracle: forces set here
             force = self.force
             if not self._intact:
