@@ -154,9 +154,9 @@ LEADER_STATE_WIDTH = 9
     C_GAIN, C_INTEGRAL_GAIN, C_POSITION_GAIN, C_YAW_GAIN, C_OMEGA_GAIN, C_ARRIVAL, C_END,
     C_SHARE, C_RESISTANCE, C_EPSILON, C_AX, C_AY, C_OX, C_OY, C_MAX_FORCE, C_MAX_TORQUE,
     C_TIMESTEP, C_MASS, C_COUNT, C_MOMENT_LIMIT, C_FEEDFORWARD, C_SERVO_DAMPING, C_PI,
-    C_PATH_YAW, C_CUTOFF,
-) = range(25)  # fmt: skip
-LEADER_CONSTANTS_WIDTH = 25
+    C_PATH_YAW, C_CUTOFF, C_MOMENT_GAIN,
+) = range(26)  # fmt: skip
+LEADER_CONSTANTS_WIDTH = 26
 O_FX, O_FY, O_TORQUE, O_SERVO, O_DAMPING, O_BIAS_X, O_BIAS_Y, O_DX, O_DY = range(9)
 _TWO_PI = 2.0 * math.pi
 
@@ -329,7 +329,7 @@ def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference,
         bias_y = servo * (vy - angular_velocity * wx)
     torque = k[C_YAW_GAIN] * _remainder(yaw_reference - yaw, _TWO_PI)
     if steady:
-        moment = rx * steady_y - ry * steady_x
+        moment = k[C_MOMENT_GAIN] * (rx * steady_y - ry * steady_x)
         most = k[C_MOMENT_LIMIT]
         torque -= -most if moment < -most else (most if moment > most else moment)
     if not servo_damping:
@@ -374,6 +374,7 @@ class CompiledLeader:
         k[C_PI] = float(leader.law == "pi")
         k[C_PATH_YAW] = float(self.path_yaw)
         k[C_CUTOFF] = TWIST_CUTOFF
+        k[C_MOMENT_GAIN] = leader.moment_gain
         self.constants = k
         self.state = np.zeros(LEADER_STATE_WIDTH)
         self.state[L_STEP] = math.nan
