@@ -1,85 +1,25 @@
-"""PROTOTYPE (numba-proto): the compiled team kernel gives the float path's and the numpy
-path's commands, laws' forces and wrist-loop state, to rounding."""
+"""The compiled laws' own arithmetic against independent references: the leader's lengths
+are CPython's math.hypot and its angle wraps math.remainder, bit for bit; the kernels
+compile and run where their cache folder cannot be written."""
 
 from __future__ import annotations
 
-import mujoco
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
-import pytest
 
-pytest.importorskip("numba")
+from coop_manip.agents.compiled import _py_hypot, _remainder
 
-from coop_manip.agents.sensing import Measurements
-from coop_manip.agents.team import Team
-from coop_manip.config.scenario import load_scenario
-from coop_manip.world.scene import build_scene, piano_for
-
-CASES = [
-    ["robots.count=6"],
-    ["robots.count=6", "followers.law=p-ants", "sensing.latency=0.01", "control.rate=100"],
-    ["robots.count=6", "faults.events=[{t=0.0, robot=3, kind='detach'}]"],
-    ["robots.count=6", "faults.events=[{t=0.0, robot=1, kind='sensor-stuck'}]"],
-    ["robots.count=6", "faults.events=[{t=0.0, robot=2, kind='limp'}]"],
-    ["robots.count=6", "leader.handover=[{t=0.0, to=4}]"],
-    ["robots.count=6", "leader.kind=human"],
-    ["robots.count=6", "followers.law=comm"],
-    ["robots.count=6", "followers.law=cb-ants-com"],
-    ["robots.count=6", "control.wrist_loop=false"],
-    ["robots.count=40", *piano_for(40, 0.02)],
-    ["robots.count=40", "followers.law=p-ants", *piano_for(40, 0.02)],
-]
-
-
-def _paths(scenario, scene, n):
-    float_path, numpy_path, kernel = (Team(scenario, scene) for _ in range(3))
-    float_path._compiled = numpy_path._compiled = False
-    numpy_path._few = False
-    assert kernel._compiled
-    return {"floats": float_path if n <= 16 else None, "numpy": numpy_path, "compiled": kernel}
-
-
-@pytest.mark.parametrize("overrides", CASES)
-def test_the_compiled_kernel_gives_the_same_commands(overrides: list[str]) -> None:
-    scenario = load_scenario("cb-ants", overrides)
-    scene = build_scene(scenario)
-    rng = np.random.default_rng(5)
-    n = scene.robot_count
-    teams = {k: v for k, v in _paths(scenario, scene, n).items() if v is not None}
-    data = mujoco.MjData(scene.model)
-    for team in teams.values():
-        team.apply_events(0.0, data)
-    for step in range(4):
-        measured = Measurements(
-            force_site=rng.normal(scale=50.0, size=(n, 2)),
-            torque=rng.normal(scale=30.0, size=n),
-            contact_velocity=rng.normal(scale=0.3, size=(n, 2)),
-            angular_velocity=rng.normal(scale=2.0, size=n),
-            position=rng.normal(size=(n, 2)),
-            yaw=rng.normal(size=n),
-            motor=rng.normal(scale=80.0, size=(n, 3)),
-            attachment_velocity=rng.normal(scale=0.2, size=(n, 2)),
-            attachment_omega=rng.normal(scale=0.1, size=n),
-        )
-        if step == 2:  # a broken sensor on a follower
-            measured.attachment_velocity[2, 0] = np.nan
-        t = 0.7 + 0.002 * step
-        velocity = rng.normal(size=2)
-        out = {}
-        for k, team in teams.items():
-            command = team.control(t, measured, velocity).copy()
-            out[k] = (command, team.force.copy(), team.torque.copy(), team.correction.copy())
-        want = out["compiled"]
-        for name, got in out.items():
-            for a, b in zip(got, want, strict=True):
-                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9, err_msg=name)
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_the_kernels_hypot_is_pythons() -> None:
     """The leader's kernel uses CPython's math.hypot (not the C library's), bit for bit."""
-    import math
-
-    from coop_manip.agents.compiled import _py_hypot
-
     rng = np.random.default_rng(3)
     values = np.concatenate([
         rng.normal(size=(20000, 2)),
@@ -89,3 +29,48 @@ def test_the_kernels_hypot_is_pythons() -> None:
     for a, b in values.tolist():
         want = math.hypot(a, b)
         assert _py_hypot(a, b) == want or (math.isnan(want) and math.isnan(_py_hypot(a, b)))
+
+
+def test_the_kernels_remainder_is_pythons() -> None:
+    """The yaw error's wrap is math.remainder(x, 2 pi), bit for bit (ties included)."""
+    rng = np.random.default_rng(4)
+    values = np.concatenate([
+        rng.normal(size=5000), rng.normal(size=5000) * 1e3, rng.normal(size=100) * 1e300,
+        np.arange(-8, 9) * math.pi, [0.0, -0.0, 5e-324],
+    ])  # fmt: skip
+    for x in values.tolist():
+        want, got = math.remainder(x, 2.0 * math.pi), _remainder(x, 2.0 * math.pi)
+        assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want), x
+
+
+def test_a_checkout_without_a_writable_cache_runs_quietly(tmp_path: Path) -> None:
+    """Where numba can write no cache (here: a file where each `__pycache__` folder would be,
+    and where the user's cache folder would be; what a read-only checkout and home give,
+    even to root), the kernels compile in memory: `compiled`'s decorator falls back to no
+    cache, and a short run succeeds with nothing on stderr."""
+    copy = tmp_path / "checkout"
+    for name in ("coop_manip", "models"):
+        shutil.copytree(ROOT / name, copy / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for folder in [copy / "coop_manip", *(copy / "coop_manip").rglob("*")]:
+        if folder.is_dir():
+            (folder / "__pycache__").touch()
+    (tmp_path / "no-cache").touch()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env |= {"PYTHONPATH": str(copy), "XDG_CACHE_HOME": str(tmp_path / "no-cache")}
+    check = "import coop_manip.agents.compiled as c; print(type(c.team_kernel._cache).__name__)"
+    cache = subprocess.run(
+        [sys.executable, "-c", check],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert cache.stdout.strip() == "NullCache", cache.stdout
+    done = subprocess.run(
+        [sys.executable, "-W", "always", "-m", "coop_manip", "run", "cb-ants", "--set",
+         "sim.duration=0.2", "--out", str(tmp_path / "run.mcap")],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert not done.stderr.strip(), done.stderr

@@ -9,33 +9,34 @@ import mujoco
 import numpy as np
 import pytest
 
+from coop_manip.agents import compiled
 from coop_manip.agents.controllers import (
-    FEW_ROWS,
     MOMENT_BASE,
     Leader,
     SharedConstants,
     balanced_levers,
     cb_ants_com,
     cb_ants_local,
-    follower_law,
-    motion_direction,
     p_ants,
     rotation_hold,
     rotation_hold_gains,
     rotation_levers,
 )
-from coop_manip.agents.sensing import COLUMNS, Measurements, measurements_from
+from coop_manip.agents.sensing import Measurements, measurements_from, world_force
 from coop_manip.agents.team import Team
 from coop_manip.agents.trajectory import make_trajectory
 from coop_manip.config.scenario import load_scenario
-from coop_manip.world.scene import build_scene
+from coop_manip.world.scene import build_scene, piano_for
 
 CONSTANTS = SharedConstants(mass=2.0, mu_k=0.59, mu_v=20.0, gravity=9.81, robot_count=6)
 LOCAL_LAWS = ["cb-ants", "p-ants"]
 
 
 def _law(name: str):
-    return follower_law(name, CONSTANTS, gain=3.0, speed_epsilon=0.01)
+    """The local law `name` on an array of followers' velocities (F, 2) (into `out`)."""
+    if name == "cb-ants":
+        return lambda v, out=None: cb_ants_local(v, CONSTANTS, speed_epsilon=0.01, out=out)
+    return lambda v, out=None: p_ants(v, gain=3.0, out=out)
 
 
 @pytest.mark.parametrize("name", LOCAL_LAWS)
@@ -65,32 +66,40 @@ def test_a_follower_alone_computes_the_same_command(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", LOCAL_LAWS)
-def test_few_rows_and_many_rows_give_the_same_bits(name: str) -> None:
-    """The laws run on plain floats for a few rows and on numpy for many: the same commands
-    to the bit, also with broken and huge readings and when written into `out`."""
+def test_the_laws_are_eq_16_and_k_v_to_the_bit(name: str) -> None:
+    """The compiled laws give, row by row, eq. 16 with its ramp below the speed epsilon,
+    F_i = b v_i / max(|v_i|, epsilon), and P-ANTS's K v_i, written here in numpy: the same
+    bits, also for tiny and huge readings, a broken row (NaN, inf: no push, and P-ANTS's
+    overflow) and when written into `out`."""
     rng = np.random.default_rng(3)
-    scales = np.array([0.0, 1e-6, 1e-3, 5e-3, 0.02, 0.3, 3.0, 1e6, 1e200])
+    scales = np.array([0.0, 1e-6, 1e-3, 5e-3, 0.02, 0.3, 3.0, 1e6, 1e200, 1e308])
     velocity = rng.normal(size=(64, 2)) * rng.choice(scales, size=(64, 1))
     velocity[[5, 21, 40], [0, 1, 0]] = [math.nan, math.inf, -math.inf]
+    if name == "cb-ants":
+        with np.errstate(all="ignore"):
+            speed = np.hypot(velocity[:, 0], velocity[:, 1])
+            want = velocity * (CONSTANTS.boost / np.maximum(speed, 0.01))[:, None]
+    else:
+        with np.errstate(all="ignore"):
+            want = 3.0 * velocity
+    broken = ~np.all(np.isfinite(want), axis=1)
+    assert broken.sum() >= 3 + (name == "p-ants")  # the huge rows overflow K v
+    want[broken] = 0.0
     law = _law(name)
-    many = law(velocity)
-    assert len(velocity) > FEW_ROWS >= 4
-    few = np.vstack([law(velocity[i : i + 4]) for i in range(0, len(velocity), 4)])
-    into = np.zeros((len(velocity) + 1, 2))
-    for i in range(0, len(velocity), 4):
-        law(velocity[i : i + 4], into[i + 1 : i + 5])
-    for got in (few, into[1:]):
-        np.testing.assert_array_equal(got.view(np.uint64), many.view(np.uint64))
+    into = np.full((len(velocity) + 1, 2), np.nan)
+    law(velocity, into[1:])
+    for got in (law(velocity), into[1:], np.vstack([law(v) for v in velocity])):
+        np.testing.assert_array_equal(got.view(np.uint64), want.view(np.uint64))
 
 
-@pytest.mark.parametrize("count", [6, FEW_ROWS + 2])
+@pytest.mark.parametrize("count", [6, 18])
 @pytest.mark.parametrize("law", ["cb-ants", "p-ants"])
 def test_the_loop_hands_each_follower_only_its_own_measurements(law: str, count: int) -> None:
     """In the running loop: perturbing every measurement of robot j (force, torque, velocity,
     position, heading, gyro, its motors' readings, the object's motion at its grip) leaves
     every other follower's whole motor command unchanged: the law's force with its yaw
     hold, the wrist loop's correction and the rotation damping asked of its servo (all six
-    actuators). For a few robots (floats, robot by robot) and for many (numpy), the
+    actuators). The compiled kernel's every row, for a few robots and for more, the
     measurements as separate arrays and as views of one sensor block (as the loop reads
     them)."""
     scenario = load_scenario(
@@ -202,16 +211,6 @@ def test_a_broken_sensor_gives_a_finite_command(name: str, bad: float) -> None:
     np.testing.assert_array_equal(command[1], _law(name)(velocity[1:])[0])
 
 
-def test_motion_direction_is_a_unit_vector_above_epsilon() -> None:
-    direction = motion_direction(np.array([[3.0, 4.0], [1e-3, 0.0]]), 0.01)
-    np.testing.assert_allclose(direction, [[0.6, 0.8], [0.1, 0.0]])
-
-
-def test_unknown_local_law_is_refused() -> None:
-    with pytest.raises(ValueError, match="not a local follower law"):
-        follower_law("cb-ants-com", CONSTANTS, gain=0.0, speed_epsilon=0.01)
-
-
 @pytest.mark.parametrize(
     "overrides",
     [
@@ -219,25 +218,34 @@ def test_unknown_local_law_is_refused() -> None:
         ["robots.count=6", "followers.law=p-ants", "sensing.latency=0.01", "control.rate=100"],
         ["robots.count=6", "faults.events=[{t=0.0, robot=3, kind='detach'}]"],
         ["robots.count=6", "faults.events=[{t=0.0, robot=1, kind='sensor-stuck'}]"],
+        ["robots.count=6", "faults.events=[{t=0.0, robot=2, kind='limp'}]"],
         ["robots.count=6", "leader.handover=[{t=0.0, to=4}]"],
         ["robots.count=6", "leader.kind=human"],
         ["robots.count=6", "followers.law=comm"],
+        ["robots.count=6", "control.wrist_loop=false"],
+        ["robots.count=40", "followers.law=p-ants", *piano_for(40, 0.02)],
     ],
 )
-def test_the_motor_commands_are_the_same_in_floats_and_in_numpy(overrides: list[str]) -> None:
-    """`Team.control` runs robot by robot on plain floats for a few robots and in numpy for
-    many: the two give the same commands and the same laws' forces and torques (to
-    rounding), and the same wrist-loop state, limits, yaw hold and events included."""
+def test_the_team_applies_each_robots_law_wrist_loop_and_limits(overrides: list[str]) -> None:
+    """`Team.control` (the compiled kernel) against the laws' composition written here in
+    numpy, row by row: each pushing follower's law (eq. 16 or K v) plus its yaw hold
+    (`rotation_hold` on its own count of the turn), the leader's command with its servos and
+    their bias, every robot's wrist loop (its correction moves toward motor - wrist by the
+    loop's gain) and the limits |ctrl - servo v| <= max_force, |ctrl - c omega| <=
+    max_torque; nothing for a detached or failed robot. Events, faults, a human leader and
+    the radio baseline included."""
     scenario = load_scenario("cb-ants", overrides)
     scene = build_scene(scenario)
     rng = np.random.default_rng(5)
     n = scene.robot_count
-    few, many = Team(scenario, scene), Team(scenario, scene)
-    many._few = False  # the numpy path, as beyond FEW_ROWS robots
-    assert few._few and n <= FEW_ROWS
-    data = mujoco.MjData(scene.model)
-    for team in (few, many):
-        team.apply_events(0.0, data)
+    team = Team(scenario, scene)
+    team.apply_events(0.0, mujoco.MjData(scene.model))
+    roles = np.array(team.roles)
+    pushing = np.isin(roles, ["follower", "stuck"])
+    looped = np.isin(roles, ["leader", "follower", "stuck"]) & team.wrist_loop
+    lead = team.leader_index
+    correction = np.zeros((n, 3))
+    turned = np.zeros(n)
     for step in range(4):
         measured = Measurements(
             force_site=rng.normal(scale=50.0, size=(n, 2)),
@@ -250,13 +258,53 @@ def test_the_motor_commands_are_the_same_in_floats_and_in_numpy(overrides: list[
             attachment_velocity=rng.normal(scale=0.2, size=(n, 2)),
             attachment_omega=rng.normal(scale=0.1, size=n),
         )
-        got = few.control(0.7 + 0.002 * step, measured).copy()
-        want = many.control(0.7 + 0.002 * step, measured).copy()
-        assert np.any(got[:, 3:] != 0.0)  # servos asked for
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(few.force, many.force, rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(few.torque, many.torque, rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(few.correction, many.correction, rtol=1e-12, atol=1e-9)
+        if step == 0:
+            start = measured.yaw.copy()
+        else:
+            turned += team.period * measured.attachment_omega
+        command = team.control(0.7 + 0.002 * step, measured).copy()
+        # the laws' forces: each pushing follower's from its own readings
+        velocity = measured.attachment_velocity[pushing]
+        if team.law == "cb-ants":
+            law = cb_ants_local(velocity, team.constants, speed_epsilon=team.speed_epsilon)
+        elif team.law == "p-ants":
+            law = p_ants(velocity, gain=team.push_gain)
+        else:  # the radio baseline: what its channel delivered (Python, not a kernel law)
+            law = team.force[pushing]
+        if team.levers is not None:
+            law = law + rotation_hold(
+                team.levers[pushing], start[pushing] + turned[pushing], turned[pushing],
+                measured.attachment_omega[pushing], stiffness=team.hold_stiffness,
+                damping=team.hold_damping,
+            )  # fmt: skip
+        force, torque = np.zeros((n, 2)), np.zeros(n)
+        force[pushing] = law
+        servo, damping, bias = np.zeros(n), np.where(pushing, team.follower_damping, 0.0), 0.0
+        leading = team.roles[lead] in ("leader", "human")  # else it is stuck: it pushes
+        if team.leader is not None and leading:
+            out = team.leader.out
+            force[lead] = out[[compiled.O_FX, compiled.O_FY]]
+            torque[lead] = out[compiled.O_TORQUE]
+            servo[lead], damping[lead] = out[compiled.O_SERVO], out[compiled.O_DAMPING]
+            bias = np.zeros((n, 2))
+            bias[lead] = out[[compiled.O_BIAS_X, compiled.O_BIAS_Y]]
+        elif leading:
+            pushed = team.human.command(0.7 + 0.002 * step)
+            force[lead], torque[lead] = pushed.force, pushed.torque
+        np.testing.assert_allclose(team.force, force, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(team.torque, torque, rtol=1e-14, atol=1e-14)
+        # the wrist loop on each robot's own readings, then the limits
+        took = np.column_stack([measured.motor[:, :2] - world_force(measured.force_site,
+                                measured.yaw), measured.motor[:, 2] - measured.torque])  # fmt: skip
+        correction[looped] += team.wrist_gain * (took[looped] - correction[looped])
+        np.testing.assert_allclose(team.correction, correction, rtol=1e-12, atol=1e-12)
+        wanted = np.column_stack([force + bias, torque]) + correction
+        held = servo[:, None] * measured.contact_velocity
+        brake = damping * measured.angular_velocity
+        wanted[:, :2] = np.clip(wanted[:, :2], held - team.max_force, held + team.max_force)
+        wanted[:, 2] = np.clip(wanted[:, 2], brake - team.max_torque, brake + team.max_torque)
+        np.testing.assert_allclose(command[:, :3], wanted, rtol=1e-12, atol=1e-9)
+        np.testing.assert_array_equal(command[:, 3:], np.column_stack([servo, servo, damping]))
 
 
 def test_rotation_hold_delivers_each_moment_share_as_a_force_at_its_grip() -> None:
@@ -307,23 +355,6 @@ def test_balanced_levers_leave_no_net_force_and_the_whole_moment() -> None:
     one_side = np.array([[1.0, 0.1], [1.1, 0.3], [0.9, -0.2], [1.2, 0.0], [1.0, 0.5]])
     lopsided = rotation_levers(one_side)
     np.testing.assert_array_equal(balanced_levers(lopsided, slice(0, 5)), lopsided)
-
-
-def test_the_float_path_reads_each_reading_from_its_own_column() -> None:
-    """`Team._control_few` unpacks each robot's row of floats by position: these columns of
-    the sensor block (`sensing.COLUMNS`)."""
-    unpacked = {
-        "force_site": slice(0, 2),
-        "torque": 5,
-        "contact_velocity": slice(6, 8),
-        "angular_velocity": 11,
-        "position": slice(12, 14),
-        "yaw": 15,
-        "motor": slice(16, 19),
-        "attachment_velocity": slice(19, 21),
-        "attachment_omega": 24,
-    }
-    assert unpacked == COLUMNS
 
 
 def _platform_leader(base_inertia: float) -> Leader:

@@ -1,18 +1,28 @@
-"""PROTOTYPE (branch numba-proto): the team's per-step laws compiled with numba.
+"""The robots' per-step laws, compiled with numba: the one implementation of their arithmetic.
 
-    from coop_manip.agents.compiled import team_kernel, leader_kernel
+    team_kernel(block, state, made, constants, law, ...)   # every robot's command, any N
+    leader_kernel(state, constants, out, t, ...)            # the leader's force and torque
+    team_step(...)                                          # both, one call a step
 
-`team_kernel` is `Team._control_few` (and `_motors_many` / `_limited` with the follower
-laws and the yaw hold) as one compiled loop over the robots, for any N: row i of the output
-is made of row i of the sensor block, robot i's own state row and shared constants alone.
-The same IEEE operations in the same order as the float path (hypot, cos, sin from the C
-library, as numpy's), so the results agree to rounding (tests/test_compiled.py).
+`controllers` (the laws' parameters and the paper's formulas as array functions:
+`cb_ants_local`, `p_ants`, `rotation_hold`) and `team.Team` (roles, events, the state's
+arrays) call these; nothing else computes a law.
 
-State per robot, one float64 row of `state` (N, STATE_WIDTH):
+Locality: row i of `team_kernel`'s output is made of row i of the sensor block, robot i's
+own state row and the shared constants alone (plus, for the leader's row, the leader's own
+command): each robot's law is a function of scalars (`cb_ants_force`, `p_ants_force`,
+`hold_force`, `wrist_correction`) called on its own row. tests/test_controllers.py proves it
+by perturbing other rows.
+
+Each robot's state is one float64 row of `state` (N, STATE_WIDTH):
     TURNED, START: the yaw hold's count of the object's turn and its heading at the start
-    LEVER_X, LEVER_Y: its balanced lever (rotation_hold)
+    LEVER_X, LEVER_Y: its balanced lever (`controllers.balanced_levers`)
     CORR_X, CORR_Y, CORR_T: its wrist-loop correction
     ROLE: its role's code (ROLE_CODES)
+
+The kernels are compiled at their first call and cached beside this file (numba's
+`cache=True`; where that folder is read-only, in the user's cache, `numba.config.CACHE_DIR`;
+where no folder is writable, compiled in memory each run).
 """
 
 from __future__ import annotations
@@ -22,10 +32,23 @@ import math
 import numba
 import numpy as np
 
+from coop_manip.agents.sensing import COLUMNS
+
+
+def _compiled(function):
+    """numba.njit with its cache on disk where numba finds a writable folder for it (it
+    raises RuntimeError at decoration where it finds none: then compiled in memory)."""
+    try:
+        return numba.njit(cache=True, nogil=True)(function)
+    except RuntimeError:  # pragma: no cover (no writable cache folder)
+        return numba.njit(nogil=True)(function)
+
+
 ROLE_CODES = {"leader": 0, "human": 1, "follower": 2, "detached": 3, "failed": 4, "stuck": 5}
 TURNED, START, LEVER_X, LEVER_Y, CORR_X, CORR_Y, CORR_T, ROLE = range(8)
 STATE_WIDTH = 8
-LAW_PRESET, LAW_CB_ANTS, LAW_P_ANTS = 0, 1, 2
+LAW_PRESET, LAW_CB_ANTS, LAW_P_ANTS = 0, 1, 2  # LAW_PRESET: forces set by the caller
+LAW_CODES = {"cb-ants": LAW_CB_ANTS, "p-ants": LAW_P_ANTS}
 # the team's constants, one float64 array (`team_kernel`'s `constants`)
 (
     K_BOOST,
@@ -40,17 +63,123 @@ LAW_PRESET, LAW_CB_ANTS, LAW_P_ANTS = 0, 1, 2
 ) = range(9)
 CONSTANTS_WIDTH = 9
 
-# sensor block columns (sensing.COLUMNS)
-_SX, _SY, _WT, _VX, _VY, _OMEGA, _YAW, _MX, _MY, _MT, _AX, _AY, _SPIN = (
-    0, 1, 5, 6, 7, 11, 15, 16, 17, 18, 19, 20, 24,
-)  # fmt: skip
+# the sensor block's columns (`sensing.COLUMNS`), constants of the compiled code
+_SX = COLUMNS["force_site"].start  # the wrist's force, its own frame (x, y)
+_WT = COLUMNS["torque"]  # the wrist's torque
+_VX = COLUMNS["contact_velocity"].start  # the wrist's velocity (x, y)
+_OMEGA = COLUMNS["angular_velocity"]  # the wrist's angular velocity
+_PX = COLUMNS["position"].start  # the wrist's position (x, y)
+_YAW = COLUMNS["yaw"]  # the base's heading
+_MX = COLUMNS["motor"].start  # the motors' force (x, y, world frame) and torque
+_AX = COLUMNS["attachment_velocity"].start  # the object's velocity at the grip (x, y)
+_SPIN = COLUMNS["attachment_omega"]  # the object's angular velocity at the grip
 
 
-@numba.njit(cache=True, nogil=True)
+def role_codes(roles) -> np.ndarray:
+    return np.array([ROLE_CODES[r] for r in roles], dtype=float)
+
+
+# ------------------------------------------------------------------------ the follower laws
+
+
+@_compiled
+def cb_ants_force(vx, vy, boost, epsilon):
+    """CB-ANTS with local measurements (eq. 16): F_i = (mu_k*M*g/N) v_i/|v_i| on the
+    robot's own velocity v_i = (vx, vy), `boost` = mu_k*M*g/N.
+
+    At v = 0 the direction of motion is undefined: below `epsilon` the boost ramps linearly
+    to zero, which keeps the command continuous and finite there (zero at rest) and exactly
+    v/|v| above. A broken reading (inf or NaN) gives no push. |v| is the C library's hypot
+    (numpy's)."""
+    v = math.hypot(vx, vy)
+    if not v < math.inf:
+        return 0.0, 0.0
+    scale = boost / (v if v > epsilon else epsilon)
+    return vx * scale, vy * scale
+
+
+@_compiled
+def p_ants_force(vx, vy, gain):
+    """P-ANTS: the robot pushes with K (`gain`) times its own measured velocity; a command
+    that is not finite (a broken sensor reading NaN, inf or an absurd value) gives zero."""
+    fx, fy = gain * vx, gain * vy
+    if not (math.isfinite(fx) and math.isfinite(fy)):
+        return 0.0, 0.0
+    return fx, fy
+
+
+@_compiled
+def hold_force(lx, ly, heading, turned, omega, stiffness, damping):
+    """The force (world frame) with which one robot holds the object's yaw: its moment share
+    tau_i = -stiffness turned_i - damping omega_i (`turned`: how far the object has turned
+    from the heading to hold; no stiffness, no turn held), delivered at its own attachment
+    point as tau_i R(heading_i) L_i (L_i = (lx, ly) its lever, `controllers.rotation_levers`:
+    its own grip, in the object's frame at the start; `heading` how far that frame has
+    turned since). Every input is the robot's own reading, its own grip or a shared
+    constant."""
+    moment = -damping * omega - stiffness * turned
+    c, s = math.cos(heading), math.sin(heading)
+    return moment * (c * lx - s * ly), moment * (s * lx + c * ly)
+
+
+@_compiled
+def wrist_correction(kept, took, gain):
+    """One component of a robot's wrist-loop correction, updated.
+
+    A robot's base sits between its motors and the object: the wrist reads the motors'
+    force minus what the base's own inertia (and its weld) took, `took` = motor - wrist.
+    Adding that to the law's force makes the object receive the law's force from the next
+    step on, so that each robot carries its own base and the object feels the laws alone.
+    The correction `kept` moves toward `took` by `gain` (`controllers.wrist_loop_gain`;
+    1: deadbeat) each update. Every input is the robot's own reading or state."""
+    if gain >= 1.0:
+        return took
+    return kept + gain * (took - kept)
+
+
+@_compiled
+def _clamp(x, low, high):
+    """min(max(x, low), high), as conditionals."""
+    return low if x < low else (high if x > high else x)
+
+
+@_compiled
+def cb_ants_rows(velocity, boost, epsilon, out):
+    """`cb_ants_force` on each row of `velocity` (F, 2), into `out` (F, 2)."""
+    for i in range(velocity.shape[0]):
+        fx, fy = cb_ants_force(velocity[i, 0], velocity[i, 1], boost, epsilon)
+        out[i, 0] = fx
+        out[i, 1] = fy
+
+
+@_compiled
+def p_ants_rows(velocity, gain, out):
+    """`p_ants_force` on each row of `velocity` (F, 2), into `out` (F, 2)."""
+    for i in range(velocity.shape[0]):
+        fx, fy = p_ants_force(velocity[i, 0], velocity[i, 1], gain)
+        out[i, 0] = fx
+        out[i, 1] = fy
+
+
+@_compiled
+def hold_rows(levers, heading, turned, omega, stiffness, damping, out):
+    """`hold_force` on each robot's row, into `out` (F, 2)."""
+    for i in range(levers.shape[0]):
+        fx, fy = hold_force(
+            levers[i, 0], levers[i, 1], heading[i], turned[i], omega[i], stiffness, damping
+        )
+        out[i, 0] = fx
+        out[i, 1] = fy
+
+
+# ------------------------------------------------------------------------------- the team
+
+
+@_compiled
 def team_kernel(
-    block,  # (N, 25) sensor block
+    block,  # (N, SENSOR_WIDTH) sensor block
     state,  # (N, STATE_WIDTH) each robot's own state, updated in place
-    made,  # (N, 9) out: motor commands (6), the laws' force x, y and torque; law 0 reads 6:9
+    made,  # (N, 9) out: motor commands (6), the laws' force x, y and torque; LAW_PRESET reads 6:9
     constants,  # (CONSTANTS_WIDTH,)
     law,  # LAW_*
     holding,  # the yaw hold on
@@ -61,6 +190,16 @@ def team_kernel(
     leader_row,  # lead if its role is "leader" (servos), else -1
     lfx, lfy, ltorque, lservo, ldamping, lbias_x, lbias_y,  # the leader's command
 ):  # fmt: skip
+    """Every robot's motor command, robot by robot: a follower's law (`law`) on its own
+    attachment velocity, its yaw hold (`hold_force`) and rotation damping; the leader's
+    command, its servos and their bias; then every robot's wrist loop (`wrist_correction`)
+    and motor limits.
+
+    The limits keep what each robot's motor and servo apply together within range, from its
+    own readings: |ctrl - servo v| <= max_force per axis and |ctrl - c omega| <= max_torque
+    (a servo's damping is balanced by the command at the desired velocity, so the command
+    alone may exceed the limit; clamping the damping instead would leave a fast-turning
+    team's leader no torque to hold its yaw)."""
     boost = constants[K_BOOST]
     push_gain = constants[K_PUSH_GAIN]
     epsilon = constants[K_EPSILON]
@@ -70,10 +209,9 @@ def team_kernel(
     most = constants[K_MAX_TORQUE]
     stiffness = constants[K_STIFFNESS]
     damping = constants[K_DAMPING]
-    deadbeat = gain >= 1.0
     for i in range(block.shape[0]):
-        row = block[i]
-        own = state[i]
+        row = block[i]  # robot i's own readings
+        own = state[i]  # and its own state
         role = int(own[ROLE])
         spin = row[_SPIN]
         fx = 0.0
@@ -81,7 +219,7 @@ def team_kernel(
         torque = 0.0
         servo = 0.0
         yaw_damping = 0.0
-        if holding:
+        if holding:  # its own count of the object's turn, from its attachment gyro
             own[TURNED] += period * spin
         if i == lead and leading:
             fx, fy, torque = lfx, lfy, ltorque
@@ -90,78 +228,60 @@ def team_kernel(
             if law == LAW_PRESET:
                 fx, fy, torque = made[i, 6], made[i, 7], made[i, 8]
             elif law == LAW_CB_ANTS:
-                ax, ay = row[_AX], row[_AY]
-                v = math.hypot(ax, ay)
-                if v < math.inf:  # else a broken sensor (inf or NaN): no push
-                    scale = boost / (v if v > epsilon else epsilon)
-                    fx, fy = ax * scale, ay * scale
+                fx, fy = cb_ants_force(row[_AX], row[_AX + 1], boost, epsilon)
             else:
-                fx, fy = push_gain * row[_AX], push_gain * row[_AY]
-                if not (math.isfinite(fx) and math.isfinite(fy)):
-                    fx = fy = 0.0
-            if holding:
-                moment = -damping * spin - stiffness * own[TURNED]
-                heading = own[START] + own[TURNED]
-                c, s = math.cos(heading), math.sin(heading)
-                lx, ly = own[LEVER_X], own[LEVER_Y]
-                fx += moment * (c * lx - s * ly)
-                fy += moment * (s * lx + c * ly)
+                fx, fy = p_ants_force(row[_AX], row[_AX + 1], push_gain)
+            if holding:  # its share of the yaw hold, at its own grip
+                hx, hy = hold_force(
+                    own[LEVER_X], own[LEVER_Y], own[START] + own[TURNED], own[TURNED], spin,
+                    stiffness, damping,
+                )  # fmt: skip
+                fx += hx
+                fy += hy
         law_fx, law_fy, law_torque = fx, fy, torque
         if i == leader_row:
             servo, yaw_damping = lservo, ldamping
             fx += lbias_x
             fy += lbias_y
         if looping and (role == 0 or role == 2 or role == 5):  # leader, follower, stuck
-            yaw = row[_YAW]
+            yaw = row[_YAW]  # the wrist loop: carry its own base
             c, s = math.cos(yaw), math.sin(yaw)
-            sx, sy = row[_SX], row[_SY]
-            took_x = row[_MX] - (c * sx - s * sy)
-            took_y = row[_MY] - (s * sx + c * sy)
-            took_t = row[_MT] - row[_WT]
-            if deadbeat:
-                own[CORR_X], own[CORR_Y], own[CORR_T] = took_x, took_y, took_t
-            else:
-                own[CORR_X] += gain * (took_x - own[CORR_X])
-                own[CORR_Y] += gain * (took_y - own[CORR_Y])
-                own[CORR_T] += gain * (took_t - own[CORR_T])
+            sx, sy = row[_SX], row[_SX + 1]
+            own[CORR_X] = wrist_correction(own[CORR_X], row[_MX] - (c * sx - s * sy), gain)
+            own[CORR_Y] = wrist_correction(own[CORR_Y], row[_MX + 1] - (s * sx + c * sy), gain)
+            own[CORR_T] = wrist_correction(own[CORR_T], row[_MX + 2] - row[_WT], gain)
             fx, fy, torque = fx + own[CORR_X], fy + own[CORR_Y], torque + own[CORR_T]
         vx = servo * row[_VX]
-        low, high = vx - limit, vx + limit
-        fx = low if fx < low else (high if fx > high else fx)
-        vy = servo * row[_VY]
-        low, high = vy - limit, vy + limit
-        fy = low if fy < low else (high if fy > high else fy)
+        fx = _clamp(fx, vx - limit, vx + limit)
+        vy = servo * row[_VX + 1]
+        fy = _clamp(fy, vy - limit, vy + limit)
         brake = yaw_damping * row[_OMEGA]
-        low, high = brake - most, brake + most
-        torque = low if torque < low else (high if torque > high else torque)
+        torque = _clamp(torque, brake - most, brake + most)
         out = made[i]
         out[0], out[1], out[2] = fx, fy, torque
         out[3], out[4], out[5] = servo, servo, yaw_damping
         out[6], out[7], out[8] = law_fx, law_fy, law_torque
 
 
-def role_codes(roles) -> np.ndarray:
-    return np.array([ROLE_CODES[r] for r in roles], dtype=float)
-
-
 # ------------------------------------------------------------------------------ the leader
-# `controllers.Leader.command` as a kernel: its state in one float64 array (L_*), its
-# constants in another (C_*), its command written to `out` (O_*). The path's references are
-# the caller's (the trajectory stays Python): at t, at t + dt (feedforward) and its headings.
+# `controllers.Leader`'s law: its state in one float64 array (L_*), its constants in another
+# (C_*), its command written to `out` (O_*). The path's references are the caller's (the
+# trajectory stays Python, `Leader.references`): at t, at t + dt (feedforward) and headings.
 (L_HAS_OBJECT, L_SINCE, L_HEADING, L_KEPT, L_STEP, L_SMOOTH, L_IX, L_IY, L_MOVING) = range(9)
 LEADER_STATE_WIDTH = 9
 (
     C_GAIN, C_INTEGRAL_GAIN, C_POSITION_GAIN, C_YAW_GAIN, C_OMEGA_GAIN, C_ARRIVAL, C_END,
     C_SHARE, C_RESISTANCE, C_EPSILON, C_AX, C_AY, C_OX, C_OY, C_MAX_FORCE, C_MAX_TORQUE,
     C_TIMESTEP, C_MASS, C_COUNT, C_MOMENT_LIMIT, C_FEEDFORWARD, C_SERVO_DAMPING, C_PI,
-    C_PATH_YAW, C_CUTOFF, C_MOMENT_GAIN,
-) = range(26)  # fmt: skip
-LEADER_CONSTANTS_WIDTH = 26
+    C_PATH_YAW, C_CUTOFF,
+) = range(25)  # fmt: skip
+LEADER_CONSTANTS_WIDTH = 25
 O_FX, O_FY, O_TORQUE, O_SERVO, O_DAMPING, O_BIAS_X, O_BIAS_Y, O_DX, O_DY = range(9)
+LEADER_OUT_WIDTH = 9
 _TWO_PI = 2.0 * math.pi
 
 
-@numba.njit(cache=True, nogil=True)
+@_compiled
 def _remainder(x, y):
     """math.remainder(x, y) for finite x and y > 0 (CPython's m_remainder: exact)."""
     absx, absy = math.fabs(x), math.fabs(y)
@@ -176,7 +296,7 @@ def _remainder(x, y):
     return math.copysign(1.0, x) * r
 
 
-@numba.njit(cache=True, nogil=True)
+@_compiled
 def _two_product(x, y):
     """x*y as hi + lo exactly (Dekker, with Veltkamp's splitting: what fma(x, y, -x*y)
     gives, for the products of numbers below 1 in magnitude that `_py_hypot` takes)."""
@@ -190,12 +310,12 @@ def _two_product(x, y):
     return z, ((xh * yh - z) + xh * yl + xl * yh) + xl * yl
 
 
-@numba.njit(cache=True, nogil=True)
+@_compiled
 def _py_hypot(a, b):
     """CPython's math.hypot (Modules/mathmodule.c vector_norm: scaled exact squares, a
     compensated sum, one differential correction), not the C library's hypot that numba's
-    math.hypot and numpy's np.hypot call: the two differ by an ulp in about 0.6% of cases,
-    and the leader's law (`controllers.Leader`) uses Python's."""
+    math.hypot and numpy's np.hypot call: the two differ by an ulp in about 0.6% of cases;
+    the leader's law has always used Python's (its results' bits stay the same)."""
     x0, x1 = math.fabs(a), math.fabs(b)
     big = 0.0
     if x0 > big:
@@ -209,7 +329,7 @@ def _py_hypot(a, b):
     if big == 0.0:
         return big
     _, e = math.frexp(big)
-    if e < -1023:  # pragma: no cover (subnormals: ldexp(1, -e) would overflow)
+    if e < -1023:  # subnormals: ldexp(1, -e) would overflow
         least = 2.2250738585072014e-308
         return least * _py_hypot(x0 / least, x1 / least)
     scale = math.ldexp(1.0, -e)
@@ -232,63 +352,92 @@ def _py_hypot(a, b):
     return h / scale
 
 
-@numba.njit(cache=True, nogil=True)
-def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading):
-    """`Leader.command(t, ...)` from the leader's own sensor row `row` (the turn rate read:
-    its attachment gyro). (px, py, pvx, pvy): the path at t; (qvx, qvy) its velocity at
-    t + dt (feedforward); yaw_reference: the heading held (the path's at t in `path` mode);
-    next_heading: the path's heading at t + dt (`path` mode with the servo damping)."""
-    vx, vy = row[_VX], row[_VY]
-    posx, posy = row[12], row[13]
-    yaw, angular_velocity, turn_rate = row[_YAW], row[_OMEGA], row[_SPIN]
-    if not math.isfinite(vx + vy + posx + posy + yaw + angular_velocity + turn_rate):
+@_compiled
+def leader_kernel(
+    st, k, out, t, vx, vy, posx, posy, yaw, angular_velocity, turn_rate, gyro,
+    px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading,
+):  # fmt: skip
+    """The leader's force and torque (`controllers.Leader`, whose docstring states the law)
+    from its own measurements at time t: its wrist's velocity (vx, vy), position (posx,
+    posy) and angular velocity, its base's heading (`yaw`, for its own yaw loop) and, with
+    `gyro`, the object's turn rate where it holds it (`turn_rate`; without, taken as its
+    wrist's `angular_velocity`). `st` (L_*) is its state, `k` (C_*) its constants; the
+    command goes to `out` (O_*).
+
+    The path's values: (px, py, pvx, pvy) at t; (qvx, qvy) its velocity at t + dt
+    (feedforward); `yaw_reference` the heading held (the path's at t in `path` mode);
+    `next_heading` the path's heading at t + dt (`path` mode with the servo damping).
+    Lengths are Python's math.hypot (`_py_hypot`), remainders math.remainder's."""
+    if not math.isfinite(
+        vx + vy + posx + posy + yaw + angular_velocity + (turn_rate if gyro else 0.0)
+    ):  # a broken sensor: push nothing rather than pass NaN to the motors
         for j in range(out.shape[0]):
             out[j] = 0.0
         return
-    # _object_motion
-    twist = turn_rate - angular_velocity
-    if st[L_HAS_OBJECT] == 0.0:
-        heading, kept = yaw, twist
+    if not gyro:
+        heading, spin = yaw, angular_velocity
     else:
-        heading, kept = st[L_HEADING], st[L_KEPT]
-        step = t - st[L_SINCE]
-        if step != st[L_STEP]:
-            st[L_STEP] = step
-            st[L_SMOOTH] = 1.0 - math.exp(-step * k[C_CUTOFF])
-        heading += step * turn_rate
-        kept += st[L_SMOOTH] * (twist - kept)
-    st[L_HAS_OBJECT], st[L_SINCE], st[L_HEADING], st[L_KEPT] = 1.0, t, heading, kept
-    spin = angular_velocity + kept
+        # The object's heading psi and angular velocity omega where the leader holds it.
+        # psi: its base's heading at the first update, then the object's turn rate (the
+        # attachment gyro) integrated: the base twists on its weld under the leader's
+        # torque, the object does not. omega: the wrist's own gyro (collocated with its
+        # motors) plus its base's twist rate, the object's rate minus the wrist's, through a
+        # first-order low-pass at TWIST_CUTOFF: the slow twist is the object's, the weld's
+        # fast give its base's own (the object's rate alone rang the 100-robot piano's floor
+        # team into a 14 degree turn; the wrist's alone let a 1.2 t platform ring after each
+        # stop).
+        twist = turn_rate - angular_velocity
+        if st[L_HAS_OBJECT] == 0.0:
+            heading, kept = yaw, twist
+        else:
+            heading, kept = st[L_HEADING], st[L_KEPT]
+            step = t - st[L_SINCE]
+            if step != st[L_STEP]:  # the low-pass's factor for this update period
+                st[L_STEP] = step
+                st[L_SMOOTH] = 1.0 - math.exp(-step * k[C_CUTOFF])
+            heading += step * turn_rate
+            kept += st[L_SMOOTH] * (twist - kept)
+        st[L_HAS_OBJECT], st[L_SINCE], st[L_HEADING], st[L_KEPT] = 1.0, t, heading, kept
+        spin = angular_velocity + kept
     c, s = math.cos(heading), math.sin(heading)
     ax, ay = k[C_AX], k[C_AY]
-    rx, ry = c * ax - s * ay, s * ax + c * ay
-    cx, cy = posx - rx, posy - ry
-    cvx, cvy = vx + spin * ry, vy - spin * rx
-    dx = pvx + k[C_POSITION_GAIN] * (px - cx)
+    rx, ry = c * ax - s * ay, s * ax + c * ay  # r_1 in the world frame
+    cx, cy = posx - rx, posy - ry  # estimated centre
+    cvx, cvy = vx + spin * ry, vy - spin * rx  # v_1 - omega x r_1
+    dx = pvx + k[C_POSITION_GAIN] * (px - cx)  # desired velocity v_d
     dy = pvy + k[C_POSITION_GAIN] * (py - cy)
     limit = k[C_MAX_FORCE]
     gain, integral_gain, share, epsilon = k[C_GAIN], k[C_INTEGRAL_GAIN], k[C_SHARE], k[C_EPSILON]
-    steady = False
-    steady_x = steady_y = 0.0
+    fed = False
+    forward_x = forward_y = 0.0
     fx = fy = 0.0
-    if share > 0.0 and t >= k[C_END] and _py_hypot(px - cx, py - cy) < k[C_ARRIVAL]:
+    if (
+        share > 0.0  # on the floor; a rolling platform has no friction to hold it
+        and t >= k[C_END]
+        and _py_hypot(px - cx, py - cy) < k[C_ARRIVAL]
+    ):  # arrived: let friction hold the object
         st[L_IX] = st[L_IY] = 0.0
-    elif k[C_PI] == 0.0:  # the paper's law
+    elif k[C_PI] == 0.0:  # the paper's law, eq. 10
         desired_speed = _py_hypot(dx, dy)
         x = desired_speed - _py_hypot(vx, vy)
         magnitude = gain * (0.0 if x < 0.0 else x)
         scale = magnitude / desired_speed if desired_speed > 0.0 else 0.0
         if scale < math.inf:
             fx, fy = scale * dx, scale * dy
-        else:
+        else:  # an error past the float range: full push along v_d (inf * 0 would be NaN)
             fx = math.copysign(limit, dx) if dx else 0.0
             fy = math.copysign(limit, dy) if dy else 0.0
-    else:
+    else:  # the PI
         ex, ey = dx - cvx, dy - cvy
         speed = _py_hypot(cvx, cvy)
         moving = speed > epsilon
         if moving and st[L_MOVING] == 0.0 and integral_gain > 0.0 and share > 0.0:
-            ix, iy = st[L_IX], st[L_IY]  # _break_away
+            # Break-away: the object just started to move. From rest the leader alone had to
+            # overcome the whole static friction (the followers push nothing at v = 0), but
+            # once it moves the followers take (N-1)/N of it: the integral is capped at the
+            # leader's share mu_k*M*g/N so the wound-up force does not throw the object
+            # forward. On a rolling platform (share 0) there is nothing to break away from.
+            ix, iy = st[L_IX], st[L_IY]
             magnitude = _py_hypot(ix, iy) * integral_gain
             if magnitude > share:
                 scale = share / magnitude
@@ -297,14 +446,20 @@ def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference,
         ix, iy = st[L_IX], st[L_IY]
         fx = gain * ex + integral_gain * ix
         fy = gain * ey + integral_gain * iy
-        if k[C_FEEDFORWARD] != 0.0:  # _feedforward
+        if k[C_FEEDFORWARD] != 0.0:
+            feedback_x, feedback_y = fx, fy
+            # F_1 plus M a_ref plus, on the floor, the friction the followers do not push
+            # along v_ref: its share b = mu_k*M*g/N while the object moves, and what the
+            # followers' ramp below speed_epsilon leaves (all of mu_k*M*g at rest, where they
+            # push nothing: the leader breaks the object away); on a rolling platform
+            # `resistance` v_ref, the viscous resistance the followers leave it.
             inertia = k[C_MASS] / k[C_TIMESTEP]
             fx += inertia * (qvx - pvx)
             fy += inertia * (qvy - pvy)
             reference = _py_hypot(pvx, pvy)
             if share > 0.0 and reference > 0.0:
                 x = 1.0 - speed / epsilon
-                resting = 0.0 if x < 0.0 else x
+                resting = 0.0 if x < 0.0 else x  # the followers' ramp
                 friction = share * (1.0 + (k[C_COUNT] - 1.0) * resting)
                 x = reference / epsilon
                 scale = friction * (1.0 if x > 1.0 else x) / reference
@@ -312,90 +467,39 @@ def leader_kernel(st, k, out, t, row, px, py, pvx, pvy, qvx, qvy, yaw_reference,
                 fy += scale * pvy
             fx += k[C_RESISTANCE] * pvx
             fy += k[C_RESISTANCE] * pvy
-            steady = True
-            steady_x, steady_y = fx - gain * ex, fy - gain * ey
-        if abs(fx) < limit and abs(fy) < limit:
+            fed = True  # its moment: the feedforward alone
+            forward_x, forward_y = fx - feedback_x, fy - feedback_y
+        if abs(fx) < limit and abs(fy) < limit:  # conditional integration (anti-windup)
             st[L_IX], st[L_IY] = ix + ex * k[C_TIMESTEP], iy + ey * k[C_TIMESTEP]
-    fx = -limit if fx < -limit else (limit if fx > limit else fx)
-    fy = -limit if fy < -limit else (limit if fy > limit else fy)
+    fx = _clamp(fx, -limit, limit)  # the motors' range
+    fy = _clamp(fy, -limit, limit)
     servo_damping = k[C_SERVO_DAMPING] != 0.0
     servo = gain if servo_damping and k[C_PI] != 0.0 else 0.0
     bias_x = bias_y = 0.0
-    if servo != 0.0:
+    if servo != 0.0:  # the servo's damping takes -K_p v_base: the motor adds K_p v_base
         ox, oy = k[C_OX], k[C_OY]
-        c, s = math.cos(yaw), math.sin(yaw)
-        wx, wy = c * ox - s * oy, s * ox + c * oy
+        c, s = math.cos(yaw), math.sin(yaw)  # the base's own heading
+        wx, wy = c * ox - s * oy, s * ox + c * oy  # wrist offset from the base centre
         bias_x = servo * (vx + angular_velocity * wy)
         bias_y = servo * (vy - angular_velocity * wx)
     torque = k[C_YAW_GAIN] * _remainder(yaw_reference - yaw, _TWO_PI)
-    if steady:
-        moment = k[C_MOMENT_GAIN] * (rx * steady_y - ry * steady_x)
+    if fed:  # cancel the moment of F_1's feedforward about the centre
+        moment = rx * forward_y - ry * forward_x
         most = k[C_MOMENT_LIMIT]
-        torque -= -most if moment < -most else (most if moment > most else moment)
+        torque -= _clamp(moment, -most, most)
     if not servo_damping:
         torque -= k[C_OMEGA_GAIN] * angular_velocity
-    elif k[C_PATH_YAW] != 0.0:
+    elif k[C_PATH_YAW] != 0.0:  # the servo resists omega - omega_ref: add K_omega omega_ref
         turned = next_heading - yaw_reference
         torque += k[C_OMEGA_GAIN] * _remainder(turned, _TWO_PI) / k[C_TIMESTEP]
     most = k[C_MAX_TORQUE]
-    torque = -most if torque < -most else (most if torque > most else torque)
+    torque = _clamp(torque, -most, most)
     out[O_FX], out[O_FY], out[O_TORQUE] = fx, fy, torque
     out[O_SERVO], out[O_DAMPING] = servo, k[C_OMEGA_GAIN] if servo_damping else 0.0
     out[O_BIAS_X], out[O_BIAS_Y], out[O_DX], out[O_DY] = bias_x, bias_y, dx, dy
 
 
-class CompiledLeader:
-    """A `controllers.Leader`'s law run by `leader_kernel`: its constants read from it once,
-    its state in `state`; the path evaluated in Python."""
-
-    def __init__(self, leader) -> None:
-        from coop_manip.agents.controllers import TWIST_CUTOFF
-
-        self.leader = leader
-        self.trajectory = leader.trajectory
-        self.timestep = leader.timestep
-        self.feedforward = leader.feedforward
-        self.path_yaw = leader.yaw_mode == "path"
-        self.path_rate = self.path_yaw and leader.servo_damping
-        self.yaw_reference = leader.yaw_reference
-        k = np.zeros(LEADER_CONSTANTS_WIDTH)
-        k[C_GAIN], k[C_INTEGRAL_GAIN] = leader.gain, leader.integral_gain
-        k[C_POSITION_GAIN], k[C_YAW_GAIN] = leader.position_gain, leader.yaw_gain
-        k[C_OMEGA_GAIN], k[C_ARRIVAL] = leader.omega_gain, leader.arrival_tolerance
-        k[C_END], k[C_SHARE], k[C_RESISTANCE] = leader.end_time, leader.share, leader.resistance
-        k[C_EPSILON] = leader.speed_epsilon
-        k[C_AX], k[C_AY] = leader.attachment
-        k[C_OX], k[C_OY] = leader.wrist_offset
-        k[C_MAX_FORCE], k[C_MAX_TORQUE] = leader.max_force, leader.max_torque
-        k[C_TIMESTEP], k[C_MASS], k[C_COUNT] = leader.timestep, leader.mass, leader.count
-        k[C_MOMENT_LIMIT] = leader.moment_limit
-        k[C_FEEDFORWARD] = float(leader.feedforward)
-        k[C_SERVO_DAMPING] = float(leader.servo_damping)
-        k[C_PI] = float(leader.law == "pi")
-        k[C_PATH_YAW] = float(self.path_yaw)
-        k[C_CUTOFF] = TWIST_CUTOFF
-        k[C_MOMENT_GAIN] = leader.moment_gain
-        self.constants = k
-        self.state = np.zeros(LEADER_STATE_WIDTH)
-        self.state[L_STEP] = math.nan
-        self.out = np.zeros(9)
-        self._ahead_t, self._ahead = math.nan, (0.0, 0.0, 0.0, 0.0)
-
-    def references(self, t: float) -> tuple[float, ...]:
-        """The path's values at t (and t + dt) that the kernel reads."""
-        trajectory = self.trajectory
-        px, py, pvx, pvy = self._ahead if self._ahead_t == t else trajectory.reference_xy(t)
-        qvx = qvy = 0.0
-        if self.feedforward:
-            following = t + self.timestep
-            self._ahead_t, self._ahead = following, trajectory.reference_xy(following)
-            qvx, qvy = self._ahead[2], self._ahead[3]
-        reference = trajectory.heading_at(t) if self.path_yaw else self.yaw_reference
-        after = trajectory.heading_at(t + self.timestep) if self.path_rate else 0.0
-        return px, py, pvx, pvy, qvx, qvy, reference, after
-
-
-@numba.njit(cache=True, nogil=True)
+@_compiled
 def team_step(
     block, state, made, constants, law, holding, looping, period, lead, leading, leader_row,
     leader_state, leader_constants, leader_out,
@@ -403,8 +507,10 @@ def team_step(
 ):  # fmt: skip
     """The leader's law (`leader_kernel`) on its own row, then every robot's
     (`team_kernel`): a team led by a `Leader`, one call a step."""
+    row = block[lead]
     leader_kernel(
-        leader_state, leader_constants, leader_out, t, block[lead],
+        leader_state, leader_constants, leader_out, t, row[_VX], row[_VX + 1], row[_PX],
+        row[_PX + 1], row[_YAW], row[_OMEGA], row[_SPIN], True,
         px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading,
     )  # fmt: skip
     o = leader_out

@@ -7,20 +7,24 @@
 
 Locality: a follower law is a pure function from *that follower's own* measurements (one row
 per follower, rows never mixed) and the constants of Assumption 1 to its force command. The
-laws are vectorized over followers for speed, but row i of the output depends on row i of the
-input alone (tests/test_controllers.py proves it by perturbing other rows). `cb_ants_com` is the
-exception by design: an oracle that is handed the object's centre-of-mass velocity (eq. 9),
-kept for comparison with the local law (eq. 16).
+arithmetic of every law lives once, in `coop_manip.agents.compiled` (numba kernels, robot by
+robot): these functions apply it to arrays of rows, `Team.control` to every robot in one
+compiled loop, `Leader` holds the leader's parameters and state and runs its law there. Row i
+of the output depends on row i of the input alone (tests/test_controllers.py proves it by
+perturbing other rows). `cb_ants_com` is the exception by design: an oracle that is handed
+the object's centre-of-mass velocity (eq. 9), kept for comparison with the local law
+(eq. 16).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from coop_manip.agents import compiled
 from coop_manip.agents.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -52,45 +56,17 @@ class SharedConstants:
         return (self.robot_count - 1) * self.boost
 
 
-def motion_direction(velocity: np.ndarray, speed_epsilon: float) -> np.ndarray:
-    """v/|v| row by row, ramping linearly to zero below `speed_epsilon`.
-
-    At v = 0 the direction of motion is undefined; the ramp makes the command continuous and
-    finite there (zero at rest) and leaves it exactly v/|v| above `speed_epsilon`. Rows
-    with a non-finite component (a broken sensor) give zero.
-    """
-    return _scaled_direction(np.asarray(velocity, dtype=float), 1.0, speed_epsilon)
+def _rows(velocity: np.ndarray) -> np.ndarray:
+    """`velocity` as a C-contiguous float64 array of rows (F, 2), for the compiled laws."""
+    return np.ascontiguousarray(velocity, dtype=float).reshape(-1, 2)
 
 
-# Up to this many rows the laws run on plain floats: numpy's per-call overhead would dominate
-# (a handful of followers, every physics step). Both paths do the same IEEE operations.
-FEW_ROWS = 16
-
-
-def _scaled_direction(
-    velocity: np.ndarray, magnitude: float, speed_epsilon: float, out: np.ndarray | None = None
-) -> np.ndarray:
-    if not isinstance(velocity, np.ndarray) or velocity.dtype != np.float64:
-        velocity = np.asarray(velocity, dtype=float)
-    speed = np.hypot(velocity[..., 0], velocity[..., 1])  # numpy's hypot on either path
-    shape = velocity.shape
-    if len(shape) == 2 and shape[0] <= FEW_ROWS and speed_epsilon > 0.0:
-        speeds = speed.tolist()
-        if math.isfinite(sum(speeds)):
-            force = np.empty(shape) if out is None else out
-            for i, ((vx, vy), v) in enumerate(zip(velocity.tolist(), speeds, strict=True)):
-                scale = magnitude / (v if v > speed_epsilon else speed_epsilon)
-                force[i, 0] = vx * scale
-                force[i, 1] = vy * scale
-            return force
-    if not math.isfinite(speed.sum()):  # a broken sensor somewhere: zero its rows
-        broken = ~np.isfinite(speed)
-        velocity = np.where(broken[..., None], 0.0, velocity)
-        speed = np.where(broken, 0.0, speed)
-    scale = (magnitude / np.maximum(speed, speed_epsilon))[..., None]
+def _into(force: np.ndarray, shape: tuple[int, ...], out: np.ndarray | None) -> np.ndarray:
+    force = force.reshape(shape)
     if out is None:
-        return velocity * scale
-    return np.multiply(velocity, scale, out=out)
+        return force
+    out[...] = force
+    return out
 
 
 def cb_ants_local(
@@ -100,12 +76,17 @@ def cb_ants_local(
     speed_epsilon: float,
     out: np.ndarray | None = None,
 ) -> np.ndarray:
-    """CB-ANTS with local measurements (eq. 16): F_i = (mu_k*M*g/N) v_i/|v_i|.
+    """CB-ANTS with local measurements (eq. 16): F_i = (mu_k*M*g/N) v_i/|v_i|, ramping
+    linearly to zero below `speed_epsilon`; a broken row (inf or NaN) pushes nothing.
 
     `contact_velocity` is (F, 2): each follower's measured velocity at its own contact point;
-    the forces go to `out` (F, 2) when given.
+    the forces go to `out` (F, 2) when given. Row by row, `compiled.cb_ants_force`: the
+    arithmetic `Team.control`'s kernel applies to each follower's own row.
     """
-    return _scaled_direction(contact_velocity, constants.boost, speed_epsilon, out)
+    velocity = _rows(contact_velocity)
+    force = np.empty_like(velocity)
+    compiled.cb_ants_rows(velocity, constants.boost, speed_epsilon, force)
+    return _into(force, np.shape(contact_velocity), out)
 
 
 def cb_ants_com(
@@ -115,10 +96,11 @@ def cb_ants_com(
     *,
     speed_epsilon: float,
 ) -> np.ndarray:
-    """CB-ANTS with the centre-of-mass velocity (eq. 9): an oracle, not a local law."""
-    velocity = np.asarray(object_velocity, dtype=float)[None, :]
-    force = _scaled_direction(velocity, constants.boost, speed_epsilon)
-    return np.repeat(force, follower_count, axis=0)
+    """CB-ANTS with the centre-of-mass velocity (eq. 9): an oracle, not a local law. Every
+    follower gets eq. 16's force (`compiled.cb_ants_force`) on the object's velocity."""
+    vx, vy = (float(v) for v in object_velocity)
+    force = compiled.cb_ants_force(vx, vy, constants.boost, speed_epsilon)
+    return np.tile(np.array(force, dtype=float), (follower_count, 1))
 
 
 def p_ants(
@@ -127,24 +109,12 @@ def p_ants(
     """P-ANTS: each follower pushes with K times its own measured contact velocity.
 
     A row whose command is not finite (a broken sensor reading NaN, inf or an absurd value)
-    gives zero. The forces go to `out` (F, 2) when given."""
-    velocity = np.asarray(contact_velocity, dtype=float)
-    shape = velocity.shape
-    if len(shape) == 2 and shape[0] <= FEW_ROWS and shape[1] == 2:
-        force = np.empty(shape) if out is None else out
-        total = 0.0
-        for i, (vx, vy) in enumerate(velocity.tolist()):
-            fx, fy = gain * vx, gain * vy
-            force[i, 0] = fx
-            force[i, 1] = fy
-            total += fx + fy
-        finite = math.isfinite(total)
-    else:
-        force = gain * velocity if out is None else np.multiply(gain, velocity, out=out)
-        finite = math.isfinite(force.sum())
-    if not finite:
-        force[~np.all(np.isfinite(force), axis=-1)] = 0.0
-    return force
+    gives zero. The forces go to `out` (F, 2) when given. Row by row,
+    `compiled.p_ants_force`: the arithmetic `Team.control`'s kernel applies."""
+    velocity = _rows(contact_velocity)
+    force = np.empty_like(velocity)
+    compiled.p_ants_rows(velocity, gain, force)
+    return _into(force, np.shape(contact_velocity), out)
 
 
 # `auto` rotation damping of a CB-ANTS follower: its push b along its own motion v_i feeds a
@@ -219,17 +189,16 @@ def rotation_hold(
     damping: float,
 ) -> np.ndarray:
     """Forces (F, 2), world frame, that hold the object's yaw, row by row: each robot's
-    moment share tau_i = -stiffness turned_i - damping omega_i (`turned`: how far the object
-    has turned from the heading to hold; no stiffness, no turn held), delivered at its own
-    attachment point as tau_i R(heading_i) levers_i (`rotation_levers`: its own grip, in the
-    object's frame at the start; `heading_i` how far that frame has turned since). Every
-    input is the robot's own reading, its own grip or a shared constant."""
-    moment = -damping * omega
-    if stiffness:
-        moment = moment - stiffness * turned
-    c, s = np.cos(heading), np.sin(heading)
-    lx, ly = levers[:, 0], levers[:, 1]
-    return np.column_stack([moment * (c * lx - s * ly), moment * (s * lx + c * ly)])
+    moment share tau_i = -stiffness turned_i - damping omega_i delivered at its own
+    attachment point as tau_i R(heading_i) levers_i (`compiled.hold_force`, which
+    `Team.control`'s kernel applies to each follower's own row)."""
+    levers = np.ascontiguousarray(levers, dtype=float)
+    force = np.empty_like(levers)
+    heading, turned, omega = (
+        np.ascontiguousarray(a, dtype=float) for a in (heading, turned, omega)
+    )
+    compiled.hold_rows(levers, heading, turned, omega, stiffness, damping, force)
+    return force
 
 
 def wrist_loop_gain(*, latency: float, control_period: float, timestep: float) -> float:
@@ -239,57 +208,6 @@ def wrist_loop_gain(*, latency: float, control_period: float, timestep: float) -
     correction is smoothed over 2 D so that the loop stays stable on stale readings."""
     delay = latency + max(control_period - timestep, 0.0)
     return min(1.0, control_period / (control_period + 2.0 * delay))
-
-
-def wrist_loop(
-    desired: np.ndarray,
-    wrist: np.ndarray,
-    motor: np.ndarray,
-    correction: np.ndarray,
-    *,
-    gain: float,
-) -> np.ndarray:
-    """Motor commands that make the wrist deliver `desired`, row by row.
-
-    A robot's base sits between its motors and the object: the wrist reads the motors'
-    force minus what the base's own inertia (and its weld) took, `motor - wrist`. Adding
-    that to the law's force makes the object receive the law's force from the next step on,
-    so that each robot carries its own base and the object feels the laws alone. The
-    correction moves toward `motor - wrist` by `gain` (`wrist_loop_gain`) each update, in
-    place in `correction`. Works for (F, 2) forces and (F,) torques alike; every input is
-    the robot's own reading or state.
-    """
-    if gain >= 1.0:
-        np.subtract(motor, wrist, out=correction)
-    else:
-        correction += gain * (motor - wrist - correction)
-    return desired + correction
-
-
-class FollowerLaw(Protocol):
-    """A local follower law: the followers' own contact velocities (F, 2) -> their forces
-    (F, 2), row by row (into `out` when given)."""
-
-    def __call__(self, velocity: np.ndarray, out: np.ndarray | None = None) -> np.ndarray: ...
-
-
-def follower_law(
-    name: str, constants: SharedConstants, *, gain: float, speed_epsilon: float
-) -> FollowerLaw:
-    """The local law `name` bound to its constants: contact velocities (F, 2) -> forces."""
-    if name == "cb-ants":
-
-        def cb_ants(velocity: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-            return cb_ants_local(velocity, constants, speed_epsilon=speed_epsilon, out=out)
-
-        return cb_ants
-    if name == "p-ants":
-
-        def pushing(velocity: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-            return p_ants(velocity, gain=gain, out=out)
-
-        return pushing
-    raise ValueError(f"{name!r} is not a local follower law")
 
 
 @dataclass(slots=True)
@@ -317,8 +235,8 @@ YAW_BANDWIDTH = 24.0  # rad/s
 MOMENT_SHARE = 0.25
 MOMENT_BASE = 0.1
 # The leader's estimate of the object's angular velocity takes its base's twist on the weld
-# (`Leader._object_motion`) below this, rad/s: twice the yaw loop's bandwidth (measured: 30 to 100
-# hold both the floor's 100-robot piano and the platform's 100-robot L; 10 left the L
+# (`compiled.leader_kernel`) below this, rad/s: twice the yaw loop's bandwidth (measured: 30
+# to 100 hold both the floor's 100-robot piano and the platform's 100-robot L; 10 left the L
 # ringing for 3.4 s, 300 spun the piano).
 TWIST_CUTOFF = 2.0 * YAW_BANDWIDTH
 # `leader.tuning = "fixed"`: the first release's gains, tuned for 4 robots and a 2 kg slab.
@@ -406,6 +324,9 @@ class Leader:
       integral winds up against static friction and the object hunts around the goal); on
       a rolling platform nothing holds the object but the leader, whose loop goes on holding
       the end (released, a heavy platform coasts: 300 kg at 50 robots took more than 3 s).
+
+    This object holds the law's parameters and state; its arithmetic is
+    `compiled.leader_kernel` (`command`, and `Team.control` in one compiled step).
     """
 
     def __init__(
@@ -448,7 +369,6 @@ class Leader:
         self.share = share
         self.resistance = resistance
         self.speed_epsilon = speed_epsilon
-        self.moving = False
         self.trajectory = trajectory
         self.attachment = (float(attachment[0]), float(attachment[1]))
         centre = self.attachment if base is None else (float(base[0]), float(base[1]))
@@ -458,16 +378,71 @@ class Leader:
         self.max_force = max_force
         self.max_torque = max_torque
         self.timestep = timestep
-        self.integral = (0.0, 0.0)
-        # (t, the object's heading, its base's smoothed twist rate) at the last update
-        self._object: tuple[float, float, float] | None = None
-        self._step, self._smooth = math.nan, 0.0  # an update period and its low-pass factor
-        self._ahead: tuple[float, tuple[float, float, float, float]] = (math.nan, ())
+        # the path's value at the feedforward's look-ahead of the last step (this step's)
+        self._ahead_t, self._ahead = math.nan, (0.0, 0.0, 0.0, 0.0)
         self.mass = mass
         self.count = count
         self.moment_limit = min(MOMENT_SHARE * max_torque, MOMENT_BASE * base_inertia / timestep**2)
         self.feedforward = feedforward and law == "pi"
         self.servo_damping = servo_damping
+        # The law's state and constants, in the float64 arrays `compiled.leader_kernel`
+        # reads (its constants taken here, once): the state (compiled.L_*) is whether it
+        # holds the object's heading yet, the time, heading and smoothed twist rate at the
+        # last update, an update period and its low-pass factor, the PI's integral and
+        # whether the object was moving.
+        self.state = np.zeros(compiled.LEADER_STATE_WIDTH)
+        self.state[compiled.L_STEP] = math.nan
+        self.constants = self._constants()
+        self.out = np.zeros(compiled.LEADER_OUT_WIDTH)  # the last command (compiled.O_*)
+
+    def _constants(self) -> np.ndarray:
+        c, k = compiled, np.zeros(compiled.LEADER_CONSTANTS_WIDTH)
+        k[c.C_GAIN], k[c.C_INTEGRAL_GAIN] = self.gain, self.integral_gain
+        k[c.C_POSITION_GAIN], k[c.C_YAW_GAIN] = self.position_gain, self.yaw_gain
+        k[c.C_OMEGA_GAIN], k[c.C_ARRIVAL] = self.omega_gain, self.arrival_tolerance
+        k[c.C_END], k[c.C_SHARE], k[c.C_RESISTANCE] = self.end_time, self.share, self.resistance
+        k[c.C_EPSILON] = self.speed_epsilon
+        k[c.C_AX], k[c.C_AY] = self.attachment
+        k[c.C_OX], k[c.C_OY] = self.wrist_offset
+        k[c.C_MAX_FORCE], k[c.C_MAX_TORQUE] = self.max_force, self.max_torque
+        k[c.C_TIMESTEP], k[c.C_MASS], k[c.C_COUNT] = self.timestep, self.mass, self.count
+        k[c.C_MOMENT_LIMIT] = self.moment_limit
+        k[c.C_FEEDFORWARD] = float(self.feedforward)
+        k[c.C_SERVO_DAMPING] = float(self.servo_damping)
+        k[c.C_PI] = float(self.law == "pi")
+        k[c.C_PATH_YAW] = float(self.yaw_mode == "path")
+        k[c.C_CUTOFF] = TWIST_CUTOFF
+        return k
+
+    @property
+    def integral(self) -> tuple[float, float]:
+        """The PI's integral of the velocity error, m."""
+        return float(self.state[compiled.L_IX]), float(self.state[compiled.L_IY])
+
+    @integral.setter
+    def integral(self, value: tuple[float, float]) -> None:
+        self.state[compiled.L_IX], self.state[compiled.L_IY] = value
+
+    @property
+    def moving(self) -> bool:
+        """Whether the object's centre moved faster than speed_epsilon at the last update."""
+        return bool(self.state[compiled.L_MOVING])
+
+    def references(self, t: float) -> tuple[float, ...]:
+        """The path's values at t that the law reads (`compiled.leader_kernel`): its
+        position and velocity, its velocity at t + dt (with feedforward, else 0), the
+        heading to hold and the path's heading at t + dt (`path` mode with the servo
+        damping, else 0)."""
+        trajectory, dt = self.trajectory, self.timestep
+        px, py, pvx, pvy = self._ahead if self._ahead_t == t else trajectory.reference_xy(t)
+        qvx = qvy = 0.0
+        if self.feedforward:
+            self._ahead_t, self._ahead = t + dt, trajectory.reference_xy(t + dt)
+            qvx, qvy = self._ahead[2], self._ahead[3]
+        path = self.yaw_mode == "path"
+        reference = trajectory.heading_at(t) if path else self.yaw_reference
+        after = trajectory.heading_at(t + dt) if path and self.servo_damping else 0.0
+        return px, py, pvx, pvy, qvx, qvy, reference, after
 
     def command(
         self,
@@ -482,159 +457,25 @@ class Leader:
         """The leader's force and torque from its own measurements at time t: its wrist's
         velocity, position and angular velocity, its base's heading (`yaw`, for its own yaw
         loop) and the object's turn rate where it holds it (`turn_rate`; None: taken as its
-        wrist's `angular_velocity`).
-
-        Plain float arithmetic: this runs every physics step on 2-vectors, where numpy's
-        per-call overhead would dominate.
-        """
-        if not math.isfinite(
-            contact_velocity[0] + contact_velocity[1] + position[0] + position[1] + yaw
-            + angular_velocity + (0.0 if turn_rate is None else turn_rate)
-        ):  # fmt: skip
-            # A broken sensor: push nothing rather than pass NaN to the motors.
-            return LeaderCommand(force=(0.0, 0.0), torque=0.0, desired_velocity=(0.0, 0.0))
-        if turn_rate is None:
-            heading, spin = yaw, angular_velocity
-        else:
-            heading, spin = self._object_motion(t, yaw, angular_velocity, turn_rate)
-        c, s = math.cos(heading), math.sin(heading)
-        ax, ay = self.attachment
-        rx, ry = c * ax - s * ay, s * ax + c * ay  # r_1 in the world frame
-        vx, vy = contact_velocity
-        cx, cy = position[0] - rx, position[1] - ry  # estimated centre
-        cvx, cvy = vx + spin * ry, vy - spin * rx  # v_1 - omega x r_1
-        ahead = self._ahead  # the feedforward's look-ahead of the last step is this step's
-        px, py, pvx, pvy = ahead[1] if ahead[0] == t else self.trajectory.reference_xy(t)
-        dx = pvx + self.position_gain * (px - cx)  # desired velocity v_d
-        dy = pvy + self.position_gain * (py - cy)
-        limit = self.max_force
-        steady = None
-        if (
-            self.share > 0.0  # on the floor; a rolling platform has no friction to hold it
-            and t >= self.end_time
-            and math.hypot(px - cx, py - cy) < self.arrival_tolerance
-        ):
-            fx = fy = 0.0  # arrived: let friction hold the object
-            self.integral = (0.0, 0.0)
-        elif self.law == "paper":
-            desired_speed = math.hypot(dx, dy)
-            magnitude = self.gain * max(desired_speed - math.hypot(vx, vy), 0.0)
-            scale = magnitude / desired_speed if desired_speed > 0.0 else 0.0
-            if scale < math.inf:
-                fx, fy = scale * dx, scale * dy
-            else:  # an error past the float range: full push along v_d (inf * 0 would be NaN)
-                fx = math.copysign(limit, dx) if dx else 0.0
-                fy = math.copysign(limit, dy) if dy else 0.0
-        else:
-            ex, ey = dx - cvx, dy - cvy
-            moving = math.hypot(cvx, cvy) > self.speed_epsilon
-            if moving and not self.moving:
-                self._break_away()
-            self.moving = moving
-            ix, iy = self.integral
-            fx = self.gain * ex + self.integral_gain * ix
-            fy = self.gain * ey + self.integral_gain * iy
-            if self.feedforward:
-                feedback = (fx, fy)
-                fx, fy = self._feedforward(t, pvx, pvy, math.hypot(cvx, cvy), fx, fy)
-                steady = (fx - feedback[0], fy - feedback[1])  # the feedforward alone
-            if abs(fx) < limit and abs(fy) < limit:  # conditional integration (anti-windup)
-                self.integral = (ix + ex * self.timestep, iy + ey * self.timestep)
-        # Clamped to the motors' range (conditionals: what min(max(x, -l), l) gives, cheaper).
-        fx = -limit if fx < -limit else (limit if fx > limit else fx)
-        fy = -limit if fy < -limit else (limit if fy > limit else fy)
-        servo = self.gain if self.servo_damping and self.law == "pi" else 0.0
-        bias = (0.0, 0.0)
-        if servo:  # the servo's damping takes -K_p v_base: the motor adds K_p v_base
-            ox, oy = self.wrist_offset
-            c, s = math.cos(yaw), math.sin(yaw)  # the base's own heading
-            wx, wy = c * ox - s * oy, s * ox + c * oy  # wrist offset from the base centre
-            bias = (servo * (vx + angular_velocity * wy), servo * (vy - angular_velocity * wx))
-        yaw_reference = (
-            self.trajectory.heading_at(t) if self.yaw_mode == "path" else self.yaw_reference
+        wrist's `angular_velocity`). A broken sensor (a reading not finite) gives no force
+        and no torque. `compiled.leader_kernel` computes it (`Team.control` calls that
+        kernel directly, `compiled.team_step`)."""
+        c, gyro = compiled, turn_rate is not None
+        c.leader_kernel(
+            self.state, self.constants, self.out, float(t), float(contact_velocity[0]),
+            float(contact_velocity[1]), float(position[0]), float(position[1]), float(yaw),
+            float(angular_velocity), float(turn_rate) if gyro else 0.0, gyro,
+            *self.references(t),
+        )  # fmt: skip
+        o = self.out.tolist()
+        return LeaderCommand(
+            (o[c.O_FX], o[c.O_FY]),
+            o[c.O_TORQUE],
+            (o[c.O_DX], o[c.O_DY]),
+            o[c.O_DAMPING],
+            o[c.O_SERVO],
+            (o[c.O_BIAS_X], o[c.O_BIAS_Y]),
         )
-        yaw_error = math.remainder(yaw_reference - yaw, 2.0 * math.pi)
-        torque = self.yaw_gain * yaw_error
-        if steady is not None:  # cancel the moment of F_1's feedforward about the centre
-            moment = rx * steady[1] - ry * steady[0]
-            most = self.moment_limit
-            torque -= -most if moment < -most else (most if moment > most else moment)
-        if not self.servo_damping:
-            torque -= self.omega_gain * angular_velocity
-        elif self.yaw_mode == "path":  # the servo resists omega - omega_ref: add K_omega omega_ref
-            turned = self.trajectory.heading_at(t + self.timestep) - yaw_reference
-            torque += self.omega_gain * math.remainder(turned, 2.0 * math.pi) / self.timestep
-        most = self.max_torque
-        torque = -most if torque < -most else (most if torque > most else torque)
-        damping = self.omega_gain if self.servo_damping else 0.0
-        return LeaderCommand((fx, fy), torque, (dx, dy), damping, servo, bias)
-
-    def _object_motion(
-        self, t: float, yaw: float, angular_velocity: float, turn_rate: float
-    ) -> tuple[float, float]:
-        """The object's heading psi and angular velocity omega where the leader holds it.
-
-        psi: its base's heading at the first update, then the object's turn rate
-        (`turn_rate`, the attachment gyro) integrated: the base twists on its weld under
-        the leader's torque, the object does not. omega: the wrist's own gyro (collocated
-        with its motors) plus its base's twist rate, the object's rate minus the wrist's,
-        through a first-order low-pass at TWIST_CUTOFF: the slow twist is the object's, the
-        weld's fast give its base's own (the object's rate alone rang the 100-robot piano's
-        floor team into a 14 degree turn; the wrist's alone let a 1.2 t platform ring after
-        each stop)."""
-        twist = turn_rate - angular_velocity
-        state = self._object
-        if state is None:
-            heading, kept = yaw, twist
-        else:
-            since, heading, kept = state
-            step = t - since
-            if step != self._step:  # the low-pass's factor for this update period
-                self._step, self._smooth = step, 1.0 - math.exp(-step * TWIST_CUTOFF)
-            heading += step * turn_rate
-            kept += self._smooth * (twist - kept)
-        self._object = (t, heading, kept)
-        return heading, angular_velocity + kept
-
-    def _feedforward(
-        self, t: float, pvx: float, pvy: float, speed: float, fx: float, fy: float
-    ) -> tuple[float, float]:
-        """F_1 plus M a_ref plus, on the floor, the friction the followers do not push along
-        v_ref: its share b = mu_k*M*g/N while the object moves, and what the followers'
-        ramp below speed_epsilon leaves (all of mu_k*M*g at rest, where they push nothing:
-        the leader breaks the object away); on a rolling platform `resistance` v_ref, the
-        viscous resistance the followers leave it. `speed` is the centre's estimated
-        speed."""
-        following = t + self.timestep
-        self._ahead = (following, self.trajectory.reference_xy(following))
-        qvx, qvy = self._ahead[1][2:]
-        inertia = self.mass / self.timestep
-        fx += inertia * (qvx - pvx)
-        fy += inertia * (qvy - pvy)
-        reference = math.hypot(pvx, pvy)
-        if self.share > 0.0 and reference > 0.0:
-            resting = max(1.0 - speed / self.speed_epsilon, 0.0)  # the followers' ramp
-            friction = self.share * (1.0 + (self.count - 1) * resting)
-            scale = friction * min(reference / self.speed_epsilon, 1.0) / reference
-            fx += scale * pvx
-            fy += scale * pvy
-        fx += self.resistance * pvx
-        fy += self.resistance * pvy
-        return fx, fy
-
-    def _break_away(self) -> None:
-        """The object just started to move: from rest the leader alone had to overcome the
-        whole static friction (the followers push nothing at v = 0), but once it moves the
-        followers take (N-1)/N of it. Cap the integral at the leader's share mu_k*M*g/N so the
-        wound-up force does not throw the object forward. On a rolling platform (share 0)
-        there is no friction to break away from, and nothing to cap."""
-        if self.integral_gain <= 0.0 or self.share <= 0.0:
-            return
-        ix, iy = self.integral
-        magnitude = math.hypot(ix, iy) * self.integral_gain
-        if magnitude > self.share:
-            scale = self.share / magnitude
-            self.integral = (ix * scale, iy * scale)
 
 
 class HumanLeader:
