@@ -1,5 +1,5 @@
-"""PROTOTYPE (numba-proto): the import of numba and the first `Team.control` call (JIT
-compile, or load from the cache in coop_manip/agents/__pycache__) in a fresh process."""
+"""The start-up cost of the compiled laws: the import of numba and the first `Team.control`
+call (JIT compile, or load from the cache in coop_manip/agents/__pycache__) in a fresh process."""
 
 import time
 
