@@ -45,10 +45,6 @@ class Measurements:
     # the (N, SENSOR_WIDTH) sensor block the arrays above are views of, where they are
     block: np.ndarray | None = None
 
-    def row(self, i: int) -> list[float]:
-        """Robot i+1's readings as plain floats, in the sensor block's column order."""
-        return self.block[i].tolist() if self.block is not None else self.rows()[i]
-
     def rows(self) -> list[list[float]]:
         """Every robot's readings as plain floats, one list per robot in the sensor block's
         column order (FORCE_SITE, TORQUE, ... ATTACHMENT_OMEGA): one conversion for the
