@@ -3,10 +3,11 @@
 (An interrupt in the interpreter's own first few tens of milliseconds, before this module
 runs, still ends as Python ends it.)
 
-Importing numpy, MuJoCo and the rest takes a few tenths of a second, and an interrupt there
-would otherwise end in a traceback (or, inside a compiled module's initialisation, in an
-ImportError). Until the command's own handling is in place, SIGINT prints one line and
-exits with status 130 (coop_manip.cli.main.EXIT_INTERRUPTED); nothing has been written yet.
+Importing numpy, MuJoCo, numba and the rest takes about half a second, and an interrupt
+there would otherwise end in a traceback (or, inside a compiled module's initialisation, in
+an ImportError), a SIGTERM in a death by signal. Until the command's own handling is in
+place, SIGINT prints one line and exits with status 130 (coop_manip.cli.main.EXIT_INTERRUPTED),
+SIGTERM with 143 (EXIT_TERMINATED); nothing has been written yet.
 Once the command has returned its status, SIGINT and SIGTERM are ignored while the
 interpreter exits.
 """
@@ -22,13 +23,17 @@ _HEAVY = ("run", "sweep", "render")
 
 
 def _interrupted(number: int, frame: object) -> None:
+    if number == _signal.SIGTERM:
+        os.write(2, b"coop-manip: terminated\n")
+        os._exit(143)
     os.write(2, b"coop-manip: interrupted\n")
     os._exit(130)
 
 
 def main() -> int:
-    """Import the command line under a start-up SIGINT handler, then run it."""
+    """Import the command line under a start-up SIGINT and SIGTERM handler, then run it."""
     previous = _signal.signal(_signal.SIGINT, _interrupted)
+    previous_term = _signal.signal(_signal.SIGTERM, _interrupted)
     try:
         from coop_manip.cli import main as cli
         from coop_manip.evaluation import plots  # noqa: F401 - the parser's imports
@@ -44,6 +49,7 @@ def main() -> int:
 
     finally:
         _signal.signal(_signal.SIGINT, previous)
+        _signal.signal(_signal.SIGTERM, previous_term)
     status = None
     try:
         status = cli.main()

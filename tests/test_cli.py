@@ -448,10 +448,21 @@ def test_log_is_kept_at_the_partial_name_if_it_cannot_be_moved(tmp_path, capsys,
     assert read_log(partial).complete and not out.exists()
 
 
-@pytest.mark.parametrize("delay", [0.2, 0.4, 0.8])
-def test_ctrl_c_during_start_up_is_one_line_and_status_130(tmp_path, delay) -> None:
-    # Importing numpy and MuJoCo takes a few tenths of a second; an interrupt there ends the
-    # command with one line and status 130 (coop_manip._start), as one later in the run does.
+@pytest.mark.parametrize(
+    ("delay", "number", "status", "what"),
+    [
+        (0.2, signal.SIGINT, 130, "interrupted"),
+        (0.4, signal.SIGINT, 130, "interrupted"),
+        (0.8, signal.SIGINT, 130, "interrupted"),
+        (0.2, signal.SIGTERM, 143, "terminated"),
+    ],
+)
+def test_a_signal_during_start_up_is_one_line_and_its_status(
+    tmp_path, delay, number, status, what
+) -> None:
+    # Importing numpy, MuJoCo and numba takes about half a second; an interrupt there ends
+    # the command with one line and status 130 (coop_manip._start), a SIGTERM with 143, as
+    # one later in the run does.
     command = [sys.executable, "-m", "coop_manip", "run", "--set", "sim.duration=100"]
     process = subprocess.Popen(
         [*command, "--out", str(tmp_path / "x.mcap")],
@@ -461,11 +472,11 @@ def test_ctrl_c_during_start_up_is_one_line_and_status_130(tmp_path, delay) -> N
         text=True,
     )
     time.sleep(delay)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(number)
     _, err = process.communicate(timeout=120)
-    assert process.returncode == cli.EXIT_INTERRUPTED, err
+    assert process.returncode == status, err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in err, err
+    assert len(lines) == 1 and what in lines[0] and "Traceback" not in err, err
 
 
 @pytest.mark.parametrize(
