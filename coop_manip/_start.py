@@ -30,6 +30,26 @@ def _interrupted(number: int, frame: object) -> None:
     os._exit(130)
 
 
+def _import_mujoco(*, rendering: bool) -> None:
+    """Import MuJoCo; for a command that does not render, without a GL backend.
+
+    Unless MUJOCO_GL says otherwise, MuJoCo's import loads GLFW, whose library search runs
+    Python subprocesses (about 60 ms): an interrupt then ended this process while they still
+    wrote to its pipe, and their BrokenPipeError tracebacks came out on its stderr. Commands
+    that render choose their backend themselves (`coop_manip.view.render.choose_gl_backend`,
+    which reloads MuJoCo's GL context), so MUJOCO_GL is set to `disable` only for the
+    import, and left as it was for what runs after."""
+    if rendering or "MUJOCO_GL" in os.environ:
+        import mujoco  # noqa: F401
+
+        return
+    os.environ["MUJOCO_GL"] = "disable"
+    try:
+        import mujoco  # noqa: F401
+    finally:
+        del os.environ["MUJOCO_GL"]
+
+
 def main() -> int:
     """Import the command line under a start-up SIGINT and SIGTERM handler, then run it."""
     previous = _signal.signal(_signal.SIGINT, _interrupted)
@@ -41,7 +61,7 @@ def main() -> int:
         from coop_manip.view import render  # noqa: F401
 
         if len(sys.argv) > 1 and sys.argv[1] in _HEAVY:
-            import mujoco  # noqa: F401
+            _import_mujoco(rendering=sys.argv[1] == "render")
             import numpy  # noqa: F401
 
             import coop_manip.runner.simulation

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import re
 import shutil
 import signal
@@ -477,6 +478,21 @@ def test_a_signal_during_start_up_is_one_line_and_its_status(
     assert process.returncode == status, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and what in lines[0] and "Traceback" not in err, err
+
+
+def test_a_run_starts_without_a_gl_backend(tmp_path) -> None:
+    # MuJoCo's import loads GLFW unless MUJOCO_GL says otherwise, and GLFW's library search
+    # runs Python subprocesses, whose tracebacks an interrupt at start-up let out on the
+    # command's stderr. A command that does not render imports MuJoCo without a backend, and
+    # leaves MUJOCO_GL as it found it.
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    command = [sys.executable, "-X", "importtime", "-m", "coop_manip", "run"]
+    done = subprocess.run(
+        [*command, "--set", "sim.duration=0.01", "--out", str(tmp_path / "x.mcap")],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "mujoco" in done.stderr and "glfw" not in done.stderr
 
 
 @pytest.mark.parametrize(
