@@ -40,7 +40,7 @@ def _import_mujoco(*, rendering: bool) -> None:
     which reloads MuJoCo's GL context), so MUJOCO_GL is set to `disable` only for the
     import, and left as it was for what runs after."""
     if rendering or "MUJOCO_GL" in os.environ:
-        import mujoco  # noqa: F401
+        import mujoco
 
         return
     os.environ["MUJOCO_GL"] = "disable"
