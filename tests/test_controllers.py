@@ -157,7 +157,7 @@ def test_the_loop_hands_each_follower_only_its_own_measurements(law: str, count:
 
 def _block(measured: Measurements) -> np.ndarray:
     """The (N, SENSOR_WIDTH) sensor block holding `measured`'s readings."""
-    return np.array(measured.rows())
+    return np.array(measured.as_block())
 
 
 def test_cb_ants_local_is_eq_16() -> None:

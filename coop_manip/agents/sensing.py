@@ -45,12 +45,6 @@ class Measurements:
     # the (N, SENSOR_WIDTH) sensor block the arrays above are views of, where they are
     block: np.ndarray | None = None
 
-    def rows(self) -> list[list[float]]:
-        """Every robot's readings as plain floats, one list per robot in the sensor block's
-        column order (FORCE_SITE, TORQUE, ... ATTACHMENT_OMEGA): one conversion for the
-        loops that run robot by robot on floats."""
-        return self.as_block().tolist()
-
     def as_block(self) -> np.ndarray:
         """The (N, SENSOR_WIDTH) sensor block: `block` where the arrays are its views, else
         one built from them (the columns no reading uses left at zero)."""
