@@ -121,7 +121,8 @@ def test_follower_laws_give_finite_commands(rows) -> None:
     assert np.all(np.isfinite(boosted))
     assert np.all(np.linalg.norm(boosted, axis=1) <= CONSTANTS.boost * (1 + 1e-12))
     pushed = p_ants(velocity, gain=4.0)
-    finite_rows = np.all(np.isfinite(velocity * 4.0), axis=1)
+    with np.errstate(over="ignore"):  # a huge reading's K v overflows: no push expected
+        finite_rows = np.all(np.isfinite(velocity * 4.0), axis=1)
     assert np.all(np.isfinite(pushed[finite_rows]))
     assert np.all(pushed[~finite_rows] == 0.0)
 
