@@ -83,7 +83,7 @@ def role_codes(roles) -> np.ndarray:
 
 
 @_compiled
-def cb_ants_force(vx, vy, boost, epsilon):
+def cb_ants_force(vx: float, vy: float, boost: float, epsilon: float) -> tuple[float, float]:
     """CB-ANTS with local measurements (eq. 16): F_i = (mu_k*M*g/N) v_i/|v_i| on the
     robot's own velocity v_i = (vx, vy), `boost` = mu_k*M*g/N.
 
@@ -99,7 +99,7 @@ def cb_ants_force(vx, vy, boost, epsilon):
 
 
 @_compiled
-def p_ants_force(vx, vy, gain):
+def p_ants_force(vx: float, vy: float, gain: float) -> tuple[float, float]:
     """P-ANTS: the robot pushes with K (`gain`) times its own measured velocity; a command
     that is not finite (a broken sensor reading NaN, inf or an absurd value) gives zero."""
     fx, fy = gain * vx, gain * vy
@@ -109,7 +109,15 @@ def p_ants_force(vx, vy, gain):
 
 
 @_compiled
-def hold_force(lx, ly, heading, turned, omega, stiffness, damping):
+def hold_force(
+    lx: float,
+    ly: float,
+    heading: float,
+    turned: float,
+    omega: float,
+    stiffness: float,
+    damping: float,
+) -> tuple[float, float]:
     """The force (world frame) with which one robot holds the object's yaw: its moment share
     tau_i = -stiffness turned_i - damping omega_i (`turned`: how far the object has turned
     from the heading to hold; no stiffness, no turn held), delivered at its own attachment
@@ -123,7 +131,7 @@ def hold_force(lx, ly, heading, turned, omega, stiffness, damping):
 
 
 @_compiled
-def wrist_correction(kept, took, gain):
+def wrist_correction(kept: float, took: float, gain: float) -> float:
     """One component of a robot's wrist-loop correction, updated.
 
     A robot's base sits between its motors and the object: the wrist reads the motors'
@@ -138,13 +146,13 @@ def wrist_correction(kept, took, gain):
 
 
 @_compiled
-def _clamp(x, low, high):
+def _clamp(x: float, low: float, high: float) -> float:
     """min(max(x, low), high), as conditionals."""
     return low if x < low else (high if x > high else x)
 
 
 @_compiled
-def cb_ants_rows(velocity, boost, epsilon, out):
+def cb_ants_rows(velocity: np.ndarray, boost: float, epsilon: float, out: np.ndarray) -> None:
     """`cb_ants_force` on each row of `velocity` (F, 2), into `out` (F, 2)."""
     for i in range(velocity.shape[0]):
         fx, fy = cb_ants_force(velocity[i, 0], velocity[i, 1], boost, epsilon)
@@ -153,7 +161,7 @@ def cb_ants_rows(velocity, boost, epsilon, out):
 
 
 @_compiled
-def p_ants_rows(velocity, gain, out):
+def p_ants_rows(velocity: np.ndarray, gain: float, out: np.ndarray) -> None:
     """`p_ants_force` on each row of `velocity` (F, 2), into `out` (F, 2)."""
     for i in range(velocity.shape[0]):
         fx, fy = p_ants_force(velocity[i, 0], velocity[i, 1], gain)
@@ -162,7 +170,15 @@ def p_ants_rows(velocity, gain, out):
 
 
 @_compiled
-def hold_rows(levers, heading, turned, omega, stiffness, damping, out):
+def hold_rows(
+    levers: np.ndarray,
+    heading: np.ndarray,
+    turned: np.ndarray,
+    omega: np.ndarray,
+    stiffness: float,
+    damping: float,
+    out: np.ndarray,
+) -> None:
     """`hold_force` on each robot's row, into `out` (F, 2)."""
     for i in range(levers.shape[0]):
         fx, fy = hold_force(
@@ -282,7 +298,7 @@ _TWO_PI = 2.0 * math.pi
 
 
 @_compiled
-def _remainder(x, y):
+def _remainder(x: float, y: float) -> float:
     """math.remainder(x, y) for finite x and y > 0 (CPython's m_remainder: exact)."""
     absx, absy = math.fabs(x), math.fabs(y)
     m = absx % absy
@@ -297,7 +313,7 @@ def _remainder(x, y):
 
 
 @_compiled
-def _two_product(x, y):
+def _two_product(x: float, y: float) -> tuple[float, float]:
     """x*y as hi + lo exactly (Dekker, with Veltkamp's splitting: what fma(x, y, -x*y)
     gives, for the products of numbers below 1 in magnitude that `_py_hypot` takes)."""
     z = x * y
@@ -311,7 +327,7 @@ def _two_product(x, y):
 
 
 @_compiled
-def _py_hypot(a, b):
+def _py_hypot(a: float, b: float) -> float:
     """CPython's math.hypot (Modules/mathmodule.c vector_norm: scaled exact squares, a
     compensated sum, one differential correction), not the C library's hypot that numba's
     math.hypot and numpy's np.hypot call: the two differ by an ulp in about 0.6% of cases;
