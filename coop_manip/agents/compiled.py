@@ -44,7 +44,15 @@ def _compiled(function):
         return numba.njit(nogil=True)(function)
 
 
-ROLE_CODES = {"leader": 0, "human": 1, "follower": 2, "detached": 3, "failed": 4, "stuck": 5}
+ROLE_LEADER, ROLE_HUMAN, ROLE_FOLLOWER, ROLE_DETACHED, ROLE_FAILED, ROLE_STUCK = range(6)
+ROLE_CODES = {
+    "leader": ROLE_LEADER,
+    "human": ROLE_HUMAN,
+    "follower": ROLE_FOLLOWER,
+    "detached": ROLE_DETACHED,
+    "failed": ROLE_FAILED,
+    "stuck": ROLE_STUCK,
+}
 TURNED, START, LEVER_X, LEVER_Y, CORR_X, CORR_Y, CORR_T, ROLE = range(8)
 STATE_WIDTH = 8
 LAW_PRESET, LAW_CB_ANTS, LAW_P_ANTS = 0, 1, 2  # LAW_PRESET: forces set by the caller
@@ -239,7 +247,7 @@ def team_kernel(
             own[TURNED] += period * spin
         if i == lead and leading:
             fx, fy, torque = lfx, lfy, ltorque
-        elif role == 2 or role == 5:  # follower, stuck
+        elif role in (ROLE_FOLLOWER, ROLE_STUCK):  # the pushing roles
             yaw_damping = follower_damping
             if law == LAW_PRESET:
                 fx, fy, torque = made[i, 6], made[i, 7], made[i, 8]
@@ -259,7 +267,7 @@ def team_kernel(
             servo, yaw_damping = lservo, ldamping
             fx += lbias_x
             fy += lbias_y
-        if looping and (role == 0 or role == 2 or role == 5):  # leader, follower, stuck
+        if looping and role in (ROLE_LEADER, ROLE_FOLLOWER, ROLE_STUCK):
             yaw = row[_YAW]  # the wrist loop: carry its own base
             c, s = math.cos(yaw), math.sin(yaw)
             sx, sy = row[_SX], row[_SX + 1]
