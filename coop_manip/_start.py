@@ -39,15 +39,14 @@ def _import_mujoco(*, rendering: bool) -> None:
     that render choose their backend themselves (`coop_manip.view.render.choose_gl_backend`,
     which reloads MuJoCo's GL context), so MUJOCO_GL is set to `disable` only for the
     import, and left as it was for what runs after."""
-    if rendering or "MUJOCO_GL" in os.environ:
-        import mujoco
-
-        return
-    os.environ["MUJOCO_GL"] = "disable"
+    headless = not rendering and "MUJOCO_GL" not in os.environ
+    if headless:
+        os.environ["MUJOCO_GL"] = "disable"
     try:
         import mujoco  # noqa: F401
     finally:
-        del os.environ["MUJOCO_GL"]
+        if headless:
+            del os.environ["MUJOCO_GL"]
 
 
 def main() -> int:
