@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import math
 import os
 import platform
@@ -38,7 +39,9 @@ from coop_manip.evaluation.envelope import (
     envelope_figures,
     missed_targets,
 )
+from coop_manip.evaluation.loads import cell_load_overrides, load_cells
 from coop_manip.record.log import read_log
+from coop_manip.runner.episode import bound_warnings
 from coop_manip.runner.simulation import Diverged, simulate
 from coop_manip.world.scene import build_scene
 
@@ -89,15 +92,14 @@ def shown(key: str, value: float) -> str:
     return "inf" if value == math.inf else "nan"
 
 
-def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]], com_offset: float = 0.0) -> dict:
-    """One cell's run: its figures (`envelope_figures`), status and wall time."""
-    scheme, count, shape, path, extra = cell
-    overrides = cell_overrides(count, shape, path, scheme=scheme, com_offset=com_offset)
-    scenario = load_scenario(scheme, overrides + list(extra))
+def run_overrides(scheme: str, overrides: list[str]) -> dict:
+    """One run of `scheme` with `overrides`: its figures (`envelope_figures`), status, wall
+    time and the pre-run warnings (`bound_warnings`)."""
+    scenario = load_scenario(scheme, overrides)
     try:
         build_scene(scenario)
     except ValueError as error:  # a layout the builder refuses: a row that says why
-        return {"cell": cell, "status": f"refused: {error}", "wall": 0.0}
+        return {"status": f"refused: {error}", "wall": 0.0, "warnings": []}
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "cell.mcap"
         started = time.perf_counter()
@@ -109,7 +111,20 @@ def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]], com_offset: float
         wall = time.perf_counter() - started
         log = read_log(out)
         figures = envelope_figures(log)
-    return {"cell": cell, "status": status, "wall": wall, **figures}
+    return {"status": status, "wall": wall, "warnings": bound_warnings(scenario), **figures}
+
+
+def run_cell(cell: tuple[str, int, str, str, tuple[str, ...]], com_offset: float = 0.0) -> dict:
+    """One envelope cell's run (`run_overrides`)."""
+    scheme, count, shape, path, extra = cell
+    overrides = cell_overrides(count, shape, path, scheme=scheme, com_offset=com_offset)
+    return {"cell": cell, **run_overrides(scheme, overrides + list(extra))}
+
+
+def run_load_cell(cell: tuple, limit_factor: float = 1.0, extra: tuple[str, ...] = ()) -> dict:
+    """One load cell's run (`loads.cell_load_overrides`, `run_overrides`)."""
+    overrides = cell_load_overrides(cell, limit_factor) + list(extra)
+    return {"cell": cell, **run_overrides(cell[0], overrides)}
 
 
 def verdict(row: dict) -> str:
@@ -131,7 +146,7 @@ def verdict(row: dict) -> str:
 def main() -> None:
     """Run the cells the arguments name and print the table, the worst cells, the verdicts."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--counts", default="2,4,8,20,50,100,1000")
+    parser.add_argument("--counts", default=None, help="default 2,4,8,20,50,100,1000")
     parser.add_argument("--paths", default=",".join(PATHS))
     parser.add_argument("--shapes", default=",".join(SHAPES))
     parser.add_argument("--schemes", default="cb-ants", help="cb-ants and/or p-ants")
@@ -145,7 +160,24 @@ def main() -> None:
         help="the centre of mass off the centroid by this fraction of the object's length "
         "(the robots' grips r_i, measured from the centroid, then wrong by it)",
     )
+    parser.add_argument(
+        "--loads",
+        action="store_true",
+        help="the load table (coop_manip.evaluation.loads) instead: --counts (default "
+        "4,20,100,1000), --limit-factor, --set and --json apply",
+    )
+    parser.add_argument(
+        "--limit-factor",
+        type=float,
+        default=1.0,
+        help="the load table's force limits times this (>= 1; no gain may follow a limit)",
+    )
+    parser.add_argument("--json", type=Path, help="the load table's rows, for tools/load_figure.py")
     args = parser.parse_args()
+    if args.loads:
+        main_loads(args)
+        return
+    args.counts = args.counts or "2,4,8,20,50,100,1000"
     cells = [
         (scheme, int(n), shape, path, tuple(args.set))
         for scheme in args.schemes.split(",")
@@ -190,6 +222,62 @@ def main() -> None:
         ):
             cells_text = [table.get((count, shape, path), "") for path in paths]
             print(f"| {count} | {shape} | " + " | ".join(cells_text) + " |")
+
+
+def load_label(cell: tuple) -> str:
+    """A load cell's name: scheme, N, shape, mass ratio and its other axes."""
+    scheme, count, shape, ratio, axis, speed = cell
+    second = f"mu_k {axis:g}, {speed:g} m/s" if scheme == "cb-ants" else f"M/mu_v {axis:g} s"
+    return f"{scheme}, N = {count}, {shape}, M = {ratio:g} x team, {second}"
+
+
+def main_loads(args: argparse.Namespace) -> None:
+    """The load table: each cell's figures and verdict, the worst cell of each figure, the
+    count of cells met, and one grid per scheme, N and shape (mass ratio rows)."""
+    counts = tuple(int(n) for n in (args.counts or "4,20,100,1000").split(","))
+    cells = load_cells(counts=counts, platform_counts=tuple(n for n in counts if n < 1000))
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}")
+    print(f"load table: {len(cells)} cells; force limits x {args.limit_factor:g}")
+    print("overrides:", " ".join(args.set) or "none")
+    header = ["scheme", "N", "shape", "M / team", "mu_k or M/mu_v (s)", "speed (m/s)"]
+    header += [*(c[0] for c in COLUMNS.values()), "wall (s)", "status", "verdict"]
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    rows = []
+    run = functools.partial(run_load_cell, limit_factor=args.limit_factor, extra=tuple(args.set))
+    with ProcessPoolExecutor(args.workers) as pool:
+        for row in pool.map(run, cells):
+            row["verdict"] = verdict(row)
+            rows.append(row)
+            values = [shown(key, row[key]) if key in row else "" for key in COLUMNS]
+            text = [str(v) for v in row["cell"]] + values + [f"{row['wall']:.1f}"]
+            print("| " + " | ".join([*text, row["status"], row["verdict"]]) + " |", flush=True)
+            if args.json:  # every row as it comes: nothing computed is lost to a later crash
+                args.json.write_text(json.dumps(rows, indent=1, default=str) + "\n")
+    print()
+    met = sum(1 for r in rows if r["verdict"] == "met")
+    print(f"{met} of {len(rows)} cells met every target")
+    for key, (_, label, unit, _, _) in COLUMNS.items():
+        known = [r for r in rows if key in r and not math.isnan(r[key])]
+        if known:
+            worst = max(known, key=lambda r: abs(r[key]))
+            value = shown(key, worst[key]) + (f" {unit}" if math.isfinite(worst[key]) else "")
+            print(f"worst {label}: {value} ({load_label(worst['cell'])})")
+    warned = [r for r in rows if r["warnings"]]
+    for row in warned:
+        print(f"warned before the run ({load_label(row['cell'])}): {'; '.join(row['warnings'])}")
+    for key in dict.fromkeys(r["cell"][:3] for r in rows):
+        scheme, count, shape = key
+        mine = [r for r in rows if r["cell"][:3] == key]
+        columns = list(dict.fromkeys(r["cell"][4:6] for r in mine))
+        names = [
+            f"mu_k {a:g}, {v:g} m/s" if scheme == "cb-ants" else f"{a:g} s" for a, v in columns
+        ]
+        print(f"\n{scheme}, N = {count}, {shape}:\n\n| M / team | " + " | ".join(names) + " |")
+        print("|---|" + "---|" * len(columns))
+        for ratio in dict.fromkeys(r["cell"][3] for r in mine):
+            by = {r["cell"][4:6]: r["verdict"] for r in mine if r["cell"][3] == ratio}
+            print(f"| {ratio:g} | " + " | ".join(by.get(c, "") for c in columns) + " |")
 
 
 if __name__ == "__main__":

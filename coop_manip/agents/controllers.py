@@ -238,16 +238,43 @@ FIXED_GAINS = {
 }
 
 
-def leader_gains(constants: SharedConstants, tuning: str, delay: float = 0.0) -> dict[str, float]:
+def carried_lag(mass: float, carried: float, period: float) -> float:
+    """The lag (s) with which an object of `mass` follows a force when the robots' bases of
+    `carried` kg in all are carried by their wrist loops one controller update (`period`, s)
+    late: the correction each loop adds is its base's inertial force of the update before,
+    so (M + m) a_k = F + m a_(k-1), a first-order lag of time constant
+    period / ln(1 + M/m) (period m/M for bases far heavier than the object; 0 with
+    nothing carried). The same holds for the yaw with J and the bases' m rho^2."""
+    if carried <= 0.0:
+        return 0.0
+    return period / math.log1p(mass / carried)
+
+
+def leader_gains(
+    constants: SharedConstants,
+    tuning: str,
+    delay: float = 0.0,
+    *,
+    carried: float = 0.0,
+    period: float = 0.0,
+) -> dict[str, float]:
     """The leader's gains from what it knows (Assumption 1: M, and J; docs/control.md).
 
     `auto`: with every robot carrying its own base (the wrist loop), the leader drives the
-    object alone: mass M, yaw inertia J, whatever N, the robots' mass and the scheme. The
+    object alone: mass M, yaw inertia J, whatever N and the scheme. The
     speed PI K_p = 2 lambda M, K_i = lambda^2 M puts both poles at -lambda; the path gain
     lambda/3 keeps the outer loop three times slower; the yaw PD K_yaw = lambda_y^2 J,
     K_omega = 2 lambda_y J is critically damped at lambda_y. Each bandwidth is capped at
     1/(4 `delay`), the leader's own loop delay (its sensors' latency plus half its control
-    period), for a phase margin of about 60 degrees. `fixed`: FIXED_GAINS.
+    period), for a phase margin of about 60 degrees; and where the robots' wrist loops carry
+    their bases (`carried`, kg in all: the leader's own and N - 1 of the robots' model, known
+    as K and N are), at 1/tau of their lag (`carried_lag`): the speed loop's on M, the yaw
+    loop's on J against the bases' yaw inertia m rho^2 (rho^2 = 2 J/M, the grips' rim, as
+    `rotation_lever` takes it). On a plant M s^2 (1 + tau s) both loops are stable only for
+    lambda tau < 2 (Routh: tau s^3 + s^2 + 2 lambda s + lambda^2); the followers' rotation
+    damping adds to the yaw loop's. A 0.6 kg slab carried by 20 robots of 3 kg lags 0.2 s
+    in its speed and 0.4 s in its yaw: at 24 rad/s its yaw loop spun it through 26 degrees,
+    at 2.6 rad/s it holds it within 0.5 degrees. `fixed`: FIXED_GAINS.
     """
     if tuning == "fixed":
         return dict(FIXED_GAINS)
@@ -255,7 +282,10 @@ def leader_gains(constants: SharedConstants, tuning: str, delay: float = 0.0) ->
         raise ValueError(f"unknown leader tuning {tuning!r}")
     mass, inertia = constants.mass, constants.inertia
     cap = 1.0 / (4.0 * delay) if delay > 0.0 else math.inf
-    speed, yaw = min(SPEED_BANDWIDTH, cap), min(YAW_BANDWIDTH, cap)
+    speed_lag = carried_lag(mass, carried, period)
+    yaw_lag = carried_lag(mass, 2.0 * carried, period)  # J against m 2J/M: M against 2m
+    speed = min(SPEED_BANDWIDTH, cap, 1.0 / speed_lag if speed_lag > 0.0 else math.inf)
+    yaw = min(YAW_BANDWIDTH, cap, 1.0 / yaw_lag if yaw_lag > 0.0 else math.inf)
     return {
         "gain": 2.0 * speed * mass,
         "integral_gain": speed**2 * mass,

@@ -106,8 +106,9 @@ KNOWLEDGE: tuple[Known, ...] = (
           "the leader alone knows the path (the paper's leader knows its desired velocity)"),
     Known(("C_GAIN", "C_INTEGRAL_GAIN", "C_POSITION_GAIN", "C_YAW_GAIN", "C_OMEGA_GAIN"),
           "its speed, path and yaw gains", _LEADER, EXTENSION,
-          "from M and J, and its own loop delay (`controllers.leader_gains`): J, the object's "
-          "yaw inertia, is given as M is (eq. 4-6 use it)"),
+          "from M and J, its own loop delay and the lag of the bases the wrist loops carry "
+          "(`controllers.leader_gains`): J, the object's yaw inertia, is given as M is (eq. "
+          "4-6 use it); the bases' mass is its own and N - 1 of the identical robots' model"),
     Known(("K_FOLLOWER_DAMPING",), "its rotation damping", _FOLLOWER, EXTENSION,
           "b J/M / 0.06 m/s (CB-ANTS) or K J/M (P-ANTS): J, as the leader's gains use it"),
     Known(("K_STIFFNESS", "K_DAMPING"), "its share of the yaw hold's PD", _FOLLOWER, EXTENSION,

@@ -55,7 +55,7 @@ from coop_manip.agents.sensing import (
 )
 from coop_manip.agents.trajectory import make_trajectory
 from coop_manip.config.scenario import Scenario
-from coop_manip.world.scene import Scene
+from coop_manip.world.scene import Scene, leader_mass, robot_mass
 
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
@@ -102,7 +102,12 @@ def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, 
     `controllers.leader_gains` (leader.tuning)."""
     period = control_period(scenario)
     delay = scenario.sensing.latency + period / 2.0
-    derived = leader_gains(constants, scenario.leader.tuning, delay)
+    carried = (
+        leader_mass(scenario) + (scenario.robots.count - 1) * robot_mass(scenario.robots)
+        if scenario.control.wrist_loop
+        else 0.0
+    )  # the bases the wrist loops carry
+    derived = leader_gains(constants, scenario.leader.tuning, delay, carried=carried, period=period)
     return {
         name: derived[name] if getattr(scenario.leader, name) == "auto"
         else float(getattr(scenario.leader, name))
