@@ -172,3 +172,28 @@ def test_agents_that_push_the_cb_ants_law_drive_the_slab_as_the_theory_says() ->
     assert measured == pytest.approx(predicted, rel=0.03), (measured, predicted)
     with pytest.raises(ValueError, match=r"\(4, 3\) finite numbers"):
         env.step(np.zeros(3))
+
+
+def test_an_object_an_agent_pushes_off_the_path_ends_the_episode_as_diverged(tmp_path) -> None:
+    """The runaway check (sim.runaway_distance) ends an agent's episode as any blow-up does:
+    a termination (discount 0) with the last valid observation, the log's summary saying
+    why. The agent pushes the 2 kg slab sideways at its force limit (the path runs along x):
+    it leaves the path by 0.3 m well within the 2 s episode."""
+    out = tmp_path / "away.mcap"
+    env = LeaderEnv(
+        "cb-ants", ["sim.duration=2", "sim.runaway_distance=0.3", "log.foxglove=false"], log=out
+    )
+    timestep = env.reset()
+    push = np.array([0.0, env.action_spec().maximum[1], 0.0])
+    steps = 0
+    while not timestep.last():
+        previous = timestep
+        timestep = env.step(push)
+        steps += 1
+    assert steps < 100, "the episode ran to its end: the object never left the path"
+    assert timestep.step_type.last() and timestep.discount == 0.0  # a termination
+    np.testing.assert_array_equal(timestep.observation["time"], previous.observation["time"])
+    env.close()
+    summary = read_log(out).metadata["summary"]
+    assert summary["status"] == "diverged"
+    assert "ran away" in summary["cause"] and "sim.runaway_distance = 0.3 m" in summary["cause"]

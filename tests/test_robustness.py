@@ -80,6 +80,7 @@ import pytest
 
 from coop_manip.cli.main import EXIT_DIVERGED, EXIT_TERMINATED, main
 from coop_manip.config.scenario import load_scenario
+from coop_manip.geometry import shapes
 from coop_manip.record.log import log_summary, read_log
 from coop_manip.runner.simulation import Diverged, bound_warnings, simulate
 
@@ -443,8 +444,10 @@ def test_a_run_that_physics_forbids_is_said_before_it_starts(capsys, tmp_path: P
     (warning,) = bound_warnings(piano)
     friction = piano.object.mu_k * piano.object.mass * piano.sim.gravity
     assert "cannot break the object away" in warning and f"{friction:.4g} N" in warning
+    # its path sets off diagonally: the two motor axes pull sqrt(2) times their limit
+    assert "its motors give 141.4 N along it" in warning
     works = float(warning.rsplit("robots.max_force=", 1)[1].split()[0])
-    assert friction <= works <= 1.01 * friction
+    assert friction / math.sqrt(2) <= works <= 1.01 * friction / math.sqrt(2)
     assert bound_warnings(load_scenario("swarm-piano", [f"robots.max_force={works}"])) == []
     # a static friction above the kinetic: the break-away needs mu_s*M*g
     sticky = load_scenario("cb-ants", ["object.mu_s=1.2", "robots.max_force=15"])
@@ -461,6 +464,52 @@ def test_a_run_that_physics_forbids_is_said_before_it_starts(capsys, tmp_path: P
     assert main(["run", "cb-ants", "--out", out, "-q", "--set", "sim.duration=0.01",
                  "--set", "object.mass=200", "--set", "robots.max_force=200"]) == 0  # fmt: skip
     assert "exceeds robots.max_force" in capsys.readouterr().err
+
+
+def test_the_break_away_warning_is_the_physics(tmp_path: Path) -> None:
+    """The 20 kg slab on its line along x: its leader's x motor alone must break it away
+    (115.8 N of static friction; the followers push nothing at rest). At the default 100 N
+    the warning says so and the slab creeps millimetres in 4 s (the followers' ramp below
+    speed_epsilon the only help); at the value the warning names it follows its path."""
+    overrides = ["object.mass=20", "sim.duration=4", "log.foxglove=false"]
+    (warning,) = bound_warnings(load_scenario("cb-ants", overrides))
+    assert "mu_s*M*g = 115.8 N" in warning and "its motors give 100 N along it" in warning
+    works = warning.rsplit("robots.max_force=", 1)[1].split()[0]
+    assert works == "116"
+    for limit, moved in (("100", (0.0, 0.01)), (works, (0.69, 0.71))):
+        scenario = load_scenario("cb-ants", [*overrides, f"robots.max_force={limit}"])
+        assert (bound_warnings(scenario) == []) == (limit == works)
+        simulate(scenario, out=tmp_path / f"{limit}.mcap", analyse=False)
+        travelled = read_log(tmp_path / f"{limit}.mcap").object["position"][-1, 0]
+        assert moved[0] <= travelled <= moved[1], (limit, travelled)  # the path: 0.7 m by 4 s
+
+
+def test_a_yaw_motor_below_the_spin_friction_is_said_before_the_run(tmp_path: Path) -> None:
+    """With leader.yaw_mode = path the leader alone turns the object at a corner of its
+    waypoints, from rest, against static friction's moment mu_s*M*g*r (r the footprint's mean
+    distance from its centre: the 1 x 0.6 m rectangle's in closed form). Below it the object
+    creeps round in MuJoCo's soft friction, slower the weaker the motor (measured: 29
+    degrees of the 90 in the 6 s after the corner at 20 N m, 48 at the 36.2 N m the warning
+    names, 76 at 60 N m); a path that holds the yaw, or that does not turn, asks nothing."""
+    turn = ["object.mass=20", "robots.max_force=200", "leader.yaw_mode=path",
+            "leader.trajectory=waypoints", "leader.waypoints=[[1, 0], [1, 0.001]]"]  # fmt: skip
+    (warning,) = bound_warnings(load_scenario("cb-ants", turn))
+    moment = 0.59 * 20 * 9.81 * shapes.rectangle_mean_distance(1.0, 0.6)
+    assert f"mu_s*M*g*r = {moment:.4g} N m" in warning and "robots.max_torque 20 N m" in warning
+    works = warning.rsplit("robots.max_torque=", 1)[1].split()[0]
+    assert moment <= float(works) <= 1.01 * moment
+    assert bound_warnings(load_scenario("cb-ants", [*turn, f"robots.max_torque={works}"])) == []
+    for quiet in (["leader.yaw_mode=hold"], ["leader.waypoints=[[1, 0], [2, 0]]"]):
+        assert bound_warnings(load_scenario("cb-ants", [*turn, *quiet])) == []
+    turned = []
+    for limit in ("20", works, "60"):
+        scenario = load_scenario(
+            "cb-ants",
+            [*turn, f"robots.max_torque={limit}", "sim.duration=12", "log.foxglove=false"],
+        )
+        simulate(scenario, out=tmp_path / f"{limit}.mcap", analyse=False)
+        turned.append(math.degrees(read_log(tmp_path / f"{limit}.mcap").object["yaw"][-1]))
+    assert turned[0] < turned[1] < turned[2] < 90.0, turned  # slower the weaker the motor
 
 
 def test_a_run_away_object_ends_the_run_as_diverged(tmp_path: Path, capsys) -> None:

@@ -46,6 +46,8 @@ def test_sweep_check_exits_4_when_a_run_misses(tmp_path, capsys) -> None:
     assert [row["criterion"] for row in rows] == ["passed", "FAILED"]
     printed = capsys.readouterr().out
     assert f"1 missed their criterion (the criterion column): {rows[1]['run_id']}" in printed
+    assert "2 runs: 2 ok, 0 failed" in printed
+    assert "; 1 met their criterion, 1 missed it, 0 not judged" in printed  # the closing line
     status, _ = _sweep(tmp_path, "[2.0, 50.0]", "--check")  # resumed: nothing runs again
     assert status == EXIT_MISSED == 4
     assert "check: FAILED: 1 runs missed their criterion, 0 failed" in capsys.readouterr().err

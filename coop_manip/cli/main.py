@@ -792,6 +792,8 @@ def _inspect_data(path: str) -> dict[str, Any]:
         "resolved": resolved,
         "resolved_note": resolved_note,
         "led_by": _leader_of(log) if log.scenario else None,
+        # what the command line warned of before the run (the "warnings" metadata record)
+        "warnings": _warned(log),
         "metrics": {key: _finite(value) for key, value in figures.items()},
         "metrics_note": note,
         # predictions that do not apply over the last half, and why; the run's own criterion
@@ -799,6 +801,13 @@ def _inspect_data(path: str) -> dict[str, Any]:
         "criterion": None if verdict is None else {"text": verdict[0], "passed": verdict[1]},
         "_figures": figures,
     }
+
+
+def _warned(log: Any) -> list[str]:
+    """The log's "warnings" metadata record (what the command line warned of before the
+    run), in the order they were given."""
+    record = log.metadata.get("warnings", {})
+    return [record[key] for key in sorted(record, key=lambda k: (len(k), k))]
 
 
 def _run_ending(data: dict[str, Any]) -> str:
@@ -884,6 +893,11 @@ def _print_inspect(data: dict[str, Any]) -> None:
         print("  (none)")
     if data["led_by"]:
         print(f"  {'led by':<{kw}}  {data['led_by']['text']}")
+
+    if data["warnings"]:
+        print("\nwarned before the run")
+        for text in data["warnings"]:
+            print(f"  {text}")
 
     resolved = data["resolved"]
     print("\nresolved: what the run used")

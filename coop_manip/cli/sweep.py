@@ -111,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
     note = f", {summary.skipped} already done" if summary.skipped else ""
     print(
         f"  {summary.total} runs: {ok} ok, {summary.failed} failed{note} "
-        f"({summary.ran} run in {summary.wall_time:.1f} s)"
+        f"({summary.ran} run in {summary.wall_time:.1f} s); {summary.met} met their "
+        f"criterion, {len(summary.missed)} missed it, {len(summary.unjudged)} not judged"
     )
     if summary.failed:
         print(

@@ -604,6 +604,15 @@ def rectangle_mean_distance(length: float, width: float) -> float:
     return integral / (6.0 * a * b)
 
 
+def mean_distance(outline: np.ndarray) -> float:
+    """Mean distance of an outline's area from its centroid (the midpoint rule on about 10^4
+    samples, as `support_points` takes it): a uniform contact's spin friction is mu*M*g times
+    it (`rectangle_mean_distance` in closed form)."""
+    outline = np.ascontiguousarray(outline, dtype=float)
+    samples = _area_samples(outline, math.sqrt(polygon_area(outline)) / 100.0, 1)
+    return float(np.linalg.norm(samples - polygon_centroid(outline), axis=1).mean())
+
+
 def _area_samples(outline: np.ndarray, pitch: float, multiple: int) -> np.ndarray:
     """The centres, inside the outline, of a grid of cells at most `pitch` wide that fills the
     outline's bounding box (the midpoint rule over the slab's area), a `multiple` of cells

@@ -21,6 +21,7 @@ for bit (mujoco.batch is bit-identical to mj_step). The team's laws live in
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -39,6 +40,7 @@ from coop_manip.agents.sensing import (
 )
 from coop_manip.agents.team import Team, control_steps
 from coop_manip.config.scenario import Scenario
+from coop_manip.geometry import shapes
 from coop_manip.world.scene import Scene, Stiction, build_scene, obstacle_geoms
 
 # A weld force this many times the largest force the physics should carry (motors plus the
@@ -80,9 +82,15 @@ def bound_warnings(scenario: Scenario) -> list[str]:
     - Theorem 1 holds for a time step 0 < dt < N*|v|/(mu_k*g) (CB-ANTS on the floor).
     - P-ANTS is stable only while the followers' gain stays below the resistance,
       (N-1)*K < mu_v; at or above it their push outgrows the platform's resistance.
-    - On the floor the robot leader alone breaks the object away: its motors (sqrt(2) times
-      robots.max_force at most, diagonally) must reach mu_s*M*g.
+    - On the floor the robot leader alone breaks the object away: its motors must reach
+      mu_s*M*g along the path (robots.max_force along an axis, sqrt(2) times it diagonally).
     - A CB-ANTS follower's share mu_k*M*g/N must be within robots.max_force.
+    - On the floor, a robot leader that turns the object with the path (leader.yaw_mode =
+      path) turns it alone at each corner of `waypoints`, where the object is at rest: its
+      yaw motor (robots.max_torque) must reach static friction's moment mu_s*M*g*r, r the
+      footprint's mean distance from its centre (`shapes.mean_distance`). Below it MuJoCo's
+      soft friction lets the object creep round: the 20 kg slab's 90 degree corner, 29
+      degrees in 6 s at 20 N m (36.1 N m needed), 76 at 60 N m.
     """
     warnings = []
     count, dt = scenario.robots.count, scenario.sim.timestep
@@ -97,14 +105,35 @@ def bound_warnings(scenario: Scenario) -> list[str]:
     limit = scenario.robots.max_force  # N, each motor axis
     if on_floor and scenario.leader.kind == "robot":
         # From rest the leader alone must break the object away (the followers push nothing
-        # until it moves); its motors give at most sqrt(2) times their limit, diagonally.
+        # until it moves) along the path: its two motor axes give limit/max(|cos|, |sin|)
+        # along a direction (sqrt(2) limits diagonally, one along an axis).
         mu_s = obj.mu_k if obj.mu_s == "auto" else float(obj.mu_s)
         breakaway = mu_s * obj.mass * scenario.sim.gravity
-        if math.sqrt(2.0) * limit < breakaway:
+        reach = limit * _pull_factor(scenario.leader)
+        if reach < breakaway:
+            needed = breakaway / _pull_factor(scenario.leader)
             warnings.append(
                 f"robots.max_force {limit:g} N cannot break the object away: the leader alone "
-                f"must pull mu_s*M*g = {breakaway:.4g} N from rest (the followers push nothing "
-                f"until it moves); robots.max_force={_up(breakaway)} works"
+                f"must pull mu_s*M*g = {breakaway:.4g} N from rest along the path (the "
+                f"followers push nothing until it moves), and its motors give {reach:.4g} N "
+                f"along it; robots.max_force={_up(needed)} works"
+            )
+    lead = scenario.leader
+    if on_floor and lead.kind == "robot" and lead.yaw_mode == "path" and _turns_at_rest(lead):
+        outline = shapes.shape_outline(
+            obj.shape, tuple(obj.size), sides=obj.sides, vertices=np.array(obj.vertices)
+        )
+        mu_s = obj.mu_k if obj.mu_s == "auto" else float(obj.mu_s)
+        moment = mu_s * obj.mass * scenario.sim.gravity * shapes.mean_distance(outline)
+        most = scenario.robots.max_torque
+        if most < moment:
+            warnings.append(
+                f"robots.max_torque {most:g} N m cannot turn the object in place at the path's "
+                f"corners: with leader.yaw_mode = path the leader alone turns it there, from "
+                f"rest (the followers push nothing), against static friction's moment "
+                f"mu_s*M*g*r = {moment:.4g} N m (r the footprint's mean distance from its "
+                f"centre), and below it the object only creeps round behind the path's "
+                f"heading; robots.max_torque={_up(moment)} works"
             )
     if on_floor and law.startswith("cb-ants") and obj.mu_k > 0:
         share = obj.mu_k * obj.mass * scenario.sim.gravity / count
@@ -120,6 +149,37 @@ def bound_warnings(scenario: Scenario) -> list[str]:
             f">= mu_v = {obj.mu_v:g} N s/m (the followers' push outgrows the resistance)"
         )
     return warnings
+
+
+def _pull_factor(leader) -> float:
+    """The leader's pull along its path's starts from rest, over its motors' per-axis limit:
+    the least of 1/max(|cos|, |sin|) over the directions it sets off in (the `line`'s
+    heading, each leg of `waypoints`; any direction on a `circle`, which turns through
+    them all: 1)."""
+    if leader.trajectory == "line":
+        directions = [math.radians(leader.heading)]
+    elif leader.trajectory == "waypoints":
+        points = [(0.0, 0.0), *(tuple(map(float, p)) for p in leader.waypoints)]
+        directions = [
+            math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in itertools.pairwise(points) if a != b
+        ]
+    else:
+        return 1.0
+    return min((1.0 / max(abs(math.cos(d)), abs(math.sin(d))) for d in directions), default=1.0)
+
+
+def _turns_at_rest(leader) -> bool:
+    """Whether the path turns where the object is at rest: `waypoints` (from the start, the
+    origin of the path), whose legs each go from rest to rest, with two consecutive legs in
+    different directions."""
+    if leader.trajectory != "waypoints":
+        return False
+    points = [(0.0, 0.0), *(tuple(map(float, p)) for p in leader.waypoints)]  # from the start
+    legs = [(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(points) if a != b]
+    return any(
+        ux * vy - uy * vx != 0.0 or ux * vx + uy * vy < 0.0
+        for (ux, uy), (vx, vy) in itertools.pairwise(legs)
+    )
 
 
 def _up(value: float) -> str:

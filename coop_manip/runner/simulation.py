@@ -137,6 +137,12 @@ class RunLog:
                     else 1
                 ),
             )
+        # what the command line warns of before the run, kept with the run (inspect shows it)
+        warned = [*scene.notes, *bound_warnings(scenario)]
+        if warned:
+            self.writer.add_metadata(
+                "warnings", {f"{i}": text for i, text in enumerate(warned, start=1)}
+            )
         # about a second of ticks, at most ~1 MB of them
         capacity = max(2, min(round(scenario.log.rate) + 1, 2**17 // (10 * scene.robot_count)))
         self.recorder = _LogRecorder(

@@ -628,6 +628,7 @@ class SweepSummary:
     # run ids by their criterion column (`judged`): "FAILED", "not judged", ""
     missed: list[str] = field(default_factory=list)
     unjudged: list[str] = field(default_factory=list)
+    met: int = 0  # runs whose criterion column says "passed"
 
 
 # A task: runs for one worker, (run, MCAP path or None) pairs.
@@ -984,6 +985,7 @@ def _sweep(
     return SweepSummary(
         missed=[run for run, verdict in verdicts.items() if verdict == "FAILED"],
         unjudged=[run for run, verdict in verdicts.items() if verdict in ("", "not judged")],
+        met=sum(verdict == "passed" for verdict in verdicts.values()),
         out_dir=out,
         total=len(spec.runs),
         ran=len(todo),
