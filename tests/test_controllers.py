@@ -157,12 +157,14 @@ def test_a_broken_sensor_gives_a_finite_command(name: str, bad: float) -> None:
         ["robots.count=6", "leader.kind=human"],
         ["robots.count=6", "followers.law=comm"],
         ["robots.count=6", "control.wrist_loop=false"],
+        ["robots.count=6", "followers.motion=grip"],
         ["robots.count=40", "followers.law=p-ants", *piano_for(40, 0.02)],
     ],
 )
 def test_the_team_applies_each_robots_law_wrist_loop_and_limits(overrides: list[str]) -> None:
     """`Team.control` (the compiled kernel) against the laws' composition written here in
-    numpy, row by row: each pushing follower's law (eq. 16 or K v) plus its yaw hold
+    numpy, row by row: each pushing follower's law (CB-ANTS or K v, on its estimate of the
+    centre's motion or, followers.motion = grip, its grip's own: eq. 16) plus its yaw hold
     (`rotation_hold` on its own count of the turn), the leader's command with its servos and
     their bias, every robot's wrist loop (its correction moves toward motor - wrist by the
     loop's gain) and the limits |ctrl - servo v| <= max_force, |ctrl - c omega| <=
@@ -201,8 +203,16 @@ def test_the_team_applies_each_robots_law_wrist_loop_and_limits(overrides: list[
                 measured.yaw - start
             )
         command = team.control(0.7 + 0.002 * step, measured).copy()
-        # the laws' forces: each pushing follower's from its own readings
-        velocity = measured.attachment_velocity[pushing]
+        # the laws' forces: each pushing follower's from its own readings: its grip's motion
+        # less omega x r_i, its own grip turned by its own count (followers.motion = centre)
+        velocity = measured.attachment_velocity[pushing].copy()
+        if scenario.followers.motion == "centre":
+            heading = (start + turned)[pushing]
+            c, s = np.cos(heading), np.sin(heading)
+            gx, gy = team.scene.contact_points[pushing].T
+            spin = measured.attachment_omega[pushing]
+            velocity[:, 0] += spin * (s * gx + c * gy)
+            velocity[:, 1] -= spin * (c * gx - s * gy)
         if team.law == "cb-ants":
             law = cb_ants_local(velocity, team.constants, speed_epsilon=team.speed_epsilon)
         elif team.law == "p-ants":

@@ -897,7 +897,7 @@ def _print_inspect(data: dict[str, Any]) -> None:
     if data["warnings"]:
         print("\nwarned before the run")
         for text in data["warnings"]:
-            print(f"  {text}")
+            print(f"  warning: {text}")
 
     resolved = data["resolved"]
     print("\nresolved: what the run used")

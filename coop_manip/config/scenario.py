@@ -645,12 +645,14 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         ),
         "followers.motion": _key(
             STR,
-            "grip",
-            "What each follower's law pushes along: `grip`, its own grip's measured motion "
-            "v_i (eq. 16, the paper's local law); `centre`, its own estimate of the centre's "
-            "motion, v_i - omega x r_i (eq. 7 inverted with its own attachment gyro and its "
-            "own grip r_i from the centroid), so that the followers push along one direction "
-            "while the object turns. CB-ANTS and P-ANTS.",
+            "centre",
+            "What each follower's law pushes along: `centre`, its own estimate of the "
+            "centre's motion, v_i - omega x r_i (eq. 7 inverted with its own attachment gyro "
+            "and its own grip r_i from the centroid: the velocity eq. 9's law is stated on), "
+            "so that the followers push along one direction while the object turns; `grip`, "
+            "its own grip's measured motion v_i (eq. 16, the paper's local approximation), "
+            "whose followers push against each other where the object turns faster than it "
+            "moves (docs/control.md). CB-ANTS and P-ANTS.",
             choices=("grip", "centre"),
         ),
         "followers.heading_blend": _key(
