@@ -231,8 +231,8 @@ def team_step(
     its own row, then the reference `team_kernel`."""
     row = block[lead].tolist()
     compiled.leader_kernel(
-        leader_state, leader_constants, leader_out, t, row[_VX], row[_VX + 1], row[_PX],
-        row[_PX + 1], row[_YAW], row[_OMEGA], row[_SPIN], True,
+        leader_state, leader_constants, leader_out, t, row[_VX], row[_VX + 1], row[_AX],
+        row[_AX + 1], row[_PX], row[_PX + 1], row[_YAW], row[_OMEGA], row[_SPIN], True,
         px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading,
     )  # fmt: skip
     o = leader_out.tolist()

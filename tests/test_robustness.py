@@ -441,14 +441,17 @@ def test_a_run_that_physics_forbids_is_said_before_it_starts(capsys, tmp_path: P
     works (the 427 kg piano at the default 100 N went ahead without a word and ended 1.5 m
     off its path)."""
     piano = load_scenario("swarm-piano", ["robots.max_force=100"])
-    (warning,) = bound_warnings(piano)
+    braking = "leader.acceleration 0.2 m/s^2 slows the object"  # its 1000 robots' stops
+    warning, slows = bound_warnings(piano)
+    assert slows.startswith(braking)
     friction = piano.object.mu_k * piano.object.mass * piano.sim.gravity
     assert "cannot break the object away" in warning and f"{friction:.4g} N" in warning
     # its path sets off diagonally: the two motor axes pull sqrt(2) times their limit
     assert "its motors give 141.4 N along it" in warning
     works = float(warning.rsplit("robots.max_force=", 1)[1].split()[0])
     assert friction / math.sqrt(2) <= works <= 1.01 * friction / math.sqrt(2)
-    assert bound_warnings(load_scenario("swarm-piano", [f"robots.max_force={works}"])) == []
+    (left,) = bound_warnings(load_scenario("swarm-piano", [f"robots.max_force={works}"]))
+    assert left.startswith(braking)
     # a static friction above the kinetic: the break-away needs mu_s*M*g
     sticky = load_scenario("cb-ants", ["object.mu_s=1.2", "robots.max_force=15"])
     assert any("mu_s*M*g = 23.54 N" in w for w in bound_warnings(sticky))
@@ -522,9 +525,14 @@ def test_a_run_away_object_ends_the_run_as_diverged(tmp_path: Path, capsys) -> N
     argv = ["run", "paper-square", "--out", str(out), "-q"]
     assert main([*argv, *(a for kv in spin for a in ("--set", kv))]) == EXIT_DIVERGED
     err = capsys.readouterr().err
-    assert "the object ran away: it has turned" in err and "sim.runaway_angle = 180" in err
+    assert "the object ran away: its centre is" in err and "sim.runaway_distance = 5 m" in err
     summary = read_log(out).metadata["summary"]
     assert summary["status"] == "diverged" and "ran away" in summary["cause"]
+    # the angle: with the distance check off, its spin ends it
+    far = ["sim.runaway_distance=0", *spin]
+    assert main([*argv, "-f", *(a for kv in far for a in ("--set", kv))]) == EXIT_DIVERGED
+    err = capsys.readouterr().err
+    assert "the object ran away: it has turned" in err and "sim.runaway_angle = 180" in err
     # the distance: the default slab on its line, held to a millimetre of the path
     with pytest.raises(Diverged, match=r"from the path \(sim.runaway_distance = 0.0001 m\)"):
         simulate(load_scenario("cb-ants", ["sim.runaway_distance=0.0001", "sim.duration=2"]))

@@ -403,22 +403,23 @@ def _py_hypot(a: float, b: float) -> float:
 
 @_compiled
 def leader_kernel(
-    st, k, out, t, vx, vy, posx, posy, yaw, angular_velocity, turn_rate, gyro,
+    st, k, out, t, vx, vy, avx, avy, posx, posy, yaw, angular_velocity, turn_rate, gyro,
     px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading,
 ):  # fmt: skip
-    """The leader's force and torque (`controllers.Leader`, whose docstring states the law)
-    from its own measurements at time t: its wrist's velocity (vx, vy), position (posx,
-    posy) and angular velocity, its base's heading (`yaw`, for its own yaw loop) and, with
-    `gyro`, the object's turn rate where it holds it (`turn_rate`; without, taken as its
-    wrist's `angular_velocity`). `st` (L_*) is its state, `k` (C_*) its constants; the
-    command goes to `out` (O_*).
+    """The leader's force and torque (`controllers.Leader`, whose docstring states the law) from
+    its own measurements at time t: its wrist's velocity (vx, vy), the object's velocity at its
+    grip (avx, avy: the object's side of its mount, which tells it whether the object moves),
+    its wrist's position (posx, posy) and angular velocity, its base's heading (`yaw`, for its
+    own yaw loop) and, with `gyro`, the object's turn rate where it holds it (`turn_rate`;
+    without, taken as its wrist's `angular_velocity`). `st` (L_*) is its state, `k` (C_*) its
+    constants; the command goes to `out` (O_*).
 
     The path's values: (px, py, pvx, pvy) at t; (qvx, qvy) its velocity at t + dt
     (feedforward); `yaw_reference` the heading held (the path's at t in `path` mode);
     `next_heading` the path's heading at t + dt (`path` mode with the servo damping).
     Lengths are Python's math.hypot (`_py_hypot`), remainders math.remainder's."""
     if not math.isfinite(
-        vx + vy + posx + posy + yaw + angular_velocity + (turn_rate if gyro else 0.0)
+        vx + vy + avx + avy + posx + posy + yaw + angular_velocity + (turn_rate if gyro else 0.0)
     ):  # a broken sensor: push nothing rather than pass NaN to the motors
         for j in range(out.shape[0]):
             out[j] = 0.0
@@ -478,7 +479,11 @@ def leader_kernel(
             fy = math.copysign(limit, dy) if dy else 0.0
     else:  # the PI
         ex, ey = dx - cvx, dy - cvy
-        speed = _py_hypot(cvx, cvy)
+        # whether the object moves, from its own velocity at the grip, not the wrist's: a
+        # base on its weld shakes at centimetres a second while the leader pulls tens of kN
+        # on a stuck object (a 6 t slab on mu_k = 1), which read as moving dropped the
+        # friction's feedforward and capped the integral over and over, for a second
+        speed = _py_hypot(avx + spin * ry, avy - spin * rx)
         moving = speed > epsilon
         if moving and st[L_MOVING] == 0.0 and integral_gain > 0.0 and share > 0.0:
             # Break-away: the object just started to move. From rest the leader alone had to
@@ -558,8 +563,8 @@ def team_step(
     (`team_kernel`): a team led by a `Leader`, one call a step."""
     row = block[lead]
     leader_kernel(
-        leader_state, leader_constants, leader_out, t, row[_VX], row[_VX + 1], row[_PX],
-        row[_PX + 1], row[_YAW], row[_OMEGA], row[_SPIN], True,
+        leader_state, leader_constants, leader_out, t, row[_VX], row[_VX + 1], row[_AX],
+        row[_AX + 1], row[_PX], row[_PX + 1], row[_YAW], row[_OMEGA], row[_SPIN], True,
         px, py, pvx, pvy, qvx, qvy, yaw_reference, next_heading,
     )  # fmt: skip
     o = leader_out

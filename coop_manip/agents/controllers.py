@@ -472,19 +472,22 @@ class Leader:
         yaw: float,
         angular_velocity: float,
         turn_rate: float | None = None,
+        attachment_velocity: tuple[float, float] | None = None,
     ) -> LeaderCommand:
         """The leader's force and torque from its own measurements at time t: its wrist's
         velocity, position and angular velocity, its base's heading (`yaw`, for its own yaw
-        loop) and the object's turn rate where it holds it (`turn_rate`; None: taken as its
-        wrist's `angular_velocity`). A broken sensor (a reading not finite) gives no force
-        and no torque. `compiled.leader_kernel` computes it (`Team.control` calls that
-        kernel directly, `compiled.team_step`)."""
+        loop), the object's turn rate where it holds it (`turn_rate`; None: taken as its
+        wrist's `angular_velocity`) and the object's velocity there (`attachment_velocity`,
+        whether the object moves; None: taken as `contact_velocity`). A broken sensor (a
+        reading not finite) gives no force and no torque. `compiled.leader_kernel` computes
+        it (`Team.control` calls that kernel directly, `compiled.team_step`)."""
         c, gyro = compiled, turn_rate is not None
+        held = contact_velocity if attachment_velocity is None else attachment_velocity
         c.leader_kernel(
             self.state, self.constants, self.out, float(t), float(contact_velocity[0]),
-            float(contact_velocity[1]), float(position[0]), float(position[1]), float(yaw),
-            float(angular_velocity), float(turn_rate) if gyro else 0.0, gyro,
-            *self.references(t),
+            float(contact_velocity[1]), float(held[0]), float(held[1]), float(position[0]),
+            float(position[1]), float(yaw), float(angular_velocity),
+            float(turn_rate) if gyro else 0.0, gyro, *self.references(t),
         )  # fmt: skip
         o = self.out.tolist()
         return LeaderCommand(

@@ -48,6 +48,7 @@ from coop_manip.agents.live import LivePush
 from coop_manip.agents.sensing import (
     ANGULAR_VELOCITY,
     ATTACHMENT_OMEGA,
+    ATTACHMENT_VELOCITY,
     CONTACT_VELOCITY,
     HEADING,
     POSITION,
@@ -60,6 +61,7 @@ from coop_manip.world.scene import Scene, leader_mass, robot_mass
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
 VELOCITY_X, POSITION_X = CONTACT_VELOCITY.start, POSITION.start  # in a robot's row of floats
+HELD_X = ATTACHMENT_VELOCITY.start  # the object's velocity at the grip
 
 
 def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstants:
@@ -345,6 +347,7 @@ class Team:
                 yaw=own[HEADING],
                 angular_velocity=own[ANGULAR_VELOCITY],
                 turn_rate=own[ATTACHMENT_OMEGA],
+                attachment_velocity=(own[HELD_X], own[HELD_X + 1]),
             )
         if law == compiled.LAW_PRESET:  # the radio baseline or the oracle: forces set here
             force = self.force

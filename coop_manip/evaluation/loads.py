@@ -170,3 +170,37 @@ def cell_load_overrides(
         speed=speed,
         limit_factor=limit_factor,
     )
+
+
+def braking_internal_force(log) -> float:
+    """The mean internal force (over mu_k*M*g, every tick after SETTLE) that CB-ANTS itself
+    forces where the path slows down faster than friction's share: each follower pushes its
+    boost b = mu_k*M*g/N along the motion whatever the path does, so while the reference
+    decelerates at a the leader must give b + M a, a pull backwards once M a < -b, against
+    its N - 1 followers: sum |F_i| - |sum F_i| = (N-1) b + |b + M a| - |mu_k M g + M a|,
+    2 (|a|/(mu_k g) - 1/N) of mu_k*M*g for -mu_k g < a < -b/M. `a` is the reference's
+    acceleration along its motion (d|v_ref|/dt, from the log's reference). 0 where the path
+    never slows faster than that (a line, a circle; leader.acceleration <= mu_k g/N); NaN
+    for a log with no tick after SETTLE or not CB-ANTS on the floor."""
+    from coop_manip.evaluation.envelope import SETTLE
+
+    sc = log.scenario
+    if sc.get("followers.law") != "cb-ants" or sc.get("object.support", "floor") != "floor":
+        return math.nan
+    import numpy as np
+
+    t = log.reference["t"]
+    after = t >= SETTLE
+    if len(t) < 2 or not after.any():
+        return math.nan
+    mass, gravity = float(sc["object.mass"]), float(sc["sim.gravity"])
+    friction = float(sc["object.mu_k"]) * mass * gravity
+    boost = friction / int(sc["robots.count"])
+    speed = np.hypot(*log.reference["velocity"].T)
+    along = np.gradient(speed, t)  # the reference's acceleration along its motion
+    force = mass * along
+    internal = (
+        (int(sc["robots.count"]) - 1) * boost + np.abs(boost + force) - np.abs(friction + force)
+    )
+    internal = np.where(speed > 0.0, internal, 0.0)  # at rest nothing pushes
+    return float(internal[after].mean() / friction)

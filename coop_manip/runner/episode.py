@@ -76,6 +76,11 @@ class Diverged(RuntimeError):
         self.cause = cause
 
 
+# A CB-ANTS team's internal force while its path slows, over mu_k*M*g, above which the run
+# is warned (the envelope's target for the internal force, evaluation.envelope.TARGETS).
+BRAKING_INTERNAL_FORCE = 0.05
+
+
 def bound_warnings(scenario: Scenario) -> list[str]:
     """Stated bounds the configuration breaks, one sentence each (empty when none).
 
@@ -91,6 +96,9 @@ def bound_warnings(scenario: Scenario) -> list[str]:
       footprint's mean distance from its centre (`shapes.mean_distance`). Below it MuJoCo's
       soft friction lets the object creep round: the 20 kg slab's 90 degree corner, 29
       degrees in 6 s at 20 N m (36.1 N m needed), 76 at 60 N m.
+    - CB-ANTS on `waypoints`: where the path slows faster than friction's share mu_k*g/N,
+      the leader brakes against its followers; warned where that internal force,
+      2 (a/(mu_k g) - 1/N) of mu_k*M*g while it slows, exceeds BRAKING_INTERNAL_FORCE.
     """
     warnings = []
     count, dt = scenario.robots.count, scenario.sim.timestep
@@ -143,6 +151,28 @@ def bound_warnings(scenario: Scenario) -> list[str]:
                 f"{limit:g} N; robots.max_force={_up(share)} or robots.count="
                 f"{math.ceil(share * count / limit)} works"
             )
+    if (
+        on_floor
+        and law == "cb-ants"
+        and obj.mu_k > 0
+        and lead.kind == "robot"
+        and lead.trajectory == "waypoints"
+    ):
+        # Each follower pushes its boost along the motion whatever the path does: where the
+        # path slows faster than friction's share, the leader brakes against them
+        # (`loads.braking_internal_force`), 2 (a/(mu_k g) - 1/N) of mu_k*M*g while it slows.
+        slowing = obj.mu_k * scenario.sim.gravity
+        internal = 2.0 * (min(lead.acceleration, slowing) / slowing - 1.0 / count)
+        if internal > BRAKING_INTERNAL_FORCE:
+            gentle = slowing * (BRAKING_INTERNAL_FORCE / 2.0 + 1.0 / count)
+            warnings.append(
+                f"leader.acceleration {lead.acceleration:g} m/s^2 slows the object at each "
+                f"waypoint faster than friction's share mu_k*g/N = {slowing / count:.4g} "
+                f"m/s^2: the leader brakes against its followers (each pushes its boost "
+                f"along the motion), an internal force of {100 * internal:.3g} % of "
+                f"mu_k*M*g while it slows; leader.acceleration={_down(gentle)} keeps it "
+                f"within {100 * BRAKING_INTERNAL_FORCE:g} %"
+            )
     if law == "p-ants" and (count - 1) * scenario.followers.gain >= obj.mu_v:
         warnings.append(
             f"P-ANTS is unstable: (N-1)*K = {(count - 1) * scenario.followers.gain:g} N s/m "
@@ -180,6 +210,13 @@ def _turns_at_rest(leader) -> bool:
         ux * vy - uy * vx != 0.0 or ux * vx + uy * vy < 0.0
         for (ux, uy), (vx, vy) in itertools.pairwise(legs)
     )
+
+
+def _down(value: float) -> str:
+    """`value` rounded down to 3 significant figures, as a key's value that suffices."""
+    digits = 3 - math.floor(math.log10(value)) - 1
+    scale = 10.0**digits
+    return f"{math.floor(value * scale) / scale:.6g}"
 
 
 def _up(value: float) -> str:
