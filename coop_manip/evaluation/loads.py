@@ -35,6 +35,9 @@ LARGE_TEAM_FRICTION, LARGE_TEAM_SPEED = 0.3, 0.2
 # and the time a run goes on after the leader's reference stops at its last waypoint.
 SQUARE_LENGTH = 4 * 1.5 * math.sqrt(2.0)  # m
 AFTER_STOP = 12.0  # s: the envelope's 42 s square at 0.283 m/s
+# A cell's run lasts SQUARE_LENGTH / speed + AFTER_STOP: the square at its cruising speed,
+# then 12 s. Each leg's ramps (leader.acceleration, 0.2 m/s^2) add speed/acceleration to it,
+# so at 0.5 m/s the path stops 2 s before the run ends: a stop not at rest by then is a miss.
 # The least force the physics needs, as a multiple of what the friction or the resistance
 # takes: the leader alone breaks the object away from rest and takes it round the square's
 # corners, where its velocity turns through 90 degrees (the envelope's 1.5 mu_k M g).
@@ -126,7 +129,9 @@ def load_overrides(
         f"robots.max_torque={torque:.6g}",
         f"sim.duration={SQUARE_LENGTH / speed + AFTER_STOP:.6g}",
     ]
-    return overrides
+    # each key once: the cell's own values replace the envelope cell's
+    last = {item.split("=", 1)[0]: item for item in overrides}
+    return [item for item in overrides if last[item.split("=", 1)[0]] is item]
 
 
 def load_cells(
