@@ -7,6 +7,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from laws_by_row import cb_ants_local, p_ants, rotation_hold
 
 from coop_manip.agents import compiled
 from coop_manip.agents.controllers import (
@@ -14,15 +15,13 @@ from coop_manip.agents.controllers import (
     Leader,
     SharedConstants,
     cb_ants_com,
-    cb_ants_local,
-    p_ants,
-    rotation_hold,
     rotation_hold_gains,
     rotation_lever,
 )
 from coop_manip.agents.sensing import Measurements, world_force
 from coop_manip.agents.team import Team
 from coop_manip.agents.trajectory import make_trajectory
+from coop_manip.config.laws import CB_ANTS, P_ANTS
 from coop_manip.config.scenario import load_scenario
 from coop_manip.world.scene import build_scene, piano_for
 
@@ -203,9 +202,9 @@ def test_the_team_applies_each_robots_law_wrist_loop_and_limits(overrides: list[
         command = team.control(0.7 + 0.002 * step, measured).copy()
         # the laws' forces: each pushing follower's from its own readings
         velocity = measured.attachment_velocity[pushing]
-        if team.law == "cb-ants":
+        if team.law is CB_ANTS:
             law = cb_ants_local(velocity, team.constants, speed_epsilon=team.speed_epsilon)
-        elif team.law == "p-ants":
+        elif team.law is P_ANTS:
             law = p_ants(velocity, gain=team.push_gain)
         else:  # the radio baseline: what its channel delivered (Python, not a kernel law)
             law = team.force[pushing]

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from laws_by_row import cb_ants_local, p_ants
 
-from coop_manip.agents.controllers import Leader, SharedConstants, cb_ants_local, p_ants
+from coop_manip.agents.controllers import Leader, SharedConstants
 from coop_manip.agents.trajectory import make_trajectory
 from coop_manip.cli.main import main
 from coop_manip.config.scenario import SCHEMA, ScenarioError, load_scenario

@@ -4,9 +4,9 @@
     leader_kernel(state, constants, out, t, ...)            # the leader's force and torque
     team_step(...)                                          # both, one call a step
 
-`controllers` (the laws' parameters and the paper's formulas as array functions:
-`cb_ants_local`, `p_ants`, `rotation_hold`) and `team.Team` (roles, events, the state's
-arrays) call these; nothing else computes a law.
+`team.Team` (roles, events, the state's arrays) and `controllers` (the laws' parameters)
+call these; nothing else computes a law. Which law a code is: the table of laws
+(`coop_manip.config.laws`).
 
 Locality: row i of `team_kernel`'s output is made of row i of the sensor block, robot i's
 own state row and the shared constants alone (plus, for the leader's row, the leader's own
@@ -42,6 +42,7 @@ import numba
 import numpy as np
 
 from coop_manip.agents.sensing import COLUMNS
+from coop_manip.config import laws
 
 
 def _compiled(function):
@@ -64,8 +65,8 @@ ROLE_CODES = {
 }
 TURNED, START, LEVER_X, LEVER_Y, CORR_X, CORR_Y, CORR_T, ROLE, HELD, GRIP_X, GRIP_Y = range(11)
 STATE_WIDTH = 11
-LAW_PRESET, LAW_CB_ANTS, LAW_P_ANTS = 0, 1, 2  # LAW_PRESET: forces set by the caller
-LAW_CODES = {"cb-ants": LAW_CB_ANTS, "p-ants": LAW_P_ANTS}
+# the laws' codes, from the table of laws (`Law.code`); LAW_PRESET: forces set by the caller
+LAW_PRESET, LAW_CB_ANTS, LAW_P_ANTS = laws.PRESET, laws.CB_ANTS.code, laws.P_ANTS.code
 # the team's constants, one float64 array (`team_kernel`'s `constants`)
 (
     K_BOOST,
@@ -168,43 +169,6 @@ def wrist_correction(kept: float, took: float, gain: float) -> float:
 def _clamp(x: float, low: float, high: float) -> float:
     """min(max(x, low), high), as conditionals."""
     return low if x < low else (high if x > high else x)
-
-
-@_compiled
-def cb_ants_rows(velocity: np.ndarray, boost: float, epsilon: float, out: np.ndarray) -> None:
-    """`cb_ants_force` on each row of `velocity` (F, 2), into `out` (F, 2)."""
-    for i in range(velocity.shape[0]):
-        fx, fy = cb_ants_force(velocity[i, 0], velocity[i, 1], boost, epsilon)
-        out[i, 0] = fx
-        out[i, 1] = fy
-
-
-@_compiled
-def p_ants_rows(velocity: np.ndarray, gain: float, out: np.ndarray) -> None:
-    """`p_ants_force` on each row of `velocity` (F, 2), into `out` (F, 2)."""
-    for i in range(velocity.shape[0]):
-        fx, fy = p_ants_force(velocity[i, 0], velocity[i, 1], gain)
-        out[i, 0] = fx
-        out[i, 1] = fy
-
-
-@_compiled
-def hold_rows(
-    levers: np.ndarray,
-    heading: np.ndarray,
-    turned: np.ndarray,
-    omega: np.ndarray,
-    stiffness: float,
-    damping: float,
-    out: np.ndarray,
-) -> None:
-    """`hold_force` on each robot's row, into `out` (F, 2)."""
-    for i in range(levers.shape[0]):
-        fx, fy = hold_force(
-            levers[i, 0], levers[i, 1], heading[i], turned[i], omega[i], stiffness, damping
-        )
-        out[i, 0] = fx
-        out[i, 1] = fy
 
 
 # ------------------------------------------------------------------------------- the team

@@ -1,7 +1,7 @@
 """Force-ANTS controllers: the followers' local laws and the leader's tracking law.
 
     constants = SharedConstants(mass=2.0, mu_k=0.59, mu_v=0.0, gravity=9.81, robot_count=4)
-    forces = cb_ants_local(contact_velocity, constants, speed_epsilon=0.01)   # (F, 2)
+    forces = cb_ants_com(object_velocity, 3, constants, speed_epsilon=0.01)   # (3, 2)
     leader = Leader(scenario.leader, constants, trajectory, attachment=r_1, ...)
     force, torque = leader.command(t, leader_measurement)
 
@@ -9,12 +9,12 @@ Locality: a follower law is a pure function from *that follower's own* measureme
 per follower, rows never mixed), its own grip and the shared constants (Assumption 1 and the
 declared extensions of `coop_manip.agents.knowledge`) to its force command. The
 arithmetic of every law lives once, in `coop_manip.agents.compiled` (numba kernels, robot by
-robot): these functions apply it to arrays of rows, `Team.control` to every robot in one
-compiled loop, `Leader` holds the leader's parameters and state and runs its law there. Row i
-of the output depends on row i of the input alone (tests/test_locality.py checks it, and
-that the check fails on planted leaks). `cb_ants_com` is the exception by design: an oracle
-that is handed the object's centre-of-mass velocity (eq. 9), kept for comparison with the
-local law (eq. 16).
+robot): `Team.control` applies it to every robot in one compiled loop, `Leader` holds the
+leader's parameters and state and runs its law there; this module holds the laws' parameters
+(the table of laws: `coop_manip.config.laws`). Row i of the output depends on row i of the
+input alone (tests/test_locality.py checks it, and that the check fails on planted leaks).
+`cb_ants_com` is the exception by design: an oracle that is handed the object's
+centre-of-mass velocity (eq. 9), kept for comparison with the local law (eq. 16).
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ import numpy as np
 
 from coop_manip.agents import compiled
 from coop_manip.agents.trajectory import Trajectory
+from coop_manip.config import laws, theory
+from coop_manip.config.laws import Law
 
 if TYPE_CHECKING:
     from coop_manip.agents.live import LivePush
@@ -49,45 +51,12 @@ class SharedConstants:
     @property
     def boost(self) -> float:
         """Each follower's constant boost mu_k*M*g/N (eq. 9 and 16), N."""
-        return self.mu_k * self.mass * self.gravity / self.robot_count
+        return theory.boost(self.mu_k, self.mass, self.gravity, self.robot_count)
 
     @property
     def phi(self) -> float:
         """The boost consensus (N-1)*mu_k*M*g/N of Theorem 1 (eq. 14), N."""
-        return (self.robot_count - 1) * self.boost
-
-
-def _rows(velocity: np.ndarray) -> np.ndarray:
-    """`velocity` as a C-contiguous float64 array of rows (F, 2), for the compiled laws."""
-    return np.ascontiguousarray(velocity, dtype=float).reshape(-1, 2)
-
-
-def _into(force: np.ndarray, shape: tuple[int, ...], out: np.ndarray | None) -> np.ndarray:
-    force = force.reshape(shape)
-    if out is None:
-        return force
-    out[...] = force
-    return out
-
-
-def cb_ants_local(
-    contact_velocity: np.ndarray,
-    constants: SharedConstants,
-    *,
-    speed_epsilon: float,
-    out: np.ndarray | None = None,
-) -> np.ndarray:
-    """CB-ANTS with local measurements (eq. 16): F_i = (mu_k*M*g/N) v_i/|v_i|, ramping
-    linearly to zero below `speed_epsilon`; a broken row (inf or NaN) pushes nothing.
-
-    `contact_velocity` is (F, 2): each follower's measured velocity at its own contact point;
-    the forces go to `out` (F, 2) when given. Row by row, `compiled.cb_ants_force`: the
-    arithmetic `Team.control`'s kernel applies to each follower's own row.
-    """
-    velocity = _rows(contact_velocity)
-    force = np.empty_like(velocity)
-    compiled.cb_ants_rows(velocity, constants.boost, speed_epsilon, force)
-    return _into(force, np.shape(contact_velocity), out)
+        return theory.phi(self.mu_k, self.mass, self.gravity, self.robot_count)
 
 
 def cb_ants_com(
@@ -104,39 +73,26 @@ def cb_ants_com(
     return np.tile(np.array(force, dtype=float), (follower_count, 1))
 
 
-def p_ants(
-    contact_velocity: np.ndarray, *, gain: float, out: np.ndarray | None = None
-) -> np.ndarray:
-    """P-ANTS: each follower pushes with K times its own measured contact velocity.
-
-    A row whose command is not finite (a broken sensor reading NaN, inf or an absurd value)
-    gives zero. The forces go to `out` (F, 2) when given. Row by row,
-    `compiled.p_ants_force`: the arithmetic `Team.control`'s kernel applies."""
-    velocity = _rows(contact_velocity)
-    force = np.empty_like(velocity)
-    compiled.p_ants_rows(velocity, gain, force)
-    return _into(force, np.shape(contact_velocity), out)
-
-
 # `auto` rotation damping of a CB-ANTS follower: its push b along its own motion v_i feeds a
 # turn with about b |r_i|^2 / |v_i| (eq. 16-17); b J/M / OMEGA_SPEED cancels that feed for a
 # grip on a disc's rim (|r_i|^2 = 2 J/M) at speeds down to 2 OMEGA_SPEED = 0.1 m/s.
 OMEGA_SPEED = 0.06  # m/s
 
 
-def follower_damping(constants: SharedConstants, law: str, gain: float) -> float:
-    """The `auto` rotation damping of each follower (N m s/rad), from the shared constants.
+def follower_damping(constants: SharedConstants, law: Law, gain: float) -> float:
+    """The `auto` rotation damping of each follower (N m s/rad), from the shared constants,
+    by what the law's damping is sized from (`Law.damping`):
 
-    - CB-ANTS: b (J/M) / OMEGA_SPEED, b = mu_k*M*g/N: each follower cancels about the turn
-      feed of its own push (eq. 16-17), b |r_i|^2/|v_i|, with |r_i|^2 taken as 2 J/M (a
-      disc's rim) at speeds down to 2 OMEGA_SPEED.
-    - P-ANTS: K J/M, the feed of its own push K v_i for the same grip.
-    - Anything else (the oracle, the radio baseline): 0.
+    - its boost (CB-ANTS): b (J/M) / OMEGA_SPEED, b = mu_k*M*g/N: each follower cancels
+      about the turn feed of its own push (eq. 16-17), b |r_i|^2/|v_i|, with |r_i|^2 taken
+      as 2 J/M (a disc's rim) at speeds down to 2 OMEGA_SPEED.
+    - its gain (P-ANTS): K J/M, the feed of its own push K v_i for the same grip.
+    - nothing (the oracle, the radio baseline): 0.
     """
     rho_squared = constants.inertia / constants.mass
-    if law == "cb-ants":
+    if law.damping == laws.BOOST_DAMPING:
         return constants.boost * rho_squared / OMEGA_SPEED
-    if law == "p-ants":
+    if law.damping == laws.GAIN_DAMPING:
         return gain * rho_squared
     return 0.0
 
@@ -166,28 +122,6 @@ def rotation_lever(grip: np.ndarray, constants: SharedConstants) -> tuple[float,
     if not rho_squared > 0.0:
         raise ValueError(f"the yaw hold needs the object's inertia J > 0, got {constants.inertia}")
     return -ry / rho_squared, rx / rho_squared
-
-
-def rotation_hold(
-    levers: np.ndarray,
-    heading: np.ndarray,
-    turned: np.ndarray,
-    omega: np.ndarray,
-    *,
-    stiffness: float,
-    damping: float,
-) -> np.ndarray:
-    """Forces (F, 2), world frame, that hold the object's yaw, row by row: each robot's
-    moment share tau_i = -stiffness turned_i - damping omega_i delivered at its own
-    attachment point as tau_i R(heading_i) levers_i (`compiled.hold_force`, which
-    `Team.control`'s kernel applies to each follower's own row)."""
-    levers = np.ascontiguousarray(levers, dtype=float)
-    force = np.empty_like(levers)
-    heading, turned, omega = (
-        np.ascontiguousarray(a, dtype=float) for a in (heading, turned, omega)
-    )
-    compiled.hold_rows(levers, heading, turned, omega, stiffness, damping, force)
-    return force
 
 
 def wrist_loop_gain(*, latency: float, control_period: float, timestep: float) -> float:

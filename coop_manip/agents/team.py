@@ -54,6 +54,8 @@ from coop_manip.agents.sensing import (
     Measurements,
 )
 from coop_manip.agents.trajectory import make_trajectory
+from coop_manip.config import theory
+from coop_manip.config.laws import LAWS
 from coop_manip.config.scenario import Scenario
 from coop_manip.world.scene import Scene
 
@@ -80,9 +82,10 @@ def platform_resistance(scenario: Scenario, constants: SharedConstants) -> float
     mu_v - (N-1)K (0 on the floor, for other laws, and past the bound, where there is no
     steady state to feed forward). K is the followers' gain, a constant of the identical
     robots' controller, as N is."""
-    if scenario.object.support != "platform" or scenario.followers.law != "p-ants":
+    if scenario.object.support != "platform" or not LAWS[scenario.followers.law].gain:
         return 0.0
-    return max(constants.mu_v - (constants.robot_count - 1) * scenario.followers.gain, 0.0)
+    left = theory.resistance_left(constants.mu_v, scenario.followers.gain, constants.robot_count)
+    return max(left, 0.0)
 
 
 def control_steps(scenario: Scenario) -> int:
@@ -143,10 +146,10 @@ class Team:
         self.roles = ["human" if self.human else "leader"] + ["follower"] * (count - 1)
         self.leader_index = 0
         self.leader = None if self.human else self._make_leader(0)
-        self.law = followers.law
+        self.law = LAWS[followers.law]  # its entry in the table of laws
         self.speed_epsilon = followers.speed_epsilon
         # the local laws run in the kernel; the radio baseline and the oracle set forces
-        self._law_code = compiled.LAW_CODES.get(followers.law, compiled.LAW_PRESET)
+        self._law_code = self.law.code
         self.channel = (
             CommChannel(
                 latency=scenario.comm.latency,
@@ -154,7 +157,7 @@ class Team:
                 rate=scenario.comm.rate,
                 seed=scenario.seed,
             )
-            if followers.law == "comm"
+            if self.law.radio
             else None
         )
         events = [(h.t, "handover", h.to) for h in lead.handover]
@@ -178,14 +181,14 @@ class Team:
         self.push_gain = followers.gain  # P-ANTS's K
         omega = followers.omega_gain
         self.follower_damping = (
-            follower_damping(self.constants, followers.law, followers.gain)
+            follower_damping(self.constants, self.law, followers.gain)
             if omega == "auto"
             else float(omega)
         )
         # The followers' yaw hold (`compiled.hold_force`): each robot's lever is a function
         # of its own grip r_i and the shared constants alone (`rotation_lever`), set robot
         # by robot; it counts the turn from the heading it started with (with the yaw held).
-        bandwidth = followers.rotation_hold if followers.law in ("cb-ants", "p-ants") else 0.0
+        bandwidth = followers.rotation_hold if self.law.rotation_hold else 0.0
         self.levers = (
             np.array([rotation_lever(grip, self.constants) for grip in scene.contact_points])
             if bandwidth > 0
@@ -227,7 +230,7 @@ class Team:
     @property
     def oracle(self) -> bool:
         """Whether the followers need the object's true velocity (the eq. 9 oracle)."""
-        return self.law == "cb-ants-com"
+        return self.law.oracle
 
     def _make_leader(self, index: int) -> Leader:
         lead, scenario = self.scenario.leader, self.scenario

@@ -67,7 +67,8 @@ from coop_manip.common import (
 from coop_manip.common import clock as _clock
 from coop_manip.common import describe as _describe
 from coop_manip.common import one_line as _one_line
-from coop_manip.config.scenario import ScenarioError
+from coop_manip.config.laws import LAWS, law_named
+from coop_manip.config.scenario import DEFAULT_SCENARIO, ScenarioError
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -83,7 +84,6 @@ __all__ = [
 
 
 MIN_REALTIME, MAX_REALTIME = 0.1, 1000.0  # --realtime: simulated s per wall-clock s
-DEFAULT_SCENARIO = "cb-ants"
 RUNS_DIR = "runs"
 PROGRESS_MIN_DURATION = 5.0  # s of simulated time; shorter runs show no progress line
 
@@ -694,10 +694,10 @@ def _resolved(log: Any) -> tuple[dict[str, dict[str, Any]], str]:
     for name, value in resolved_gains(scenario, constants).items():
         key = f"leader.{name}"
         put(key, float(value), tuning if log.scenario.get(key) == "auto" else "as set")
-    law = scenario.followers.law
+    law = LAWS[scenario.followers.law]
     if scenario.followers.omega_gain == "auto":
         damping = follower_damping(constants, law, scenario.followers.gain)
-        put("followers.omega_gain", float(damping), f"auto, from the constants ({law})")
+        put("followers.omega_gain", float(damping), f"auto, from the constants ({law.name})")
     else:
         put("followers.omega_gain", float(scenario.followers.omega_gain), "as set")
     put("robots.max_force", scenario.robots.max_force, "each motor axis")
@@ -869,7 +869,8 @@ def _print_inspect(data: dict[str, Any]) -> None:
         shown = [k for k in shown if k != "object.mu_v"]
     elif scenario.get("object.support") == "platform":
         shown = [k for k in shown if k != "object.mu_k"]
-    if scenario.get("followers.law") != "p-ants":
+    law = law_named(scenario.get("followers.law"))
+    if law is None or not law.gain:
         shown = [k for k in shown if k != "followers.gain"]
     changed = data["changed_from"]
     if changed and changed["keys"]:

@@ -35,6 +35,8 @@ from importlib import resources
 from types import MappingProxyType
 from typing import Any
 
+from coop_manip.config.laws import CB_ANTS, LAWS
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
@@ -137,6 +139,7 @@ def _toml_str(s: str) -> str:
 INT, FLOAT, STR, BOOL, FLOATS, POINTS = "int", "float", "str", "bool", "list[float]", "list[[x, y]]"
 TABLES = "list[table]"
 AUTO = "auto"
+DEFAULT_SCENARIO = "cb-ants"  # the built-in scenario a run, a sweep or an environment starts from
 MAX_VERTICES = 1000  # object.vertices, as object.sides
 MAX_STEPS = 1e9  # sim.duration / sim.timestep: days of wall time at N = 4
 # The settling before a run (scene.SETTLE_TIME, at sim.timestep or at least SETTLE_STEP): its
@@ -608,13 +611,13 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
         ),
         "followers.law": _key(
             STR,
-            "cb-ants",
+            CB_ANTS.name,
             "Follower law: eq. 16 (`cb-ants`, local contact-point velocity), eq. 9 "
             "(`cb-ants-com`, centre-of-mass velocity, an oracle), P-ANTS (`p-ants`, "
             "force = K v_local), or the explicit-communication baseline (`comm`: each "
             "follower applies the leader's last force command received over the `comm` "
             "channel).",
-            choices=("cb-ants", "cb-ants-com", "p-ants", "comm"),
+            choices=tuple(LAWS),
         ),
         "followers.gain": _key(
             FLOAT, 4.0, "K of P-ANTS (law = p-ants).", "N s/m", ge=0, le=MAX_GAIN
@@ -1185,7 +1188,7 @@ def builtin_scenarios() -> dict[str, str]:
 
 
 def load_scenario(
-    source: str | os.PathLike[str] = "cb-ants",
+    source: str | os.PathLike[str] = DEFAULT_SCENARIO,
     overrides: Sequence[str] = (),
     *,
     seed: int | None = None,
@@ -1450,7 +1453,7 @@ def _build(merged: Mapping[str, Any]) -> Scenario:
             f"{held:.3g} robot readings in memory ({count} robots), more than {MAX_HELD:.0e} "
             f"(a latency of at most {_round_down(MAX_HELD / count * dt):g} s)"
         )
-    if values["followers.law"] == "comm":
+    if LAWS[values["followers.law"]].radio:
         rate = min(values["comm.rate"], 1.0 / dt)
         flying = min(values["comm.latency"] * rate, steps)
         if flying > MAX_HELD:

@@ -8,7 +8,8 @@ Everything is computed from the log alone (its `scenario` metadata and its state
 a log read back later gives the same figures as the run that wrote it. Steady-state figures
 average over the second half of the run (`STEADY_FRACTION`).
 
-Predictions (Assumption 1 constants M, mu_k, mu_v, g, N):
+Predictions (Assumption 1 constants M, mu_k, mu_v, g, N; `coop_manip.config.theory`, by the
+law's `prediction` in the table of laws, `coop_manip.config.laws`):
 - CB-ANTS: every follower's force -> mu_k*M*g/N along the motion (eq. 9/16), their sum ->
   phi = (N-1)*mu_k*M*g/N (Theorem 1, eq. 14), the object's speed -> the desired speed.
 - P-ANTS: followers push K*v each; at steady speed v the resistance is mu_v*v, so the team
@@ -23,32 +24,12 @@ from typing import Any
 
 import numpy as np
 
+from coop_manip.config import theory
+from coop_manip.config.laws import AMPLIFICATION, CB_ANTS, LAWS, P_ANTS, SHARE, Law, law_named
+from coop_manip.config.theory import predictions
 from coop_manip.record.log import Log
 
 STEADY_FRACTION = 0.5  # the steady-state window is the last half of the run
-
-
-def predictions(scenario: dict[str, str]) -> dict[str, float]:
-    """The paper's predictions for a scenario given as the log's dotted-key metadata."""
-    mass = float(scenario["object.mass"])
-    mu_k = float(scenario["object.mu_k"])
-    mu_v = float(scenario["object.mu_v"])
-    gravity = float(scenario["sim.gravity"])
-    count = int(scenario["robots.count"])
-    gain = float(scenario["followers.gain"])
-    boost = mu_k * mass * gravity / count
-    predicted = {
-        "boost": boost,
-        "phi": (count - 1) * boost,
-        "friction": mu_k * mass * gravity,
-        "speed": float(scenario["leader.speed"]),
-        "timestep_bound": count * float(scenario["leader.speed"]) / (mu_k * gravity)
-        if mu_k > 0
-        else math.inf,
-    }
-    denominator = mu_v - (count - 1) * gain
-    predicted["amplification"] = mu_v / denominator if denominator > 0 else math.inf
-    return predicted
 
 
 FIT_FLOOR = 1e-3  # the exponential fit stops where the error falls below this
@@ -67,7 +48,7 @@ def consensus_errors(
     contact_velocity: np.ndarray,
     followers: np.ndarray,
     *,
-    law: str,
+    law: Law | None,
     boost: float,
     gain: float,
     speed_epsilon: float,
@@ -75,7 +56,7 @@ def consensus_errors(
     """The worst follower's consensus errors per tick: direction |angle(F_i, v)| in degrees,
     and magnitude |F_i|/prediction - 1 (prediction: the boost mu_k*M*g/N for CB-ANTS, K*|v_i|
     for P-ANTS). NaN while the object is at rest (the direction is undefined) or where no
-    follower is active. `followers` is a (T, N) mask."""
+    follower is active. `followers` is a (T, N) mask; `law` the run's (None: unknown)."""
     v = velocity
     cross = force[..., 0] * v[:, None, 1] - force[..., 1] * v[:, None, 0]
     dot = force[..., 0] * v[:, None, 0] + force[..., 1] * v[:, None, 1]
@@ -83,7 +64,7 @@ def consensus_errors(
     direction = np.where(followers, np.degrees(np.abs(np.arctan2(cross, dot))), np.nan)
     magnitude = np.hypot(force[..., 0], force[..., 1])
     with np.errstate(divide="ignore", invalid="ignore"):
-        if law == "p-ants" and gain > 0:
+        if law is not None and law.gain and gain > 0:
             local = gain * np.hypot(contact_velocity[..., 0], contact_velocity[..., 1])
             relative = np.where(local >= gain * speed_epsilon, magnitude / local, np.nan)
         elif boost > 0:
@@ -189,7 +170,8 @@ def metrics(log: Log) -> dict[str, float]:
             speed_predicted=predicted["speed"], speed_error=speed / predicted["speed"] - 1.0
         )
         result.update(_tracking_figures(log, ticks))
-    law = scenario.get("followers.law", "")
+    law = law_named(scenario.get("followers.law"))
+    prediction = law.prediction if law is not None else ""
     if per_follower.size:
         result.update(
             follower_force_mean=float(per_follower.mean()),
@@ -198,7 +180,7 @@ def metrics(log: Log) -> dict[str, float]:
             alignment_error_deg=float(np.nanmax(_mean_angle_deg(forces, motion, follow))),
         )
         result.update(_consensus_figures(log, ticks, all_forces, all_motion, following, predicted))
-    if law.startswith("cb-ants") and per_follower.size:
+    if prediction == SHARE and per_follower.size:
         boost, phi = predicted["boost"], predicted["phi"]
         result.update(
             boost_predicted=boost,
@@ -210,7 +192,7 @@ def metrics(log: Log) -> dict[str, float]:
             friction_predicted=predicted["friction"],
             friction_error=_relative_error(total, predicted["friction"]),
         )
-    elif law == "p-ants":
+    elif prediction == AMPLIFICATION:
         mu_v = float(scenario["object.mu_v"])
         amplification = total / leader_magnitude if leader_magnitude > 0 else math.inf
         result.update(
@@ -220,7 +202,7 @@ def metrics(log: Log) -> dict[str, float]:
             resistance_predicted=mu_v * speed,
             resistance_error=_relative_error(total, mu_v * speed),
         )
-    if scenario.get("leader.kind", "robot") == "robot" and law in ("cb-ants", "p-ants"):
+    if scenario.get("leader.kind", "robot") == "robot" and law is not None and law.local:
         result.update(_envelope_figures(log))
     return result
 
@@ -252,7 +234,7 @@ def _envelope_figures(log: Log) -> dict[str, float]:
     from coop_manip.evaluation.envelope import envelope_figures  # it builds on `predictions`
 
     scenario = log.scenario
-    if not _zero_prediction(scenario, scenario.get("followers.law", "")):
+    if not _zero_prediction(scenario, law_named(scenario.get("followers.law"))):
         return {ENVELOPE_KEYS[k]: v for k, v in envelope_figures(log).items()}
     # no friction or resistance: the figures in its units (and the shares) are n/a
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -329,7 +311,7 @@ def _consensus_figures(
         motion,
         log.robots["contact_velocity"][:ticks],
         following,
-        law=scenario.get("followers.law", ""),
+        law=law_named(scenario.get("followers.law")),
         boost=predicted["boost"],
         gain=float(scenario.get("followers.gain", "nan")),
         speed_epsilon=float(scenario.get("followers.speed_epsilon", "0.01")),
@@ -403,12 +385,12 @@ def not_applicable(log: Log) -> dict[str, str]:
         )
     if scenario.get("leader.yaw_mode") == "path" and "sum" not in reasons:
         reasons["sum"] = "the object turns with the path: the followers' pushes do not align"
-    law = scenario.get("followers.law", "")
+    law = law_named(scenario.get("followers.law"))
     zero = _zero_prediction(scenario, law)
     if zero:
-        for row in ("forces", "sum") if law.startswith("cb-ants") else ("forces",):
+        for row in ("forces", "sum") if law.prediction == SHARE else ("forces",):
             reasons.setdefault(row, zero)
-    if law == "p-ants" and "amplification" not in reasons:
+    if law is not None and law.prediction == AMPLIFICATION and "amplification" not in reasons:
         if predictions(scenario)["amplification"] == math.inf:
             reasons["amplification"] = "(N-1)K >= mu_v: past the bound, no steady state"
         elif scenario.get("leader.trajectory") != "line":
@@ -426,8 +408,8 @@ def _settled_not_applicable(log: Log, scenario: dict[str, str], end: float) -> d
     that ends before the figures start."""
     from coop_manip.evaluation.envelope import SETTLE, STEADY, applicable_figures
 
-    law = scenario.get("followers.law", "")
-    if scenario.get("leader.kind", "robot") != "robot" or law not in ("cb-ants", "p-ants"):
+    law = law_named(scenario.get("followers.law"))
+    if scenario.get("leader.kind", "robot") != "robot" or law is None or not law.local:
         return {}
     names = applicable_figures(log)
     if not names:
@@ -442,9 +424,9 @@ def _settled_not_applicable(log: Log, scenario: dict[str, str], end: float) -> d
         "rest_after_s": "the path does not stop (no waypoints)",
     }
     zero = _zero_prediction(scenario, law)
-    reasons = {}
+    reasons, rows = {}, settled_rows(law)
     for name, key in ENVELOPE_KEYS.items():
-        if key not in _SETTLED_ROWS[law]:
+        if key not in rows:
             continue
         if name in names and zero and name in _SCALED_BY_PREDICTION:
             reasons[key] = zero
@@ -453,11 +435,12 @@ def _settled_not_applicable(log: Log, scenario: dict[str, str], end: float) -> d
     return reasons
 
 
-def _zero_prediction(scenario: dict[str, str], law: str) -> str:
+def _zero_prediction(scenario: dict[str, str], law: Law | None) -> str:
     """Why the forces' predictions are zero (no friction, no resistance), or ""."""
-    if law.startswith("cb-ants") and float(scenario["object.mu_k"]) == 0:
+    prediction = law.prediction if law is not None else ""
+    if prediction == SHARE and float(scenario["object.mu_k"]) == 0:
         return "object.mu_k = 0: no friction, so no share of it to predict"
-    if law == "p-ants" and float(scenario["object.mu_v"]) == 0:
+    if prediction == AMPLIFICATION and float(scenario["object.mu_v"]) == 0:
         return "object.mu_v = 0: no resistance to predict"
     return ""
 
@@ -499,15 +482,15 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
     gone = np.isin(log.robots["role"][ticks - 1], ("detached", "failed")).any()
     if gone and "follower_force_error" in figures:  # the shares are of those still following
         return _share_criterion(figures, "", subject="the remaining followers at their share")
-    law = scenario.get("followers.law")
-    if law in ("comm", "cb-ants-com"):
+    law = law_named(scenario.get("followers.law"))
+    if law is None:
+        return None
+    if not law.local:
         return (
             "none of its own: a baseline the local laws are compared with "
             "(tools/report_comm.py, docs/reports.md)",
             None,
         )
-    if law not in ("cb-ants", "p-ants"):
-        return None
     noisy = any(
         float(scenario.get(key, "0")) > 0
         for key in ("sensing.force_noise", "sensing.velocity_noise", "sensing.latency")
@@ -616,10 +599,12 @@ def _release_criterion(log: Log, ticks: int) -> tuple[str, bool] | None:
     mass = float(scenario["object.mass"]) + float(model.body("robot1/base").mass[0])
     predicted = predictions(scenario)
     span = slice(release, slow[0] + 1)
-    if scenario.get("followers.law") == "p-ants":
+    law = law_named(scenario.get("followers.law"))
+    viscous = law is not None and law.prediction == AMPLIFICATION
+    if viscous:
         count = int(scenario["robots.count"])
         gain = float(scenario["followers.gain"])
-        expected = (float(scenario["object.mu_v"]) - (count - 1) * gain) / mass
+        expected = theory.resistance_left(float(scenario["object.mu_v"]), gain, count) / mass
         rate = -np.polyfit(t[span], np.log(speed[span]), 1)[0]
         what, unit = "its speed decays at (mu_v - (N-1)K)/(M + m_1)", "1/s"
     else:
@@ -635,7 +620,7 @@ def _release_criterion(log: Log, ticks: int) -> tuple[str, bool] | None:
         f"measured {rate:.4g} {unit}, |error| {100 * abs(error):.2f} % "
         f"{'<=' if ok else '>'} {100 * RELEASE_TOLERANCE:g} %"
     )
-    if scenario.get("followers.law") == "p-ants":  # a viscous decay never quite ends
+    if viscous:  # a viscous decay never quite ends
         return text, abs(error) <= RELEASE_TOLERANCE
     resting = bool(speed[-1] < REST_SPEED)  # friction stops it: at rest by the end
     text += ", at rest by the end" if resting else ", still moving at the end"
@@ -746,27 +731,14 @@ def _ratio(figures: dict[str, float], key: str, predicted: float) -> float:
     return figures[key] / predicted - 1.0 if predicted > 0 else math.nan
 
 
-# the rows after settling, by the law whose figures they are (ENVELOPE_KEYS' figures)
-_SETTLED_ROWS = {
-    "cb-ants": (
-        "settled_rmse",
-        "settled_max_error",
-        "yaw_drift_deg",
-        "settled_internal_force",
-        "settled_internal_force_peak",
-        "steady_share_error",
-        "stop_error",
-        "rest_after_stop",
-    ),
-    "p-ants": (
-        "settled_rmse",
-        "settled_max_error",
-        "yaw_drift_deg",
-        "steady_amplification_error",
-        "stop_error",
-        "rest_after_stop",
-    ),
-}
+def settled_rows(law: Law) -> tuple[str, ...]:
+    """The metrics keys of the rows after settling of a robot-led run of `law`, in
+    ENVELOPE_KEYS' order: the envelope's figures of every cell, and the law's own
+    (`Law.envelope`), not the other laws'."""
+    owned = {name for other in LAWS.values() for name in other.envelope}
+    return tuple(
+        key for name, key in ENVELOPE_KEYS.items() if name not in owned or name in law.envelope
+    )
 
 
 def _settled_lines(figures: dict[str, float], notes: dict[str, str], count: int | None) -> list:
@@ -780,13 +752,13 @@ def _settled_lines(figures: dict[str, float], notes: dict[str, str], count: int 
     keys = [key for key in ENVELOPE_KEYS.values() if key in figures]
     if not keys:
         return []
-    law = "p-ants" if "amplification" in figures or "steady_amplification_error" in keys else ""
+    viscous = "amplification" in figures or "steady_amplification_error" in keys
     targets = {ENVELOPE_KEYS[name]: t for name, t in targets_for(count or 2).items()}
     lines = [
         f"after settling (t >= {SETTLE:g} s, corners and stops included):",
         f"  {'':40} {'value':>10}    target",
     ]
-    for key in _SETTLED_ROWS[law or "cb-ants"]:
+    for key in settled_rows(P_ANTS if viscous else CB_ANTS):
         f = figure(key)
         if key in figures:
             target = f"<= {f.scale * targets[key]:g}" if key in targets else ""

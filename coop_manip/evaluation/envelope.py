@@ -32,8 +32,9 @@ import math
 
 import numpy as np
 
-from coop_manip.config.scenario import SCHEMA
-from coop_manip.evaluation.analysis import predictions
+from coop_manip.config.laws import AMPLIFICATION, law_named
+from coop_manip.config.scenario import DEFAULT_SCENARIO, SCHEMA
+from coop_manip.config.theory import predictions
 from coop_manip.record.log import Log
 
 PATHS = ("line", "circle", "square")
@@ -95,9 +96,11 @@ def p_ants_gain(count: int, mu_v: float | None = None) -> float:
 
 
 def cell_overrides(
-    count: int, shape: str, path: str, *, scheme: str = "cb-ants", com_offset: float = 0.0
+    count: int, shape: str, path: str, *, scheme: str = DEFAULT_SCENARIO, com_offset: float = 0.0
 ) -> list[str]:
-    """Scenario overrides (for `load_scenario(scheme, ...)`) of one envelope cell.
+    """Scenario overrides (for `load_scenario(scheme, ...)`) of one envelope cell. `scheme`
+    is the built-in scenario named after its law: a law whose theory is the amplification
+    (P-ANTS) gets the rolling platform's cell.
 
     `com_offset`: the object's centre of mass off its outline's centroid by this fraction of
     its length, along (1, 1)/sqrt(2) in its frame (0: at the centroid). The robots' grips
@@ -121,7 +124,9 @@ def cell_overrides(
     scale = max(1.0, count * _SPACING[shape] * radius / perimeter)
     area = abs(_area(outline)) * scale**2
     mass = max(_DEFAULT_MASS, _DEFAULT_MASS * area / _DEFAULT_AREA)
-    if scheme == "p-ants":
+    law = law_named(scheme)
+    viscous = law is not None and law.prediction == AMPLIFICATION
+    if viscous:
         mass *= 25.0  # the P-ANTS slab: 50 kg at the default size
         # and its casters' rolling resistance follows their load, as the floor's friction
         # does: the default platform's 20 N s/m per 50 kg, so that the platform's time
@@ -150,7 +155,7 @@ def cell_overrides(
         f"sim.duration={DURATIONS[path]:g}",
         "log.foxglove=false",
     ]
-    if scheme == "p-ants":
+    if viscous:
         overrides += [f"object.mu_v={mu_v:.6g}", f"followers.gain={p_ants_gain(count, mu_v):.9g}"]
     if com_offset > 0.0:
         along = com_offset * extent / math.sqrt(2.0)
@@ -276,14 +281,10 @@ def applicable_figures(log: Log) -> frozenset[str]:
     names = {"tracking_rmse", "tracking_max"}
     if sc.get("leader.yaw_mode", "hold") != "path":
         names.add("yaw_drift_deg")
-    law = sc.get("followers.law")
+    law = law_named(sc.get("followers.law"))
     steady = bool(steady_mask(log).any())
-    if law == "cb-ants":
-        names |= {"internal_force", "internal_force_peak"}
-        if steady:
-            names.add("share_error")
-    elif law == "p-ants" and steady:
-        names.add("amplification_error")
+    own = set(law.envelope) if law is not None else set()  # the law's own figures
+    names |= own if steady else own - set(STEADY_FIGURES)
     if sc.get("leader.trajectory") == "waypoints":
         names |= set(STOP_FIGURES)
     return frozenset(names)

@@ -39,20 +39,28 @@ from typing import Any
 
 import numpy as np
 
+from coop_manip.config.laws import AMPLIFICATION, LAWS, SHARE, Law, law_named
+from coop_manip.config.theory import predictions
 from coop_manip.evaluation.analysis import (
     FIT_FLOOR,
     STEADY_FRACTION,
     consensus_errors,
     exponential_fit,
     fit_exponential_rate,
-    predictions,
 )
 from coop_manip.geometry.shapes import shape_outline
 from coop_manip.record.log import Log, read_log
 
 __all__ = ["FIGURES", "fit_exponential_rate", "plot_log"]
 
-FIGURES = ("forces", "velocity", "top_view", "consensus", "p_ants_forces")
+# every run's figures, then each law's own (`Law.plots`)
+FIGURES = (
+    "forces",
+    "velocity",
+    "top_view",
+    "consensus",
+    *dict.fromkeys(name for law in LAWS.values() for name in law.plots),
+)
 MAX_POINTS = 2000  # per plotted series; longer series are decimated
 DPI = 110
 
@@ -80,8 +88,7 @@ def plot_log(path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> l
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     makers = [_forces, _velocity, _top_view, _consensus]
-    if data.law == "p-ants":
-        makers.append(_p_ants_forces)
+    makers += [_LAW_PLOTS[name] for name in (data.law.plots if data.law is not None else ())]
     written = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # all-NaN spans, empty log axes: drawn as gaps
@@ -115,12 +122,17 @@ class _Data:
     ref_velocity: np.ndarray
     leader: int
     followers: np.ndarray  # robot indices
-    law: str | None  # "cb-ants", "p-ants" or None (unknown: no prediction lines)
+    law: Law | None  # its entry in the table of laws; None: unknown (no prediction lines)
     predicted: dict[str, float] | None
     gain: float
     speed_epsilon: float
     cut: bool
     label: str  # "CB-ANTS, N = 4"
+
+    @property
+    def prediction(self) -> str:
+        """The law's prediction (`Law.prediction`), "" where the law is unknown."""
+        return self.law.prediction if self.law is not None else ""
 
     @property
     def suffix(self) -> str:
@@ -141,16 +153,14 @@ def _prepare(log: Log, name: str) -> _Data:
     refs = min(ticks, len(log.reference["t"]))
     scenario = log.scenario
     law_name = scenario.get("followers.law", "")
-    law = (
-        "cb-ants" if law_name.startswith("cb-ants") else "p-ants" if law_name == "p-ants" else None
-    )
+    law = law_named(law_name)
     try:
         predicted: dict[str, float] | None = predictions(scenario)
     except (KeyError, ValueError, ZeroDivisionError):
         predicted = None
     roles = log.robots["role"][sl]
     leader = int(np.argmax((roles == "leader").sum(axis=0))) if roles.size else 0
-    label = {"cb-ants": "CB-ANTS", "p-ants": "P-ANTS"}.get(law or "", law_name or "run")
+    label = law.label if law is not None else law_name or "run"
     return _Data(
         name=name,
         scenario=scenario,
@@ -284,11 +294,11 @@ def _forces(d: _Data) -> tuple[Any, str]:
     fig.suptitle(d.title("measured force per robot (wrist sensor, force on the object)"))
     idx = _every(len(d.t))
     theory, label = None, ""
-    if d.predicted is not None and d.law == "cb-ants":
+    if d.predicted is not None and d.prediction == SHARE:
         boost = d.predicted["boost"]
         theory = _direction_prediction(d, boost)
         label = rf"prediction $\mu_k M g / N$ = {boost:.3g} N along $v$"
-    elif d.law == "p-ants" and math.isfinite(d.gain):
+    elif d.prediction == AMPLIFICATION and math.isfinite(d.gain):
         theory = d.gain * d.velocity
         label = f"prediction $K v$ per follower, K = {d.gain:g} N s/m"
     scale = _scale(d.force[idx])
@@ -473,7 +483,7 @@ def _consensus_errors(d: _Data) -> tuple[np.ndarray, np.ndarray, str]:
     """Worst follower's direction error (deg) and magnitude error per tick (NaN at rest)."""
     mask = np.zeros(d.force.shape[:2], dtype=bool)
     mask[:, d.followers] = True
-    if d.law == "p-ants" and math.isfinite(d.gain) and d.gain > 0:
+    if d.prediction == AMPLIFICATION and math.isfinite(d.gain) and d.gain > 0:
         how = r"$|\,|F_i| / (K |v_i|) - 1\,|$"
     elif d.predicted is not None and d.predicted["boost"] > 0:
         how = r"$|\,|F_i| / (\mu_k M g / N) - 1\,|$"
@@ -484,7 +494,7 @@ def _consensus_errors(d: _Data) -> tuple[np.ndarray, np.ndarray, str]:
         d.velocity,
         d.contact_velocity,
         mask,
-        law=d.law or "",
+        law=d.law,
         boost=d.predicted["boost"] if d.predicted is not None else math.nan,
         gain=d.gain,
         speed_epsilon=d.speed_epsilon,
@@ -585,6 +595,10 @@ def _p_ants_forces(d: _Data) -> tuple[Any, str]:
     if not math.isfinite(amplification):
         _note(axes[1], "no predicted total: mu_v <= (N-1) K (the team accelerates)")
     return fig, "p_ants_forces"
+
+
+# the laws' own figures (`Law.plots`), by name
+_LAW_PLOTS = {"p_ants_forces": _p_ants_forces}
 
 
 # --------------------------------------------------------------------------------------------

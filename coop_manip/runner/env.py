@@ -28,7 +28,7 @@
   agent-led ("led by an agent: ..."): the scenario's leader.law did not run.
 
 Not offered: a human leader (`leader.kind = "human"`, which the agent replaces) and the radio
-baseline (`followers.law = "comm"`, which relays the scripted leader's force).
+baseline (the `comm` law, which relays the scripted leader's force).
 
 `TeamEnv` is the multi-agent variant: every robot is an agent, and robot i's observation is
 only its own sensors (row i of each array; the leader's row of the reference alone is
@@ -53,7 +53,8 @@ import numpy as np
 from dm_env import specs
 
 from coop_manip.agents.sensing import Measurements, world_force
-from coop_manip.config.scenario import Scenario, load_scenario
+from coop_manip.config.laws import LAWS
+from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from coop_manip.runner.episode import Diverged, Episode
 
 AGENT_PERIOD = 0.02  # s, the agent's default step: 50 Hz, a typical learned-policy rate
@@ -78,7 +79,7 @@ class _AgentEnv(dm_env.Environment):
 
     def __init__(
         self,
-        scenario: Scenario | str = "cb-ants",
+        scenario: Scenario | str = DEFAULT_SCENARIO,
         overrides: Sequence[str] = (),
         *,
         action_repeat: int | None = None,
@@ -227,7 +228,7 @@ class LeaderEnv(_AgentEnv):
     name or TOML path given with `overrides` (KEY=VALUE, as `--set`)."""
 
     def _refuse(self, scenario: Scenario) -> None:
-        if scenario.followers.law == "comm":
+        if LAWS[scenario.followers.law].radio:
             raise ValueError(
                 "followers.law = 'comm' relays the scripted leader's force: use a local law"
             )

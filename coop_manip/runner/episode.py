@@ -38,6 +38,8 @@ from coop_manip.agents.sensing import (
     com_velocity,
 )
 from coop_manip.agents.team import Team, control_steps
+from coop_manip.config import theory
+from coop_manip.config.laws import LAWS, SHARE
 from coop_manip.config.scenario import Scenario
 from coop_manip.world.scene import Scene, Stiction, build_scene, obstacle_geoms
 
@@ -86,9 +88,10 @@ def bound_warnings(scenario: Scenario) -> list[str]:
     """
     warnings = []
     count, dt = scenario.robots.count, scenario.sim.timestep
-    law, obj = scenario.followers.law, scenario.object
-    if law.startswith("cb-ants") and obj.mu_k > 0:
-        bound = count * scenario.leader.speed / (obj.mu_k * scenario.sim.gravity)
+    law, obj, gravity = LAWS[scenario.followers.law], scenario.object, scenario.sim.gravity
+    shared = law.prediction == SHARE  # its followers push a share of the friction
+    if shared and obj.mu_k > 0:
+        bound = theory.timestep_bound(count, scenario.leader.speed, obj.mu_k, gravity)
         if dt >= bound:
             warnings.append(
                 f"sim.timestep {dt:g} s breaks Theorem 1's bound N*|v|/(mu_k*g) = {bound:.4g} s"
@@ -99,24 +102,25 @@ def bound_warnings(scenario: Scenario) -> list[str]:
         # From rest the leader alone must break the object away (the followers push nothing
         # until it moves); its motors give at most sqrt(2) times their limit, diagonally.
         mu_s = obj.mu_k if obj.mu_s == "auto" else float(obj.mu_s)
-        breakaway = mu_s * obj.mass * scenario.sim.gravity
+        breakaway = theory.friction(mu_s, obj.mass, gravity)
         if math.sqrt(2.0) * limit < breakaway:
             warnings.append(
                 f"robots.max_force {limit:g} N cannot break the object away: the leader alone "
                 f"must pull mu_s*M*g = {breakaway:.4g} N from rest (the followers push nothing "
                 f"until it moves); robots.max_force={_up(breakaway)} works"
             )
-    if on_floor and law.startswith("cb-ants") and obj.mu_k > 0:
-        share = obj.mu_k * obj.mass * scenario.sim.gravity / count
+    if on_floor and shared and obj.mu_k > 0:
+        share = theory.boost(obj.mu_k, obj.mass, gravity, count)
         if share > limit:
             warnings.append(
                 f"each follower's share mu_k*M*g/N = {share:.4g} N exceeds robots.max_force "
                 f"{limit:g} N; robots.max_force={_up(share)} or robots.count="
                 f"{math.ceil(share * count / limit)} works"
             )
-    if law == "p-ants" and (count - 1) * scenario.followers.gain >= obj.mu_v:
+    gain = scenario.followers.gain
+    if law.gain and not theory.p_ants_stable(obj.mu_v, gain, count):
         warnings.append(
-            f"P-ANTS is unstable: (N-1)*K = {(count - 1) * scenario.followers.gain:g} N s/m "
+            f"P-ANTS is unstable: (N-1)*K = {theory.p_ants_push(gain, count):g} N s/m "
             f">= mu_v = {obj.mu_v:g} N s/m (the followers' push outgrows the resistance)"
         )
     return warnings

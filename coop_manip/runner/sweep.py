@@ -59,7 +59,14 @@ from pathlib import Path
 from typing import IO, Any
 
 from coop_manip.common import ProgressLine, clock, describe, signals_held
-from coop_manip.config.scenario import SCHEMA, Scenario, ScenarioError, load_scenario, parse_toml
+from coop_manip.config.scenario import (
+    DEFAULT_SCENARIO,
+    SCHEMA,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    parse_toml,
+)
 
 __all__ = [
     "BACKENDS",
@@ -264,7 +271,7 @@ def _validate(path: Path | None, data: dict[str, Any], root: Path) -> SweepSpec:
     for key in data:
         if key not in _SPEC_KEYS:
             raise SweepError(f"unknown spec key '{key}'{_suggest(key, _SPEC_KEYS)}")
-    base = _base_source(data.get("base", "cb-ants"), root)
+    base = _base_source(data.get("base", DEFAULT_SCENARIO), root)
     description = data.get("description", "")
     if not isinstance(description, str):
         raise SweepError(f"description: expected a string, got {_show(description)}")
