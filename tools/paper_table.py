@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_manip.config import theory
 from coop_manip.config.scenario import load_scenario
 from coop_manip.evaluation import analysis
 from coop_manip.geometry import shapes
@@ -72,7 +73,7 @@ def measured_table(overrides: list[str] | None = None) -> str:
     rows = []
     cb = load_scenario("cb-ants", given)
     cb_scene = build_scene(cb)
-    friction = cb.object.mu_k * cb.object.mass * cb.sim.gravity
+    friction = theory.friction(cb.object.mu_k, cb.object.mass, cb.sim.gravity)
     worst, normal = 0.0, 0.0
     for heading in (0, 90, 225):
         for speed in (0.05, 0.5):

@@ -163,10 +163,11 @@ def main(argv=None) -> int:
     cases = dict(list(CASES.items())[:2]) if quick else CASES
     duration = 10.0 if quick else 20.0
 
+    from coop_manip.config import theory
     from coop_manip.config.scenario import load_scenario
 
     base = load_scenario("cb-ants")
-    boost = base.object.mu_k * base.object.mass * base.sim.gravity / base.robots.count
+    boost = theory.boost(base.object.mu_k, base.object.mass, base.sim.gravity, base.robots.count)
     jobs = [
         Job(
             (case, law),

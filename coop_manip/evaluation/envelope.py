@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from coop_manip.config import theory
 from coop_manip.config.laws import AMPLIFICATION, law_named
 from coop_manip.config.scenario import DEFAULT_SCENARIO, SCHEMA
 from coop_manip.config.theory import predictions
@@ -90,7 +91,7 @@ def p_ants_gain(count: int, mu_v: float | None = None) -> float:
     8 N read as -3 %). `mu_v`: the cell's (default: the schema's)."""
     gain = SCHEMA["followers.gain"].default
     mu_v = SCHEMA["object.mu_v"].default if mu_v is None else mu_v
-    if (count - 1) * gain <= 0.6 * mu_v:
+    if theory.p_ants_push(gain, count) <= 0.6 * mu_v:
         return gain
     return mu_v / (2.0 * (count - 1))
 
@@ -137,7 +138,7 @@ def cell_overrides(
     # From rest the leader alone breaks the object away (a rigid object held by static
     # friction passes no tug to the followers until it moves): it needs mu_k*M*g along any
     # one motor axis. A stronger leader, not a different law: the others keep 100 N.
-    friction = SCHEMA["object.mu_k"].default * mass * SCHEMA["sim.gravity"].default
+    friction = theory.friction(SCHEMA["object.mu_k"].default, mass, SCHEMA["sim.gravity"].default)
     force_limit = max(SCHEMA["robots.max_force"].default, 1.5 * friction)
     # and it alone holds the yaw (T_1, Assumption 2) against the grip's and the corners'
     # torques, which grow with the friction times the object's size.
