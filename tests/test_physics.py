@@ -19,14 +19,8 @@ from coop_manip.geometry import shapes
 from coop_manip.record.log import read_log
 from coop_manip.runner.simulation import simulate
 from coop_manip.world.calibration import break_away, drive_object, drive_on_circle, spin_object
-from coop_manip.world.scene import (
-    MODELS,
-    PLATFORM_MASS,
-    STICK_SPEED,
-    Stiction,
-    build_scene,
-    piano_for,
-)
+from coop_manip.world.physics import STICK_SPEED, Stiction
+from coop_manip.world.scene import MODELS, PLATFORM_MASS, build_scene, piano_for
 
 
 @pytest.mark.parametrize("heading", [0.0, 90.0, 225.0])

@@ -657,7 +657,8 @@ def _resolved(log: Any) -> tuple[dict[str, dict[str, Any]], str]:
     from coop_manip.agents.team import resolved_gains, shared_constants
     from coop_manip.config.scenario import SCHEMA
     from coop_manip.evaluation.analysis import logged_scenario
-    from coop_manip.world.scene import build_scene, leader_mass, robot_mass, static_friction
+    from coop_manip.world.physics import static_friction
+    from coop_manip.world.scene import build_scene, leader_mass, robot_mass
 
     try:
         scenario = logged_scenario(log)

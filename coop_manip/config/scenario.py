@@ -402,8 +402,8 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             AUTO_FLOAT,
             AUTO,
             "Static friction coefficient with the floor (support = floor), >= object.mu_k: "
-            "while the object's fastest point moves slower than scene.STICK_SPEED it takes "
-            "up to mu_s*M*g to break it away (scene.Stiction). `auto`: mu_k, MuJoCo's own "
+            "while the object's fastest point moves slower than physics.STICK_SPEED it takes "
+            "up to mu_s*M*g to break it away (physics.Stiction). `auto`: mu_k, MuJoCo's own "
             "Coulomb friction, where static and kinetic are one coefficient.",
             ge=0,
             le=5,

@@ -41,7 +41,8 @@ from coop_manip.agents.team import Team, control_steps
 from coop_manip.config import theory
 from coop_manip.config.laws import LAWS, SHARE
 from coop_manip.config.scenario import Scenario
-from coop_manip.world.scene import Scene, Stiction, build_scene, obstacle_geoms
+from coop_manip.world.physics import Stiction, actuate
+from coop_manip.world.scene import Scene, build_scene, obstacle_geoms
 
 # A weld force this many times the largest force the physics should carry (motors plus the
 # object's weight) means the simulation has blown up.
@@ -164,12 +165,6 @@ def ending(error: BaseException) -> tuple[str, dict[str, str]]:
     if isinstance(error, Diverged):
         return "diverged", {"diverged_at": repr(error.t), "cause": error.cause}
     return f"failed: {type(error).__name__}: {error}", {}
-
-
-def actuate(scene: Scene, data: mujoco.MjData, command: np.ndarray) -> None:
-    """Write the motor commands (N, 6) to the robots' actuators (MuJoCo clamps them to
-    their ranges)."""
-    scene.indices.ctrl_view(data)[:] = command
 
 
 class Episode:

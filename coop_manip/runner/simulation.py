@@ -43,9 +43,9 @@ from coop_manip.runner.episode import (  # noqa: F401 - re-exported: the loop's 
     Interrupted,
     Sink,
     StopRequest,
-    actuate,
     bound_warnings,
 )
+from coop_manip.world.physics import actuate  # noqa: F401 - re-exported: the loop's step
 from coop_manip.world.scene import Scene
 
 

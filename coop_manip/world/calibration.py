@@ -10,7 +10,7 @@ velocity (or an external torque at a constant yaw rate); at steady state that fo
 the resistance: mu_k*M*g for the slab on the floor, mu_v*|v| for the platform. The contact
 normal force is returned too (it must be M*g: the robots carry none of the weight).
 `break_away` pulls the object from rest with a rising force and returns the force at which it
-starts to slide (mu_s*M*g with static friction, `scene.Stiction`).
+starts to slide (mu_s*M*g with static friction, `physics.Stiction`).
 tests/test_physics.py and tools/paper_table.py use it.
 """
 
@@ -20,7 +20,8 @@ import mujoco
 import numpy as np
 
 from coop_manip.config.scenario import Scenario
-from coop_manip.world.scene import PLATFORM_MASS, STICK_SPEED, Scene, Stiction, build_scene
+from coop_manip.world.physics import STICK_SPEED, Stiction
+from coop_manip.world.scene import PLATFORM_MASS, Scene, build_scene
 
 # proportional N s/m, integral N/m: stiff enough for 50 kg, and scaled with a heavier mass
 SERVO_GAINS = (400.0, 4000.0)
@@ -99,7 +100,7 @@ def break_away(
 ) -> float:
     """The external force (N) on the object's slides, along `direction` and rising from 0 at
     `rate` N/s, at which the object at rest breaks away: its fastest point passes
-    STICK_SPEED (`scene.Stiction`'s line between sticking and sliding). With static friction
+    STICK_SPEED (`physics.Stiction`'s line between sticking and sliding). With static friction
     that is mu_s*M*g plus what the force gains while the object gathers STICK_SPEED, at
     most sqrt(2 m STICK_SPEED rate) for the m it drags (the object and the idle robots).
     NaN if it has not broken away once the force reaches `most`."""
