@@ -25,6 +25,7 @@ from coop_manip.record.log import read_log
 from coop_manip.runner import sweep as sw
 from coop_manip.runner.lockstep import run_lockstep, run_one
 from coop_manip.runner.simulation import simulate
+from coop_manip.view import sweep_plots
 
 PREFIX = "coop-manip: error:"
 
@@ -391,7 +392,7 @@ def test_sweep_plot_writes_pngs(small, capsys) -> None:
     assert sweep_cli.main(["sweep-plot", str(out), "--metric", "follower_force_error"]) == 0
     printed = capsys.readouterr().out.split()
     assert printed == [str(out / "plots" / "follower_force_error-vs-robots.count.png")]
-    written = sw.plot_sweep(out)
+    written = sweep_plots.plot_sweep(out)
     assert written and all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
     assert sweep_cli.main(["sweep-plot", str(out), "--x", "robots.cont"]) == 2
     assert "did you mean 'robots.count'" in capsys.readouterr().err

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from coop_manip.cli import sweep as sweep_cli
 from coop_manip.cli.console import EXIT_MISSED
-from coop_manip.runner import sweep as sw
+from coop_manip.view import sweep_plots
 
 SPEC = """\
 base = "l-shape"
@@ -51,7 +51,7 @@ def test_sweep_check_exits_4_when_a_run_misses(tmp_path, capsys) -> None:
     assert "check: FAILED: 1 runs missed their criterion, 0 failed" in capsys.readouterr().err
 
     # sweep-plot: the criterion's figures by default, each a PNG
-    written = sw.plot_sweep(out)
+    written = sweep_plots.plot_sweep(out)
     names = {path.name for path in written}
     assert "settled_rmse-vs-object.mass.png" in names
     assert "steady_share_error-vs-object.mass.png" in names
@@ -59,6 +59,6 @@ def test_sweep_check_exits_4_when_a_run_misses(tmp_path, capsys) -> None:
 
 
 def test_a_log_axis_where_the_swept_values_span_decades() -> None:
-    assert sw.log_axis([10.0, 100.0, 1000.0]) and sw.log_axis([2.0, 50.0])
-    assert not sw.log_axis([2.0, 4.0, 8.0]) and not sw.log_axis([0.0, 100.0])
-    assert not sw.log_axis([5.0])
+    assert sweep_plots.log_axis([10.0, 100.0, 1000.0]) and sweep_plots.log_axis([2.0, 50.0])
+    assert not sweep_plots.log_axis([2.0, 4.0, 8.0]) and not sweep_plots.log_axis([0.0, 100.0])
+    assert not sweep_plots.log_axis([5.0])

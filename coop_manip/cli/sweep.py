@@ -22,9 +22,9 @@ from coop_manip.runner.sweep import (
     DEFAULT_OUT,
     MAX_WORKERS,
     SweepError,
-    plot_sweep,
     sweep,
 )
+from coop_manip.view.sweep_plots import plot_sweep
 
 # --------------------------------------------------------------------------------------------
 # Command line
