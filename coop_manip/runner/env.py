@@ -230,7 +230,8 @@ class LeaderEnv(_AgentEnv):
     def _refuse(self, scenario: Scenario) -> None:
         if LAWS[scenario.followers.law].radio:
             raise ValueError(
-                "followers.law = 'comm' relays the scripted leader's force: use a local law"
+                f"followers.law = {scenario.followers.law!r} relays the scripted leader's force: "
+                "use a local law"
             )
 
     def observation_spec(self) -> dict[str, specs.Array]:
