@@ -27,6 +27,14 @@ import numpy as np
 from coop_manip.config import theory
 from coop_manip.config.laws import AMPLIFICATION, CB_ANTS, LAWS, P_ANTS, SHARE, Law, law_named
 from coop_manip.config.theory import predictions
+from coop_manip.evaluation.envelope import (
+    SETTLE,
+    STEADY,
+    applicable_figures,
+    envelope_figures,
+    missed_targets,
+    targets_for,
+)
 from coop_manip.record.log import Log
 
 STEADY_FRACTION = 0.5  # the steady-state window is the last half of the run
@@ -231,8 +239,6 @@ def _envelope_figures(log: Log) -> dict[str, float]:
     """The envelope's figures (`envelope.envelope_figures`: those that apply to the run,
     inf and NaN kept, for `criterion` judges them as the envelope does), by ENVELOPE_KEYS; a
     run too short to settle has none."""
-    from coop_manip.evaluation.envelope import envelope_figures  # it builds on `predictions`
-
     scenario = log.scenario
     if not _zero_prediction(scenario, law_named(scenario.get("followers.law"))):
         return {ENVELOPE_KEYS[k]: v for k, v in envelope_figures(log).items()}
@@ -251,8 +257,6 @@ def envelope_missed(figures: dict[str, float], count: int) -> dict[str, float] |
     """The envelope's targets a run's `metrics` miss (`envelope.missed_targets` on the
     figures under ENVELOPE_KEYS), by the envelope's names; None where the run has none of
     the envelope's figures (too short to settle)."""
-    from coop_manip.evaluation.envelope import missed_targets  # it builds on `predictions`
-
     settled = {name: figures[key] for name, key in ENVELOPE_KEYS.items() if key in figures}
     return missed_targets(settled, count) if settled else None
 
@@ -406,8 +410,6 @@ def _settled_not_applicable(log: Log, scenario: dict[str, str], end: float) -> d
     """Why a figure after settling does not apply to a robot-led CB-ANTS or P-ANTS run, by
     its metrics key (`format_report` prints "n/a (why)" on its row); "settled" for a run
     that ends before the figures start."""
-    from coop_manip.evaluation.envelope import SETTLE, STEADY, applicable_figures
-
     law = law_named(scenario.get("followers.law"))
     if scenario.get("leader.kind", "robot") != "robot" or law is None or not law.local:
         return {}
@@ -510,8 +512,6 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
     count = int(scenario["robots.count"])
     missed = envelope_missed(figures, count)
     if missed is None:
-        from coop_manip.evaluation.envelope import SETTLE
-
         return _too_short(float(log.robots["t"][ticks - 1]), SETTLE)
     return f"the envelope's targets after settling: {_targets_text(figures, count)}", not missed
 
@@ -529,7 +529,6 @@ def _targets_text(figures: dict[str, float], count: int) -> str:
     """Each envelope target a run's figures are judged on, in the summary's units with its
     threshold: the misses first, with their keys ("worst share 4.98 % > 3 %
     (share_error)"), then "met: ..." ("RMSE 0.0004 m <= 0.03 m")."""
-    from coop_manip.evaluation.envelope import missed_targets, targets_for
     from coop_manip.evaluation.figures import figure
 
     settled = {name: figures[key] for name, key in ENVELOPE_KEYS.items() if key in figures}
@@ -744,7 +743,6 @@ def settled_rows(law: Law) -> tuple[str, ...]:
 def _settled_lines(figures: dict[str, float], notes: dict[str, str], count: int | None) -> list:
     """The block after settling: each of its law's figures beside its envelope target, or
     n/a with why; one line where the run is too short to settle."""
-    from coop_manip.evaluation.envelope import SETTLE, targets_for
     from coop_manip.evaluation.figures import figure
 
     if "settled" in notes:
