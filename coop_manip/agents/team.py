@@ -48,6 +48,7 @@ from coop_manip.agents.live import LivePush
 from coop_manip.agents.sensing import (
     ANGULAR_VELOCITY,
     ATTACHMENT_OMEGA,
+    ATTACHMENT_VELOCITY,
     CONTACT_VELOCITY,
     HEADING,
     POSITION,
@@ -57,11 +58,12 @@ from coop_manip.agents.trajectory import make_trajectory
 from coop_manip.config import theory
 from coop_manip.config.laws import LAWS
 from coop_manip.config.scenario import Scenario
-from coop_manip.world.scene import Scene
+from coop_manip.world.scene import Scene, leader_mass, robot_mass
 
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
 VELOCITY_X, POSITION_X = CONTACT_VELOCITY.start, POSITION.start  # in a robot's row of floats
+HELD_X = ATTACHMENT_VELOCITY.start  # the object's velocity at the grip
 
 
 def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstants:
@@ -105,7 +107,12 @@ def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, 
     `controllers.leader_gains` (leader.tuning)."""
     period = control_period(scenario)
     delay = scenario.sensing.latency + period / 2.0
-    derived = leader_gains(constants, scenario.leader.tuning, delay)
+    carried = (
+        leader_mass(scenario) + (scenario.robots.count - 1) * robot_mass(scenario.robots)
+        if scenario.control.wrist_loop
+        else 0.0
+    )  # the bases the wrist loops carry
+    derived = leader_gains(constants, scenario.leader.tuning, delay, carried=carried, period=period)
     return {
         name: derived[name] if getattr(scenario.leader, name) == "auto"
         else float(getattr(scenario.leader, name))
@@ -343,6 +350,7 @@ class Team:
                 yaw=own[HEADING],
                 angular_velocity=own[ANGULAR_VELOCITY],
                 turn_rate=own[ATTACHMENT_OMEGA],
+                attachment_velocity=(own[HELD_X], own[HELD_X + 1]),
             )
         if law == compiled.LAW_PRESET:  # the radio baseline or the oracle: forces set here
             force = self.force
