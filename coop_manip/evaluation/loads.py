@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+from coop_manip.config.laws import CB_ANTS, P_ANTS, SHARE, law_named
 from coop_manip.config.scenario import SCHEMA
 
 # The issue's axes: the object's mass over the team's robot mass, the floor's mu_k, the
@@ -47,7 +48,7 @@ FORCE_MARGIN = 1.5
 TORQUE_PER_FRICTION_LENGTH = 0.1
 
 
-def team_mass(overrides: list[str], scheme: str = "cb-ants") -> float:
+def team_mass(overrides: list[str], scheme: str = CB_ANTS.name) -> float:
     """The team's robot mass (the leader's base and every follower's), kg, of a cell."""
     from coop_manip.config.scenario import load_scenario
     from coop_manip.world.scene import leader_mass, robot_mass
@@ -77,7 +78,7 @@ def load_overrides(
     mass_ratio: float,
     *,
     shape: str = "rectangle",
-    scheme: str = "cb-ants",
+    scheme: str = CB_ANTS.name,
     mu_k: float | None = None,
     speed: float = LARGE_TEAM_SPEED,
     time_constant: float | None = None,
@@ -96,12 +97,13 @@ def load_overrides(
             raise ValueError(f"{name} must be a positive number, got {value}")
     if not (math.isfinite(limit_factor) and limit_factor >= 1.0):
         raise ValueError(f"limit_factor must be at least 1, got {limit_factor}")
-    if scheme == "cb-ants":
+    law = law_named(scheme)
+    if law is CB_ANTS:
         if mu_k is None or time_constant is not None:
             raise ValueError("a CB-ANTS load cell takes mu_k and no time_constant")
         if not (math.isfinite(mu_k) and mu_k > 0):
             raise ValueError(f"mu_k must be a positive number, got {mu_k}")
-    elif scheme == "p-ants":
+    elif law is P_ANTS:
         if time_constant is None or mu_k is not None:
             raise ValueError("a P-ANTS load cell takes time_constant and no mu_k")
         if not (math.isfinite(time_constant) and time_constant > 0):
@@ -114,7 +116,7 @@ def load_overrides(
     extent = max(float(s) for s in size.split("=", 1)[1].strip("[]").split(","))
     gravity = SCHEMA["sim.gravity"].default
     overrides = [*base, f"object.mass={mass:.6g}", f"leader.speed={speed:g}"]
-    if scheme == "cb-ants":
+    if law is CB_ANTS:
         resistance = mu_k * mass * gravity
         overrides.append(f"object.mu_k={mu_k:g}")
     else:
@@ -147,13 +149,13 @@ def load_cells(
             for ratio in MASS_RATIOS:
                 for mu_k in frictions:
                     for speed in speeds:
-                        cells.append(("cb-ants", count, shape, ratio, mu_k, speed))
+                        cells.append((CB_ANTS.name, count, shape, ratio, mu_k, speed))
     for count in platform_counts:
         shapes = ("rectangle", "l-shape") if count == 20 else ("rectangle",)
         for shape in shapes:
             for ratio in PLATFORM_RATIOS:
                 for tau in TIME_CONSTANTS:
-                    cells.append(("p-ants", count, shape, ratio, tau, LARGE_TEAM_SPEED))
+                    cells.append((P_ANTS.name, count, shape, ratio, tau, LARGE_TEAM_SPEED))
     return cells
 
 
@@ -162,7 +164,7 @@ def cell_load_overrides(
 ) -> list[str]:
     """`load_overrides` of one of `load_cells`' cells."""
     scheme, count, shape, ratio, axis, speed = cell
-    if scheme == "cb-ants":
+    if law_named(scheme) is CB_ANTS:
         return load_overrides(
             count, ratio, shape=shape, mu_k=axis, speed=speed, limit_factor=limit_factor
         )
@@ -190,7 +192,8 @@ def braking_internal_force(log) -> float:
     from coop_manip.evaluation.envelope import SETTLE
 
     sc = log.scenario
-    if sc.get("followers.law") != "cb-ants" or sc.get("object.support", "floor") != "floor":
+    law = law_named(sc.get("followers.law"))
+    if law is None or law.prediction != SHARE or sc.get("object.support", "floor") != "floor":
         return math.nan
     import numpy as np
 

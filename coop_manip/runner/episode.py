@@ -39,9 +39,12 @@ from coop_manip.agents.sensing import (
     com_velocity,
 )
 from coop_manip.agents.team import Team, control_steps
+from coop_manip.config import theory
+from coop_manip.config.laws import LAWS, SHARE
 from coop_manip.config.scenario import Scenario
 from coop_manip.geometry import shapes
-from coop_manip.world.scene import Scene, Stiction, build_scene, obstacle_geoms
+from coop_manip.world.physics import Stiction, actuate
+from coop_manip.world.scene import Scene, build_scene, obstacle_geoms
 
 # A weld force this many times the largest force the physics should carry (motors plus the
 # object's weight) means the simulation has blown up.
@@ -102,9 +105,10 @@ def bound_warnings(scenario: Scenario) -> list[str]:
     """
     warnings = []
     count, dt = scenario.robots.count, scenario.sim.timestep
-    law, obj = scenario.followers.law, scenario.object
-    if law.startswith("cb-ants") and obj.mu_k > 0:
-        bound = count * scenario.leader.speed / (obj.mu_k * scenario.sim.gravity)
+    law, obj, gravity = LAWS[scenario.followers.law], scenario.object, scenario.sim.gravity
+    shared = law.prediction == SHARE  # its followers push a share of the friction
+    if shared and obj.mu_k > 0:
+        bound = theory.timestep_bound(count, scenario.leader.speed, obj.mu_k, gravity)
         if dt >= bound:
             warnings.append(
                 f"sim.timestep {dt:g} s breaks Theorem 1's bound N*|v|/(mu_k*g) = {bound:.4g} s"
@@ -116,7 +120,7 @@ def bound_warnings(scenario: Scenario) -> list[str]:
         # until it moves) along the path: its two motor axes give limit/max(|cos|, |sin|)
         # along a direction (sqrt(2) limits diagonally, one along an axis).
         mu_s = obj.mu_k if obj.mu_s == "auto" else float(obj.mu_s)
-        breakaway = mu_s * obj.mass * scenario.sim.gravity
+        breakaway = theory.friction(mu_s, obj.mass, gravity)
         reach = limit * _pull_factor(scenario.leader)
         if reach < breakaway:
             needed = breakaway / _pull_factor(scenario.leader)
@@ -132,7 +136,7 @@ def bound_warnings(scenario: Scenario) -> list[str]:
             obj.shape, tuple(obj.size), sides=obj.sides, vertices=np.array(obj.vertices)
         )
         mu_s = obj.mu_k if obj.mu_s == "auto" else float(obj.mu_s)
-        moment = mu_s * obj.mass * scenario.sim.gravity * shapes.mean_distance(outline)
+        moment = theory.friction(mu_s, obj.mass, gravity) * shapes.mean_distance(outline)
         most = scenario.robots.max_torque
         if most < moment:
             warnings.append(
@@ -143,8 +147,8 @@ def bound_warnings(scenario: Scenario) -> list[str]:
                 f"centre), and below it the object only creeps round behind the path's "
                 f"heading; robots.max_torque={_up(moment)} works"
             )
-    if on_floor and law.startswith("cb-ants") and obj.mu_k > 0:
-        share = obj.mu_k * obj.mass * scenario.sim.gravity / count
+    if on_floor and shared and obj.mu_k > 0:
+        share = theory.boost(obj.mu_k, obj.mass, gravity, count)
         if share > limit:
             warnings.append(
                 f"each follower's share mu_k*M*g/N = {share:.4g} N exceeds robots.max_force "
@@ -153,7 +157,7 @@ def bound_warnings(scenario: Scenario) -> list[str]:
             )
     if (
         on_floor
-        and law == "cb-ants"
+        and shared
         and obj.mu_k > 0
         and lead.kind == "robot"
         and lead.trajectory == "waypoints"
@@ -161,7 +165,7 @@ def bound_warnings(scenario: Scenario) -> list[str]:
         # Each follower pushes its boost along the motion whatever the path does: where the
         # path slows faster than friction's share, the leader brakes against them
         # (`loads.braking_internal_force`), 2 (a/(mu_k g) - 1/N) of mu_k*M*g while it slows.
-        slowing = obj.mu_k * scenario.sim.gravity
+        slowing = obj.mu_k * gravity
         internal = 2.0 * (min(lead.acceleration, slowing) / slowing - 1.0 / count)
         if internal > BRAKING_INTERNAL_FORCE:
             gentle = slowing * (BRAKING_INTERNAL_FORCE / 2.0 + 1.0 / count)
@@ -173,9 +177,10 @@ def bound_warnings(scenario: Scenario) -> list[str]:
                 f"mu_k*M*g while it slows; leader.acceleration={_down(gentle)} keeps it "
                 f"within {100 * BRAKING_INTERNAL_FORCE:g} %"
             )
-    if law == "p-ants" and (count - 1) * scenario.followers.gain >= obj.mu_v:
+    gain = scenario.followers.gain
+    if law.gain and not theory.p_ants_stable(obj.mu_v, gain, count):
         warnings.append(
-            f"P-ANTS is unstable: (N-1)*K = {(count - 1) * scenario.followers.gain:g} N s/m "
+            f"P-ANTS is unstable: (N-1)*K = {theory.p_ants_push(gain, count):g} N s/m "
             f">= mu_v = {obj.mu_v:g} N s/m (the followers' push outgrows the resistance)"
         )
     return warnings
@@ -257,12 +262,6 @@ def ending(error: BaseException) -> tuple[str, dict[str, str]]:
     if isinstance(error, Diverged):
         return "diverged", {"diverged_at": repr(error.t), "cause": error.cause}
     return f"failed: {type(error).__name__}: {error}", {}
-
-
-def actuate(scene: Scene, data: mujoco.MjData, command: np.ndarray) -> None:
-    """Write the motor commands (N, 6) to the robots' actuators (MuJoCo clamps them to
-    their ranges)."""
-    scene.indices.ctrl_view(data)[:] = command
 
 
 class Episode:
