@@ -188,27 +188,52 @@ def braking_internal_force(log) -> float:
     2 (|a|/(mu_k g) - 1/N) of mu_k*M*g for -mu_k g < a < -b/M. `a` is the reference's
     acceleration along its motion (d|v_ref|/dt, from the log's reference). 0 where the path
     never slows faster than that (a line, a circle; leader.acceleration <= mu_k g/N); NaN
-    for a log with no tick after SETTLE or not CB-ANTS on the floor."""
+    for a log with no tick after SETTLE, or a law whose followers push no share or not on
+    the floor."""
+    sc = log.scenario
+    return _braking(sc, log.reference["t"], log.reference["velocity"])
+
+
+def path_braking(scenario) -> float:
+    """`braking_internal_force` from a scenario before it runs: its leader's reference path
+    sampled at its log rate over its duration."""
+    import numpy as np
+
+    from coop_manip.agents.trajectory import make_trajectory
+
+    lead = scenario.leader
+    path = make_trajectory(
+        lead.trajectory,
+        speed=lead.speed,
+        heading=math.radians(lead.heading),
+        radius=lead.radius,
+        waypoints=lead.waypoints,
+        acceleration=lead.acceleration,
+    )
+    t = np.arange(0.0, scenario.sim.duration, 1.0 / scenario.log.rate)
+    velocity = np.array([path.reference_xy(float(x))[2:4] for x in t]).reshape(-1, 2)
+    return _braking(scenario.flat(), t, velocity)
+
+
+def _braking(sc, t, velocity) -> float:
+    """`braking_internal_force` on the reference's times `t` and velocities (T, 2)."""
+    import numpy as np
+
     from coop_manip.evaluation.envelope import SETTLE
 
-    sc = log.scenario
     law = law_named(sc.get("followers.law"))
     if law is None or law.prediction != SHARE or sc.get("object.support", "floor") != "floor":
         return math.nan
-    import numpy as np
-
-    t = log.reference["t"]
     after = t >= SETTLE
     if len(t) < 2 or not after.any():
         return math.nan
     mass, gravity = float(sc["object.mass"]), float(sc["sim.gravity"])
     friction = float(sc["object.mu_k"]) * mass * gravity
     boost = friction / int(sc["robots.count"])
-    speed = np.hypot(*log.reference["velocity"].T)
-    along = np.gradient(speed, t)  # the reference's acceleration along its motion
-    force = mass * along
+    speed = np.hypot(*np.asarray(velocity).T)
+    force = mass * np.gradient(speed, t)  # M a, a the reference's along its motion
     internal = (
         (int(sc["robots.count"]) - 1) * boost + np.abs(boost + force) - np.abs(friction + force)
     )
     internal = np.where(speed > 0.0, internal, 0.0)  # at rest nothing pushes
-    return float(internal[after].mean() / friction)
+    return max(0.0, float(internal[after].mean() / friction))  # >= 0 but for rounding
