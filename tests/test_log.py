@@ -16,6 +16,8 @@ from mcap_ros2.decoder import DecoderFactory
 import coop_manip
 from coop_manip.record import cdr
 from coop_manip.record import log as logmod
+from coop_manip.record import reader as reader_module
+from coop_manip.record import writer as writer_module
 from coop_manip.record.log import (
     STATE_TOPICS,
     TOPIC_OBJECT,
@@ -192,7 +194,7 @@ def decoded_messages(path: Path) -> list[tuple[str, object, dict]]:
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
         for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
-            out.append((channel.topic, message, logmod._as_dict(decoded)))
+            out.append((channel.topic, message, reader_module._as_dict(decoded)))
     assert [(t, m.log_time, d) for t, m, d in out] == logmod.messages(path)
     return out
 
@@ -623,7 +625,7 @@ def test_cut_before_first_chunk_and_garbage_raise_log_error(tmp_path: Path) -> N
 
 
 def test_unsupported_format_version(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(logmod, "FORMAT_VERSION", "3")
+    monkeypatch.setattr(writer_module, "FORMAT_VERSION", "3")
     path = write_log(tmp_path / "run.mcap", make_samples(3, 2), 3)
     monkeypatch.undo()
     with pytest.raises(LogError, match="version '3'"):

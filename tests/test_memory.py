@@ -24,7 +24,7 @@ import pytest
 from coop_manip.cli.main import main
 from coop_manip.config.scenario import builtin_scenarios, load_scenario
 from coop_manip.evaluation import analysis
-from coop_manip.record import log as log_module
+from coop_manip.record import reader as log_module
 from coop_manip.record.log import LOG_FIELDS, read_log
 from coop_manip.runner import simulation
 from coop_manip.runner.simulation import ANALYSED_FIELDS, analysed_fields, simulate

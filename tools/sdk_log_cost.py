@@ -32,7 +32,7 @@ import numpy as np
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from log_cost import measure
 
-import coop_manip.record.log as log_module
+import coop_manip.record.writer as log_module
 from coop_manip.record.log import TOPIC_SCENE, TOPIC_TF, LogWriter, read_log
 
 

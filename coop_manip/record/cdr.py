@@ -27,42 +27,20 @@ from typing import Any
 
 import numpy as np
 
+from coop_manip.record.channels import message_definitions
+
 CDR_LE_HEADER = b"\x00\x01\x00\x00"  # plain CDR, little endian
 
 # ROS 2 message definitions (package/Type -> .msg text). The coop_manip types are the log's
-# state channels; the others are ROS 2's and Foxglove's published definitions (foxglove_msgs
-# is what Foxglove's 3D panel recognizes in the ROS 2 encoding).
+# state channels (`coop_manip.record.channels`); the others are ROS 2's and Foxglove's
+# published definitions (foxglove_msgs is what Foxglove's 3D panel recognizes in the ROS 2
+# encoding).
 DEFINITIONS: dict[str, str] = {
     "coop_manip/Vector2": "float64 x\nfloat64 y",
     "coop_manip/Vectors2": (
         "# one entry per robot: x[i], y[i] belong to robot id[i]\nfloat64[] x\nfloat64[] y"
     ),
-    "coop_manip/ObjectState": (
-        "# Pose and velocity of the carried object's centre, world frame.\n"
-        "float64 t  # simulation time, s\n"
-        "coop_manip/Vector2 position  # m\n"
-        "float64 yaw  # rad, about +z\n"
-        "coop_manip/Vector2 velocity  # m/s\n"
-        "float64 omega  # rad/s"
-    ),
-    "coop_manip/LeaderReference": (
-        "# The leader's reference for the object centre, world frame.\n"
-        "float64 t  # simulation time, s\n"
-        "coop_manip/Vector2 position  # m\n"
-        "coop_manip/Vector2 velocity  # m/s"
-    ),
-    "coop_manip/RobotsState": (
-        "# Per-robot state, world frame; every array is indexed by robot (index 0 = id 1).\n"
-        "float64 t  # simulation time, s\n"
-        "uint32[] id\n"
-        "coop_manip/Vectors2 force_command  # N\n"
-        "coop_manip/Vectors2 force_measured  # N, wrist sensor: force applied to the object\n"
-        "coop_manip/Vectors2 contact_velocity  # m/s, velocity of the attachment point\n"
-        "float64[] torque_command  # N m (only the leader's is nonzero)\n"
-        "coop_manip/Vectors2 position  # m, robot base centre\n"
-        "float64[] yaw  # rad, robot base heading\n"
-        "string[] role  # leader, follower, human, detached, failed, stuck"
-    ),
+    **message_definitions(),  # the state channels' types, from the table
     "builtin_interfaces/Time": "int32 sec\nuint32 nanosec",
     "builtin_interfaces/Duration": "int32 sec\nuint32 nanosec",
     "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z",

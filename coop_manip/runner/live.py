@@ -39,7 +39,7 @@ import re
 import struct
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from coop_manip.record.log import BlockEncoder, schemas
@@ -430,8 +430,8 @@ class LiveServer:
 
 
 class _Messages:
-    """The writer side of a `_LogRecorder`: every tick handed over at once, encoded by the
-    log's `BlockEncoder` and published while a client watches."""
+    """The writer side of a `_LogRecorder` (a `record.writer.Sink`): every tick handed over
+    at once, encoded by the log's `BlockEncoder` and published while a client watches."""
 
     def __init__(self, encoder: BlockEncoder, server: LiveServer) -> None:
         self.encoder, self.server = encoder, server
@@ -445,6 +445,12 @@ class _Messages:
         if self.server.watched:
             messages = self.encoder.messages(t, roles, first, values)
             self.server.publish(messages, messages[-1][1])
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Nothing: a live view has no metadata (the run's log has)."""
+
+    def close(self) -> None:
+        """Nothing to finish."""
 
 
 class LiveSink:

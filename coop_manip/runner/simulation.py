@@ -35,6 +35,7 @@ from coop_manip.agents.team import Team
 from coop_manip.config.scenario import Scenario
 from coop_manip.evaluation import analysis
 from coop_manip.record.log import LOG_FIELDS, Log, LogWriter, MemoryLog, SceneGeometry, read_log
+from coop_manip.record.writer import Sink as LogSink
 from coop_manip.runner.episode import (  # noqa: F401 - re-exported: the loop's public names
     EXPLODED_FORCE_FACTOR,
     Diverged,
@@ -302,7 +303,7 @@ class _LogRecorder:
 
     def __init__(
         self,
-        writer: LogWriter | MemoryLog,
+        writer: LogSink,
         state: StateReader,
         sensors: SensorReader,
         team: Team,
@@ -313,21 +314,33 @@ class _LogRecorder:
         self.writer, self.team = writer, team
         self.roles = list(team.roles)
         self.count = 0
-        # a row: object x, y, z, yaw, robot yaws | object velocities | robot base x, y |
-        # wrist readings (site frame) x, y | contact velocities x, y | robot headings;
-        # (source, its indices, the row's columns) per source array
-        sensor_index = [ix.force[:, :2].ravel(), ix.contact_velocity[:, :2].ravel(), ix.yaw]
+        # a row: what a tick gathers, by name: (source array, its indices); one gather per
+        # source array, its columns of the row the names' columns one after the other
+        qpos, qvel = np.asarray(state.object_qpos), np.asarray(state.object_qvel)
         parts = [
-            (state.qpos, np.concatenate([state.object_qpos, state.robot_yaw])),
-            (state.qvel, np.asarray(state.object_qvel)),
-            (state.xpos.reshape(-1), (3 * state.robot_body[:, None] + np.arange(2)).ravel()),
-            (sensors.data.sensordata, np.concatenate(sensor_index)),
+            (state.qpos, {"object": qpos, "robot_yaw": np.asarray(state.robot_yaw)}),
+            (state.qvel, {"object_velocity": qvel}),
+            (
+                state.xpos.reshape(-1),
+                {"robot_xy": (3 * state.robot_body[:, None] + np.arange(2)).ravel()},
+            ),
+            (
+                sensors.data.sensordata,
+                {
+                    "wrist": ix.force[:, :2].ravel(),  # the site frame's x, y
+                    "contact_velocity": ix.contact_velocity[:, :2].ravel(),
+                    "heading": np.asarray(ix.yaw),
+                },
+            ),
         ]
-        self.gathers, start = [], 0
-        for source, index in parts:
+        self.gathers, self.columns, start = [], {}, 0
+        for source, named in parts:
+            index = np.concatenate(list(named.values()))
             self.gathers.append((source, index, slice(start, start + len(index))))
-            start += len(index)
-        self.rows = np.empty((capacity, 8 + 8 * n))
+            for name, part in named.items():
+                self.columns[name] = slice(start, start + len(part))
+                start += len(part)
+        self.rows = np.empty((capacity, start))
         self.t = np.empty(capacity)
         self.force_command = np.empty((capacity, n, 2))
         self.torque_command = np.empty((capacity, n))
@@ -357,8 +370,8 @@ class _LogRecorder:
         n = len(self.roles)
         t, rows = self.t[:k], self.rows[:k]
         reference = np.array([self.team.trajectory.reference_xy(x) for x in t.tolist()])
-        q, v, xy, sensed = np.split(rows, [4 + n, 8 + n, 8 + 3 * n], axis=1)
-        site, contact_velocity, heading = np.split(sensed, [2 * n, 4 * n], axis=1)
+        c = {name: rows[:, columns] for name, columns in self.columns.items()}
+        q, v = c["object"], c["object_velocity"]  # x, y, z, yaw | vx, vy, vz, omega
         self.writer.write_block(
             t,
             self.roles,
@@ -369,9 +382,9 @@ class _LogRecorder:
             reference_position=reference[:, :2],
             reference_velocity=reference[:, 2:],
             force_command=self.force_command[:k],
-            force_measured=world_force(site.reshape(k, n, 2), heading),
-            contact_velocity=contact_velocity.reshape(k, n, 2),
+            force_measured=world_force(c["wrist"].reshape(k, n, 2), c["heading"]),
+            contact_velocity=c["contact_velocity"].reshape(k, n, 2),
             torque_command=self.torque_command[:k],
-            robot_position=xy.reshape(k, n, 2),
-            robot_yaw=q[:, 4:],
+            robot_position=c["robot_xy"].reshape(k, n, 2),
+            robot_yaw=c["robot_yaw"],
         )
