@@ -14,11 +14,12 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 import coop_manip
-from coop_manip.record import cdr
+from coop_manip.record import cdr, channels
 from coop_manip.record import log as logmod
 from coop_manip.record import reader as reader_module
 from coop_manip.record import writer as writer_module
 from coop_manip.record.log import (
+    LOG_FIELDS,
     STATE_TOPICS,
     TOPIC_OBJECT,
     TOPIC_REFERENCE,
@@ -28,7 +29,9 @@ from coop_manip.record.log import (
     LogError,
     LogSample,
     LogWriter,
+    MemoryLog,
     SceneGeometry,
+    Sink,
     log_summary,
     read_log,
 )
@@ -836,3 +839,91 @@ def test_a_chunk_that_fails_its_crc_is_skipped_and_named(tmp_path) -> None:
     assert 0 < kept < len(intact.robots["t"])
     np.testing.assert_array_equal(log.robots["t"], intact.robots["t"][-kept:])  # the rest, intact
     assert main(["inspect", str(path)]) == 0
+
+
+# --- the table of channels (coop_manip.record.channels) -------------------------------------
+
+
+def _table_values(n: int, count: int, seed: int = 3) -> dict[str, np.ndarray]:
+    """Random values, tick axis first, for every value of the table."""
+    rng = np.random.default_rng(seed)
+    return {f.sample: rng.normal(size=(count, *f.shape(n))) for f in channels.VALUES}
+
+
+def test_every_field_of_the_table_round_trips(tmp_path: Path) -> None:
+    """Every field of every state channel, written through LogWriter and MemoryLog, reads
+    back the same, by read_log and by the independent ROS 2 decoder (`messages`)."""
+    n, count = 3, 7
+    values = _table_values(n, count)
+    t = 0.02 * np.arange(count)
+    roles = ["leader", "follower", "detached"]
+    path = tmp_path / "run.mcap"
+    memory = MemoryLog(scenario=SCENARIO, model_xml=MODEL_XML, robots=n)
+    with LogWriter(path, scenario=SCENARIO, model_xml=MODEL_XML, geometry=make_geometry(n)) as w:
+        for sink in (w, memory):
+            sink.write_block(t, roles, **values)
+    memory.close()
+    logs = {"file": read_log(path), "memory": memory.log()}
+    decoded = {topic: [] for topic in STATE_TOPICS}
+    for topic, _, message in logmod.messages(path, topics=list(STATE_TOPICS)):
+        decoded[topic].append(message)
+    own = {"t": t, "id": np.arange(1, n + 1), "role": np.array([roles] * count)}
+    covered = set()
+    for c in channels.STATE_CHANNELS:
+        for f in c.fields:
+            expected = values[f.sample] if f.sample else own[f.name]
+            for source, log in logs.items():
+                got = getattr(log, c.group)[f.name]
+                assert got.shape == expected.shape, (source, c.topic, f.name)
+                assert np.array_equal(got, expected), (source, c.topic, f.name)
+            wire = [m[f.name] for m in decoded[c.topic]]
+            if f.vector:  # {x: .., y: ..}: the pair is the last axis
+                wire = [np.stack([np.asarray(v["x"]), np.asarray(v["y"])], axis=-1) for v in wire]
+            if f.name == "id":
+                wire, expected = wire[0], own["id"]  # the ids, once
+            assert np.array_equal(np.asarray(wire), expected), ("wire", c.topic, f.name)
+            covered.add(f"{c.group}.{f.name}")
+    assert covered == {f"{g}.{name}" for g, names in LOG_FIELDS.items() for name in names}
+    assert {f.sample for f in channels.VALUES} == set(values) and len(values) == 12
+
+
+def test_the_table_keeps_the_wire_format() -> None:
+    """The state channels' definitions come from the table: strings last (every number at a
+    fixed byte), names once, and the published definitions unchanged."""
+    for c in channels.STATE_CHANNELS:
+        kinds = [f.type.startswith("string") for f in c.fields]
+        assert kinds == sorted(kinds), c.topic
+        assert c.fields[0].name == "t" and len({f.name for f in c.fields}) == len(c.fields)
+        assert cdr.DEFINITIONS[c.type] == c.definition()
+    assert len({f.sample for f in channels.VALUES}) == len(channels.VALUES)
+    assert cdr.DEFINITIONS["coop_manip/ObjectState"].splitlines()[2] == (
+        "coop_manip/Vector2 position  # m"
+    )
+    sample_fields = [f.name for f in dataclasses.fields(LogSample)]
+    assert sample_fields == ["t", "roles", *(f.sample for f in channels.VALUES)]
+
+
+def test_every_sink_implements_the_protocol(tmp_path: Path) -> None:
+    from coop_manip.runner.live import _Messages
+
+    with LogWriter(
+        tmp_path / "run.mcap", scenario=SCENARIO, model_xml=MODEL_XML, geometry=make_geometry(2)
+    ) as writer:
+        assert isinstance(writer, Sink)
+    assert isinstance(MemoryLog(scenario=SCENARIO, model_xml=MODEL_XML, robots=2), Sink)
+    assert isinstance(_Messages(None, None), Sink)  # type: ignore[arg-type]
+    assert not isinstance(object(), Sink)
+
+
+def test_doc_channel_reference_is_the_table() -> None:
+    text = DOCS.read_text(encoding="utf-8")
+    begin = "<!-- begin channel reference: made by `python -m coop_manip.record.channels`"
+    start = text.index("\n", text.index(begin)) + 1
+    section = text[start : text.index("<!-- end channel reference -->")]
+    assert section == channels.reference_markdown(), (
+        "the channel reference of docs/log-format.md is stale: replace it by the output of "
+        "python -m coop_manip.record.channels"
+    )
+    for c in channels.STATE_CHANNELS:
+        for f in c.fields:
+            assert f"| `{f.name}` | {f.type.split('/')[-1]} |" in section, (c.topic, f.name)

@@ -18,6 +18,7 @@ one entry here and its value in the run (`coop_manip.runner.simulation`).
 from __future__ import annotations
 
 import sys
+import textwrap
 from dataclasses import dataclass, make_dataclass
 
 TOPIC_OBJECT = "/object/state"
@@ -259,6 +260,9 @@ LogSample.__doc__ = (
 )
 
 
+WIDTH = 92  # of docs/log-format.md's prose
+
+
 def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
@@ -273,25 +277,26 @@ def reference_markdown() -> str:
         "|---|---|---|",
     ]
     for c in CHANNELS:
-        package, name = c.type.split("/")
-        out.append(f"| `{c.topic}` | `{package}/msg/{name}` | {_cell(c.content)} |")
+        out.append(f"| `{c.topic}` | `{schema_name(c.type)}` | {_cell(c.content)} |")
     out += [
         "",
-        f"{' and '.join(f'`{t}`' for t in DISPLAY_TOPICS)} are written only with"
-        " `LogWriter(..., foxglove=True)` (the default). They are visual channels; the exact"
-        " values are in the three state channels. Every number is a full float64.",
+        textwrap.fill(
+            f"{' and '.join(f'`{t}`' for t in DISPLAY_TOPICS)} are written only with"
+            " `LogWriter(..., foxglove=True)` (the default). They are visual channels; the"
+            " exact values are in the three state channels. Every number is a full float64.",
+            WIDTH,
+        ),
         "",
         "The tables list the fields in schema order, which is their order on the wire.",
     ]
     for c in STATE_CHANNELS:
-        package, name = c.type.split("/")
-        out += ["", f"### `{c.topic}` (`{package}/msg/{name}`)", ""]
+        out += ["", f"### `{c.topic}` (`{schema_name(c.type)}`)", ""]
         if c.note:
-            out += [c.note, ""]
+            out += [textwrap.fill(c.note, WIDTH), ""]
         out += ["| Field | Type | Unit | Meaning |", "|---|---|---|---|"]
         for f in c.fields:
-            kind = f.type.split("/")[-1]
-            out.append(f"| `{f.name}` | {kind} | {f.unit} | {_cell(f.doc)} |")
+            row = [f"`{f.name}`", f.type.split("/")[-1], f.unit, _cell(f.doc)]
+            out.append(("| " + " | ".join(row) + " |").replace("|  |", "| |"))
     return "\n".join(out) + "\n"
 
 
