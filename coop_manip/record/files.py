@@ -226,21 +226,48 @@ def log_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
             }
         start = stats.message_start_time / 1e9 if stats.message_count else None
         end = stats.message_end_time / 1e9 if stats.message_count else None
-        return {
-            "path": path,
-            "complete": True,
-            "library": header.library,
-            "format_version": metadata.get("coop_manip", {}).get("format_version"),
-            "topics": topics,
-            "message_count": stats.message_count,
-            "chunk_count": stats.chunk_count,
-            "start_time": start,
-            "end_time": end,
-            "duration": None if start is None or end is None else end - start,
-            "metadata": metadata,
-            "attachments": [a.name for a in summary.attachment_indexes],
-            "summary_section": True,
-        }
+        return _summary(
+            path,
+            library=header.library,
+            metadata=metadata,
+            attachments=[a.name for a in summary.attachment_indexes],
+            times=(start, end),
+            chunks=stats.chunk_count,
+            topics=topics,
+            messages=stats.message_count,
+            summary_section=True,
+        )
+
+
+def _summary(
+    path: str,
+    *,
+    library: str | None,
+    metadata: dict[str, dict[str, str]],
+    attachments: list[str],
+    times: tuple[float | None, float | None],
+    chunks: int,
+    topics: dict[str, Any] | None = None,
+    messages: int | None = None,
+    summary_section: bool = False,
+) -> dict[str, Any]:
+    """`log_summary`'s keys; `topics` None: a cut file (complete False, counts unknown)."""
+    start, end = times
+    return {
+        "path": path,
+        "complete": topics is not None,
+        "library": library,
+        "format_version": metadata.get("coop_manip", {}).get("format_version"),
+        "topics": {} if topics is None else topics,
+        "message_count": messages,
+        "chunk_count": chunks,
+        "start_time": start,
+        "end_time": end,
+        "duration": None if start is None or end is None else end - start,
+        "metadata": metadata,
+        "attachments": attachments,
+        "summary_section": summary_section,
+    }
 
 
 def _scan_unsummarised(f: IO[bytes], path: str) -> dict[str, Any] | None:
@@ -293,23 +320,16 @@ def _scan_unsummarised(f: IO[bytes], path: str) -> dict[str, Any] | None:
         }
         for cid, ch in sorted(channels.items())
     }
-    start_s = None if start is None else start / 1e9
-    end_s = None if end is None else end / 1e9
-    return {
-        "path": path,
-        "complete": True,
-        "library": library,
-        "format_version": metadata.get("coop_manip", {}).get("format_version"),
-        "topics": topics,
-        "message_count": sum(counts.values()),
-        "chunk_count": chunks,
-        "start_time": start_s,
-        "end_time": end_s,
-        "duration": None if start_s is None or end_s is None else end_s - start_s,
-        "metadata": metadata,
-        "attachments": attachments,
-        "summary_section": False,
-    }
+    return _summary(
+        path,
+        library=library,
+        metadata=metadata,
+        attachments=attachments,
+        times=(None if start is None else start / 1e9, None if end is None else end / 1e9),
+        chunks=chunks,
+        topics=topics,
+        messages=sum(counts.values()),
+    )
 
 
 def _scan_summary(f: IO[bytes], path: str) -> dict[str, Any]:
@@ -338,20 +358,11 @@ def _scan_summary(f: IO[bytes], path: str) -> dict[str, Any]:
                 attachments.append(record.name)
             elif isinstance(record, Header):
                 library = record.library
-    start_s = min(starts) / 1e9 if starts else None
-    end_s = max(ends) / 1e9 if ends else None
-    return {
-        "path": path,
-        "complete": False,
-        "library": library,
-        "format_version": metadata.get("coop_manip", {}).get("format_version"),
-        "topics": {},
-        "message_count": None,
-        "chunk_count": chunks,
-        "start_time": start_s,
-        "end_time": end_s,
-        "duration": None if start_s is None or end_s is None else end_s - start_s,
-        "metadata": metadata,
-        "attachments": attachments,
-        "summary_section": False,
-    }
+    return _summary(
+        path,
+        library=library,
+        metadata=metadata,
+        attachments=attachments,
+        times=(min(starts) / 1e9 if starts else None, max(ends) / 1e9 if ends else None),
+        chunks=chunks,
+    )
