@@ -2,7 +2,7 @@
 
 A 6000 s run's analysis re-read its whole log at about three times the log's size: under a
 1 GB limit the completed run was reported as "not a readable log (MemoryError)". The state
-messages are now decoded a batch at a time into the arrays (`record.log._CdrState`), a run's
+messages are now decoded a batch at a time into the arrays (`record.reader._CdrState`), a run's
 log is read back with only the arrays the analysis needs (`simulation.ANALYSED_FIELDS`), and
 a run whose analysis still runs out of memory is reported as the completed run it is.
 """

@@ -214,12 +214,10 @@ VALUES: tuple[Field, ...] = tuple(f for c in STATE_CHANNELS for f in c.values)
 FORMAT_VERSION = "2"
 READABLE_VERSIONS = ("1", "2")  # format 1: JSON channels, read only
 
-# Log's arrays, by group ("group.name" is one for `read_log`'s `fields`): t, the robots' id
-# and role, then the values in schema order
+# Log's arrays, by group ("group.name" is one for `read_log`'s `fields`): the tick's own (t,
+# and the robots' id and role), then the values in schema order
 LOG_FIELDS: dict[str, tuple[str, ...]] = {
-    c.group: tuple(
-        sorted((f.name for f in c.fields), key=lambda name: name not in ("t", "id", "role"))
-    )
+    c.group: tuple(f.name for f in c.fields if not f.sample) + tuple(f.name for f in c.values)
     for c in STATE_CHANNELS
 }
 
@@ -242,13 +240,14 @@ def tick_shapes(robots: int) -> dict[str, tuple[int, ...]]:
 
 def shape_text(f: Field) -> str:
     """A value's shape for one tick, in words: "scalar", "(2,)", "(N,)" or "(N, 2)"."""
-    return str(f.shape(0)).replace("(0,)", "(N,)").replace("(0,", "(N,") if f.shape(0) else "scalar"
+    dims = (["N"] if f.per_robot else []) + (["2"] if f.vector else [])
+    return f"({', '.join(dims)}{',' if len(dims) == 1 else ''})" if dims else "scalar"
 
 
 LogSample = make_dataclass(
     "LogSample",
     [("t", "float"), ("roles", "Sequence[str]")]
-    + [(f.sample, "float" if not f.shape(0) else "np.ndarray") for f in VALUES],
+    + [(f.sample, "np.ndarray" if f.shape(0) else "float") for f in VALUES],
     eq=False,
 )
 LogSample.__module__ = __name__
