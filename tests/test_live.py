@@ -30,6 +30,7 @@ from sessions import first_messages, layout_leaves, resolve
 
 from coop_manip.agents.live import LivePush
 from coop_manip.config.scenario import ScenarioError, load_scenario
+from coop_manip.record.channels import STATE_CHANNELS
 from coop_manip.record.log import BlockEncoder, read_log, schemas
 from coop_manip.runner import live
 from coop_manip.runner.live import PUSH_TOPIC, LiveServer, decode_twist
@@ -189,19 +190,9 @@ def test_the_encoders_messages_are_the_logs_bytes(tmp_path) -> None:
     encoder = BlockEncoder(
         scene_geometry(build_scene(scenario)), foxglove_every=round(50 / 10)
     )  # fmt: skip
-    r, o, ref = log.robots, log.object, log.reference
-    values = {
-        "object_position": o["position"],
-        "object_yaw": o["yaw"],
-        "object_velocity": o["velocity"],
-        "object_omega": o["omega"],
-        "reference_position": ref["position"],
-        "reference_velocity": ref["velocity"],
-    } | {name: r[name] for name in ("force_command", "force_measured", "contact_velocity")}
-    values |= {
-        "torque_command": r["torque_command"],
-        "robot_position": r["position"],
-        "robot_yaw": r["yaw"],
+    r, o = log.robots, log.object
+    values = {  # every value of the table, from its array in the log
+        f.sample: getattr(log, c.group)[f.name] for c in STATE_CHANNELS for f in c.values
     }
     ticks = len(o["t"])
     encoded = []

@@ -154,24 +154,25 @@ def make_samples(n: int, count: int = 100, seed: int = 0, dt: float = 0.02) -> l
     for k in range(count):
         torque = np.zeros(n)
         torque[0] = rng.normal()
-        samples.append(
-            LogSample(
-                t=k * dt,
-                object_position=rng.normal(size=2),
-                object_yaw=float(rng.normal()),
-                object_velocity=rng.normal(size=2),
-                object_omega=float(rng.normal()),
-                reference_position=rng.normal(size=2),
-                reference_velocity=rng.normal(size=2),
-                roles=["leader"] + ["follower"] * (n - 1),
-                force_command=rng.normal(size=(n, 2)) * 5,
-                force_measured=rng.normal(size=(n, 2)) * 5,
-                contact_velocity=rng.normal(size=(n, 2)),
-                torque_command=torque,
-                robot_position=rng.normal(size=(n, 2)),
-                robot_yaw=rng.normal(size=n),
-            )
+        named = dict(
+            object_position=rng.normal(size=2),
+            object_yaw=float(rng.normal()),
+            object_velocity=rng.normal(size=2),
+            object_omega=float(rng.normal()),
+            reference_position=rng.normal(size=2),
+            reference_velocity=rng.normal(size=2),
+            force_command=rng.normal(size=(n, 2)) * 5,
+            force_measured=rng.normal(size=(n, 2)) * 5,
+            contact_velocity=rng.normal(size=(n, 2)),
+            torque_command=torque,
+            robot_position=rng.normal(size=(n, 2)),
+            robot_yaw=rng.normal(size=n),
         )
+        newer = {  # a value the table has beyond these: random too
+            f.sample: rng.normal(size=f.shape(n)) for f in channels.VALUES if f.sample not in named
+        }
+        roles = ["leader"] + ["follower"] * (n - 1)
+        samples.append(LogSample(t=k * dt, roles=roles, **named, **newer))
     return samples
 
 
@@ -243,10 +244,10 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
             TOPIC_SCENE: "foxglove_msgs/msg/SceneUpdate",
             TOPIC_TF: "foxglove_msgs/msg/FrameTransforms",
         }
-        channels = {ch.topic: ch for ch in summary.channels.values()}
-        assert set(channels) == set(expected)
+        mcap_channels = {ch.topic: ch for ch in summary.channels.values()}
+        assert set(mcap_channels) == set(expected)
         for topic, name in expected.items():
-            ch = channels[topic]
+            ch = mcap_channels[topic]
             assert ch.message_encoding == "cdr"
             assert summary.schemas[ch.schema_id].name == name
             assert summary.schemas[ch.schema_id].encoding == "ros2msg"
@@ -262,7 +263,8 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
         seen[topic] += 1
         assert message.log_time == message.publish_time == round(s.t * 1e9)
         if topic == TOPIC_OBJECT:
-            assert decoded == {
+            assert list(decoded) == [f.name for f in channels.BY_TOPIC[topic].fields]
+            assert {k: decoded[k] for k in ("t", "position", "yaw", "velocity", "omega")} == {
                 "t": s.t,
                 "position": dict(zip("xy", s.object_position.tolist(), strict=True)),
                 "yaw": s.object_yaw,
@@ -366,9 +368,14 @@ def test_format_1_logs_still_read(tmp_path: Path) -> None:
     log = read_log(DATA / "format-v1.mcap")
     assert log.versions["format_version"] == "1" and log.complete
     expected = np.load(DATA / "format-v1.npz")
-    for group in ("object", "robots", "reference"):
-        for key, value in getattr(log, group).items():
-            np.testing.assert_array_equal(value, expected[f"{group}.{key}"], err_msg=key)
+    groups = ("object", "robots", "reference")
+    got = {f"{g}.{k}": v for g in groups for k, v in getattr(log, g).items()}
+    assert set(expected.files) <= set(got)
+    for name, value in got.items():
+        if name in expected.files:
+            np.testing.assert_array_equal(value, expected[name], err_msg=name)
+        else:  # a field added to the table since format 1: NaN, one a tick
+            assert np.isnan(value).all() and len(value) == len(got["object.t"]), name
 
 
 def test_roles_change_within_a_run(tmp_path: Path) -> None:
@@ -884,7 +891,7 @@ def test_every_field_of_the_table_round_trips(tmp_path: Path) -> None:
             assert np.array_equal(np.asarray(wire), expected), ("wire", c.topic, f.name)
             covered.add(f"{c.group}.{f.name}")
     assert covered == {f"{g}.{name}" for g, names in LOG_FIELDS.items() for name in names}
-    assert {f.sample for f in channels.VALUES} == set(values) and len(values) == 12
+    assert all(c.values for c in channels.STATE_CHANNELS)  # every state channel has values
 
 
 def test_the_table_keeps_the_wire_format() -> None:

@@ -14,6 +14,7 @@ from coop_manip.cli import plot as plot_cli
 from coop_manip.config.scenario import load_scenario
 from coop_manip.evaluation import plots
 from coop_manip.evaluation.plots import fit_exponential_rate, plot_log
+from coop_manip.record.channels import VALUES
 from coop_manip.record.log import LogError, LogSample, LogWriter, SceneGeometry, read_log
 from coop_manip.runner.simulation import simulate
 
@@ -104,15 +105,13 @@ def geometry(n: int) -> SceneGeometry:
 
 
 def sample(k: int, rng: np.random.Generator, n: int = 2) -> LogSample:
-    return LogSample(
-        t=0.02 * k,
+    named = dict(
         object_position=rng.normal(size=2),
         object_yaw=float(rng.normal()),
         object_velocity=rng.normal(size=2),
         object_omega=0.0,
         reference_position=rng.normal(size=2),
         reference_velocity=rng.normal(size=2),
-        roles=["leader"] + ["follower"] * (n - 1),
         force_command=rng.normal(size=(n, 2)),
         force_measured=rng.normal(size=(n, 2)),
         contact_velocity=rng.normal(size=(n, 2)),
@@ -120,6 +119,8 @@ def sample(k: int, rng: np.random.Generator, n: int = 2) -> LogSample:
         robot_position=rng.normal(size=(n, 2)),
         robot_yaw=np.zeros(n),
     )
+    newer = {f.sample: np.zeros(f.shape(n)) for f in VALUES if f.sample not in named}  # 0
+    return LogSample(t=0.02 * k, roles=["leader"] + ["follower"] * (n - 1), **named, **newer)
 
 
 def write(path: Path, ticks: int, scenario: dict[str, str] | None = None) -> Path:

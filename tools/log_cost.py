@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_manip.record.channels import VALUES
 from coop_manip.record.log import LogSample, LogWriter, SceneGeometry, read_log
 
 
@@ -29,24 +30,23 @@ def samples(n: int, ticks: int, rate: float) -> list[LogSample]:
     for k in range(ticks):
         t = k / rate
         wobble = 0.01 * np.sin(t + angles)[:, None]
-        out.append(
-            LogSample(
-                t=t,
-                object_position=np.array([0.2 * t, 0.0]),
-                object_yaw=0.01 * np.sin(t),
-                object_velocity=np.array([0.2, 0.0]),
-                object_omega=0.01 * np.cos(t),
-                reference_position=np.array([0.2 * t, 0.0]),
-                reference_velocity=np.array([0.2, 0.0]),
-                roles=["leader"] + ["follower"] * (n - 1),
-                force_command=np.array([1.45, 0.0]) + wobble,
-                force_measured=np.array([1.44, 0.0]) + wobble,
-                contact_velocity=np.array([0.2, 0.0]) + wobble,
-                torque_command=np.r_[0.01 * np.sin(t), np.zeros(n - 1)],
-                robot_position=ring + np.array([0.2 * t, 0.0]),
-                robot_yaw=0.01 * np.sin(t) + np.zeros(n),
-            )
+        named = dict(
+            object_position=np.array([0.2 * t, 0.0]),
+            object_yaw=0.01 * np.sin(t),
+            object_velocity=np.array([0.2, 0.0]),
+            object_omega=0.01 * np.cos(t),
+            reference_position=np.array([0.2 * t, 0.0]),
+            reference_velocity=np.array([0.2, 0.0]),
+            force_command=np.array([1.45, 0.0]) + wobble,
+            force_measured=np.array([1.44, 0.0]) + wobble,
+            contact_velocity=np.array([0.2, 0.0]) + wobble,
+            torque_command=np.r_[0.01 * np.sin(t), np.zeros(n - 1)],
+            robot_position=ring + np.array([0.2 * t, 0.0]),
+            robot_yaw=0.01 * np.sin(t) + np.zeros(n),
         )
+        newer = {f.sample: np.zeros(f.shape(n)) for f in VALUES if f.sample not in named}
+        roles = ["leader"] + ["follower"] * (n - 1)
+        out.append(LogSample(t=t, roles=roles, **named, **newer))
     return out
 
 
