@@ -14,9 +14,12 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 import coop_manip
-from coop_manip.record import cdr
+from coop_manip.record import cdr, channels
 from coop_manip.record import log as logmod
+from coop_manip.record import reader as reader_module
+from coop_manip.record import writer as writer_module
 from coop_manip.record.log import (
+    LOG_FIELDS,
     STATE_TOPICS,
     TOPIC_OBJECT,
     TOPIC_REFERENCE,
@@ -26,7 +29,9 @@ from coop_manip.record.log import (
     LogError,
     LogSample,
     LogWriter,
+    MemoryLog,
     SceneGeometry,
+    Sink,
     log_summary,
     read_log,
 )
@@ -149,24 +154,25 @@ def make_samples(n: int, count: int = 100, seed: int = 0, dt: float = 0.02) -> l
     for k in range(count):
         torque = np.zeros(n)
         torque[0] = rng.normal()
-        samples.append(
-            LogSample(
-                t=k * dt,
-                object_position=rng.normal(size=2),
-                object_yaw=float(rng.normal()),
-                object_velocity=rng.normal(size=2),
-                object_omega=float(rng.normal()),
-                reference_position=rng.normal(size=2),
-                reference_velocity=rng.normal(size=2),
-                roles=["leader"] + ["follower"] * (n - 1),
-                force_command=rng.normal(size=(n, 2)) * 5,
-                force_measured=rng.normal(size=(n, 2)) * 5,
-                contact_velocity=rng.normal(size=(n, 2)),
-                torque_command=torque,
-                robot_position=rng.normal(size=(n, 2)),
-                robot_yaw=rng.normal(size=n),
-            )
+        named = dict(
+            object_position=rng.normal(size=2),
+            object_yaw=float(rng.normal()),
+            object_velocity=rng.normal(size=2),
+            object_omega=float(rng.normal()),
+            reference_position=rng.normal(size=2),
+            reference_velocity=rng.normal(size=2),
+            force_command=rng.normal(size=(n, 2)) * 5,
+            force_measured=rng.normal(size=(n, 2)) * 5,
+            contact_velocity=rng.normal(size=(n, 2)),
+            torque_command=torque,
+            robot_position=rng.normal(size=(n, 2)),
+            robot_yaw=rng.normal(size=n),
         )
+        newer = {  # a value the table has beyond these: random too
+            f.sample: rng.normal(size=f.shape(n)) for f in channels.VALUES if f.sample not in named
+        }
+        roles = ["leader"] + ["follower"] * (n - 1)
+        samples.append(LogSample(t=k * dt, roles=roles, **named, **newer))
     return samples
 
 
@@ -192,7 +198,7 @@ def decoded_messages(path: Path) -> list[tuple[str, object, dict]]:
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
         for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
-            out.append((channel.topic, message, logmod._as_dict(decoded)))
+            out.append((channel.topic, message, reader_module._as_dict(decoded)))
     assert [(t, m.log_time, d) for t, m, d in out] == logmod.messages(path)
     return out
 
@@ -238,10 +244,10 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
             TOPIC_SCENE: "foxglove_msgs/msg/SceneUpdate",
             TOPIC_TF: "foxglove_msgs/msg/FrameTransforms",
         }
-        channels = {ch.topic: ch for ch in summary.channels.values()}
-        assert set(channels) == set(expected)
+        mcap_channels = {ch.topic: ch for ch in summary.channels.values()}
+        assert set(mcap_channels) == set(expected)
         for topic, name in expected.items():
-            ch = channels[topic]
+            ch = mcap_channels[topic]
             assert ch.message_encoding == "cdr"
             assert summary.schemas[ch.schema_id].name == name
             assert summary.schemas[ch.schema_id].encoding == "ros2msg"
@@ -257,7 +263,8 @@ def test_round_trip_with_official_reader(tmp_path: Path, n: int) -> None:
         seen[topic] += 1
         assert message.log_time == message.publish_time == round(s.t * 1e9)
         if topic == TOPIC_OBJECT:
-            assert decoded == {
+            assert list(decoded) == [f.name for f in channels.BY_TOPIC[topic].fields]
+            assert {k: decoded[k] for k in ("t", "position", "yaw", "velocity", "omega")} == {
                 "t": s.t,
                 "position": dict(zip("xy", s.object_position.tolist(), strict=True)),
                 "yaw": s.object_yaw,
@@ -361,9 +368,14 @@ def test_format_1_logs_still_read(tmp_path: Path) -> None:
     log = read_log(DATA / "format-v1.mcap")
     assert log.versions["format_version"] == "1" and log.complete
     expected = np.load(DATA / "format-v1.npz")
-    for group in ("object", "robots", "reference"):
-        for key, value in getattr(log, group).items():
-            np.testing.assert_array_equal(value, expected[f"{group}.{key}"], err_msg=key)
+    groups = ("object", "robots", "reference")
+    got = {f"{g}.{k}": v for g in groups for k, v in getattr(log, g).items()}
+    assert set(expected.files) <= set(got)
+    for name, value in got.items():
+        if name in expected.files:
+            np.testing.assert_array_equal(value, expected[name], err_msg=name)
+        else:  # a field added to the table since format 1: NaN, one a tick
+            assert np.isnan(value).all() and len(value) == len(got["object.t"]), name
 
 
 def test_roles_change_within_a_run(tmp_path: Path) -> None:
@@ -623,7 +635,7 @@ def test_cut_before_first_chunk_and_garbage_raise_log_error(tmp_path: Path) -> N
 
 
 def test_unsupported_format_version(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(logmod, "FORMAT_VERSION", "3")
+    monkeypatch.setattr(writer_module, "FORMAT_VERSION", "3")
     path = write_log(tmp_path / "run.mcap", make_samples(3, 2), 3)
     monkeypatch.undo()
     with pytest.raises(LogError, match="version '3'"):
@@ -834,3 +846,91 @@ def test_a_chunk_that_fails_its_crc_is_skipped_and_named(tmp_path) -> None:
     assert 0 < kept < len(intact.robots["t"])
     np.testing.assert_array_equal(log.robots["t"], intact.robots["t"][-kept:])  # the rest, intact
     assert main(["inspect", str(path)]) == 0
+
+
+# --- the table of channels (coop_manip.record.channels) -------------------------------------
+
+
+def _table_values(n: int, count: int, seed: int = 3) -> dict[str, np.ndarray]:
+    """Random values, tick axis first, for every value of the table."""
+    rng = np.random.default_rng(seed)
+    return {f.sample: rng.normal(size=(count, *f.shape(n))) for f in channels.VALUES}
+
+
+def test_every_field_of_the_table_round_trips(tmp_path: Path) -> None:
+    """Every field of every state channel, written through LogWriter and MemoryLog, reads
+    back the same, by read_log and by the independent ROS 2 decoder (`messages`)."""
+    n, count = 3, 7
+    values = _table_values(n, count)
+    t = 0.02 * np.arange(count)
+    roles = ["leader", "follower", "detached"]
+    path = tmp_path / "run.mcap"
+    memory = MemoryLog(scenario=SCENARIO, model_xml=MODEL_XML, robots=n)
+    with LogWriter(path, scenario=SCENARIO, model_xml=MODEL_XML, geometry=make_geometry(n)) as w:
+        for sink in (w, memory):
+            sink.write_block(t, roles, **values)
+    memory.close()
+    logs = {"file": read_log(path), "memory": memory.log()}
+    decoded = {topic: [] for topic in STATE_TOPICS}
+    for topic, _, message in logmod.messages(path, topics=list(STATE_TOPICS)):
+        decoded[topic].append(message)
+    own = {"t": t, "id": np.arange(1, n + 1), "role": np.array([roles] * count)}
+    covered = set()
+    for c in channels.STATE_CHANNELS:
+        for f in c.fields:
+            expected = values[f.sample] if f.sample else own[f.name]
+            for source, log in logs.items():
+                got = getattr(log, c.group)[f.name]
+                assert got.shape == expected.shape, (source, c.topic, f.name)
+                assert np.array_equal(got, expected), (source, c.topic, f.name)
+            wire = [m[f.name] for m in decoded[c.topic]]
+            if f.vector:  # {x: .., y: ..}: the pair is the last axis
+                wire = [np.stack([np.asarray(v["x"]), np.asarray(v["y"])], axis=-1) for v in wire]
+            if f.name == "id":
+                wire, expected = wire[0], own["id"]  # the ids, once
+            assert np.array_equal(np.asarray(wire), expected), ("wire", c.topic, f.name)
+            covered.add(f"{c.group}.{f.name}")
+    assert covered == {f"{g}.{name}" for g, names in LOG_FIELDS.items() for name in names}
+    assert all(c.values for c in channels.STATE_CHANNELS)  # every state channel has values
+
+
+def test_the_table_keeps_the_wire_format() -> None:
+    """The state channels' definitions come from the table: strings last (every number at a
+    fixed byte), names once, and the published definitions unchanged."""
+    for c in channels.STATE_CHANNELS:
+        kinds = [f.type.startswith("string") for f in c.fields]
+        assert kinds == sorted(kinds), c.topic
+        assert c.fields[0].name == "t" and len({f.name for f in c.fields}) == len(c.fields)
+        assert cdr.DEFINITIONS[c.type] == c.definition()
+    assert len({f.sample for f in channels.VALUES}) == len(channels.VALUES)
+    assert cdr.DEFINITIONS["coop_manip/ObjectState"].splitlines()[2] == (
+        "coop_manip/Vector2 position  # m"
+    )
+    sample_fields = [f.name for f in dataclasses.fields(LogSample)]
+    assert sample_fields == ["t", "roles", *(f.sample for f in channels.VALUES)]
+
+
+def test_every_sink_implements_the_protocol(tmp_path: Path) -> None:
+    from coop_manip.runner.live import _Messages
+
+    with LogWriter(
+        tmp_path / "run.mcap", scenario=SCENARIO, model_xml=MODEL_XML, geometry=make_geometry(2)
+    ) as writer:
+        assert isinstance(writer, Sink)
+    assert isinstance(MemoryLog(scenario=SCENARIO, model_xml=MODEL_XML, robots=2), Sink)
+    assert isinstance(_Messages(None, None), Sink)  # type: ignore[arg-type]
+    assert not isinstance(object(), Sink)
+
+
+def test_doc_channel_reference_is_the_table() -> None:
+    text = DOCS.read_text(encoding="utf-8")
+    begin = "<!-- begin channel reference: made by `python -m coop_manip.record.channels`"
+    start = text.index("\n", text.index(begin)) + 1
+    section = text[start : text.index("<!-- end channel reference -->")]
+    assert section == channels.reference_markdown(), (
+        "the channel reference of docs/log-format.md is stale: replace it by the output of "
+        "python -m coop_manip.record.channels"
+    )
+    for c in channels.STATE_CHANNELS:
+        for f in c.fields:
+            assert f"| `{f.name}` | {f.type.split('/')[-1]} |" in section, (c.topic, f.name)
