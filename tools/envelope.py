@@ -26,6 +26,7 @@ import json
 import math
 import os
 import platform
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -35,11 +36,12 @@ from coop_manip.config.scenario import load_scenario
 from coop_manip.evaluation.envelope import (
     PATHS,
     SHAPES,
+    TARGETS,
     cell_overrides,
     envelope_figures,
     missed_targets,
 )
-from coop_manip.evaluation.loads import cell_load_overrides, load_cells
+from coop_manip.evaluation.loads import cell_load_overrides, load_cells, path_braking
 from coop_manip.record.log import read_log
 from coop_manip.runner.episode import bound_warnings
 from coop_manip.runner.simulation import Diverged, simulate
@@ -173,6 +175,9 @@ def main() -> None:
         help="the load table's force limits times this (>= 1; no gain may follow a limit)",
     )
     parser.add_argument("--json", type=Path, help="the load table's rows, for tools/load_figure.py")
+    parser.add_argument(
+        "--from-json", type=Path, help="the load table's report from --json's rows, without runs"
+    )
     args = parser.parse_args()
     if args.loads:
         main_loads(args)
@@ -232,40 +237,89 @@ def load_label(cell: tuple) -> str:
 
 
 def main_loads(args: argparse.Namespace) -> None:
-    """The load table: each cell's figures and verdict, the worst cell of each figure, the
-    count of cells met, and one grid per scheme, N and shape (mass ratio rows)."""
+    """The load table: run its cells (or read them back, --from-json), then `report_loads`."""
+    if args.from_json:
+        rows = json.loads(args.from_json.read_text())
+        for row in rows:  # the JSON's cells as tuples, its "inf" and "nan" as floats
+            row["cell"] = tuple(row["cell"])
+            for key, value in list(row.items()):
+                if isinstance(value, str) and value in ("inf", "nan", "-inf"):
+                    row[key] = float(value)
+        report_loads(rows, args)
+        return
     counts = tuple(int(n) for n in (args.counts or "4,20,100,1000").split(","))
     cells = load_cells(counts=counts, platform_counts=tuple(n for n in counts if n < 1000))
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}")
-    print(f"load table: {len(cells)} cells; force limits x {args.limit_factor:g}")
-    print("overrides:", " ".join(args.set) or "none")
-    header = ["scheme", "N", "shape", "M / team", "mu_k or M/mu_v (s)", "speed (m/s)"]
-    header += [*(c[0] for c in COLUMNS.values()), "wall (s)", "status", "verdict"]
-    print("| " + " | ".join(header) + " |")
-    print("|" + "---|" * len(header))
     rows = []
     run = functools.partial(run_load_cell, limit_factor=args.limit_factor, extra=tuple(args.set))
     with ProcessPoolExecutor(args.workers) as pool:
         for row in pool.map(run, cells):
             row["verdict"] = verdict(row)
             rows.append(row)
-            values = [shown(key, row[key]) if key in row else "" for key in COLUMNS]
-            text = [str(v) for v in row["cell"]] + values + [f"{row['wall']:.1f}"]
-            print("| " + " | ".join([*text, row["status"], row["verdict"]]) + " |", flush=True)
+            print(f"{load_label(row['cell'])}: {row['verdict']}", file=sys.stderr, flush=True)
             if args.json:  # every row as it comes: nothing computed is lost to a later crash
                 args.json.write_text(json.dumps(rows, indent=1, default=str) + "\n")
+    report_loads(rows, args)
+
+
+def braked(row: dict) -> str:
+    """A row's verdict with, where it misses the internal force's target by no more than the
+    path's own braking forces (`loads.path_braking`: CB-ANTS' followers push their boost
+    whatever the path does), that floor named."""
+    floor = row.get("braking", math.nan)
+    if row["verdict"] == "met" or not math.isfinite(floor) or floor <= 0.0:
+        return row["verdict"]
+    missed = missed_targets(row, row["cell"][1])
+    if "internal_force" not in missed:
+        return row["verdict"]
+    note = f"the path's braking forces {100 * floor:.2f} %"
+    if (
+        set(missed) == {"internal_force"}
+        and row["internal_force"] - floor <= TARGETS["internal_force"]
+    ):
+        return f"internal force {100 * row['internal_force']:.2f} %: {note}"
+    return f"{row['verdict']} ({note})"
+
+
+def report_loads(rows: list[dict], args: argparse.Namespace) -> None:
+    """Each cell's figures and verdict, the count met, the worst cell of each figure, the
+    pre-run warnings, and one grid per scheme, N and shape (mass ratio rows)."""
+    for row in rows:
+        if row["cell"][0] == "cb-ants":
+            overrides = cell_load_overrides(row["cell"], args.limit_factor) + list(args.set)
+            row["braking"] = path_braking(load_scenario("cb-ants", overrides))
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}")
+    print(f"load table: {len(rows)} cells; force limits x {args.limit_factor:g}")
+    print("overrides:", " ".join(args.set) or "none")
+    header = ["scheme", "N", "shape", "M / team", "mu_k or M/mu_v (s)", "speed (m/s)"]
+    header += [*(c[0] for c in COLUMNS.values()), "the path's braking (% mu_k M g)"]
+    header += ["wall (s)", "status", "verdict"]
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for row in rows:
+        values = [shown(key, row[key]) if key in row else "" for key in COLUMNS]
+        floor = row.get("braking", math.nan)
+        values.append(f"{100 * floor:.2f}" if math.isfinite(floor) else "")
+        text = [f"{v:g}" if isinstance(v, float) else str(v) for v in row["cell"]]
+        text += [*values, f"{row['wall']:.1f}", row["status"], braked(row)]
+        print("| " + " | ".join(text) + " |")
     print()
     met = sum(1 for r in rows if r["verdict"] == "met")
-    print(f"{met} of {len(rows)} cells met every target")
+    braking = sum(1 for r in rows if braked(r).startswith("internal force"))
+    print(f"{met} of {len(rows)} cells met every target; {braking} more miss only the internal")
+    print("force, by no more than the path's own braking forces")
     for key, (_, label, unit, _, _) in COLUMNS.items():
         known = [r for r in rows if key in r and not math.isnan(r[key])]
         if known:
             worst = max(known, key=lambda r: abs(r[key]))
             value = shown(key, worst[key]) + (f" {unit}" if math.isfinite(worst[key]) else "")
             print(f"worst {label}: {value} ({load_label(worst['cell'])})")
-    warned = [r for r in rows if r["warnings"]]
-    for row in warned:
-        print(f"warned before the run ({load_label(row['cell'])}): {'; '.join(row['warnings'])}")
+    kinds: dict[str, int] = {}
+    for row in rows:
+        for warning in row["warnings"]:
+            kind = warning.split(":", 1)[0]
+            kinds[kind] = kinds.get(kind, 0) + 1
+    for kind, count in kinds.items():
+        print(f"warned before the run in {count} cell(s): {kind}")
     for key in dict.fromkeys(r["cell"][:3] for r in rows):
         scheme, count, shape = key
         mine = [r for r in rows if r["cell"][:3] == key]
@@ -276,7 +330,7 @@ def main_loads(args: argparse.Namespace) -> None:
         print(f"\n{scheme}, N = {count}, {shape}:\n\n| M / team | " + " | ".join(names) + " |")
         print("|---|" + "---|" * len(columns))
         for ratio in dict.fromkeys(r["cell"][3] for r in mine):
-            by = {r["cell"][4:6]: r["verdict"] for r in mine if r["cell"][3] == ratio}
+            by = {r["cell"][4:6]: braked(r) for r in mine if r["cell"][3] == ratio}
             print(f"| {ratio:g} | " + " | ".join(by.get(c, "") for c in columns) + " |")
 
 
