@@ -39,8 +39,9 @@ _EVERY, _FOLLOWER, _LEADER = "every robot", "a follower", "the leader"
 
 KNOWLEDGE: tuple[Known, ...] = (
     # ---------------------------------------------------------------- its own sensors
-    Known(("attachment_velocity",), "the object's velocity at its grip", _FOLLOWER, OWN_SENSOR,
-          "the object's side of its own mount; the followers' laws push along it (eq. 16)"),
+    Known(("attachment_velocity",), "the object's velocity at its grip", _EVERY, OWN_SENSOR,
+          "the object's side of its own mount; the followers' laws push along it (eq. 16), "
+          "the leader tells from it whether the object moves"),
     Known(("attachment_omega",), "the object's turn rate at its grip", _EVERY, OWN_SENSOR,
           "its gyro on the object's side of its mount: the followers' yaw hold and its "
           "count of the turn; the leader's omega (Assumption 2)"),
