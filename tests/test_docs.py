@@ -1,6 +1,6 @@
 """The docs check: every concrete `coop-manip` command in the README and docs/*.md (fenced
 blocks; not the synopses, whose FILE, DIR and [options] are placeholders) runs and exits 0,
-and the README's table of figures against the paper is what tools/paper_table.py prints.
+and docs/results.md's table of figures against the paper is what tools/paper_table.py prints.
 
 Durations are cut short, as this file says and as the docs allow (`--set`): `run` and a
 scenario's `render` get sim.duration=0.5, renders a small frame at a low rate, so that the
@@ -105,13 +105,13 @@ def test_a_documented_command_runs(workdir: Path, doc: str, command: str) -> Non
     assert "Traceback" not in done.stderr
 
 
-def test_the_readme_paper_table_is_the_tools_output() -> None:
-    """The README's "Measured against the paper" table is tools/paper_table.py's output
-    between its markers (the one source of those numbers; `--write README.md` renews it),
+def test_the_results_paper_table_is_the_tools_output() -> None:
+    """docs/results.md's "Measured against the paper" table is tools/paper_table.py's output
+    between its markers (the one source of those numbers; `--write docs/results.md` renews it),
     not hand-copied text: run again here, the tool prints the same table."""
     spec = importlib.util.spec_from_file_location("paper_table", ROOT / "tools/paper_table.py")
     tool = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tool)
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "results.md").read_text()
     start, end = text.index(tool.BEGIN) + len(tool.BEGIN), text.index(tool.END)
     assert text[start:end].strip() == tool.measured_table()

@@ -1,10 +1,10 @@
-"""Measure the README's "Measured against the paper" table (Markdown on stdout).
+"""Measure docs/results.md's "Measured against the paper" table (Markdown on stdout).
 
     python tools/paper_table.py > /tmp/table.md
-    python tools/paper_table.py --write README.md    # the README's table, in place
+    python tools/paper_table.py --write docs/results.md    # the page's table, in place
     python tools/paper_table.py --set sim.timestep=0.005   # the same rows at another setting
 
-The README's table is this tool's output, between its `paper-table` markers, never edited
+docs/results.md's table is this tool's output, between its `paper-table` markers, never edited
 by hand (tests/test_docs.py checks that it is what the tool prints).
 
 Runs the calibrations and the default scenarios and prints each figure beside its prediction:
@@ -36,7 +36,9 @@ def row(what: str, predicted: str, measured: str, error: float) -> str:
     return f"| {what} | {predicted} | {measured} | {100 * error:+.2f} % |"
 
 
-BEGIN = "<!-- paper-table: written by .venv/bin/python tools/paper_table.py --write README.md -->"
+BEGIN = (
+    "<!-- paper-table: written by .venv/bin/python tools/paper_table.py --write docs/results.md -->"
+)
 END = "<!-- paper-table end -->"
 
 
@@ -59,7 +61,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     if args.write and args.set:
-        parser.error("--write renews the README's table, which is at the defaults: no --set")
+        parser.error("--write renews docs/results.md's table, which is at the defaults: no --set")
     table = measured_table(args.set)
     if args.write:
         write_into(args.write, table)
