@@ -23,7 +23,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.colors import ListedColormap
 
+from coop_manip.config.laws import CB_ANTS
+from coop_manip.config.scenario import load_scenario
 from coop_manip.evaluation.envelope import targets_for
+from coop_manip.evaluation.loads import cell_load_overrides, path_braking
 
 MET, BRAKING, MISSED, DIVERGED = 0, 1, 2, 3
 COLOURS = ListedColormap(["#7bc47f", "#f2b35b", "#e4675f", "#8c3a3a"])
@@ -45,7 +48,7 @@ def verdict_code(row: dict) -> int:
         return DIVERGED
     if row["verdict"] == "met":
         return MET
-    floor = row.get("braking_internal_force", math.nan)
+    floor = row.get("braking", math.nan)
     others = {
         name: row[name]
         for name, target in targets_for(row["cell"][1]).items()
@@ -78,7 +81,7 @@ def draw(rows: list[dict], out: Path) -> None:
             text = "x" if row["status"] != "ok" else (f"{worst:.2g}" if worst < 100 else ">99")
             ax.text(j, i, text, ha="center", va="center", fontsize=7)
         ax.imshow(grid, cmap=COLOURS, vmin=-0.5, vmax=3.5, aspect="auto")
-        if scheme == "cb-ants":
+        if scheme == CB_ANTS.name:
             labels = [f"{a:g}\n{v:g}" for a, v in others]
             ax.set_xlabel("mu_k / speed (m/s)", fontsize=7)
         else:
@@ -106,10 +109,13 @@ def main() -> None:
     parser.add_argument("out", type=Path, help="the PNG to write")
     args = parser.parse_args()
     rows = json.loads(args.rows.read_text())
-    for row in rows:  # JSON's strings back to floats
+    for row in rows:  # JSON's strings back to floats; each CB-ANTS cell's braking floor
         for key, value in list(row.items()):
-            if value in ("inf", "nan", "Infinity", "NaN"):
-                row[key] = float(value.replace("Infinity", "inf").replace("NaN", "nan"))
+            if isinstance(value, str) and value in ("inf", "-inf", "nan"):
+                row[key] = float(value)
+        if row["cell"][0] == CB_ANTS.name:
+            scenario = load_scenario(CB_ANTS.name, cell_load_overrides(tuple(row["cell"])))
+            row["braking"] = path_braking(scenario)
     draw(rows, args.out)
     print(args.out)
 
