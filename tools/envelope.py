@@ -272,12 +272,20 @@ def braked(row: dict) -> str:
     if "internal_force" not in missed:
         return row["verdict"]
     note = f"the path's braking forces {100 * floor:.2f} %"
-    if (
-        set(missed) == {"internal_force"}
-        and row["internal_force"] - floor <= TARGETS["internal_force"]
-    ):
+    if is_braking(row):
         return f"internal force {100 * row['internal_force']:.2f} %: {note}"
     return f"{row['verdict']} ({note})"
+
+
+def is_braking(row: dict) -> bool:
+    """Whether a row misses the internal force's target alone, by no more than the path's own
+    braking forces (`braked`)."""
+    floor = row.get("braking", math.nan)
+    if row["status"] != "ok" or not math.isfinite(floor):
+        return False
+    missed = missed_targets(row, row["cell"][1])
+    excess = row.get("internal_force", math.nan) - floor
+    return set(missed) == {"internal_force"} and excess <= TARGETS["internal_force"]
 
 
 def report_loads(rows: list[dict], args: argparse.Namespace) -> None:
@@ -304,7 +312,7 @@ def report_loads(rows: list[dict], args: argparse.Namespace) -> None:
         print("| " + " | ".join(text) + " |")
     print()
     met = sum(1 for r in rows if r["verdict"] == "met")
-    braking = sum(1 for r in rows if braked(r).startswith("internal force"))
+    braking = sum(1 for r in rows if is_braking(r))
     print(f"{met} of {len(rows)} cells met every target; {braking} more miss only the internal")
     print("force, by no more than the path's own braking forces")
     for key, (_, label, unit, _, _) in COLUMNS.items():
