@@ -172,6 +172,25 @@ def signals_held() -> contextlib.AbstractContextManager[None]:
     return signals_handled(signal.SIG_IGN)
 
 
+DEFERRED = frozenset({signal.SIGINT, signal.SIGTERM})  # what `signals_deferred` holds back
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Ctrl-C and SIGTERM held back while inside (blocked, then delivered on leaving), where
+    the platform can block signals: for a fork, whose own hooks (logging's lock) a signal's
+    exception would leave "ignored" with a traceback. A child forked inside inherits the
+    block and must lift it (`signal.pthread_sigmask(signal.SIG_UNBLOCK, DEFERRED)`)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, DEFERRED)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, DEFERRED)
+
+
 class ProgressLine:
     """One updating line (``\\r``) on a terminal: `show(text)` redraws it, `clear()` erases
     it; nothing is written unless `stream` is a TTY and `enabled` is left true. With

@@ -95,10 +95,12 @@ def test_a_detached_follower_leaves_its_share_to_the_leader(tmp_path_factory) ->
 def test_a_failed_follower(tmp_path_factory, kind: str) -> None:
     """`limp`: still welded, it pushes nothing (role failed). `sensor-stuck`: its readings
     freeze, so its command freezes too (role stuck); the team carries on at speed. (With the
-    yaw hold on, a stuck robot keeps integrating its frozen gyro reading, so its command
-    drifts: the hold is off here, where the laws keep no state.)"""
+    yaw hold on, or pushing along its estimate of the centre's motion, a stuck robot keeps
+    integrating its frozen gyro reading into its count of the turn, so its command drifts:
+    the hold is off and the law pushes along the grip's motion here, where it keeps no
+    state.)"""
     events = f'faults.events=[{{t = 6.0, robot = 2, kind = "{kind}"}}]'
-    overrides = [events, "sim.duration=16", "followers.rotation_hold=0"]
+    overrides = [events, "sim.duration=16", "followers.rotation_hold=0", "followers.motion=grip"]
     log, figures = _run(tmp_path_factory, "cb-ants", overrides)
     t = log.robots["t"]
     late = t >= 8.0

@@ -58,7 +58,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from coop_manip.common import ProgressLine, clock, describe, signals_held
+from coop_manip.common import (
+    DEFERRED,
+    ProgressLine,
+    clock,
+    describe,
+    signals_deferred,
+    signals_held,
+)
 from coop_manip.config.scenario import (
     DEFAULT_SCENARIO,
     SCHEMA,
@@ -709,6 +716,8 @@ def _worker_signals() -> None:
     would run on, and hold the sweep's output pipes open."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):  # forked while its parent held them back
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, DEFERRED)
     if sys.platform.startswith("linux"):
         import ctypes
 
@@ -753,7 +762,11 @@ def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -
 
     pool = _process_pool(min(workers, len(tasks)))
     try:
-        pending = {pool.submit(_run_task, task): task for task in tasks}
+        # the first submit forks the workers: a Ctrl-C's KeyboardInterrupt raised inside the
+        # fork's own hooks (logging's lock) would be "ignored" with a traceback on stderr, so
+        # the signals wait until the workers are forked (they unblock them: `_worker_signals`)
+        with signals_deferred():
+            pending = {pool.submit(_run_task, task): task for task in tasks}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
