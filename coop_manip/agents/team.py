@@ -54,7 +54,7 @@ from coop_manip.agents.sensing import (
     POSITION,
     Measurements,
 )
-from coop_manip.agents.trajectory import make_trajectory
+from coop_manip.agents.trajectory import leader_trajectory
 from coop_manip.config import theory
 from coop_manip.config.laws import LAWS
 from coop_manip.config.scenario import Scenario
@@ -130,14 +130,7 @@ class Team:
         self.gains = resolved_gains(scenario, self.constants)
         count = scene.robot_count
         lead, followers = scenario.leader, scenario.followers
-        self.trajectory = make_trajectory(
-            lead.trajectory,
-            speed=lead.speed,
-            heading=math.radians(lead.heading),
-            radius=lead.radius,
-            waypoints=lead.waypoints,
-            acceleration=lead.acceleration,
-        )
+        self.trajectory = leader_trajectory(lead)
         self.human = (
             HumanLeader(
                 lead.force_profile,

@@ -156,3 +156,15 @@ def make_trajectory(
         points=points,
         acceleration=acceleration,
     )
+
+
+def leader_trajectory(leader) -> Trajectory:
+    """The path a scenario's `[leader]` section describes (`make_trajectory` on its keys)."""
+    return make_trajectory(
+        leader.trajectory,
+        speed=leader.speed,
+        heading=math.radians(leader.heading),
+        radius=leader.radius,
+        waypoints=leader.waypoints,
+        acceleration=leader.acceleration,
+    )

@@ -199,17 +199,9 @@ def path_braking(scenario) -> float:
     sampled at its log rate over its duration."""
     import numpy as np
 
-    from coop_manip.agents.trajectory import make_trajectory
+    from coop_manip.agents.trajectory import leader_trajectory
 
-    lead = scenario.leader
-    path = make_trajectory(
-        lead.trajectory,
-        speed=lead.speed,
-        heading=math.radians(lead.heading),
-        radius=lead.radius,
-        waypoints=lead.waypoints,
-        acceleration=lead.acceleration,
-    )
+    path = leader_trajectory(scenario.leader)
     t = np.arange(0.0, scenario.sim.duration, 1.0 / scenario.log.rate)
     velocity = np.array([path.reference_xy(float(x))[2:4] for x in t]).reshape(-1, 2)
     return _braking(scenario.flat(), t, velocity)
