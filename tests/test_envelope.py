@@ -106,7 +106,7 @@ def test_p_ants_cell_amplifies_along_the_motion(count: int, path: str, tmp_path)
 def test_swarm_piano_is_the_envelopes_thousand_robot_piano_cell() -> None:
     """The built-in `swarm-piano` (1000 robots, too long a run for the suite) is the cell
     that tools/envelope.py measures at N = 1000 on the piano and the square, up to how
-    often it logs, so the README's figures for that cell are the scenario's."""
+    often it logs, so docs/results.md's figures for that cell are the scenario's."""
     built_in = load_scenario("swarm-piano").flat()
     cell = load_scenario("cb-ants", cell_overrides(1000, "piano", "square")).flat()
     differ = {k for k in built_in if built_in[k] != cell[k]}

@@ -1,7 +1,7 @@
 """Closed-loop cost per physics step against `mujoco.rollout` on the same compiled model.
 
     python tools/bench.py                      # N = 4, 16, 64
-    python tools/bench.py --counts 4,1000 --duration 4 --markdown    # the README's table
+    python tools/bench.py --counts 4,1000 --duration 4 --markdown    # docs/performance.md's table
     python tools/bench.py --counts 1000 --set object.skid_spacing=1.0  # any scenario override
 
 For each robot count it builds the CB-ANTS scene once (a piano large enough for the team

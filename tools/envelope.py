@@ -1,6 +1,6 @@
 """The envelope table: N x path x shape, each cell one closed-loop run, one Markdown table.
 
-    python tools/envelope.py                                  # the README's grid (long: N = 1000)
+    python tools/envelope.py                           # docs/envelope.md's grid (long: N = 1000)
     python tools/envelope.py --counts 2,8,20 --shapes rectangle --paths line,square
     python tools/envelope.py --set leader.tuning=fixed --set control.wrist_loop=false  # before
 
