@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import IndexType, Writer
+from websockets.exceptions import ConnectionClosed
 
 from coop_manip.cli.main import main
 from coop_manip.config.scenario import load_scenario
@@ -405,9 +406,10 @@ def test_the_command_line_says_malformed_input_once_then_the_count(
             except OSError:
                 time.sleep(0.05)
                 continue
-            try:
-                for _ in range(3000):
-                    client.publish(9, b"garbage")
+            try:  # the run may end, and its server close the socket, mid-flood
+                with contextlib.suppress(OSError, ConnectionClosed):
+                    for _ in range(3000):
+                        client.publish(9, b"garbage")
             finally:
                 client.close()
             return
