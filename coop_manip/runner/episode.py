@@ -246,7 +246,7 @@ def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[st
     return "; ".join(reasons)
 
 
-class Sink(Protocol):
+class StepSink(Protocol):
     """Where a run's ticks go (`simulation.RunLog`: an MCAP file or memory): `add(t)` every
     physics step before it is taken, `finish(status, summary)` once at the end."""
 
@@ -418,7 +418,7 @@ class Episode:
         mujoco.mj_step(self.model, data)
         self.stepped()
 
-    def tick(self, sink: Sink | None = None) -> np.ndarray:
+    def tick(self, sink: StepSink | None = None) -> np.ndarray:
         """One step's work before the physics, the same in every driver: the events due,
         the sensors (raises Diverged), the team's commands (returned) and the sink's tick."""
         t = self.data.time
@@ -429,7 +429,7 @@ class Episode:
 
     def run(
         self,
-        sink: Sink | None = None,
+        sink: StepSink | None = None,
         *,
         progress: Callable[[float, float], None] | None = None,
         stop: StopRequest | None = None,
@@ -583,7 +583,7 @@ class EpisodeBatch:
                 if k not in refused:
                     episodes[k].stepped()
 
-    def run(self, sinks: Sequence[Sink | None]) -> list[Diverged | None]:
+    def run(self, sinks: Sequence[StepSink | None]) -> list[Diverged | None]:
         """Every simulation to its end, each with its own sink (finished once, with its
         status), the same steps as `Episode.run`. A simulation that blows up, or that MuJoCo
         refuses mid-step (a Diverged naming MuJoCo's message), leaves the batch and the

@@ -47,7 +47,7 @@ from coop_manip.runner.simulation import _LogRecorder, scene_geometry
 
 if TYPE_CHECKING:
     from coop_manip.agents.live import LivePush
-    from coop_manip.runner.episode import Episode, Sink
+    from coop_manip.runner.episode import Episode, StepSink
 
 __all__ = [
     "DEFAULT_HOST",
@@ -419,11 +419,11 @@ class LiveServer:
 
     def sink(
         self, *, realtime: float = 1.0, clock: Callable[[], float] = time.perf_counter
-    ) -> Callable[[Episode, Sink | None], LiveSink]:
+    ) -> Callable[[Episode, StepSink | None], LiveSink]:
         """What `simulate(..., live=...)` takes: a `LiveSink` for the run's episode, in
         front of its log, pacing `realtime` simulated seconds to the wall second."""
 
-        def make(episode: Episode, log_sink: Sink | None) -> LiveSink:
+        def make(episode: Episode, log_sink: StepSink | None) -> LiveSink:
             return LiveSink(episode, self, log_sink, realtime=realtime, clock=clock)
 
         return make
@@ -465,7 +465,7 @@ class LiveSink:
         self,
         episode: Episode,
         server: LiveServer,
-        log_sink: Sink | None,
+        log_sink: StepSink | None,
         *,
         realtime: float = 1.0,
         clock: Callable[[], float] = time.perf_counter,

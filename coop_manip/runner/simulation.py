@@ -42,7 +42,7 @@ from coop_manip.runner.episode import (  # noqa: F401 - re-exported: the loop's 
     Episode,
     EpisodeBatch,
     Interrupted,
-    Sink,
+    StepSink,
     StopRequest,
     bound_warnings,
 )
@@ -182,7 +182,7 @@ def simulate(
     scene: Scene | None = None,
     analyse: bool = True,
     stop: StopRequest | None = None,
-    live: Callable[[Episode, Sink | None], Sink] | None = None,
+    live: Callable[[Episode, StepSink | None], StepSink] | None = None,
 ) -> RunResult:
     """Run `scenario` and log it to `out` (MCAP); returns the run's figures.
 
