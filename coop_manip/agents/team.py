@@ -58,7 +58,7 @@ from coop_manip.agents.trajectory import leader_trajectory
 from coop_manip.config import theory
 from coop_manip.config.laws import LAWS
 from coop_manip.config.scenario import Scenario
-from coop_manip.world.scene import Scene, leader_mass, robot_mass
+from coop_manip.world.scene import Scene, team_robot_mass
 
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
@@ -107,11 +107,7 @@ def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, 
     `controllers.leader_gains` (leader.tuning)."""
     period = control_period(scenario)
     delay = scenario.sensing.latency + period / 2.0
-    carried = (
-        leader_mass(scenario) + (scenario.robots.count - 1) * robot_mass(scenario.robots)
-        if scenario.control.wrist_loop
-        else 0.0
-    )  # the bases the wrist loops carry
+    carried = team_robot_mass(scenario) if scenario.control.wrist_loop else 0.0  # what they carry
     derived = leader_gains(constants, scenario.leader.tuning, delay, carried=carried, period=period)
     return {
         name: derived[name] if getattr(scenario.leader, name) == "auto"

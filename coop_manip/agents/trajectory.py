@@ -86,6 +86,11 @@ class Trajectory:
         (x0, y0), (x1, y1), _, _ = leg if leg is not None else self._legs[-1]
         return math.atan2(y1 - y0, x1 - x0)
 
+    def directions(self) -> list[tuple[float, float]]:
+        """The unit direction of each non-empty straight leg of `waypoints`, in order from
+        the start (none for a line or a circle)."""
+        return [((b[0] - a[0]) / length, (b[1] - a[1]) / length) for a, b, length, _ in self._legs]
+
     def _leg_at(self, t: float) -> tuple[tuple | None, float]:
         """The waypoint leg under way at time t and the time into it (None once they end)."""
         for leg in self._legs:

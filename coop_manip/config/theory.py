@@ -5,6 +5,7 @@ about and the analysis and the envelope compare a run with.
     phi(mu_k, mass, gravity, count)                # (N-1)*mu_k*M*g/N (Theorem 1, eq. 14)
     p_ants_stable(mu_v, gain, count)               # (N-1)*K < mu_v
     amplification(mu_v, gain, count)               # mu_v/(mu_v - (N-1)*K)
+    braking_internal_force(a, mu_k, gravity, count)  # the leader braking against its followers
     predictions(log.scenario)                      # all of them for a log's metadata
 
 Assumption 1's constants: M the object's mass (kg), mu_k its kinetic friction coefficient,
@@ -61,6 +62,23 @@ def amplification(mu_v: float, gain: float, count: int) -> float:
     (inf past the bound: no steady state)."""
     left = resistance_left(mu_v, gain, count)
     return mu_v / left if left > 0 else math.inf
+
+
+def braking_internal_force(acceleration, mu_k: float, gravity: float, count: int):
+    """The internal force sum |F_i| - |sum F_i| of a CB-ANTS team over mu_k*M*g while the
+    object's speed changes at `acceleration` (m/s^2 along its motion, negative slowing; a
+    float or an array): each follower pushes b = mu_k*M*g/N along the motion whatever the
+    path does, so the leader gives b + M a, a pull backwards once M a < -b:
+    ((N-1) b + |b + M a| - |mu_k M g + M a|) / (mu_k M g), 2 (|a|/(mu_k g) - 1/N) for
+    -mu_k g < a < -b/M, 0 while it speeds up or slows more gently."""
+    x = acceleration / (mu_k * gravity)
+    return (count - 1) / count + abs(1.0 / count + x) - abs(1.0 + x)
+
+
+def braking_deceleration(internal: float, mu_k: float, gravity: float, count: int) -> float:
+    """The deceleration (m/s^2) at which `braking_internal_force` is `internal`, below 2 (1 -
+    1/N): mu_k g (internal/2 + 1/N)."""
+    return mu_k * gravity * (internal / 2.0 + 1.0 / count)
 
 
 def predictions(scenario: Mapping[str, str]) -> dict[str, float]:

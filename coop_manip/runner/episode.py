@@ -39,11 +39,12 @@ from coop_manip.agents.sensing import (
     com_velocity,
 )
 from coop_manip.agents.team import Team, control_steps
+from coop_manip.agents.trajectory import leader_trajectory
 from coop_manip.config import theory
 from coop_manip.config.laws import LAWS, SHARE
 from coop_manip.config.scenario import Scenario
 from coop_manip.geometry import shapes
-from coop_manip.world.physics import Stiction, actuate
+from coop_manip.world.physics import Stiction, actuate, static_friction
 from coop_manip.world.scene import Scene, build_scene, obstacle_geoms
 
 # A weld force this many times the largest force the physics should carry (motors plus the
@@ -119,8 +120,7 @@ def bound_warnings(scenario: Scenario) -> list[str]:
         # From rest the leader alone must break the object away (the followers push nothing
         # until it moves) along the path: its two motor axes give limit/max(|cos|, |sin|)
         # along a direction (sqrt(2) limits diagonally, one along an axis).
-        mu_s = obj.mu_k if obj.mu_s == "auto" else float(obj.mu_s)
-        breakaway = theory.friction(mu_s, obj.mass, gravity)
+        breakaway = theory.friction(static_friction(scenario), obj.mass, gravity)
         reach = limit * _pull_factor(scenario.leader)
         if reach < breakaway:
             needed = breakaway / _pull_factor(scenario.leader)
@@ -135,8 +135,8 @@ def bound_warnings(scenario: Scenario) -> list[str]:
         outline = shapes.shape_outline(
             obj.shape, tuple(obj.size), sides=obj.sides, vertices=np.array(obj.vertices)
         )
-        mu_s = obj.mu_k if obj.mu_s == "auto" else float(obj.mu_s)
-        moment = theory.friction(mu_s, obj.mass, gravity) * shapes.mean_distance(outline)
+        static = theory.friction(static_friction(scenario), obj.mass, gravity)
+        moment = static * shapes.mean_distance(outline)
         most = scenario.robots.max_torque
         if most < moment:
             warnings.append(
@@ -164,14 +164,14 @@ def bound_warnings(scenario: Scenario) -> list[str]:
     ):
         # Each follower pushes its boost along the motion whatever the path does: where the
         # path slows faster than friction's share, the leader brakes against them
-        # (`loads.braking_internal_force`), 2 (a/(mu_k g) - 1/N) of mu_k*M*g while it slows.
-        slowing = obj.mu_k * gravity
-        internal = 2.0 * (min(lead.acceleration, slowing) / slowing - 1.0 / count)
+        # (`theory.braking_internal_force`), 2 (a/(mu_k g) - 1/N) of mu_k*M*g while it slows.
+        internal = theory.braking_internal_force(-lead.acceleration, obj.mu_k, gravity, count)
         if internal > BRAKING_INTERNAL_FORCE:
-            gentle = slowing * (BRAKING_INTERNAL_FORCE / 2.0 + 1.0 / count)
+            gentle = theory.braking_deceleration(BRAKING_INTERNAL_FORCE, obj.mu_k, gravity, count)
             warnings.append(
                 f"leader.acceleration {lead.acceleration:g} m/s^2 slows the object at each "
-                f"waypoint faster than friction's share mu_k*g/N = {slowing / count:.4g} "
+                f"waypoint faster than friction's share mu_k*g/N = "
+                f"{obj.mu_k * gravity / count:.4g} "
                 f"m/s^2: the leader brakes against its followers (each pushes its boost "
                 f"along the motion), an internal force of {100 * internal:.3g} % of "
                 f"mu_k*M*g while it slows; leader.acceleration={_down(gentle)} keeps it "
@@ -188,49 +188,45 @@ def bound_warnings(scenario: Scenario) -> list[str]:
 
 def _pull_factor(leader) -> float:
     """The leader's pull along its path's starts from rest, over its motors' per-axis limit:
-    the least of 1/max(|cos|, |sin|) over the directions it sets off in (the `line`'s
+    the least of 1/max(|x|, |y|) over the directions (x, y) it sets off in (the `line`'s
     heading, each leg of `waypoints`; any direction on a `circle`, which turns through
     them all: 1)."""
     if leader.trajectory == "line":
-        directions = [math.radians(leader.heading)]
+        heading = math.radians(leader.heading)
+        directions = [(math.cos(heading), math.sin(heading))]
     elif leader.trajectory == "waypoints":
-        points = [(0.0, 0.0), *(tuple(map(float, p)) for p in leader.waypoints)]
-        directions = [
-            math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in itertools.pairwise(points) if a != b
-        ]
+        directions = leader_trajectory(leader).directions()
     else:
         return 1.0
-    return min((1.0 / max(abs(math.cos(d)), abs(math.sin(d))) for d in directions), default=1.0)
+    return min((1.0 / max(abs(x), abs(y)) for x, y in directions), default=1.0)
 
 
 def _turns_at_rest(leader) -> bool:
-    """Whether the path turns where the object is at rest: `waypoints` (from the start, the
-    origin of the path), whose legs each go from rest to rest, with two consecutive legs in
-    different directions."""
+    """Whether the path turns where the object is at rest: `waypoints`, whose legs each go
+    from rest to rest, with two consecutive legs in different directions."""
     if leader.trajectory != "waypoints":
         return False
-    points = [(0.0, 0.0), *(tuple(map(float, p)) for p in leader.waypoints)]  # from the start
-    legs = [(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(points) if a != b]
     return any(
         ux * vy - uy * vx != 0.0 or ux * vx + uy * vy < 0.0
-        for (ux, uy), (vx, vy) in itertools.pairwise(legs)
+        for (ux, uy), (vx, vy) in itertools.pairwise(leader_trajectory(leader).directions())
     )
-
-
-def _down(value: float) -> str:
-    """`value` rounded down to 3 significant figures, as a key's value that suffices."""
-    digits = 3 - math.floor(math.log10(value)) - 1
-    scale = 10.0**digits
-    return f"{math.floor(value * scale) / scale:.6g}"
 
 
 def _up(value: float) -> str:
     """`value` rounded up to 3 significant figures, as a key's value that suffices."""
+    return _rounded(value, math.ceil)
+
+
+def _down(value: float) -> str:
+    """`value` rounded down to 3 significant figures, as a key's value that suffices."""
+    return _rounded(value, math.floor)
+
+
+def _rounded(value: float, direction) -> str:
     if value <= 0.0:
         return "0"
-    digits = 3 - math.floor(math.log10(value)) - 1
-    scale = 10.0**digits
-    return f"{math.ceil(value * scale) / scale:.6g}"
+    scale = 10.0 ** (2 - math.floor(math.log10(value)))
+    return f"{direction(value * scale) / scale:.6g}"
 
 
 def _divergence_cause(scenario: Scenario, data: mujoco.MjData, messages: list[str]) -> str:

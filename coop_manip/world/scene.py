@@ -78,6 +78,12 @@ def leader_mass(scenario: Scenario) -> float:
     return robot_mass(scenario.robots) if mass == "auto" else float(mass)
 
 
+def team_robot_mass(scenario: Scenario) -> float:
+    """The team's robot bases, kg: the leader's (`leader_mass`) and N - 1 of the robots'
+    (`robot_mass`)."""
+    return leader_mass(scenario) + (scenario.robots.count - 1) * robot_mass(scenario.robots)
+
+
 # The robot's sensors of the object's motion where it holds it (models/robot): the composer
 # points them at the object's side of its weld.
 ATTACHMENT_SENSORS = ("attachment_velocity", "attachment_angular_velocity")
