@@ -36,12 +36,17 @@ from coop_manip.config.scenario import load_scenario
 from coop_manip.evaluation.envelope import (
     PATHS,
     SHAPES,
-    TARGETS,
     cell_overrides,
     envelope_figures,
     missed_targets,
 )
-from coop_manip.evaluation.loads import cell_load_overrides, load_cells, path_braking
+from coop_manip.evaluation.loads import (
+    add_braking,
+    braking_only,
+    cell_load_overrides,
+    load_cells,
+    read_rows,
+)
 from coop_manip.record.log import read_log
 from coop_manip.runner.episode import bound_warnings
 from coop_manip.runner.simulation import Diverged, simulate
@@ -239,13 +244,7 @@ def load_label(cell: tuple) -> str:
 def main_loads(args: argparse.Namespace) -> None:
     """The load table: run its cells (or read them back, --from-json), then `report_loads`."""
     if args.from_json:
-        rows = json.loads(args.from_json.read_text())
-        for row in rows:  # the JSON's cells as tuples, its "inf" and "nan" as floats
-            row["cell"] = tuple(row["cell"])
-            for key, value in list(row.items()):
-                if isinstance(value, str) and value in ("inf", "nan", "-inf"):
-                    row[key] = float(value)
-        report_loads(rows, args)
+        report_loads(read_rows(args.from_json), args)
         return
     counts = tuple(int(n) for n in (args.counts or "4,20,100,1000").split(","))
     cells = load_cells(counts=counts, platform_counts=tuple(n for n in counts if n < 1000))
@@ -272,29 +271,15 @@ def braked(row: dict) -> str:
     if "internal_force" not in missed:
         return row["verdict"]
     note = f"the path's braking forces {100 * floor:.2f} %"
-    if is_braking(row):
+    if braking_only(row):
         return f"internal force {100 * row['internal_force']:.2f} %: {note}"
     return f"{row['verdict']} ({note})"
-
-
-def is_braking(row: dict) -> bool:
-    """Whether a row misses the internal force's target alone, by no more than the path's own
-    braking forces (`braked`)."""
-    floor = row.get("braking", math.nan)
-    if row["status"] != "ok" or not math.isfinite(floor):
-        return False
-    missed = missed_targets(row, row["cell"][1])
-    excess = row.get("internal_force", math.nan) - floor
-    return set(missed) == {"internal_force"} and excess <= TARGETS["internal_force"]
 
 
 def report_loads(rows: list[dict], args: argparse.Namespace) -> None:
     """Each cell's figures and verdict, the count met, the worst cell of each figure, the
     pre-run warnings, and one grid per scheme, N and shape (mass ratio rows)."""
-    for row in rows:
-        if row["cell"][0] == "cb-ants":
-            overrides = cell_load_overrides(row["cell"], args.limit_factor) + list(args.set)
-            row["braking"] = path_braking(load_scenario("cb-ants", overrides))
+    add_braking(rows, tuple(args.set))
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}")
     print(f"load table: {len(rows)} cells; force limits x {args.limit_factor:g}")
     print("overrides:", " ".join(args.set) or "none")
@@ -312,7 +297,7 @@ def report_loads(rows: list[dict], args: argparse.Namespace) -> None:
         print("| " + " | ".join(text) + " |")
     print()
     met = sum(1 for r in rows if r["verdict"] == "met")
-    braking = sum(1 for r in rows if is_braking(r))
+    braking = sum(1 for r in rows if braking_only(r))
     print(f"{met} of {len(rows)} cells met every target; {braking} more miss only the internal")
     print("force, by no more than the path's own braking forces")
     for key, (_, label, unit, _, _) in COLUMNS.items():

@@ -13,7 +13,6 @@ law's: the cell's own excess within the target); red ones miss, `x` a run that d
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
@@ -24,9 +23,8 @@ import matplotlib.pyplot as plt
 from matplotlib.colors import ListedColormap
 
 from coop_manip.config.laws import CB_ANTS
-from coop_manip.config.scenario import load_scenario
 from coop_manip.evaluation.envelope import targets_for
-from coop_manip.evaluation.loads import cell_load_overrides, path_braking
+from coop_manip.evaluation.loads import add_braking, braking_only, read_rows
 
 MET, BRAKING, MISSED, DIVERGED = 0, 1, 2, 3
 COLOURS = ListedColormap(["#7bc47f", "#f2b35b", "#e4675f", "#8c3a3a"])
@@ -48,17 +46,7 @@ def verdict_code(row: dict) -> int:
         return DIVERGED
     if row["verdict"] == "met":
         return MET
-    floor = row.get("braking", math.nan)
-    others = {
-        name: row[name]
-        for name, target in targets_for(row["cell"][1]).items()
-        if name in row and name != "internal_force"
-        and not (math.isfinite(row[name]) and abs(row[name]) <= target)
-    }  # fmt: skip
-    target = targets_for(row["cell"][1])["internal_force"]
-    if not others and math.isfinite(floor) and row["internal_force"] - floor <= target:
-        return BRAKING
-    return MISSED
+    return BRAKING if braking_only(row) else MISSED
 
 
 def draw(rows: list[dict], out: Path) -> None:
@@ -108,14 +96,8 @@ def main() -> None:
     parser.add_argument("rows", type=Path, help="tools/envelope.py --loads --json's file")
     parser.add_argument("out", type=Path, help="the PNG to write")
     args = parser.parse_args()
-    rows = json.loads(args.rows.read_text())
-    for row in rows:  # JSON's strings back to floats; each CB-ANTS cell's braking floor
-        for key, value in list(row.items()):
-            if isinstance(value, str) and value in ("inf", "-inf", "nan"):
-                row[key] = float(value)
-        if row["cell"][0] == CB_ANTS.name:
-            scenario = load_scenario(CB_ANTS.name, cell_load_overrides(tuple(row["cell"])))
-            row["braking"] = path_braking(scenario)
+    rows = read_rows(args.rows)
+    add_braking(rows)
     draw(rows, args.out)
     print(args.out)
 

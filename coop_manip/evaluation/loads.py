@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+from coop_manip.config import theory
 from coop_manip.config.laws import CB_ANTS, P_ANTS, SHARE, law_named
 from coop_manip.config.scenario import SCHEMA
 
@@ -51,11 +52,9 @@ TORQUE_PER_FRICTION_LENGTH = 0.1
 def team_mass(overrides: list[str], scheme: str = CB_ANTS.name) -> float:
     """The team's robot mass (the leader's base and every follower's), kg, of a cell."""
     from coop_manip.config.scenario import load_scenario
-    from coop_manip.world.scene import leader_mass, robot_mass
+    from coop_manip.world.scene import team_robot_mass
 
-    scenario = load_scenario(scheme, overrides)
-    count = scenario.robots.count
-    return leader_mass(scenario) + (count - 1) * robot_mass(scenario.robots)
+    return team_robot_mass(load_scenario(scheme, overrides))
 
 
 def force_limits(
@@ -110,10 +109,13 @@ def load_overrides(
             raise ValueError(f"time_constant must be a positive number, got {time_constant}")
     else:
         raise ValueError(f"scheme must be cb-ants or p-ants, got {scheme!r}")
+    from coop_manip.config.scenario import load_scenario
+    from coop_manip.world.scene import team_robot_mass
+
     base = cell_overrides(count, shape, "square", scheme=scheme)
-    mass = mass_ratio * team_mass(base, scheme)
-    size = next(o for o in base if o.startswith("object.size="))
-    extent = max(float(s) for s in size.split("=", 1)[1].strip("[]").split(","))
+    cell = load_scenario(scheme, base)
+    mass = mass_ratio * team_robot_mass(cell)
+    extent = max(cell.object.size)
     gravity = SCHEMA["sim.gravity"].default
     overrides = [*base, f"object.mass={mass:.6g}", f"leader.speed={speed:g}"]
     if law is CB_ANTS:
@@ -164,18 +166,9 @@ def cell_load_overrides(
 ) -> list[str]:
     """`load_overrides` of one of `load_cells`' cells."""
     scheme, count, shape, ratio, axis, speed = cell
-    if law_named(scheme) is CB_ANTS:
-        return load_overrides(
-            count, ratio, shape=shape, mu_k=axis, speed=speed, limit_factor=limit_factor
-        )
+    axes = {"mu_k": axis} if law_named(scheme) is CB_ANTS else {"time_constant": axis}
     return load_overrides(
-        count,
-        ratio,
-        shape=shape,
-        scheme=scheme,
-        time_constant=axis,
-        speed=speed,
-        limit_factor=limit_factor,
+        count, ratio, shape=shape, scheme=scheme, speed=speed, limit_factor=limit_factor, **axes
     )
 
 
@@ -219,13 +212,50 @@ def _braking(sc, t, velocity) -> float:
     after = t >= SETTLE
     if len(t) < 2 or not after.any():
         return math.nan
-    mass, gravity = float(sc["object.mass"]), float(sc["sim.gravity"])
-    friction = float(sc["object.mu_k"]) * mass * gravity
-    boost = friction / int(sc["robots.count"])
     speed = np.hypot(*np.asarray(velocity).T)
-    force = mass * np.gradient(speed, t)  # M a, a the reference's along its motion
-    internal = (
-        (int(sc["robots.count"]) - 1) * boost + np.abs(boost + force) - np.abs(friction + force)
+    along = np.gradient(speed, t)  # the reference's acceleration along its motion
+    internal = theory.braking_internal_force(
+        along, float(sc["object.mu_k"]), float(sc["sim.gravity"]), int(sc["robots.count"])
     )
     internal = np.where(speed > 0.0, internal, 0.0)  # at rest nothing pushes
-    return max(0.0, float(internal[after].mean() / friction))  # >= 0 but for rounding
+    return max(0.0, float(internal[after].mean()))  # >= 0 but for rounding
+
+
+def read_rows(path) -> list[dict]:
+    """The rows `tools/envelope.py --loads --json` wrote: each cell a tuple, each "inf" and
+    "nan" a float again."""
+    import json
+    from pathlib import Path
+
+    rows = json.loads(Path(path).read_text())
+    for row in rows:
+        row["cell"] = tuple(row["cell"])
+        for key, value in list(row.items()):
+            if isinstance(value, str) and value in ("inf", "-inf", "nan"):
+                row[key] = float(value)
+    return rows
+
+
+def add_braking(rows: list[dict], extra: tuple[str, ...] = ()) -> None:
+    """Each CB-ANTS row's `braking`: its path's own braking floor (`path_braking`) on its
+    cell's scenario with the run's `extra` overrides."""
+    from coop_manip.config.scenario import load_scenario
+
+    for row in rows:
+        if law_named(row["cell"][0]) is CB_ANTS:
+            overrides = [*cell_load_overrides(row["cell"]), *extra]
+            row["braking"] = path_braking(load_scenario(CB_ANTS.name, overrides))
+
+
+def braking_only(row: dict) -> bool:
+    """Whether a row (a run's status and figures, its `braking` from `add_braking`) misses
+    the internal force's target alone, and by no more than its path's own braking forces:
+    the cell's own excess over that floor within the target."""
+    from coop_manip.evaluation.envelope import TARGETS, missed_targets
+
+    floor = row.get("braking", math.nan)
+    if row["status"] != "ok" or not math.isfinite(floor):
+        return False
+    missed = missed_targets(row, row["cell"][1])
+    excess = row.get("internal_force", math.nan) - floor
+    return set(missed) == {"internal_force"} and excess <= TARGETS["internal_force"]
