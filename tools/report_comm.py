@@ -45,9 +45,10 @@ def delay_limit() -> float:
     N-1 followers apply the same command tau later, so the characteristic equation is
     M_tot s^2 + C(s) (1 + (N-1) e^{-s tau}) = 0. A root reaches s = j w where
     |M_tot w^2 / C(j w) - 1| = N-1; the smallest such tau is returned."""
-    from coop_manip.agents.team import resolved_gains, shared_constants
+    from coop_manip.agents.resolve import resolve
+    from coop_manip.config.automatic import robot_mass
     from coop_manip.config.scenario import load_scenario
-    from coop_manip.world.scene import build_scene, robot_mass
+    from coop_manip.world.scene import build_scene
 
     scenario = load_scenario("comm")
     count = scenario.robots.count
@@ -55,8 +56,8 @@ def delay_limit() -> float:
     team_mass = scenario.object.mass + (
         0.0 if scenario.control.wrist_loop else count * robot_mass(scenario.robots)
     )
-    gains = resolved_gains(scenario, shared_constants(scenario, build_scene(scenario).inertia))
-    kp, ki, k = gains["gain"], gains["integral_gain"], gains["position_gain"]
+    lead = resolve(scenario, build_scene(scenario)).leader
+    kp, ki, k = lead.gain, lead.integral_gain, lead.position_gain
     w = np.linspace(1e-3, 100.0, 200_001)
     s = 1j * w
     c = kp * (s + k) + ki * (1 + k / s)

@@ -82,6 +82,37 @@ LAW_PRESET, LAW_CB_ANTS, LAW_P_ANTS = laws.PRESET, laws.CB_ANTS.code, laws.P_ANT
     K_CENTRE,
 ) = range(11)
 CONSTANTS_WIDTH = 11
+# Each slot of the team's constants and the `resolve.TeamSetup` field it is packed from
+# (`pack`): the one place a slot meets its value.
+TEAM_LAYOUT = {
+    K_BOOST: "followers.boost",
+    K_PUSH_GAIN: "followers.push_gain",
+    K_EPSILON: "followers.speed_epsilon",
+    K_FOLLOWER_DAMPING: "followers.rotation_damping",
+    K_WRIST_GAIN: "robots.wrist_gain",
+    K_MAX_FORCE: "robots.max_force",
+    K_MAX_TORQUE: "robots.max_torque",
+    K_STIFFNESS: "followers.hold_stiffness",
+    K_DAMPING: "followers.hold_damping",
+    K_BLEND: "followers.heading_blend",
+    K_CENTRE: "followers.centre",
+}
+
+
+def pack(layout: dict[int, str], source: object) -> np.ndarray:
+    """The float64 array a kernel reads: slot i holds the field `layout[i]` of `source` (a
+    dotted path of attributes; a flag as 1.0 or 0.0). Every slot 0 .. len(layout) - 1 has
+    exactly one field."""
+    if sorted(layout) != list(range(len(layout))):
+        raise ValueError(f"a layout must name each slot 0..{len(layout) - 1} once")
+    packed = np.zeros(len(layout))
+    for slot, path in layout.items():
+        value = source
+        for name in path.split("."):
+            value = getattr(value, name)
+        packed[slot] = float(value)
+    return packed
+
 
 # the sensor block's columns (`sensing.COLUMNS`), constants of the compiled code
 _SX = COLUMNS["force_site"].start  # the wrist's force, its own frame (x, y)
@@ -289,6 +320,35 @@ LEADER_STATE_WIDTH = 9
     C_PATH_YAW, C_CUTOFF,
 ) = range(25)  # fmt: skip
 LEADER_CONSTANTS_WIDTH = 25
+# Each slot of the leader's constants and the `controllers.Leader` attribute it is packed
+# from (`pack`)
+LEADER_LAYOUT = {
+    C_GAIN: "gain",
+    C_INTEGRAL_GAIN: "integral_gain",
+    C_POSITION_GAIN: "position_gain",
+    C_YAW_GAIN: "yaw_gain",
+    C_OMEGA_GAIN: "omega_gain",
+    C_ARRIVAL: "arrival_tolerance",
+    C_END: "end_time",
+    C_SHARE: "share",
+    C_RESISTANCE: "resistance",
+    C_EPSILON: "speed_epsilon",
+    C_AX: "attachment_x",
+    C_AY: "attachment_y",
+    C_OX: "wrist_offset_x",
+    C_OY: "wrist_offset_y",
+    C_MAX_FORCE: "max_force",
+    C_MAX_TORQUE: "max_torque",
+    C_TIMESTEP: "timestep",
+    C_MASS: "mass",
+    C_COUNT: "count",
+    C_MOMENT_LIMIT: "moment_limit",
+    C_FEEDFORWARD: "feedforward",
+    C_SERVO_DAMPING: "servo_damping",
+    C_PI: "pi",
+    C_PATH_YAW: "path_yaw",
+    C_CUTOFF: "twist_cutoff",
+}
 O_FX, O_FY, O_TORQUE, O_SERVO, O_DAMPING, O_BIAS_X, O_BIAS_Y, O_DX, O_DY = range(9)
 LEADER_OUT_WIDTH = 9
 _TWO_PI = 2.0 * math.pi

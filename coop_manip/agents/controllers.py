@@ -186,16 +186,14 @@ def carried_lag(mass: float, carried: float, period: float) -> float:
 
 def leader_gains(
     constants: SharedConstants,
-    tuning: str,
     delay: float = 0.0,
     *,
     carried: float = 0.0,
     period: float = 0.0,
 ) -> dict[str, float]:
-    """The leader's gains from what it knows (Assumption 1: M, and J; docs/control.md).
-
-    `auto`: with every robot carrying its own base (the wrist loop), the leader drives the
-    object alone: mass M, yaw inertia J, whatever N and the scheme. The
+    """The leader's automatic gains (`leader.tuning = auto`) from what it knows (Assumption
+    1: M, and J; docs/control.md). With every robot carrying its own base (the wrist loop),
+    the leader drives the object alone: mass M, yaw inertia J, whatever N and the scheme. The
     speed PI K_p = 2 lambda M, K_i = lambda^2 M puts both poles at -lambda; the path gain
     lambda/3 keeps the outer loop three times slower; the yaw PD K_yaw = lambda_y^2 J,
     K_omega = 2 lambda_y J is critically damped at lambda_y. Each bandwidth is capped at
@@ -208,12 +206,8 @@ def leader_gains(
     lambda tau < 2 (Routh: tau s^3 + s^2 + 2 lambda s + lambda^2); the followers' rotation
     damping adds to the yaw loop's. A 0.6 kg slab carried by 20 robots of 3 kg lags 0.2 s
     in its speed and 0.4 s in its yaw: at 24 rad/s its yaw loop spun it through 26 degrees,
-    at 2.6 rad/s it holds it within 0.5 degrees. `fixed`: FIXED_GAINS.
+    at 2.6 rad/s it holds it within 0.5 degrees. (`leader.tuning = fixed`: FIXED_GAINS.)
     """
-    if tuning == "fixed":
-        return dict(FIXED_GAINS)
-    if tuning != "auto":
-        raise ValueError(f"unknown leader tuning {tuning!r}")
     mass, inertia = constants.mass, constants.inertia
     cap = 1.0 / (4.0 * delay) if delay > 0.0 else math.inf
     speed_lag = carried_lag(mass, carried, period)
@@ -349,23 +343,16 @@ class Leader:
         self.out = np.zeros(compiled.LEADER_OUT_WIDTH)  # the last command (compiled.O_*)
 
     def _constants(self) -> np.ndarray:
-        c, k = compiled, np.zeros(compiled.LEADER_CONSTANTS_WIDTH)
-        k[c.C_GAIN], k[c.C_INTEGRAL_GAIN] = self.gain, self.integral_gain
-        k[c.C_POSITION_GAIN], k[c.C_YAW_GAIN] = self.position_gain, self.yaw_gain
-        k[c.C_OMEGA_GAIN], k[c.C_ARRIVAL] = self.omega_gain, self.arrival_tolerance
-        k[c.C_END], k[c.C_SHARE], k[c.C_RESISTANCE] = self.end_time, self.share, self.resistance
-        k[c.C_EPSILON] = self.speed_epsilon
-        k[c.C_AX], k[c.C_AY] = self.attachment
-        k[c.C_OX], k[c.C_OY] = self.wrist_offset
-        k[c.C_MAX_FORCE], k[c.C_MAX_TORQUE] = self.max_force, self.max_torque
-        k[c.C_TIMESTEP], k[c.C_MASS], k[c.C_COUNT] = self.timestep, self.mass, self.count
-        k[c.C_MOMENT_LIMIT] = self.moment_limit
-        k[c.C_FEEDFORWARD] = float(self.feedforward)
-        k[c.C_SERVO_DAMPING] = float(self.servo_damping)
-        k[c.C_PI] = float(self.law == "pi")
-        k[c.C_PATH_YAW] = float(self.yaw_mode == "path")
-        k[c.C_CUTOFF] = TWIST_CUTOFF
-        return k
+        return compiled.pack(compiled.LEADER_LAYOUT, self)
+
+    # the attributes `compiled.LEADER_LAYOUT` packs that are parts of others
+    attachment_x = property(lambda self: self.attachment[0])
+    attachment_y = property(lambda self: self.attachment[1])
+    wrist_offset_x = property(lambda self: self.wrist_offset[0])
+    wrist_offset_y = property(lambda self: self.wrist_offset[1])
+    pi = property(lambda self: self.law == "pi")
+    path_yaw = property(lambda self: self.yaw_mode == "path")
+    twist_cutoff = TWIST_CUTOFF
 
     @property
     def integral(self) -> tuple[float, float]:

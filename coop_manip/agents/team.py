@@ -33,18 +33,9 @@ import numpy as np
 
 from coop_manip.agents import compiled
 from coop_manip.agents.comm import CommChannel
-from coop_manip.agents.controllers import (
-    HumanLeader,
-    Leader,
-    SharedConstants,
-    cb_ants_com,
-    follower_damping,
-    leader_gains,
-    rotation_hold_gains,
-    rotation_lever,
-    wrist_loop_gain,
-)
+from coop_manip.agents.controllers import HumanLeader, Leader, cb_ants_com, rotation_lever
 from coop_manip.agents.live import LivePush
+from coop_manip.agents.resolve import LEADER_GAINS, TeamSetup, resolve
 from coop_manip.agents.sensing import (
     ANGULAR_VELOCITY,
     ATTACHMENT_OMEGA,
@@ -55,10 +46,9 @@ from coop_manip.agents.sensing import (
     Measurements,
 )
 from coop_manip.agents.trajectory import leader_trajectory
-from coop_manip.config import theory
 from coop_manip.config.laws import LAWS
 from coop_manip.config.scenario import Scenario
-from coop_manip.world.scene import Scene, team_robot_mass
+from coop_manip.world.scene import Scene
 
 ROLES = ("leader", "human", "follower", "detached", "failed", "stuck")
 PUSHING = ("follower", "stuck")  # roles that apply the follower law
@@ -66,66 +56,17 @@ VELOCITY_X, POSITION_X = CONTACT_VELOCITY.start, POSITION.start  # in a robot's 
 HELD_X = ATTACHMENT_VELOCITY.start  # the object's velocity at the grip
 
 
-def shared_constants(scenario: Scenario, inertia: float = 0.0) -> SharedConstants:
-    """The constants of Assumption 1 for this scenario (and the object's yaw inertia J,
-    `Scene.inertia`, when given)."""
-    return SharedConstants(
-        mass=scenario.object.mass,
-        mu_k=scenario.object.mu_k,
-        mu_v=scenario.object.mu_v,
-        gravity=scenario.sim.gravity,
-        robot_count=scenario.robots.count,
-        inertia=inertia,
-    )
-
-
-def platform_resistance(scenario: Scenario, constants: SharedConstants) -> float:
-    """The viscous resistance a rolling platform's P-ANTS team leaves its leader, N s/m:
-    mu_v - (N-1)K (0 on the floor, for other laws, and past the bound, where there is no
-    steady state to feed forward). K is the followers' gain, a constant of the identical
-    robots' controller, as N is."""
-    if scenario.object.support != "platform" or not LAWS[scenario.followers.law].gain:
-        return 0.0
-    left = theory.resistance_left(constants.mu_v, scenario.followers.gain, constants.robot_count)
-    return max(left, 0.0)
-
-
-def control_steps(scenario: Scenario) -> int:
-    """Physics steps between two controller updates (control.rate 0: every step); the
-    commands are held in between."""
-    dt, rate = scenario.sim.timestep, scenario.control.rate
-    return max(round(1.0 / (rate * dt)), 1) if rate > 0 else 1
-
-
-def control_period(scenario: Scenario) -> float:
-    """Seconds between two controller updates (`control_steps` physics steps)."""
-    return control_steps(scenario) * scenario.sim.timestep
-
-
-def resolved_gains(scenario: Scenario, constants: SharedConstants) -> dict[str, float]:
-    """The leader's gains: each `leader.*` gain key as set, or for `auto` from
-    `controllers.leader_gains` (leader.tuning)."""
-    period = control_period(scenario)
-    delay = scenario.sensing.latency + period / 2.0
-    carried = team_robot_mass(scenario) if scenario.control.wrist_loop else 0.0  # what they carry
-    derived = leader_gains(constants, scenario.leader.tuning, delay, carried=carried, period=period)
-    return {
-        name: derived[name] if getattr(scenario.leader, name) == "auto"
-        else float(getattr(scenario.leader, name))
-        for name in derived
-    }  # fmt: skip
-
-
 class Team:
     """The controllers of all N robots, their roles, and the scheduled events."""
 
-    def __init__(self, scenario: Scenario, scene: Scene) -> None:
+    def __init__(self, scenario: Scenario, scene: Scene, setup: TeamSetup | None = None) -> None:
         self.scenario = scenario
         self.scene = scene
-        self.constants = shared_constants(scenario, scene.inertia)
-        self.gains = resolved_gains(scenario, self.constants)
+        # every `auto` decided once (`resolve.resolve`); the kernels' constants packed from it
+        self.setup = setup = resolve(scenario, scene) if setup is None else setup
+        self.constants = setup.constants
         count = scene.robot_count
-        lead, followers = scenario.leader, scenario.followers
+        lead, followers = scenario.leader, setup.followers
         self.trajectory = leader_trajectory(lead)
         self.human = (
             HumanLeader(
@@ -166,33 +107,22 @@ class Team:
         self.command = self._made[:, :6]
         self.force = self._made[:, 6:8]
         self.torque = self._made[:, 8]
-        self.wrist_loop = scenario.control.wrist_loop
-        self.max_force, self.max_torque = scenario.robots.max_force, scenario.robots.max_torque
-        self.period = control_period(scenario)  # s between two updates
-        self.wrist_gain = wrist_loop_gain(
-            latency=scenario.sensing.latency,
-            control_period=self.period,
-            timestep=scenario.sim.timestep,
-        )
-        self.push_gain = followers.gain  # P-ANTS's K
-        omega = followers.omega_gain
-        self.follower_damping = (
-            follower_damping(self.constants, self.law, followers.gain)
-            if omega == "auto"
-            else float(omega)
-        )
+        robots = setup.robots
+        self.wrist_loop = robots.wrist_loop
+        self.max_force, self.max_torque = robots.max_force, robots.max_torque
+        self.period = robots.control_period  # s between two updates
+        self.wrist_gain = robots.wrist_gain
+        self.push_gain = followers.push_gain  # P-ANTS's K
+        self.follower_damping = followers.rotation_damping
         # The followers' yaw hold (`compiled.hold_force`): each robot's lever is a function
         # of its own grip r_i and the shared constants alone (`rotation_lever`), set robot
         # by robot; it counts the turn from the heading it started with (with the yaw held).
-        bandwidth = followers.rotation_hold if self.law.rotation_hold else 0.0
         self.levers = (
             np.array([rotation_lever(grip, self.constants) for grip in scene.contact_points])
-            if bandwidth > 0
+            if followers.rotation_hold > 0
             else None
         )
-        self.hold_stiffness, self.hold_damping = rotation_hold_gains(self.constants, bandwidth)
-        if lead.yaw_mode != "hold":
-            self.hold_stiffness = 0.0
+        self.hold_stiffness, self.hold_damping = followers.hold_stiffness, followers.hold_damping
 
         # The rows the radio baseline or the oracle set: a slice while the team is intact.
         self._pushing: slice | np.ndarray = slice(1, count)
@@ -209,19 +139,12 @@ class Team:
         self._state[:, [compiled.GRIP_X, compiled.GRIP_Y]] = scene.contact_points
         self._state[:, compiled.ROLE] = compiled.role_codes(self.roles)
         self._started = False
-        k = np.zeros(compiled.CONSTANTS_WIDTH)  # the team's constants, for the kernel
-        k[compiled.K_BOOST] = self.constants.boost
-        k[compiled.K_PUSH_GAIN] = self.push_gain
-        k[compiled.K_EPSILON] = self.speed_epsilon
-        k[compiled.K_FOLLOWER_DAMPING] = self.follower_damping
-        k[compiled.K_WRIST_GAIN] = self.wrist_gain
-        k[compiled.K_MAX_FORCE] = self.max_force
-        k[compiled.K_MAX_TORQUE] = self.max_torque
-        k[compiled.K_STIFFNESS] = self.hold_stiffness
-        k[compiled.K_DAMPING] = self.hold_damping
-        k[compiled.K_BLEND] = followers.heading_blend
-        k[compiled.K_CENTRE] = float(followers.motion == "centre")
-        self._kernel_constants = k
+        self._kernel_constants = compiled.pack(compiled.TEAM_LAYOUT, setup)
+
+    @property
+    def gains(self) -> dict[str, float]:
+        """The leader's gains, by `leader.*` key name."""
+        return {name: getattr(self.setup.leader, name) for name in LEADER_GAINS}
 
     @property
     def oracle(self) -> bool:
@@ -229,30 +152,30 @@ class Team:
         return self.law.oracle
 
     def _make_leader(self, index: int) -> Leader:
-        lead, scenario = self.scenario.leader, self.scenario
-        automatic = lead.tuning == "auto"
+        """The resolved team's leader (`setup.leader`) on robot `index`: its own grip, base
+        centre and base yaw inertia."""
+        scene, setup = self.scene, self.setup
+        lead, robots = setup.leader, setup.robots
         return Leader(
-            **self.gains,
             law=lead.law,
-            mass=self.constants.mass,
-            count=self.constants.robot_count,
-            base_inertia=float(
-                self.scene.model.body_inertia[self.scene.indices.robot_body[index], 2]
-            ),
-            feedforward=automatic,
-            servo_damping=automatic,
+            **self.gains,
+            mass=setup.constants.mass,
+            count=setup.constants.robot_count,
+            base_inertia=float(scene.model.body_inertia[scene.indices.robot_body[index], 2]),
+            feedforward=lead.feedforward,
+            servo_damping=lead.servo_damping,
             arrival_tolerance=lead.arrival_tolerance,
-            share=self.constants.boost if scenario.object.support == "floor" else 0.0,
-            resistance=platform_resistance(scenario, self.constants),
-            speed_epsilon=scenario.followers.speed_epsilon,
+            share=lead.share,
+            resistance=lead.resistance,
+            speed_epsilon=lead.speed_epsilon,
             trajectory=self.trajectory,
-            attachment=self.scene.contact_points[index],
-            base=self.scene.base_points[index],
-            yaw_reference=math.radians(scenario.object.yaw),
+            attachment=scene.contact_points[index],
+            base=scene.base_points[index],
+            yaw_reference=lead.yaw_reference,
             yaw_mode=lead.yaw_mode,
-            max_force=scenario.robots.max_force,
-            max_torque=scenario.robots.max_torque,
-            timestep=scenario.sim.timestep,
+            max_force=robots.max_force,
+            max_torque=robots.max_torque,
+            timestep=robots.timestep,
         )
 
     # ---------------------------------------------------------------------------- events

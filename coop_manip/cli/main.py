@@ -67,7 +67,7 @@ from coop_manip.common import (
 from coop_manip.common import clock as _clock
 from coop_manip.common import describe as _describe
 from coop_manip.common import one_line as _one_line
-from coop_manip.config.laws import LAWS, law_named
+from coop_manip.config.laws import law_named
 from coop_manip.config.scenario import DEFAULT_SCENARIO, ScenarioError
 
 __all__ = [
@@ -653,18 +653,17 @@ def _resolved(log: Any) -> tuple[dict[str, dict[str, Any]], str]:
     scene builder used, the masses, the static friction, the leader's and the followers'
     gains, the force and torque limits), from the log's scenario rebuilt as the run built
     it; or ({}, why not)."""
-    from coop_manip.agents.controllers import follower_damping
-    from coop_manip.agents.team import resolved_gains, shared_constants
+    from coop_manip.agents.resolve import LEADER_GAINS
     from coop_manip.config.scenario import SCHEMA
-    from coop_manip.evaluation.analysis import logged_scenario
-    from coop_manip.world.physics import static_friction
-    from coop_manip.world.scene import build_scene, leader_mass, robot_mass
+    from coop_manip.evaluation.analysis import logged_scenario, team_setup
+    from coop_manip.world.scene import build_scene
 
     try:
         scenario = logged_scenario(log)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             scene = build_scene(scenario)
+        setup = team_setup(log, scenario=scenario, scene=scene)
     except Exception as exc:  # a log of another version, a scene this one refuses
         return {}, f"cannot rebuild the run's scene: {_describe(exc)}"
     asked = scenario.robots.placement
@@ -681,28 +680,26 @@ def _resolved(log: Any) -> tuple[dict[str, dict[str, Any]], str]:
         unit = unit if unit is not None else (spec.unit if spec else "")
         out[key] = {"value": shown, "unit": unit, "note": note}
 
-    def auto(key: str) -> str:
-        return "auto" if log.scenario.get(key) == "auto" else "as set"
+    def how(key: str, automatic: str = "auto") -> str:
+        return automatic if key in setup.automatic else "as set"
 
     put("robots.placement", used, note)
-    put("robots.mass", robot_mass(scenario.robots), auto("robots.mass"))
-    put("leader.mass", leader_mass(scenario), auto("leader.mass"))
+    put("robots.mass", setup.robots.mass, how("robots.mass"))
+    put("leader.mass", setup.robots.leader_mass, how("leader.mass"))
     if scenario.object.support == "floor":
-        mu_s = "auto: object.mu_k" if auto("object.mu_s") == "auto" else "as set"
-        put("object.mu_s", static_friction(scenario), mu_s)
-    constants = shared_constants(scenario, scene.inertia)
-    tuning = f"auto, leader.tuning {scenario.leader.tuning}"
-    for name, value in resolved_gains(scenario, constants).items():
+        put("object.mu_s", setup.static_friction, how("object.mu_s", "auto: object.mu_k"))
+    tuning = f"auto, leader.tuning {setup.leader.tuning}"
+    for name in LEADER_GAINS:
         key = f"leader.{name}"
-        put(key, float(value), tuning if log.scenario.get(key) == "auto" else "as set")
-    law = LAWS[scenario.followers.law]
-    if scenario.followers.omega_gain == "auto":
-        damping = follower_damping(constants, law, scenario.followers.gain)
-        put("followers.omega_gain", float(damping), f"auto, from the constants ({law.name})")
-    else:
-        put("followers.omega_gain", float(scenario.followers.omega_gain), "as set")
-    put("robots.max_force", scenario.robots.max_force, "each motor axis")
-    put("robots.max_torque", scenario.robots.max_torque)
+        put(key, float(getattr(setup.leader, name)), how(key, tuning))
+    law = setup.followers.law
+    put(
+        "followers.omega_gain",
+        setup.followers.rotation_damping,
+        how("followers.omega_gain", f"auto, from the constants ({law})"),
+    )
+    put("robots.max_force", setup.robots.max_force, "each motor axis")
+    put("robots.max_torque", setup.robots.max_torque)
     return out, ""
 
 

@@ -336,9 +336,9 @@ SCHEMA: Mapping[str, Key] = MappingProxyType(
             AUTO_FLOAT,
             AUTO,
             "Mass of each robot base. `auto`: robots.radius sets it by a density "
-            "(scene.ROBOT_DENSITY, 1194 kg/m^3: a cylinder of radius r and height 0.8 r, 3 kg "
-            "at r = 0.1 m), so that robot mass and size scale together; the chassis' height "
-            "and inertia follow the radius either way.",
+            "(config.automatic.ROBOT_DENSITY, 1194 kg/m^3: a cylinder of radius r and height "
+            "0.8 r, 3 kg at r = 0.1 m), so that robot mass and size scale together; the "
+            "chassis' height and inertia follow the radius either way.",
             "kg",
             ge=0.001,
             le=10000,

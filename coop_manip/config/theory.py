@@ -81,17 +81,18 @@ def braking_deceleration(internal: float, mu_k: float, gravity: float, count: in
     return mu_k * gravity * (internal / 2.0 + 1.0 / count)
 
 
-def predictions(scenario: Mapping[str, str]) -> dict[str, float]:
-    """The paper's predictions for a scenario given as a log's dotted-key metadata (every
-    value a string): `boost`, `phi`, `friction`, `speed` (the leader's), `timestep_bound`
-    and `amplification`."""
-    mass = float(scenario["object.mass"])
-    mu_k = float(scenario["object.mu_k"])
-    mu_v = float(scenario["object.mu_v"])
-    gravity = float(scenario["sim.gravity"])
-    count = int(scenario["robots.count"])
-    gain = float(scenario["followers.gain"])
-    speed = float(scenario["leader.speed"])
+def predicted(
+    *,
+    mass: float,
+    mu_k: float,
+    mu_v: float,
+    gravity: float,
+    count: int,
+    gain: float,
+    speed: float,
+) -> dict[str, float]:
+    """The paper's predictions: `boost`, `phi`, `friction`, `speed` (the leader's),
+    `timestep_bound` and `amplification`."""
     return {
         "boost": boost(mu_k, mass, gravity, count),
         "phi": phi(mu_k, mass, gravity, count),
@@ -100,3 +101,18 @@ def predictions(scenario: Mapping[str, str]) -> dict[str, float]:
         "timestep_bound": timestep_bound(count, speed, mu_k, gravity),
         "amplification": amplification(mu_v, gain, count),
     }
+
+
+def predictions(scenario: Mapping[str, str]) -> dict[str, float]:
+    """`predicted` for a scenario given as a log's dotted-key metadata (every value a
+    string; the analysis reads a log's resolved team instead,
+    `coop_manip.evaluation.analysis.team_predictions`)."""
+    return predicted(
+        mass=float(scenario["object.mass"]),
+        mu_k=float(scenario["object.mu_k"]),
+        mu_v=float(scenario["object.mu_v"]),
+        gravity=float(scenario["sim.gravity"]),
+        count=int(scenario["robots.count"]),
+        gain=float(scenario["followers.gain"]),
+        speed=float(scenario["leader.speed"]),
+    )

@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from coop_manip.config import theory
 from coop_manip.config.laws import AMPLIFICATION, CB_ANTS, LAWS, P_ANTS, SHARE, Law, law_named
-from coop_manip.config.theory import predictions
 from coop_manip.evaluation.envelope import (
     SETTLE,
     STEADY,
@@ -37,7 +36,49 @@ from coop_manip.evaluation.envelope import (
 )
 from coop_manip.record.log import Log
 
+if TYPE_CHECKING:  # the resolver imports MuJoCo: the command line imports this module first
+    from coop_manip.agents.resolve import TeamSetup
+
 STEADY_FRACTION = 0.5  # the steady-state window is the last half of the run
+
+
+def team_setup(log: Log, *, scenario: Any = None, scene: Any = None) -> TeamSetup:
+    """The team the run resolved (`coop_manip.agents.resolve`): the log's "setup" metadata,
+    or, for a log written before it was kept, resolved again from its scenario
+    (`logged_scenario`; `scenario` and `scene` save that rebuild)."""
+    from coop_manip.agents.resolve import TeamSetup, resolve
+
+    flat = log.metadata.get("setup")
+    if flat:
+        return TeamSetup.from_flat(flat)
+    from coop_manip.world.scene import build_scene
+
+    scenario = logged_scenario(log) if scenario is None else scenario
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return resolve(scenario, build_scene(scenario) if scene is None else scene)
+
+
+def team_predictions(setup: TeamSetup) -> dict[str, float]:
+    """The paper's predictions for a resolved team (`theory.predicted`)."""
+    constants = setup.constants
+    return theory.predicted(
+        mass=constants.mass,
+        mu_k=constants.mu_k,
+        mu_v=constants.mu_v,
+        gravity=constants.gravity,
+        count=constants.robot_count,
+        gain=setup.followers.push_gain,
+        speed=setup.leader.speed,
+    )
+
+
+def predictions(scenario: Any) -> dict[str, float]:
+    """The paper's predictions for a log (its resolved team, `team_setup`) or for a
+    scenario given as a log's dotted-key metadata (`theory.predictions`)."""
+    if isinstance(scenario, Log):
+        return team_predictions(team_setup(scenario))
+    return theory.predictions(scenario)
 
 
 FIT_FLOOR = 1e-3  # the exponential fit stops where the error falls below this
@@ -140,8 +181,8 @@ def metrics(log: Log) -> dict[str, float]:
     than of another: the channels are paired over the ticks they share. An empty log gives
     {"samples": 0}.
     """
-    scenario = log.scenario
-    predicted = predictions(scenario)
+    setup = team_setup(log)
+    predicted = team_predictions(setup)
     ticks = min(len(log.robots["t"]), len(log.object["t"]))
     if ticks == 0:
         return {"samples": 0.0}
@@ -173,12 +214,13 @@ def metrics(log: Log) -> dict[str, float]:
     for key in ("obstacle_collisions", "obstacle_contact_time"):
         if key in summary:
             result[key] = float(summary[key])
-    if scenario.get("leader.kind", "robot") == "robot":  # a person follows no given path
+    robot_led = setup.leader.kind == "robot"
+    if robot_led:  # a person follows no given path
         result.update(
             speed_predicted=predicted["speed"], speed_error=speed / predicted["speed"] - 1.0
         )
         result.update(_tracking_figures(log, ticks))
-    law = law_named(scenario.get("followers.law"))
+    law = law_named(setup.followers.law)
     prediction = law.prediction if law is not None else ""
     if per_follower.size:
         result.update(
@@ -187,7 +229,9 @@ def metrics(log: Log) -> dict[str, float]:
             follower_force_max=float(per_follower.max()),
             alignment_error_deg=float(np.nanmax(_mean_angle_deg(forces, motion, follow))),
         )
-        result.update(_consensus_figures(log, ticks, all_forces, all_motion, following, predicted))
+        result.update(
+            _consensus_figures(log, ticks, all_forces, all_motion, following, setup, predicted)
+        )
     if prediction == SHARE and per_follower.size:
         boost, phi = predicted["boost"], predicted["phi"]
         result.update(
@@ -201,7 +245,7 @@ def metrics(log: Log) -> dict[str, float]:
             friction_error=_relative_error(total, predicted["friction"]),
         )
     elif prediction == AMPLIFICATION:
-        mu_v = float(scenario["object.mu_v"])
+        mu_v = setup.constants.mu_v
         amplification = total / leader_magnitude if leader_magnitude > 0 else math.inf
         result.update(
             amplification=amplification,
@@ -210,8 +254,8 @@ def metrics(log: Log) -> dict[str, float]:
             resistance_predicted=mu_v * speed,
             resistance_error=_relative_error(total, mu_v * speed),
         )
-    if scenario.get("leader.kind", "robot") == "robot" and law is not None and law.local:
-        result.update(_envelope_figures(log))
+    if robot_led and law is not None and law.local:
+        result.update(_envelope_figures(log, setup))
     return result
 
 
@@ -235,12 +279,11 @@ ENVELOPE_KEYS = {
 }
 
 
-def _envelope_figures(log: Log) -> dict[str, float]:
+def _envelope_figures(log: Log, setup: TeamSetup) -> dict[str, float]:
     """The envelope's figures (`envelope.envelope_figures`: those that apply to the run,
     inf and NaN kept, for `criterion` judges them as the envelope does), by ENVELOPE_KEYS; a
     run too short to settle has none."""
-    scenario = log.scenario
-    if not _zero_prediction(scenario, law_named(scenario.get("followers.law"))):
+    if not _zero_prediction(setup):
         return {ENVELOPE_KEYS[k]: v for k, v in envelope_figures(log).items()}
     # no friction or resistance: the figures in its units (and the shares) are n/a
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -305,20 +348,20 @@ def _consensus_figures(
     forces: np.ndarray,
     motion: np.ndarray,
     following: np.ndarray,
+    setup: TeamSetup,
     predicted: dict[str, float],
 ) -> dict[str, float]:
     """Worst-follower consensus error: final value, time to stay below 5 %, fitted rate."""
-    scenario = log.scenario
     t = log.robots["t"][:ticks]
     _, magnitude = consensus_errors(
         forces,
         motion,
         log.robots["contact_velocity"][:ticks],
         following,
-        law=law_named(scenario.get("followers.law")),
+        law=law_named(setup.followers.law),
         boost=predicted["boost"],
-        gain=float(scenario.get("followers.gain", "nan")),
-        speed_epsilon=float(scenario.get("followers.speed_epsilon", "0.01")),
+        gain=setup.followers.push_gain,
+        speed_epsilon=setup.followers.speed_epsilon,
     )
     figures: dict[str, float] = {}
     finite = np.isfinite(magnitude)
@@ -358,15 +401,15 @@ def not_applicable(log: Log) -> dict[str, str]:
     "forces", "sum", "amplification") does not hold over the last half of the run, by row;
     the rows that hold are absent. The theory's steady state is a cruise: the reference
     at its speed, the object sliding (or rolling) with it, the team as it started."""
-    scenario = log.scenario
+    setup = team_setup(log)
     ticks = min(len(log.robots["t"]), len(log.object["t"]), len(log.reference["t"]))
     if ticks == 0:
         return {}
     t = log.robots["t"][:ticks]
     window = t >= t[-1] * (1.0 - STEADY_FRACTION)
     reasons: dict[str, str] = {}
-    if scenario.get("leader.kind", "robot") == "robot":
-        speed = float(scenario["leader.speed"])
+    if setup.leader.kind == "robot":
+        speed = setup.leader.speed
         reference = np.hypot(*log.reference["velocity"][:ticks][window].T)
         off = np.flatnonzero(np.abs(reference - speed) > 0.01 * speed)
         if off.size:
@@ -387,31 +430,31 @@ def not_applicable(log: Log) -> dict[str, str]:
             f"push{'' if len(gone) > 1 else 'es'}: the sum is of "
             f"{int(np.sum(roles[-1] == 'follower'))} followers, not N-1"
         )
-    if scenario.get("leader.yaw_mode") == "path" and "sum" not in reasons:
+    if setup.leader.yaw_mode == "path" and "sum" not in reasons:
         reasons["sum"] = "the object turns with the path: the followers' pushes do not align"
-    law = law_named(scenario.get("followers.law"))
-    zero = _zero_prediction(scenario, law)
+    law = law_named(setup.followers.law)
+    zero = _zero_prediction(setup)
     if zero:
         for row in ("forces", "sum") if law.prediction == SHARE else ("forces",):
             reasons.setdefault(row, zero)
     if law is not None and law.prediction == AMPLIFICATION and "amplification" not in reasons:
-        if predictions(scenario)["amplification"] == math.inf:
+        if team_predictions(setup)["amplification"] == math.inf:
             reasons["amplification"] = "(N-1)K >= mu_v: past the bound, no steady state"
-        elif scenario.get("leader.trajectory") != "line":
+        elif setup.leader.trajectory != "line":
             reasons["amplification"] = (
                 "on a curve the centripetal forces are not amplified: see the amplification "
                 "along the motion below"
             )
-    reasons.update(_settled_not_applicable(log, scenario, float(t[-1])))
+    reasons.update(_settled_not_applicable(log, setup, float(t[-1])))
     return reasons
 
 
-def _settled_not_applicable(log: Log, scenario: dict[str, str], end: float) -> dict[str, str]:
+def _settled_not_applicable(log: Log, setup: TeamSetup, end: float) -> dict[str, str]:
     """Why a figure after settling does not apply to a robot-led CB-ANTS or P-ANTS run, by
     its metrics key (`format_report` prints "n/a (why)" on its row); "settled" for a run
     that ends before the figures start."""
-    law = law_named(scenario.get("followers.law"))
-    if scenario.get("leader.kind", "robot") != "robot" or law is None or not law.local:
+    law = law_named(setup.followers.law)
+    if setup.leader.kind != "robot" or law is None or not law.local:
         return {}
     names = applicable_figures(log)
     if not names:
@@ -425,7 +468,7 @@ def _settled_not_applicable(log: Log, scenario: dict[str, str], end: float) -> d
         "final_error": "the path does not stop (no waypoints)",
         "rest_after_s": "the path does not stop (no waypoints)",
     }
-    zero = _zero_prediction(scenario, law)
+    zero = _zero_prediction(setup)
     reasons, rows = {}, settled_rows(law)
     for name, key in ENVELOPE_KEYS.items():
         if key not in rows:
@@ -437,12 +480,13 @@ def _settled_not_applicable(log: Log, scenario: dict[str, str], end: float) -> d
     return reasons
 
 
-def _zero_prediction(scenario: dict[str, str], law: Law | None) -> str:
+def _zero_prediction(setup: TeamSetup) -> str:
     """Why the forces' predictions are zero (no friction, no resistance), or ""."""
+    law = law_named(setup.followers.law)
     prediction = law.prediction if law is not None else ""
-    if prediction == SHARE and float(scenario["object.mu_k"]) == 0:
+    if prediction == SHARE and setup.constants.mu_k == 0:
         return "object.mu_k = 0: no friction, so no share of it to predict"
-    if prediction == AMPLIFICATION and float(scenario["object.mu_v"]) == 0:
+    if prediction == AMPLIFICATION and setup.constants.mu_v == 0:
         return "object.mu_v = 0: no resistance to predict"
     return ""
 
@@ -484,7 +528,8 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
     gone = np.isin(log.robots["role"][ticks - 1], ("detached", "failed")).any()
     if gone and "follower_force_error" in figures:  # the shares are of those still following
         return _share_criterion(figures, "", subject="the remaining followers at their share")
-    law = law_named(scenario.get("followers.law"))
+    setup = team_setup(log)
+    law = law_named(setup.followers.law)
     if law is None:
         return None
     if not law.local:
@@ -509,7 +554,7 @@ def criterion(log: Log, figures: dict[str, float]) -> tuple[str, bool | None] | 
             f"{100 * SHARE_TOLERANCE:g} %",
             passed and fast,
         )
-    count = int(scenario["robots.count"])
+    count = setup.constants.robot_count
     missed = envelope_missed(figures, count)
     if missed is None:
         return _too_short(float(log.robots["t"][ticks - 1]), SETTLE)
@@ -583,7 +628,7 @@ def _release_criterion(log: Log, ticks: int) -> tuple[str, bool] | None:
     None where the person never lets go."""
     import mujoco  # the log's own model gives m_1
 
-    scenario = log.scenario
+    setup = team_setup(log)
     t = log.robots["t"][:ticks]
     push = np.hypot(*log.robots["force_command"][:ticks, 0].T)
     held = np.flatnonzero(push > 0.0)
@@ -595,15 +640,15 @@ def _release_criterion(log: Log, ticks: int) -> tuple[str, bool] | None:
     if speed[release] < 10 * REST_SPEED or not slow.size:
         return None
     model = mujoco.MjModel.from_xml_string(log.model_xml)
-    mass = float(scenario["object.mass"]) + float(model.body("robot1/base").mass[0])
-    predicted = predictions(scenario)
+    mass = setup.constants.mass + float(model.body("robot1/base").mass[0])
+    predicted = team_predictions(setup)
     span = slice(release, slow[0] + 1)
-    law = law_named(scenario.get("followers.law"))
+    law = law_named(setup.followers.law)
     viscous = law is not None and law.prediction == AMPLIFICATION
     if viscous:
-        count = int(scenario["robots.count"])
-        gain = float(scenario["followers.gain"])
-        expected = theory.resistance_left(float(scenario["object.mu_v"]), gain, count) / mass
+        constants, gain = setup.constants, setup.followers.push_gain
+        left = theory.resistance_left(constants.mu_v, gain, constants.robot_count)
+        expected = left / mass
         rate = -np.polyfit(t[span], np.log(speed[span]), 1)[0]
         what, unit = "its speed decays at (mu_v - (N-1)K)/(M + m_1)", "1/s"
     else:

@@ -51,8 +51,8 @@ TORQUE_PER_FRICTION_LENGTH = 0.1
 
 def team_mass(overrides: list[str], scheme: str = CB_ANTS.name) -> float:
     """The team's robot mass (the leader's base and every follower's), kg, of a cell."""
+    from coop_manip.config.automatic import team_robot_mass
     from coop_manip.config.scenario import load_scenario
-    from coop_manip.world.scene import team_robot_mass
 
     return team_robot_mass(load_scenario(scheme, overrides))
 
@@ -109,8 +109,8 @@ def load_overrides(
             raise ValueError(f"time_constant must be a positive number, got {time_constant}")
     else:
         raise ValueError(f"scheme must be cb-ants or p-ants, got {scheme!r}")
+    from coop_manip.config.automatic import team_robot_mass
     from coop_manip.config.scenario import load_scenario
-    from coop_manip.world.scene import team_robot_mass
 
     base = cell_overrides(count, shape, "square", scheme=scheme)
     cell = load_scenario(scheme, base)

@@ -31,6 +31,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from coop_manip.agents.resolve import resolve
 from coop_manip.agents.sensing import (
     Measurements,
     SensorPipeline,
@@ -38,13 +39,14 @@ from coop_manip.agents.sensing import (
     StateReader,
     com_velocity,
 )
-from coop_manip.agents.team import Team, control_steps
+from coop_manip.agents.team import Team
 from coop_manip.agents.trajectory import leader_trajectory
 from coop_manip.config import theory
+from coop_manip.config.automatic import static_friction
 from coop_manip.config.laws import LAWS, SHARE
 from coop_manip.config.scenario import Scenario
 from coop_manip.geometry import shapes
-from coop_manip.world.physics import Stiction, actuate, static_friction
+from coop_manip.world.physics import Stiction, actuate
 from coop_manip.world.scene import Scene, build_scene, obstacle_geoms
 
 # A weld force this many times the largest force the physics should carry (motors plus the
@@ -280,7 +282,8 @@ class Episode:
         self._own_data = rows is None
         self.timestep = float(self.model.opt.timestep)
         self.steps = round(scenario.sim.duration / self.timestep)
-        self.control_every = control_steps(scenario)
+        self.setup = resolve(scenario, self.scene)  # every `auto` decided, once
+        self.control_every = self.setup.robots.control_steps
         force_limit = EXPLODED_FORCE_FACTOR * (
             scenario.robots.max_force + scenario.object.mass * scenario.sim.gravity
         )
@@ -297,7 +300,7 @@ class Episode:
             self.scene.reset(data)  # a batch's rows: the batch resets them (EpisodeBatch)
         if self.stiction is not None:
             self.stiction.reset()
-        self.team = Team(scenario, self.scene)
+        self.team = Team(scenario, self.scene, self.setup)
         sensing = scenario.sensing
         self.pipeline = SensorPipeline(
             force_noise=sensing.force_noise,

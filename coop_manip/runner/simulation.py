@@ -138,6 +138,8 @@ class RunLog:
                     else 1
                 ),
             )
+        # the team as resolved, every `auto` decided (the analysis reads it back)
+        self.writer.add_metadata("setup", episode.setup.flat())
         # what the command line warns of before the run, kept with the run (inspect shows it)
         warned = [*scene.notes, *bound_warnings(scenario)]
         if warned:

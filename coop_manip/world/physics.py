@@ -19,6 +19,7 @@ import math
 import mujoco
 import numpy as np
 
+from coop_manip.config.automatic import static_friction
 from coop_manip.config.scenario import Scenario
 from coop_manip.world.scene import Scene
 
@@ -35,12 +36,6 @@ def actuate(scene: Scene, data: mujoco.MjData, command: np.ndarray) -> None:
 # until they and the skids' own friction would need more than the static friction.
 STICK_SPEED = 1e-3  # m/s
 STICK_DAMPING = 1e6  # 1/s
-
-
-def static_friction(scenario: Scenario) -> float:
-    """object.mu_s, or for "auto" object.mu_k (MuJoCo's Coulomb friction has one)."""
-    mu_s = scenario.object.mu_s
-    return scenario.object.mu_k if mu_s == "auto" else float(mu_s)
 
 
 class Stiction:

@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 from coop_manip.config import scenario as _scenario
+from coop_manip.config.automatic import CHASSIS_HALF_HEIGHT, leader_mass, robot_mass
 from coop_manip.config.scenario import Scenario
 from coop_manip.geometry import shapes
 
@@ -58,32 +59,6 @@ OBSTACLE_HEIGHT = 0.3  # m
 RANDOM_ATTEMPTS = 100
 # The default slab's mass on its rolling platform (models/p_ants/platform.xml), kg.
 PLATFORM_MASS = 50.0
-# robots.mass = "auto": a robot base is a cylinder of radius r and height 0.8 r of this density
-# (3 kg at r = 0.1 m, about a plastic-bodied robot's), so mass and size scale together.
-ROBOT_DENSITY = 3.0 / (math.pi * 0.1**2 * 0.08)  # kg/m^3
-CHASSIS_HALF_HEIGHT = 0.4  # the chassis' half-height over its radius
-
-
-def robot_mass(robots) -> float:
-    """Each robot base's mass: robots.mass, or for "auto" the ROBOT_DENSITY cylinder."""
-    if robots.mass != "auto":
-        return float(robots.mass)
-    r = robots.radius
-    return ROBOT_DENSITY * math.pi * r**2 * (2.0 * CHASSIS_HALF_HEIGHT * r)
-
-
-def leader_mass(scenario: Scenario) -> float:
-    """Robot 1's base mass: leader.mass, or for "auto" the robots' (`robot_mass`)."""
-    mass = scenario.leader.mass
-    return robot_mass(scenario.robots) if mass == "auto" else float(mass)
-
-
-def team_robot_mass(scenario: Scenario) -> float:
-    """The team's robot bases, kg: the leader's (`leader_mass`) and N - 1 of the robots'
-    (`robot_mass`)."""
-    return leader_mass(scenario) + (scenario.robots.count - 1) * robot_mass(scenario.robots)
-
-
 # The robot's sensors of the object's motion where it holds it (models/robot): the composer
 # points them at the object's side of its weld.
 ATTACHMENT_SENSORS = ("attachment_velocity", "attachment_angular_velocity")
