@@ -34,43 +34,14 @@ from coop_manip.evaluation.envelope import (
     missed_targets,
     targets_for,
 )
+from coop_manip.evaluation.logged import logged_scenario as logged_scenario  # its public name
+from coop_manip.evaluation.logged import team_predictions, team_setup
 from coop_manip.record.log import Log
 
-if TYPE_CHECKING:  # the resolver imports MuJoCo: the command line imports this module first
+if TYPE_CHECKING:
     from coop_manip.agents.resolve import TeamSetup
 
 STEADY_FRACTION = 0.5  # the steady-state window is the last half of the run
-
-
-def team_setup(log: Log, *, scenario: Any = None, scene: Any = None) -> TeamSetup:
-    """The team the run resolved (`coop_manip.agents.resolve`): the log's "setup" metadata,
-    or, for a log written before it was kept, resolved again from its scenario
-    (`logged_scenario`; `scenario` and `scene` save that rebuild)."""
-    from coop_manip.agents.resolve import TeamSetup, resolve
-
-    flat = log.metadata.get("setup")
-    if flat:
-        return TeamSetup.from_flat(flat)
-    from coop_manip.world.scene import build_scene
-
-    scenario = logged_scenario(log) if scenario is None else scenario
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return resolve(scenario, build_scene(scenario) if scene is None else scene)
-
-
-def team_predictions(setup: TeamSetup) -> dict[str, float]:
-    """The paper's predictions for a resolved team (`theory.predicted`)."""
-    constants = setup.constants
-    return theory.predicted(
-        mass=constants.mass,
-        mu_k=constants.mu_k,
-        mu_v=constants.mu_v,
-        gravity=constants.gravity,
-        count=constants.robot_count,
-        gain=setup.followers.push_gain,
-        speed=setup.leader.speed,
-    )
 
 
 def predictions(scenario: Any) -> dict[str, float]:
@@ -809,29 +780,3 @@ def _settled_lines(figures: dict[str, float], notes: dict[str, str], count: int 
         else:
             lines.append(f"  {f.heading:40} n/a ({notes.get(key, 'does not apply to this run')})")
     return lines
-
-
-def logged_scenario(log: Log | dict[str, str]) -> Any:
-    """The typed `Scenario` of a log (or of its `scenario` metadata, the flat dotted keys
-    whose values are all strings): `logged_scenario(log).object.mass` is 2.0, a float,
-    where `log.scenario["object.mass"]` is "2.0". Keys the log lacks (a log of an older
-    version) take their defaults; keys this version does not know are left out. Raises
-    ScenarioError where the values do not validate."""
-    import tomllib
-
-    from coop_manip.config.scenario import SCHEMA, _build
-
-    flat = log.scenario if isinstance(log, Log) else log
-    values: dict[str, Any] = {}
-    for key, text in flat.items():
-        spec = SCHEMA.get(key)
-        if spec is None:
-            continue
-        if spec.type == "str":
-            values[key] = text
-            continue
-        try:
-            values[key] = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            values[key] = text  # "auto" and the like: a string where a number may be
-    return _build(values)

@@ -35,7 +35,7 @@ import numpy as np
 from coop_manip.config import theory
 from coop_manip.config.laws import AMPLIFICATION, law_named
 from coop_manip.config.scenario import DEFAULT_SCENARIO, SCHEMA
-from coop_manip.config.theory import predictions
+from coop_manip.evaluation.logged import team_predictions, team_setup
 from coop_manip.record.log import Log
 
 PATHS = ("line", "circle", "square")
@@ -191,7 +191,7 @@ def _area(outline: np.ndarray) -> float:
 
 
 def _amplification_error(
-    scenario: dict[str, str],
+    predicted: float,
     steady: np.ndarray,
     object_velocity: np.ndarray,
     reference_velocity: np.ndarray,
@@ -203,8 +203,7 @@ def _amplification_error(
     motion, where the theory applies: on a curve the centripetal part of the forces is not
     what P-ANTS amplifies. NaN where no steady tick is at the reference speed, where the
     leader pushes nothing, or past the bound (N-1)K >= mu_v (no finite prediction): each a
-    miss of a figure that applies (`missed_targets`)."""
-    predicted = predictions(scenario)["amplification"]
+    miss of a figure that applies (`missed_targets`). `predicted`: mu_v/(mu_v-(N-1)K)."""
     if predicted == math.inf:
         return math.nan
     speed = np.hypot(*object_velocity.T)
@@ -231,7 +230,7 @@ def steady_mask(log: Log) -> np.ndarray:
     channels share)."""
     ticks = _ticks(log)
     t = log.reference["t"][:ticks]
-    speed = float(log.scenario["leader.speed"])
+    speed = team_setup(log).leader.speed
     reference = np.hypot(*log.reference["velocity"][:ticks].T)
     cruising = np.abs(reference - speed) < 1e-6 * speed
     since = np.full(len(t), -np.inf)
@@ -275,18 +274,18 @@ def applicable_figures(log: Log) -> frozenset[str]:
 
     A figure that applies and has no tick to measure it on is NaN, a miss (`missed_targets`);
     one that does not apply is left out of the figures."""
-    sc = log.scenario
     ticks = _ticks(log)
     if not ticks or not (log.reference["t"][:ticks] >= SETTLE).any():
         return frozenset()
+    lead = (setup := team_setup(log)).leader
     names = {"tracking_rmse", "tracking_max"}
-    if sc.get("leader.yaw_mode", "hold") != "path":
+    if lead.yaw_mode != "path":
         names.add("yaw_drift_deg")
-    law = law_named(sc.get("followers.law"))
+    law = law_named(setup.followers.law)
     steady = bool(steady_mask(log).any())
     own = set(law.envelope) if law is not None else set()  # the law's own figures
     names |= own if steady else own - set(STEADY_FIGURES)
-    if sc.get("leader.trajectory") == "waypoints":
+    if lead.trajectory == "waypoints":
         names |= set(STOP_FIGURES)
     return frozenset(names)
 
@@ -345,8 +344,7 @@ def envelope_figures(log: Log) -> dict[str, float]:
     names = applicable_figures(log)
     if not names:
         return {}
-    sc = log.scenario
-    predicted = predictions(sc)
+    predicted = team_predictions(team_setup(log))
     friction, boost = predicted["friction"], predicted["boost"]
     ticks = _ticks(log)
     obj, robots = log.object, log.robots
@@ -378,7 +376,7 @@ def envelope_figures(log: Log) -> dict[str, float]:
         )
     if "amplification_error" in names:
         figures["amplification_error"] = _amplification_error(
-            sc, steady, velocity, reference_velocity, force
+            predicted["amplification"], steady, velocity, reference_velocity, force
         )
     if "final_error" in names:
         figures["final_error"] = float(error[-1])

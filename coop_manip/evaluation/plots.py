@@ -35,12 +35,11 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from coop_manip.config.laws import AMPLIFICATION, LAWS, SHARE, Law, law_named
-from coop_manip.config.theory import predictions
 from coop_manip.evaluation.analysis import (
     FIT_FLOOR,
     STEADY_FRACTION,
@@ -48,8 +47,12 @@ from coop_manip.evaluation.analysis import (
     exponential_fit,
     fit_exponential_rate,
 )
+from coop_manip.evaluation.logged import team_predictions, team_setup
 from coop_manip.geometry.shapes import shape_outline
 from coop_manip.record.log import Log, read_log
+
+if TYPE_CHECKING:
+    from coop_manip.agents.resolve import TeamSetup
 
 __all__ = ["FIGURES", "fit_exponential_rate", "plot_log"]
 
@@ -152,12 +155,13 @@ def _prepare(log: Log, name: str) -> _Data:
     sl = slice(0, ticks)
     refs = min(ticks, len(log.reference["t"]))
     scenario = log.scenario
-    law_name = scenario.get("followers.law", "")
-    law = law_named(law_name)
     try:
-        predicted: dict[str, float] | None = predictions(scenario)
-    except (KeyError, ValueError, ZeroDivisionError):
-        predicted = None
+        setup: TeamSetup | None = team_setup(log)
+    except (KeyError, ValueError, ZeroDivisionError):  # a log of another version's scenario
+        setup = None
+    law_name = setup.followers.law if setup is not None else scenario.get("followers.law", "")
+    law = law_named(law_name)
+    predicted = team_predictions(setup) if setup is not None else None
     roles = log.robots["role"][sl]
     leader = int(np.argmax((roles == "leader").sum(axis=0))) if roles.size else 0
     label = law.label if law is not None else law_name or "run"
@@ -178,8 +182,8 @@ def _prepare(log: Log, name: str) -> _Data:
         followers=np.array([i for i in range(n) if i != leader], dtype=int),
         law=law,
         predicted=predicted,
-        gain=_float(scenario.get("followers.gain"), math.nan),
-        speed_epsilon=_float(scenario.get("followers.speed_epsilon"), 0.01),
+        gain=setup.followers.push_gain if setup is not None else math.nan,
+        speed_epsilon=setup.followers.speed_epsilon if setup is not None else 0.01,
         cut=not log.complete,
         label=f"{label}, N = {n}",
     )
