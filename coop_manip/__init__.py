@@ -22,7 +22,7 @@ _PUBLIC = {
     "Scenario": "coop_manip.config.scenario",
     "build_scene": "coop_manip.world.scene",
     "Episode": "coop_manip.runner.episode",
-    "EpisodeBatch": "coop_manip.runner.episode",
+    "EpisodeBatch": "coop_manip.runner.batch",
     "simulate": "coop_manip.runner.simulation",
     "simulate_batch": "coop_manip.runner.simulation",
     "read_log": "coop_manip.record.log",

@@ -9,7 +9,7 @@ import pytest
 from sessions import same_metrics
 
 from coop_manip.config.scenario import load_scenario
-from coop_manip.runner.episode import EpisodeBatch, unbatchable
+from coop_manip.runner.batch import EpisodeBatch, unbatchable
 from coop_manip.runner.simulation import Diverged, RunResult, simulate, simulate_batch
 from coop_manip.world.scene import build_scene
 

@@ -29,30 +29,18 @@ Each robot's state is one float64 row of `state` (N, STATE_WIDTH):
     GRIP_X, GRIP_Y: its own grip r_i from the centroid, object frame (`followers.motion =
         centre`: its estimate of the centre's velocity)
 
-The kernels are compiled at their first call and cached beside this file (numba's
-`cache=True`; where that folder is read-only, in the user's cache, `numba.config.CACHE_DIR`;
-where no folder is writable, compiled in memory each run).
+The kernels are compiled at their first call and cached (`coop_manip.agents.jit`).
 """
 
 from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from coop_manip.agents.jit import compiled as _compiled  # the package's njit
 from coop_manip.agents.sensing import COLUMNS
 from coop_manip.config import laws
-
-
-def _compiled(function):
-    """numba.njit with its cache on disk where numba finds a writable folder for it (it
-    raises RuntimeError at decoration where it finds none: then compiled in memory)."""
-    try:
-        return numba.njit(cache=True, nogil=True)(function)
-    except RuntimeError:  # pragma: no cover (no writable cache folder)
-        return numba.njit(nogil=True)(function)
-
 
 ROLE_LEADER, ROLE_HUMAN, ROLE_FOLLOWER, ROLE_DETACHED, ROLE_FAILED, ROLE_STUCK = range(6)
 ROLE_CODES = {

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coop_manip.agents import compiled
-from coop_manip.agents.trajectory import Trajectory
+from coop_manip.agents.trajectory import Trajectory, leader_references
 from coop_manip.config import laws, theory
 from coop_manip.config.laws import Law
 
@@ -325,8 +325,7 @@ class Leader:
         self.max_force = max_force
         self.max_torque = max_torque
         self.timestep = timestep
-        # the path's value at the feedforward's look-ahead of the last step (this step's)
-        self._ahead_t, self._ahead = math.nan, (0.0, 0.0, 0.0, 0.0)
+        self._references = np.zeros(8)  # the path's values the law reads (`references`)
         self.mass = mass
         self.count = count
         self.moment_limit = min(MOMENT_SHARE * max_torque, MOMENT_BASE * base_inertia / timestep**2)
@@ -354,6 +353,12 @@ class Leader:
     path_yaw = property(lambda self: self.yaw_mode == "path")
     twist_cutoff = TWIST_CUTOFF
 
+    def adopt(self, state: np.ndarray, constants: np.ndarray, out: np.ndarray) -> None:
+        """Keep the law's state, constants and command in the given arrays (a batch's rows):
+        their values copied there, the leader's arrays then views of them."""
+        state[:], constants[:], out[:] = self.state, self.constants, self.out
+        self.state, self.constants, self.out = state, constants, out
+
     @property
     def integral(self) -> tuple[float, float]:
         """The PI's integral of the velocity error, m."""
@@ -372,17 +377,13 @@ class Leader:
         """The path's values at t that the law reads (`compiled.leader_kernel`): its
         position and velocity, its velocity at t + dt (with feedforward, else 0), the
         heading to hold and the path's heading at t + dt (`path` mode with the servo
-        damping, else 0)."""
-        trajectory, dt = self.trajectory, self.timestep
-        px, py, pvx, pvy = self._ahead if self._ahead_t == t else trajectory.reference_xy(t)
-        qvx = qvy = 0.0
-        if self.feedforward:
-            self._ahead_t, self._ahead = t + dt, trajectory.reference_xy(t + dt)
-            qvx, qvy = self._ahead[2], self._ahead[3]
-        path = self.yaw_mode == "path"
-        reference = trajectory.heading_at(t) if path else self.yaw_reference
-        after = trajectory.heading_at(t + dt) if path and self.servo_damping else 0.0
-        return px, py, pvx, pvy, qvx, qvy, reference, after
+        damping, else 0); `trajectory.leader_references`, compiled."""
+        trajectory, out = self.trajectory, self._references
+        leader_references(
+            trajectory.path, trajectory.legs, t, self.timestep, self.feedforward,
+            self.yaw_mode == "path", self.servo_damping, self.yaw_reference, out,
+        )  # fmt: skip
+        return tuple(out.tolist())
 
     def command(
         self,

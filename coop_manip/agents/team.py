@@ -233,9 +233,8 @@ class Team:
         (`compiled.team_step`). The human leader, the radio baseline's channel and the
         oracle's forces are Python (the kernel then reads their forces)."""
         block = measured.as_block()
-        lead, roles, state = self.leader_index, self.roles, self._state
-        leading = self._intact or roles[lead] in ("leader", "human")
-        leader_row = lead if leading and roles[lead] == "leader" else -1
+        state = self._state
+        lead, leading, leader_row = self.leading_rows()
         holding = self.levers is not None
         period = self.period
         if not self._started:  # the first update: nothing has turned yet
@@ -293,6 +292,29 @@ class Team:
             self.wrist_loop, period, lead, leading, leader_row, *values,
         )  # fmt: skip
         return self.command
+
+    def leading_rows(self) -> tuple[int, bool, int]:
+        """(the leader's row, whether its command applies, its row if its role is `leader`
+        (its servos) else -1), as the kernels take them."""
+        lead, roles = self.leader_index, self.roles
+        leading = self._intact or roles[lead] in ("leader", "human")
+        return lead, leading, lead if leading and roles[lead] == "leader" else -1
+
+    @property
+    def compiled_step(self) -> bool:
+        """Whether the next update is the kernels' alone (`compiled.team_step`): a robot
+        leader, a local law, and the first update (which takes the headings) made."""
+        return self.leader is not None and self._started and self._law_code != compiled.LAW_PRESET
+
+    def adopt(self, state: np.ndarray, made: np.ndarray, constants: np.ndarray) -> None:
+        """Keep the team's state, outputs and kernel constants in the given arrays (a
+        batch's rows, `runner.batch`): their values copied there, the team's arrays then
+        views of them."""
+        state[:] = self._state
+        made[:] = self._made
+        constants[:] = self._kernel_constants
+        self._state, self._made, self._kernel_constants = state, made, constants
+        self.command, self.force, self.torque = made[:, :6], made[:, 6:8], made[:, 8]
 
     @property
     def correction(self) -> np.ndarray:

@@ -6,6 +6,12 @@
 Every trajectory starts at rest at the object's initial centre, the origin, at t = 0, speeds
 up at `acceleration` to the desired speed |v_d| and keeps it along the path; `waypoints` slows
 down at the same rate to stop at its last point.
+
+The arithmetic is compiled (numba: `path_reference`, `path_heading`, `leader_references`) on
+the path packed as two float64 arrays (`Trajectory.path`, `Trajectory.legs`), so that the
+leader's law and a batch of simulations (`coop_manip.runner.batch`) read it without Python;
+the same operations in the same order as Python's floats, and the C library's sin, cos, sqrt
+and atan2, as CPython's math module calls them.
 """
 
 from __future__ import annotations
@@ -17,7 +23,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coop_manip.agents.jit import compiled as _compiled
+
 TRAJECTORIES = ("line", "circle", "waypoints")
+LINE, CIRCLE, WAYPOINTS = range(3)  # `path`'s kind codes, in TRAJECTORIES' order
+# the packed path (`Trajectory.path`): its kind's code, speed, heading, radius, the speed
+# ramps' acceleration and its number of legs (the rows of `Trajectory.legs`: x0, y0, x1, y1,
+# length and duration of each non-empty straight leg of `waypoints`)
+P_KIND, P_SPEED, P_HEADING, P_RADIUS, P_ACCELERATION, P_LEGS = range(6)
+PATH_WIDTH, LEG_WIDTH = 6, 6
 
 
 @dataclass(frozen=True)
@@ -47,57 +61,42 @@ class Trajectory:
 
     def reference_xy(self, t: float) -> tuple[float, float, float, float]:
         """The same as plain floats (x, y, vx, vy): the leader calls this every step."""
-        t = max(t, 0.0)
-        if self.kind == "waypoints":
-            leg, local = self._leg_at(t)
-            if leg is None:
-                x, y = self.points[-1]
-                return float(x), float(y), 0.0, 0.0
-            (x0, y0), (x1, y1), length, _ = leg
-            s, v = trapezoid(local, length, self.speed, self.acceleration)
-            ux, uy = (x1 - x0) / length, (y1 - y0) / length
-            return x0 + s * ux, y0 + s * uy, v * ux, v * uy
-        s, v = trapezoid(t, math.inf, self.speed, self.acceleration)
-        ux, uy = math.cos(self.heading), math.sin(self.heading)
-        if self.kind == "line":
-            return s * ux, s * uy, v * ux, v * uy
-        nx, ny = -uy, ux  # circle: centre on the left, counter-clockwise
-        theta = s / self.radius
-        sin, cos = math.sin(theta), math.cos(theta)
-        along, across = self.radius * sin, self.radius * (1.0 - cos)
-        return (
-            along * ux + across * nx,
-            along * uy + across * ny,
-            v * (cos * ux + sin * nx),
-            v * (cos * uy + sin * ny),
-        )
+        return path_reference(self.path, self.legs, t)
 
     def heading_at(self, t: float) -> float:
         """Direction of the path (rad) at time t: the tangent of a line or circle, the
         current leg of waypoints (the last leg once they end)."""
-        if self.kind == "line":
-            return self.heading
-        if self.kind == "circle":
-            s, _ = trapezoid(max(t, 0.0), math.inf, self.speed, self.acceleration)
-            return self.heading + s / self.radius
-        if not self._legs:
-            return self.heading
-        leg, _ = self._leg_at(max(t, 0.0))
-        (x0, y0), (x1, y1), _, _ = leg if leg is not None else self._legs[-1]
-        return math.atan2(y1 - y0, x1 - x0)
+        return path_heading(self.path, self.legs, t)
+
+    @property
+    def path(self) -> np.ndarray:
+        """The path packed for the compiled code (PATH_WIDTH floats: P_*)."""
+        packed = self.__dict__.get("_path_cache")
+        if packed is None:
+            packed = np.zeros(PATH_WIDTH)
+            packed[P_KIND] = TRAJECTORIES.index(self.kind)
+            packed[P_SPEED], packed[P_HEADING] = self.speed, self.heading
+            packed[P_RADIUS], packed[P_ACCELERATION] = self.radius, self.acceleration
+            packed[P_LEGS] = len(self._legs)
+            object.__setattr__(self, "_path_cache", packed)
+        return packed
+
+    @property
+    def legs(self) -> np.ndarray:
+        """The legs of `waypoints` packed for the compiled code, (legs, LEG_WIDTH) (at
+        least one row, zeros for a path without legs)."""
+        packed = self.__dict__.get("_legs_array")
+        if packed is None:
+            packed = np.zeros((max(len(self._legs), 1), LEG_WIDTH))
+            for i, ((x0, y0), (x1, y1), length, duration) in enumerate(self._legs):
+                packed[i] = x0, y0, x1, y1, length, duration
+            object.__setattr__(self, "_legs_array", packed)
+        return packed
 
     def directions(self) -> list[tuple[float, float]]:
         """The unit direction of each non-empty straight leg of `waypoints`, in order from
         the start (none for a line or a circle)."""
         return [((b[0] - a[0]) / length, (b[1] - a[1]) / length) for a, b, length, _ in self._legs]
-
-    def _leg_at(self, t: float) -> tuple[tuple | None, float]:
-        """The waypoint leg under way at time t and the time into it (None once they end)."""
-        for leg in self._legs:
-            if t < leg[3]:
-                return leg, t
-            t -= leg[3]
-        return None, t
 
     @property
     def _legs(self) -> list[tuple[tuple[float, float], tuple[float, float], float, float]]:
@@ -114,10 +113,14 @@ class Trajectory:
         return legs
 
 
+@_compiled
 def trapezoid(t: float, length: float, speed: float, acceleration: float) -> tuple[float, float]:
     """Arc length and speed at time t of a rest-to-rest move over `length` (inf: no stop)
     that accelerates at `acceleration` up to at most `speed`."""
-    peak = speed if math.isinf(length) else min(speed, math.sqrt(acceleration * length))
+    peak = speed
+    if not math.isinf(length):
+        top = math.sqrt(acceleration * length)
+        peak = top if top < speed else speed  # Python's min(speed, top)
     ramp = peak / acceleration  # 0 when the acceleration is infinite
     if t < ramp:
         return 0.5 * acceleration * t * t, acceleration * t
@@ -125,10 +128,108 @@ def trapezoid(t: float, length: float, speed: float, acceleration: float) -> tup
     end_of_cruise = ramp + (length - 2.0 * ramp_length) / peak
     if t < end_of_cruise:
         return ramp_length + peak * (t - ramp), peak
-    tau = min(t - end_of_cruise, ramp)
+    tau = t - end_of_cruise
+    tau = ramp if ramp < tau else tau  # Python's min(t - end_of_cruise, ramp)
     return length - ramp_length + peak * tau - 0.5 * acceleration * tau * tau, peak - (
         acceleration * tau
     )
+
+
+@_compiled
+def _leg_at(path: np.ndarray, legs: np.ndarray, t: float) -> tuple[int, float]:
+    """The waypoint leg under way at time t (-1 once they end) and the time into it."""
+    for i in range(int(path[P_LEGS])):
+        if t < legs[i, 5]:
+            return i, t
+        t -= legs[i, 5]
+    return -1, t
+
+
+@_compiled
+def path_reference(
+    path: np.ndarray, legs: np.ndarray, t: float
+) -> tuple[float, float, float, float]:
+    """The path's desired position and velocity (x, y, vx, vy) at time t (`Trajectory`)."""
+    t = 0.0 if t < 0.0 else t  # Python's max(t, 0.0), -0.0 and NaN as it gives them
+    speed, acceleration = path[P_SPEED], path[P_ACCELERATION]
+    if path[P_KIND] == WAYPOINTS:
+        leg, local = _leg_at(path, legs, t)
+        if leg < 0:
+            n = int(path[P_LEGS])
+            if n == 0:
+                return 0.0, 0.0, 0.0, 0.0
+            return legs[n - 1, 2], legs[n - 1, 3], 0.0, 0.0
+        x0, y0, x1, y1, length = (
+            legs[leg, 0],
+            legs[leg, 1],
+            legs[leg, 2],
+            legs[leg, 3],
+            legs[leg, 4],
+        )
+        s, v = trapezoid(local, length, speed, acceleration)
+        ux, uy = (x1 - x0) / length, (y1 - y0) / length
+        return x0 + s * ux, y0 + s * uy, v * ux, v * uy
+    s, v = trapezoid(t, math.inf, speed, acceleration)
+    heading = path[P_HEADING]
+    ux, uy = math.cos(heading), math.sin(heading)
+    if path[P_KIND] == LINE:
+        return s * ux, s * uy, v * ux, v * uy
+    radius = path[P_RADIUS]
+    nx, ny = -uy, ux  # circle: centre on the left, counter-clockwise
+    theta = s / radius
+    sin, cos = math.sin(theta), math.cos(theta)
+    along, across = radius * sin, radius * (1.0 - cos)
+    return (
+        along * ux + across * nx,
+        along * uy + across * ny,
+        v * (cos * ux + sin * nx),
+        v * (cos * uy + sin * ny),
+    )
+
+
+@_compiled
+def path_heading(path: np.ndarray, legs: np.ndarray, t: float) -> float:
+    """The path's direction (rad) at time t (`Trajectory.heading_at`)."""
+    kind = path[P_KIND]
+    if kind == LINE:
+        return path[P_HEADING]
+    t = 0.0 if t < 0.0 else t
+    if kind == CIRCLE:
+        s, _ = trapezoid(t, math.inf, path[P_SPEED], path[P_ACCELERATION])
+        return path[P_HEADING] + s / path[P_RADIUS]
+    n = int(path[P_LEGS])
+    if n == 0:
+        return path[P_HEADING]
+    leg, _ = _leg_at(path, legs, t)
+    if leg < 0:
+        leg = n - 1
+    return math.atan2(legs[leg, 3] - legs[leg, 1], legs[leg, 2] - legs[leg, 0])
+
+
+@_compiled
+def leader_references(
+    path: np.ndarray,
+    legs: np.ndarray,
+    t: float,
+    dt: float,
+    feedforward: bool,
+    path_yaw: bool,
+    servo_damping: bool,
+    yaw_reference: float,
+    out: np.ndarray,
+) -> None:
+    """The path's values at t that the leader's law reads (`controllers.Leader.references`),
+    into `out` (8): its position and velocity, its velocity at t + dt (with feedforward, else
+    0), the heading to hold (the path's at t in `path` mode, else `yaw_reference`) and the
+    path's heading at t + dt (`path` mode with the servo damping, else 0)."""
+    px, py, pvx, pvy = path_reference(path, legs, t)
+    out[0], out[1], out[2], out[3] = px, py, pvx, pvy
+    out[4] = out[5] = 0.0
+    if feedforward:
+        _, _, qvx, qvy = path_reference(path, legs, t + dt)
+        out[4], out[5] = qvx, qvy
+    out[6] = path_heading(path, legs, t) if path_yaw else yaw_reference
+    out[7] = path_heading(path, legs, t + dt) if path_yaw and servo_damping else 0.0
 
 
 def trapezoid_duration(length: float, speed: float, acceleration: float) -> float:

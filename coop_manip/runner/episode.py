@@ -7,11 +7,11 @@
         episode.advance(command)                # motors, then one MuJoCo step
 
     episode.run(sink)                           # the same, to the end, ticks into a sink
-    EpisodeBatch(scenarios).run(sinks)          # S of them together, one sink each
+    batch.EpisodeBatch(scenarios).run(sinks)    # S of them together, one sink each
 
 Every front end runs its steps through an Episode: `simulation.simulate` (which adds the log,
 the progress and the stop requests) and `coop_manip.runner.env` (a dm_env environment whose agent
-replaces the leader's command). `EpisodeBatch` steps S of them together on `mujoco.batch`
+replaces the leader's command). `batch.EpisodeBatch` steps S of them together on `mujoco.batch`
 (`simulation.simulate_batch`, the sweep's engine): each simulation is an Episode on its rows of
 the batch, taking the same steps on the same values, so S = 1 and S = k give the same runs bit
 for bit (mujoco.batch is bit-identical to mj_step). The team's laws live in
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Protocol
 
@@ -462,7 +462,7 @@ class Episode:
 
     def stepped(self) -> None:
         """Count the physics step just taken (and its obstacle contacts): `advance` after
-        mj_step, `EpisodeBatch.advance` after the batch's step."""
+        mj_step, `batch.EpisodeBatch.advance` after the batch's step."""
         data = self.data
         self.step += 1
         if len(self.obstacles) and data.ncon:
@@ -472,18 +472,6 @@ class Episode:
             self._touching = hit
         elif self._touching:
             self._touching = False
-
-
-def unbatchable(scenario: Scenario, scene: Scene) -> str | None:
-    """Why `scenario` cannot be one simulation of an `EpisodeBatch` (it then runs alone on
-    its own MjData: the same loop), or None. The batch's rows hold the state, the controls,
-    the sensors and the bodies' poses, not the contacts or a model of each simulation's own
-    to change while it runs."""
-    if Stiction.of(scenario, scene) is not None:
-        return "static friction (object.mu_s > mu_k) switches the model's joint damping"
-    if len(obstacle_geoms(scene.model)):
-        return "obstacle contacts are counted from MjData.contact"
-    return None
 
 
 class BatchRows:
@@ -502,161 +490,3 @@ class BatchRows:
     @property
     def time(self) -> float:
         return float(self._clock[self._k])
-
-
-class EpisodeBatch:
-    """S >= 1 Episodes of scenes of one model structure (`structure_key`), stepped together
-    on one `mujoco.batch.Batch`, each on its own model where their parameters differ:
-
-        batch = EpisodeBatch(scenarios)
-        for episode in batch.episodes: ...      # sense and control each, as one Episode
-        batch.advance(commands, ids)            # their motors, then one step of those `ids`
-
-    Raises ValueError when a scenario cannot be batched (`unbatchable`) or the structures
-    differ."""
-
-    def __init__(
-        self,
-        scenarios: Sequence[Scenario],
-        scenes: Sequence[Scene | None] | None = None,
-        *,
-        nthread: int = 1,
-    ) -> None:
-        if not scenarios:
-            raise ValueError("an EpisodeBatch needs at least one scenario")
-        given = list(scenes) if scenes is not None else [None] * len(scenarios)
-        built = [
-            scene or build_scene(scenario) for scenario, scene in zip(scenarios, given, strict=True)
-        ]
-        for scenario, scene in zip(scenarios, built, strict=True):
-            reason = unbatchable(scenario, scene)
-            if reason is not None:
-                raise ValueError(f"this scenario cannot be batched: {reason}")
-        key = structure_key(built[0])
-        if any(structure_key(scene) != key for scene in built[1:]):
-            raise ValueError("the scenes of an EpisodeBatch must share one model structure")
-        self.scenes = built
-        first = built[0]
-        self.batch = mujoco.batch.Batch(first.model, len(built), nthread=nthread)
-        if any(scene.xml != first.xml for scene in built[1:]):
-            self.batch.set_models([scene.model for scene in built])
-        # outputs are refreshed in place by the calls after they are bound: bind them first
-        names = ("sensordata", "xpos", "qpos", "qvel", "time", "ctrl", "eq_active")
-        self._bound = {name: self.batch.bind(name) for name in names}
-        if not np.shares_memory(self._bound["ctrl"], self.batch.state):
-            raise AssertionError("the batch's ctrl must be a view of its state rows")
-        self._reset_physics()
-        self.episodes = [
-            Episode(scenario, scene, rows=BatchRows(self._bound, k))
-            for k, (scenario, scene) in enumerate(zip(scenarios, built, strict=True))
-        ]
-
-    def _reset_physics(self) -> None:
-        """Every simulation at its scene's initial state (`Scene.reset`, batched)."""
-        self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-        self._bound["qpos"][:] = np.stack([scene.initial_qpos for scene in self.scenes])
-        self.batch.forward()
-
-    def reset(self) -> None:
-        """Every simulation back to its initial state, with fresh teams and sensors."""
-        self._reset_physics()
-        for episode in self.episodes:
-            episode.reset()
-
-    def advance(self, commands: Sequence[np.ndarray], ids: Sequence[int]) -> None:
-        """Write `commands[j]` (N, 6) to simulation `ids[j]`'s motors and step those
-        simulations once. Raises `mujoco.batch.SimulationError` for the ones MuJoCo refuses
-        (the others have stepped)."""
-        episodes = self.episodes
-        for k, command in zip(ids, commands, strict=True):
-            actuate(episodes[k].scene, episodes[k].data, command)
-        every = len(ids) == len(episodes)
-        refused: set[int] = set()
-        try:
-            self.batch.step(ids=None if every else np.asarray(ids))
-        except mujoco.batch.SimulationError as error:
-            refused = set(np.asarray(error.ids).tolist())
-            raise
-        finally:
-            for k in ids:
-                if k not in refused:
-                    episodes[k].stepped()
-
-    def run(self, sinks: Sequence[StepSink | None]) -> list[Diverged | None]:
-        """Every simulation to its end, each with its own sink (finished once, with its
-        status), the same steps as `Episode.run`. A simulation that blows up, or that MuJoCo
-        refuses mid-step (a Diverged naming MuJoCo's message), leaves the batch and the
-        others go on: its entry is its Diverged, the others' None. Anything else ends them
-        all (each sink says so) and is raised."""
-        episodes = self.episodes
-        failures: list[Diverged | None] = [None] * len(episodes)
-        ended: set[int] = set()
-
-        def end(k: int, status: str, summary: dict[str, str] | None = None) -> None:
-            if sinks[k] is not None and k not in ended:
-                ended.add(k)
-                sinks[k].finish(status, summary)
-
-        messages: list[str] = []
-        previous = mujoco.get_mju_user_warning()
-        mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
-        active = list(range(len(episodes)))
-        try:
-            while active:
-                going, commands = [], []
-                for k in active:
-                    episode = episodes[k]
-                    try:
-                        command = episode.tick(sinks[k])
-                    except Diverged as error:
-                        failures[k] = error
-                        end(k, *ending(error))
-                        continue
-                    if episode.done:
-                        end(k, "completed")
-                        continue
-                    going.append(k)
-                    commands.append(command)
-                active = going
-                if not active:
-                    break
-                try:
-                    self.advance(commands, active)
-                except mujoco.batch.SimulationError as error:
-                    refused = set(np.asarray(error.ids).tolist()) & set(active)
-                    cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
-                    for k in refused:
-                        failures[k] = Diverged(episodes[k].step * episodes[k].timestep, cause)
-                        end(k, *ending(failures[k]))
-                    active = [k for k in active if k not in refused]
-        except BaseException as error:
-            for k in range(len(episodes)):
-                end(k, *ending(error))
-            raise
-        finally:
-            mujoco.set_mju_user_warning(previous)
-        return failures
-
-
-def structure_key(scene: Scene) -> tuple:
-    """What must be equal for two scenes to share a batch: every size of the model (the
-    layout of MjData) and the sensor, motor and joint addresses the loop reads."""
-    model = scene.model
-    sizes = tuple(
-        (name, getattr(model, name))
-        for name in sorted(dir(model))
-        if name.startswith("n") and isinstance(getattr(model, name, None), int)
-    )
-    ix = scene.indices
-    layout = tuple(
-        np.ascontiguousarray(a).tobytes()
-        for a in (
-            ix.sensors,
-            ix.actuator,
-            ix.object_qpos,
-            ix.object_qvel,
-            ix.robot_qpos,
-            ix.robot_body,
-        )
-    )
-    return (sizes, layout)

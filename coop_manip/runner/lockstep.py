@@ -4,7 +4,7 @@
     outcomes[0].status                            # "ok", "diverged: ...", "error: ..."
     outcomes[0].metrics                           # == simulate(scenarios[0]).metrics
 
-The runs whose compiled models share a structure (`episode.structure_key`: the sizes of
+The runs whose compiled models share a structure (`batch.structure_key`: the sizes of
 everything MjData holds and the sensor/motor layout) go to one `simulation.simulate_batch`,
 each simulation on its own model where their parameters differ. That is the same loop as
 `simulate`'s (`episode.Episode` per simulation, on its rows of a `mujoco.batch.Batch`), so
@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from coop_manip.common import describe as _describe
 from coop_manip.common import one_line as _one_line
 from coop_manip.config.scenario import Scenario
-from coop_manip.runner.episode import structure_key, unbatchable
+from coop_manip.runner.batch import structure_key, unbatchable
 from coop_manip.runner.simulation import Diverged, RunResult, simulate, simulate_batch
 from coop_manip.world.scene import Scene, build_scene
 

@@ -36,11 +36,11 @@ from coop_manip.config.scenario import Scenario
 from coop_manip.evaluation import analysis
 from coop_manip.record.log import LOG_FIELDS, Log, LogWriter, MemoryLog, SceneGeometry, read_log
 from coop_manip.record.writer import Sink as LogSink
+from coop_manip.runner.batch import EpisodeBatch
 from coop_manip.runner.episode import (  # noqa: F401 - re-exported: the loop's public names
     EXPLODED_FORCE_FACTOR,
     Diverged,
     Episode,
-    EpisodeBatch,
     Interrupted,
     StepSink,
     StopRequest,

@@ -1,0 +1,418 @@
+"""Batch-first: S simulations of one model structure stepped together on `mujoco.batch`,
+Python once per batch step.
+
+    batch = EpisodeBatch(scenarios)          # S >= 1 Episodes on one mujoco.batch.Batch
+    failures = batch.run(sinks)              # each to its end, one sink each
+
+Each simulation is an `episode.Episode` on its rows of the batch, taking the same steps on the
+same values, so a run gives the same bits in a batch of any size as alone (`simulate`, on its
+own MjData: mujoco.batch is bit-identical to mj_step).
+
+A step of the batch is one compiled call for every simulation whose step is the laws' alone
+(`_batch_tick`: its path's references, its leader's law and every robot's,
+`compiled.team_step`, its motor commands written to the batch's controls) and one
+`Batch.step`. The Python of a simulation runs only on the steps where it has work: its first
+update (which
+takes the headings), an event's time, a runaway check near its limit, a blow-up, its last step,
+and its log's ticks; and at every step for what the kernels do not hold (a person leading,
+the radio baseline and the oracle, a sensor pipeline with noise or latency, a sink that is not
+a log). Those steps are `Episode.tick`'s own, as alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from coop_manip.agents import compiled
+from coop_manip.agents.jit import compiled as _compiled
+from coop_manip.agents.sensing import SENSOR_WIDTH
+from coop_manip.agents.trajectory import (
+    LEG_WIDTH,
+    PATH_WIDTH,
+    leader_references,
+    path_reference,
+)
+from coop_manip.config.scenario import Scenario
+from coop_manip.runner.episode import BatchRows, Diverged, Episode, StepSink, ending
+from coop_manip.world.physics import Stiction, actuate
+from coop_manip.world.scene import Scene, build_scene, obstacle_geoms
+
+
+def unbatchable(scenario: Scenario, scene: Scene) -> str | None:
+    """Why `scenario` cannot be one simulation of an `EpisodeBatch` (it then runs alone on
+    its own MjData: the same loop), or None. The batch's rows hold the state, the controls,
+    the sensors and the bodies' poses, not the contacts or a model of each simulation's own
+    to change while it runs."""
+    if Stiction.of(scenario, scene) is not None:
+        return "static friction (object.mu_s > mu_k) switches the model's joint damping"
+    if len(obstacle_geoms(scene.model)):
+        return "obstacle contacts are counted from MjData.contact"
+    return None
+
+
+class EpisodeBatch:
+    """S >= 1 Episodes of scenes of one model structure (`structure_key`), stepped together
+    on one `mujoco.batch.Batch`, each on its own model where their parameters differ:
+
+        batch = EpisodeBatch(scenarios)
+        failures = batch.run(sinks)             # each to its end (module docstring)
+
+    Raises ValueError when a scenario cannot be batched (`unbatchable`) or the structures
+    differ."""
+
+    def __init__(
+        self,
+        scenarios: Sequence[Scenario],
+        scenes: Sequence[Scene | None] | None = None,
+        *,
+        nthread: int = 1,
+    ) -> None:
+        if not scenarios:
+            raise ValueError("an EpisodeBatch needs at least one scenario")
+        given = list(scenes) if scenes is not None else [None] * len(scenarios)
+        built = [
+            scene or build_scene(scenario) for scenario, scene in zip(scenarios, given, strict=True)
+        ]
+        for scenario, scene in zip(scenarios, built, strict=True):
+            reason = unbatchable(scenario, scene)
+            if reason is not None:
+                raise ValueError(f"this scenario cannot be batched: {reason}")
+        key = structure_key(built[0])
+        if any(structure_key(scene) != key for scene in built[1:]):
+            raise ValueError("the scenes of an EpisodeBatch must share one model structure")
+        self.scenes = built
+        first = built[0]
+        self.batch = mujoco.batch.Batch(first.model, len(built), nthread=nthread)
+        if any(scene.xml != first.xml for scene in built[1:]):
+            self.batch.set_models([scene.model for scene in built])
+        # outputs are refreshed in place by the calls after they are bound: bind them first
+        names = ("sensordata", "xpos", "qpos", "qvel", "time", "ctrl", "eq_active")
+        self._bound = {name: self.batch.bind(name) for name in names}
+        if not np.shares_memory(self._bound["ctrl"], self.batch.state):
+            raise AssertionError("the batch's ctrl must be a view of its state rows")
+        self._reset_physics()
+        self.episodes = [
+            Episode(scenario, scene, rows=BatchRows(self._bound, k))
+            for k, (scenario, scene) in enumerate(zip(scenarios, built, strict=True))
+        ]
+
+    def _reset_physics(self) -> None:
+        """Every simulation at its scene's initial state (`Scene.reset`, batched)."""
+        self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._bound["qpos"][:] = np.stack([scene.initial_qpos for scene in self.scenes])
+        self.batch.forward()
+
+    def reset(self) -> None:
+        """Every simulation back to its initial state, with fresh teams and sensors."""
+        self._reset_physics()
+        for episode in self.episodes:
+            episode.reset()
+
+    def run(self, sinks: Sequence[StepSink | None]) -> list[Diverged | None]:
+        """Every simulation to its end, each with its own sink (finished once, with its
+        status), the same steps as `Episode.run`. A simulation that blows up, or that MuJoCo
+        refuses mid-step (a Diverged naming MuJoCo's message), leaves the batch and the
+        others go on: its entry is its Diverged, the others' None. Anything else ends them
+        all (each sink says so) and is raised."""
+        episodes = self.episodes
+        failures: list[Diverged | None] = [None] * len(episodes)
+        ended: set[int] = set()
+        step = 0  # every simulation still going has taken this many physics steps
+
+        def end(k: int, status: str, summary: dict[str, str] | None = None) -> None:
+            episodes[k].step = step
+            if sinks[k] is not None and k not in ended:
+                ended.add(k)
+                sinks[k].finish(status, summary)
+
+        messages: list[str] = []
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
+        rows = _Rows(self, sinks)
+        active = np.ones(len(episodes), dtype=bool)  # the simulations still going
+        ids: np.ndarray | None = None  # theirs, where not all (None: every one)
+        try:
+            while True:
+                slow, logged = rows.tick(active, step)
+                going, commands = [], []
+                for k in slow.tolist():
+                    episode = episodes[k]
+                    rows.before_tick(k, step)
+                    try:
+                        command = episode.tick(sinks[k])
+                    except Diverged as error:
+                        failures[k] = error
+                        end(k, *ending(error))
+                        active[k] = False
+                        ids = np.flatnonzero(active)
+                        continue
+                    if episode.done:
+                        end(k, "completed")
+                        active[k] = False
+                        ids = np.flatnonzero(active)
+                        continue
+                    rows.after_tick(k)
+                    going.append(k)
+                    commands.append(command)
+                for k in logged.tolist():
+                    episodes[k].step = step
+                    sinks[k].add(float(rows.times[k]))
+                if ids is not None and not len(ids):
+                    break
+                try:
+                    self.advance(going, commands, ids)
+                except mujoco.batch.SimulationError as error:
+                    refused = set(np.asarray(error.ids).tolist()) & set(np.flatnonzero(active))
+                    cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
+                    for k in sorted(refused):
+                        failures[k] = Diverged(step * episodes[k].timestep, cause)
+                        end(k, *ending(failures[k]))
+                        active[k] = False
+                    ids = np.flatnonzero(active)
+                step += 1
+        except BaseException as error:
+            for k in range(len(episodes)):
+                if k not in ended:
+                    end(k, *ending(error))
+            raise
+        finally:
+            mujoco.set_mju_user_warning(previous)
+        return failures
+
+    def advance(self, slow: list[int], commands: list[np.ndarray], ids: np.ndarray | None) -> None:
+        """The motors of the `slow` simulations (the others' controls are written by the
+        kernel), then one step of the simulations `ids` (None: every one); `Episode.stepped`
+        for the slow ones (the others' count is the batch's)."""
+        episodes = self.episodes
+        for k, command in zip(slow, commands, strict=True):
+            actuate(episodes[k].scene, episodes[k].data, command)
+        refused: set[int] = set()
+        try:
+            self.batch.step(ids=ids)
+        except mujoco.batch.SimulationError as error:
+            refused = set(np.asarray(error.ids).tolist())
+            raise
+        finally:
+            for k in slow:
+                if k not in refused:
+                    episodes[k].stepped()
+
+
+def structure_key(scene: Scene) -> tuple:
+    """What must be equal for two scenes to share a batch: every size of the model (the
+    layout of MjData) and the sensor, motor and joint addresses the loop reads."""
+    model = scene.model
+    sizes = tuple(
+        (name, getattr(model, name))
+        for name in sorted(dir(model))
+        if name.startswith("n") and isinstance(getattr(model, name, None), int)
+    )
+    ix = scene.indices
+    layout = tuple(
+        np.ascontiguousarray(a).tobytes()
+        for a in (
+            ix.sensors,
+            ix.actuator,
+            ix.object_qpos,
+            ix.object_qvel,
+            ix.robot_qpos,
+            ix.robot_body,
+        )
+    )
+    return (sizes, layout)
+
+
+# Each simulation's scalars for `_batch_tick`, in three arrays by type (one argument each):
+# floats: its reading's limit (`Episode`'s force limit, squared), its next event's time, the
+# last tick's time, its control period, its physics step, the yaw its leader holds, its
+# runaway limits (0: no check) and its object's initial yaw
+(F_LIMIT, F_EVENT, F_PREVIOUS, F_PERIOD, F_TIMESTEP, F_YAW_REFERENCE, F_DISTANCE, F_ANGLE,
+ F_INITIAL_YAW) = range(9)  # fmt: skip
+# ints: its steps, the steps between runaway checks, between updates, between log ticks (0:
+# no log), its law's code, its leader's row and that row if its role is `leader` (else -1)
+I_STEPS, I_RUNAWAY, I_CONTROL, I_LOG, I_LAW, I_LEAD, I_LEADER_ROW = range(7)
+# flags: its step may be the kernel's (`_Rows.after_tick`), the yaw hold, the wrist loop, its
+# leader's command applies, its feedforward, its path's yaw, its servos' damping
+B_READY, B_HOLDING, B_LOOPING, B_LEADING, B_FEEDFORWARD, B_PATH_YAW, B_SERVO = range(7)
+# A runaway check the kernel passes on is done by the tick (which words it) from this share
+# of its limit on: the kernel's distance may differ from the tick's in its last bit
+RUNAWAY_MARGIN = 0.999
+
+
+class _Rows:
+    """The batch's simulations as rows of arrays for `_batch_tick`: each team's state,
+    outputs and constants (`Team.adopt`) and its leader's (`Leader.adopt`), its path, and
+    what decides which simulations take a step in the kernel."""
+
+    def __init__(self, batch: EpisodeBatch, sinks: Sequence[StepSink | None]) -> None:
+        episodes = batch.episodes
+        s = len(episodes)
+        n = len(episodes[0].team.roles)
+        scene = batch.scenes[0]
+        self.episodes, self.sinks = episodes, sinks
+        bound = batch._bound
+        self.times, self.ctrl, self.qpos = bound["time"], bound["ctrl"], bound["qpos"]
+        start = int(scene.indices.sensors[0, 0])
+        self.sensors = bound["sensordata"][:, start : start + n * SENSOR_WIDTH]  # all readings
+        self.blocks = self.sensors.reshape(s, n, SENSOR_WIDTH)  # a view: each one's block
+        contiguous = scene.indices.sensor_view(episodes[0].data) is not None
+        self.object_qpos = np.asarray(scene.indices.object_qpos, dtype=np.int64)[[0, 1, 3]]
+        self.states = np.zeros((s, n, compiled.STATE_WIDTH))
+        self.mades = np.zeros((s, n, 9))
+        self.constants = np.zeros((s, compiled.CONSTANTS_WIDTH))
+        self.leader_states = np.zeros((s, compiled.LEADER_STATE_WIDTH))
+        self.leader_constants = np.zeros((s, compiled.LEADER_CONSTANTS_WIDTH))
+        self.leader_outs = np.zeros((s, compiled.LEADER_OUT_WIDTH))
+        self.references = np.zeros((s, 8))
+        self.paths = np.zeros((s, PATH_WIDTH))
+        most = max(len(e.team.trajectory.legs) for e in episodes)
+        self.legs = np.zeros((s, most, LEG_WIDTH))
+        self.floats = np.zeros((s, 9))
+        self.ints = np.zeros((s, 7), dtype=np.int64)
+        self.flags = np.zeros((s, 7), dtype=bool)
+        self.slow = np.zeros(s, dtype=np.int64)  # `tick`'s outputs
+        self.logged = np.zeros(s, dtype=np.int64)
+        # a sink takes the kernel's steps if it records only the steps its `every` divides
+        self.sink_ok = [sink is None or isinstance(getattr(sink, "every", None), int)
+                        for sink in sinks]  # fmt: skip
+        self.contiguous = contiguous
+        self._leaders: list[object] = [None] * s
+        for k, episode in enumerate(episodes):
+            team, sim = episode.team, episode.scenario.sim
+            team.adopt(self.states[k], self.mades[k], self.constants[k])
+            episode.command = None if episode.command is None else team.command
+            path = team.trajectory
+            self.paths[k] = path.path
+            self.legs[k, : len(path.legs)] = path.legs
+            f, i, b = self.floats[k], self.ints[k], self.flags[k]
+            f[F_LIMIT], f[F_PERIOD] = episode._force_limit_squared, team.period
+            f[F_DISTANCE] = sim.runaway_distance if team.leader is not None else 0.0
+            f[F_ANGLE] = sim.runaway_angle if episode.scenario.leader.yaw_mode == "hold" else 0.0
+            f[F_INITIAL_YAW] = episode._initial_yaw
+            i[I_STEPS], i[I_RUNAWAY] = episode.steps, episode._runaway_every
+            i[I_CONTROL], i[I_LAW] = episode.control_every, team._law_code
+            i[I_LOG] = getattr(sinks[k], "every", 0) or 0
+            b[B_HOLDING], b[B_LOOPING] = team.levers is not None, team.wrist_loop
+            self.after_tick(k)
+
+    def before_tick(self, k: int, step: int) -> None:
+        """Simulation k's Episode as the kernel left it: its step count and last time."""
+        episode = self.episodes[k]
+        episode.step = step
+        episode._previous_t = float(self.floats[k, F_PREVIOUS])
+
+    def after_tick(self, k: int) -> None:
+        """What an `Episode.tick` of simulation k may have changed (its events, its first
+        update, a hand-over's new leader), read back."""
+        episode = self.episodes[k]
+        team = episode.team
+        f, i, b = self.floats[k], self.ints[k], self.flags[k]
+        leader = team.leader
+        if leader is not None and leader is not self._leaders[k]:
+            leader.adopt(self.leader_states[k], self.leader_constants[k], self.leader_outs[k])
+            self._leaders[k] = leader
+            f[F_TIMESTEP], f[F_YAW_REFERENCE] = leader.timestep, leader.yaw_reference
+            b[B_FEEDFORWARD], b[B_SERVO] = leader.feedforward, leader.servo_damping
+            b[B_PATH_YAW] = leader.yaw_mode == "path"
+        i[I_LEAD], b[B_LEADING], i[I_LEADER_ROW] = team.leading_rows()
+        b[B_READY] = (
+            team.compiled_step and self.contiguous and not episode._filtering and self.sink_ok[k]
+        )
+        f[F_EVENT] = team.events[0][0] if team.events else math.inf
+        f[F_PREVIOUS] = episode._previous_t
+
+    def tick(self, active: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel's work for every `active` (a mask) simulation whose step is the laws'
+        alone (`_batch_tick`); returns the others (for their `Episode.tick`) and those whose
+        log ticks now (for their sinks)."""
+        n_slow, n_logged = _batch_tick(
+            step, active, self.floats, self.ints, self.flags, self.times, self.qpos,
+            self.object_qpos, self.sensors, self.blocks, self.states, self.mades,
+            self.constants, self.leader_states, self.leader_constants, self.leader_outs,
+            self.paths, self.legs, self.references, self.ctrl, self.slow, self.logged,
+        )  # fmt: skip
+        return self.slow[:n_slow], self.logged[:n_logged]
+
+
+@_compiled
+def _batch_tick(
+    step, active, floats, ints, flags, times, qpos, object_qpos, sensors, blocks, states,
+    mades, constants, leader_states, leader_constants, leader_outs, paths, legs, references,
+    ctrl, slow, logged,
+):  # fmt: skip
+    """One batch step's work before the physics for every `active` simulation k whose step
+    is the laws' alone: where `Episode.tick` would neither apply an event, end the run, find
+    a runaway nor raise Diverged (a reading's sum of squares past its limit, time running
+    back), and its team is ready (`_Rows.after_tick`). For those, where an update is due:
+    the path's references (`trajectory.leader_references`), the leader's law and every
+    robot's (`compiled.team_step`, the arithmetic of `Team.control`) and the commands written
+    to k's row of `ctrl` (robot i's six at 6 i, as `physics.actuate`). The others go to
+    `slow` (their `Episode.tick`), those whose log ticks now to `logged`; returns how many of
+    each. Each simulation's scalars: `floats` (F_*), `ints` (I_*), `flags` (B_*)."""
+    n_slow = n_logged = 0
+    for k in range(active.shape[0]):
+        if not active[k]:
+            continue
+        t, f, i, b = times[k], floats[k], ints[k], flags[k]
+        quick = (
+            b[B_READY]
+            and step < i[I_STEPS]
+            and f[F_EVENT] > t + 1e-12
+            and t >= f[F_PREVIOUS]
+        )  # fmt: skip
+        if quick:
+            readings = sensors[k]
+            load = 0.0
+            for j in range(readings.shape[0]):
+                load += readings[j] * readings[j]
+            quick = load < f[F_LIMIT]
+        if quick and step % i[I_RUNAWAY] == 0:
+            quick = _kept(qpos[k], object_qpos, f, paths[k], legs[k], t)
+        if not quick:
+            slow[n_slow] = k
+            n_slow += 1
+            continue
+        if step % i[I_CONTROL] == 0:
+            r = references[k]
+            leader_references(
+                paths[k], legs[k], t, f[F_TIMESTEP], b[B_FEEDFORWARD], b[B_PATH_YAW],
+                b[B_SERVO], f[F_YAW_REFERENCE], r,
+            )  # fmt: skip
+            made = mades[k]
+            compiled.team_step(
+                blocks[k], states[k], made, constants[k], i[I_LAW], b[B_HOLDING],
+                b[B_LOOPING], f[F_PERIOD], i[I_LEAD], b[B_LEADING], i[I_LEADER_ROW],
+                leader_states[k], leader_constants[k], leader_outs[k], t, r[0], r[1], r[2],
+                r[3], r[4], r[5], r[6], r[7],
+            )  # fmt: skip
+            row = ctrl[k]
+            for j in range(made.shape[0]):
+                for c in range(6):
+                    row[6 * j + c] = made[j, c]
+        f[F_PREVIOUS] = t
+        if i[I_LOG] > 0 and step % i[I_LOG] == 0:
+            logged[n_logged] = k
+            n_logged += 1
+    return n_slow, n_logged
+
+
+@_compiled
+def _kept(qpos, object_qpos, f, path, legs, t):
+    """Whether the object is clearly within its runaway limits (`Episode.runaway`) at t: its
+    centre within RUNAWAY_MARGIN of sim.runaway_distance from the path and, with the yaw
+    held, its turn within that share of sim.runaway_angle (NaN is not within)."""
+    if f[F_DISTANCE] > 0.0:
+        px, py, _, _ = path_reference(path, legs, t)
+        off = math.hypot(qpos[object_qpos[0]] - px, qpos[object_qpos[1]] - py)
+        if not off <= RUNAWAY_MARGIN * f[F_DISTANCE]:
+            return False
+    if f[F_ANGLE] > 0.0:
+        turned = math.degrees(abs(qpos[object_qpos[2]] - f[F_INITIAL_YAW]))
+        if not turned <= RUNAWAY_MARGIN * f[F_ANGLE]:
+            return False
+    return True
