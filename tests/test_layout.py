@@ -18,6 +18,7 @@ STAGES = (
     "evaluation",
     "runner",
     "view",
+    "learning",
     "cli",
 )
 ENTRY = ("__init__", "__main__", "_start")

@@ -1,0 +1,252 @@
+"""The leader as a Gymnasium environment: `LeaderGymEnv` (one episode at a time) and
+`LeaderVectorEnv` (`num_envs` of them), both over `coop_manip.runner.env.LeaderEnv`.
+
+    import gymnasium
+    import coop_manip.learning.gym_env  # registers coop_manip/Leader-v0
+
+    env = gymnasium.make("coop_manip/Leader-v0", scenario="cb-ants", overrides=["robots.count=4"])
+    observation, info = env.reset(seed=0)
+    observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    envs = gymnasium.make_vec("coop_manip/Leader-v0", num_envs=4)   # a LeaderVectorEnv
+
+Gymnasium 1.x has no plugin entry points: importing this module registers the id, or
+`gymnasium.make("coop_manip.learning.gym_env:coop_manip/Leader-v0")` imports it itself.
+
+The task is LeaderEnv's, in Gymnasium's terms:
+
+- **Action**: Box [-1, 1]^3, float64: the leader's motor force x, y and torque as fractions
+  of robots.max_force and robots.max_torque (Gymnasium's checker asks for a normalised
+  action; `physical_action` gives LeaderEnv's action in N and N m).
+- **Observation**: LeaderEnv's observation, its keys' arrays one after the other in
+  `OBSERVATION_KEYS` order (14 float64: force 2, torque 1, contact_velocity 2,
+  angular_velocity 1, position 2, heading 1, reference_position 2, reference_velocity 2,
+  time 1), within the finite float64 range.
+- **Reward**: LeaderEnv's, minus the object's centre's distance (m) to the reference.
+- **Episode end**: `truncated` after sim.duration; `terminated` when the simulation blows up
+  (`Diverged`, the runaway check included), with the last valid observation.
+- **Seeding**: `reset(seed=s)` runs the scenario with its `seed` key set to s (the noise,
+  the random layout); `reset()` repeats the last seed's episode (the scenario's own seed
+  before any is given): the episodes are deterministic.
+- **Rendering**: `render_mode="rgb_array"` returns the current state drawn by the project's
+  renderer (`coop_manip.view.render.LogRenderer`, as `coop-manip render` draws a log;
+  MUJOCO_GL=egl headless), `width` x `height` pixels, a few tenths of a second a frame.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import dm_env
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
+from coop_manip.learning.support import FINITE, episode_frame, flat_width, flatten, reseeded
+from coop_manip.runner.env import AGENT_PERIOD, LeaderEnv
+from coop_manip.view.render import DEFAULT_SIZE
+
+ENV_ID = "coop_manip/Leader-v0"
+OBSERVATION_KEYS = (
+    "force",
+    "torque",
+    "contact_velocity",
+    "angular_velocity",
+    "position",
+    "heading",
+    "reference_position",
+    "reference_velocity",
+    "time",
+)
+
+
+def _scenario(scenario: Scenario | str | os.PathLike[str], overrides: Sequence[str]) -> Scenario:
+    """A Scenario from a Scenario, or a built-in name or TOML path and its overrides."""
+    if isinstance(scenario, str | os.PathLike):
+        if isinstance(overrides, str):
+            overrides = [overrides]
+        return load_scenario(os.fspath(scenario), list(overrides))
+    if overrides:
+        raise ValueError("overrides go with a scenario name or path, not a Scenario")
+    return scenario
+
+
+class LeaderGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
+    """The agent leads the team, as in LeaderEnv (see the module). `scenario` is a Scenario,
+    or a built-in name or TOML path given with `overrides` (KEY=VALUE, as `--set`);
+    `action_repeat`, `log` and `agent` are LeaderEnv's."""
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 1 / AGENT_PERIOD,
+    }
+
+    def __init__(
+        self,
+        scenario: Scenario | str = DEFAULT_SCENARIO,
+        overrides: Sequence[str] = (),
+        *,
+        action_repeat: int | None = None,
+        log: str | Path | None = None,
+        agent: str = "",
+        render_mode: str | None = None,
+        width: int = DEFAULT_SIZE[0],
+        height: int = DEFAULT_SIZE[1],
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self._options = {"action_repeat": action_repeat, "log": log, "agent": agent}
+        self.leader_env = LeaderEnv(_scenario(scenario, overrides), **self._options)
+        self.render_mode = render_mode
+        self.width, self.height = width, height
+        period = self.leader_env.action_repeat * self.leader_env.scenario.sim.timestep
+        self.metadata = {**self.metadata, "render_fps": 1 / period}
+        spec = self.leader_env.observation_spec()
+        if tuple(spec) != OBSERVATION_KEYS:
+            raise AssertionError(f"LeaderEnv's observation keys changed: {tuple(spec)}")
+        width_of = flat_width(spec)
+        self.observation_space = spaces.Box(-FINITE, FINITE, (width_of,), np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float64)
+        self._scale = np.asarray(self.leader_env.action_spec().maximum, dtype=np.float64)
+        self._timestep: dm_env.TimeStep | None = None
+
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario of the current episode (its seed the last one given)."""
+        return self.leader_env.scenario
+
+    def physical_action(self, action: np.ndarray) -> np.ndarray:
+        """LeaderEnv's action (N, N, N m) for a normalised one (clipped to [-1, 1])."""
+        return np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0) * self._scale
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """A new episode from the scenario's initial state (under `seed`, when given)."""
+        super().reset(seed=seed)
+        if seed is not None and seed != self.leader_env.scenario.seed:
+            self.leader_env.close()
+            self.leader_env = LeaderEnv(reseeded(self.leader_env.scenario, seed), **self._options)
+        self._timestep = self.leader_env.reset()
+        return flatten(self._timestep.observation), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Hold `action` on the leader's motors for one agent period (`action_repeat`)."""
+        if self._timestep is None or self._timestep.last():
+            raise gymnasium.error.ResetNeeded("the episode has ended (or not begun): reset()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (3,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be 3 finite numbers in [-1, 1], got {action!r}")
+        timestep = self._timestep = self.leader_env.step(self.physical_action(action))
+        ended = timestep.last()
+        terminated = ended and timestep.discount == 0.0
+        truncated = ended and not terminated
+        return flatten(timestep.observation), float(timestep.reward), terminated, truncated, {}
+
+    def render(self) -> np.ndarray | None:
+        """The current state as a (height, width, 3) uint8 image (`render_mode="rgb_array"`)."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() without a render_mode: give render_mode='rgb_array'")
+            return None
+        return episode_frame(self.leader_env.episode, self.width, self.height)
+
+    def close(self) -> None:
+        """Finish the log of an episode still running (LeaderEnv.close)."""
+        self.leader_env.close()
+        super().close()
+
+
+class LeaderVectorEnv(VectorEnv):
+    """`num_envs` LeaderGymEnv episodes stepped in one call, as Gymnasium's `VectorEnv`
+    expects: batched observations (num_envs, 14), rewards, terminations and truncations,
+    and the next-step autoreset (an episode that ended is reset by the following step, whose
+    action for it is ignored: reward 0, neither terminated nor truncated).
+
+    The episodes are stepped in turn, each on its own MjData: the batch engine
+    (`runner.episode.EpisodeBatch`, on one `mujoco.batch.Batch`) resets all of its
+    simulations at once, while an autoreset resets one, and its loop is `simulate`'s
+    (the team's laws for every robot), not the agent's step of `LeaderEnv`. The episodes are
+    LeaderGymEnv's, bit for bit. `reset(seed=s)` gives episode i the seed s + i (or
+    `seed[i]` for a list)."""
+
+    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: Scenario | str = DEFAULT_SCENARIO,
+        overrides: Sequence[str] = (),
+        *,
+        action_repeat: int | None = None,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        resolved = _scenario(scenario, overrides)
+        self.envs = [LeaderGymEnv(resolved, action_repeat=action_repeat) for _ in range(num_envs)]
+        self.num_envs = num_envs
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.render_mode = None
+        self._ended = np.zeros(num_envs, dtype=bool)
+
+    def reset(
+        self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Every episode anew (episode i under seed + i, or seed[i])."""
+        super().reset(seed=seed if isinstance(seed, int | None) else None)
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{self.num_envs} seeds expected, got {len(seeds)}")
+        observations = [env.reset(seed=s)[0] for env, s in zip(self.envs, seeds, strict=True)]
+        self._ended[:] = False
+        return np.stack(observations), {}
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One agent period of every episode (autoreset: the ones that ended start anew)."""
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.num_envs, 3):
+            raise ValueError(f"actions must be ({self.num_envs}, 3), got shape {actions.shape}")
+        observations = np.zeros((self.num_envs, *self.single_observation_space.shape))
+        rewards = np.zeros(self.num_envs)
+        terminations = np.zeros(self.num_envs, dtype=bool)
+        truncations = np.zeros(self.num_envs, dtype=bool)
+        for i, env in enumerate(self.envs):
+            if self._ended[i]:
+                observations[i] = env.reset()[0]
+                self._ended[i] = False
+                continue
+            observations[i], rewards[i], terminations[i], truncations[i], _ = env.step(actions[i])
+            self._ended[i] = terminations[i] or truncations[i]
+        return observations, rewards, terminations, truncations, {}
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close every episode's environment."""
+        for env in self.envs:
+            env.close()
+
+
+def register() -> None:
+    """Register `ENV_ID` with Gymnasium (once: a second call does nothing)."""
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(
+            id=ENV_ID,
+            entry_point=f"{__name__}:LeaderGymEnv",
+            vector_entry_point=f"{__name__}:LeaderVectorEnv",
+        )
+
+
+register()
