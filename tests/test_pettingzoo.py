@@ -8,6 +8,7 @@ robot's sensors; the robots that leave leave `agents`."""
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 from coop_manip.config.scenario import load_scenario
 from coop_manip.learning.parallel_env import LEADER_KEYS, ROBOT_KEYS, TeamParallelEnv
 from coop_manip.runner.env import TeamEnv
+from coop_manip.view import render
 
 SHORT = ["sim.duration=1", "robots.count=4", "log.foxglove=false"]
 # robot 3 lets go at 0.5 s, robot 2 goes limp at 0.7 s
@@ -129,3 +131,18 @@ def test_robots_that_detach_or_go_limp_leave_the_agents() -> None:
     assert list(env.team_env.episode.team.roles[1:3]) == ["failed", "detached"]
     with pytest.raises(RuntimeError, match="reset"):
         env.step({})
+
+
+def test_a_frame_is_the_projects_renderers_image_of_the_team(monkeypatch) -> None:
+    for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):  # rendering sets them: undone after
+        if name in os.environ:
+            monkeypatch.setenv(name, os.environ[name])
+        else:
+            monkeypatch.delenv(name, raising=False)
+    if not (os.environ.get("MUJOCO_GL") or any(map(render._probe_backend, render.BACKENDS))):
+        pytest.skip(f"no offscreen OpenGL: {render.NO_BACKEND_MESSAGE}")
+    env = TeamParallelEnv("cb-ants", SHORT, render_mode="rgb_array", width=64, height=48)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 5
+    assert TeamParallelEnv("cb-ants", SHORT).render() is None  # no render_mode: no frame
