@@ -20,7 +20,6 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -67,24 +66,16 @@ def run_job(job: Job) -> JobResult:
 
 def run_jobs(jobs: Sequence[Job], *, workers: int = 2, label: str = "runs") -> dict[Any, JobResult]:
     """Run every job, `workers` at a time; a progress line per finished run on stderr."""
+    from coop_manip.runner.pool import in_order  # the one engine for many runs
+
     started = time.perf_counter()
     results: dict[Any, JobResult] = {}
-    if workers <= 1:
-        outcomes: Iterable[JobResult] = map(run_job, jobs)
-        pool = None
-    else:
-        pool = ProcessPoolExecutor(max_workers=workers)
-        outcomes = pool.map(run_job, jobs)
-    try:
-        for count, outcome in enumerate(outcomes, start=1):
-            results[outcome.key] = outcome
-            print(
-                f"  [{label} {count}/{len(jobs)}] {outcome.key}: {outcome.wall_time:.1f} s",
-                file=sys.stderr,
-            )
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+    for count, outcome in enumerate(in_order(run_job, jobs, workers=workers), start=1):
+        results[outcome.key] = outcome
+        print(
+            f"  [{label} {count}/{len(jobs)}] {outcome.key}: {outcome.wall_time:.1f} s",
+            file=sys.stderr,
+        )
     print(f"  {label}: {len(jobs)} runs in {time.perf_counter() - started:.1f} s", file=sys.stderr)
     return results
 

@@ -3,6 +3,7 @@
     python tools/bench.py                      # N = 4, 16, 64
     python tools/bench.py --counts 4,1000 --duration 4 --markdown    # docs/performance.md's table
     python tools/bench.py --counts 1000 --set object.skid_spacing=1.0  # any scenario override
+    python tools/bench.py --batch 1,16,64 --counts 4,64                # S simulations at once
 
 For each robot count it builds the CB-ANTS scene once (a piano large enough for the team
 beyond 16 robots), records the closed loop's motor commands in an untimed run, then in this
@@ -17,7 +18,16 @@ one process times:
 It prints microseconds per step, the ratios to rollout, what the 100 Hz log adds to the loop,
 the real-time factor (simulated time / wall time, 2 ms step) and the scene build time.
 Machines are noisy: the five are timed in turn, --repeats rounds, and each figure is the best
-of its rounds. Not a test: nothing is asserted."""
+of its rounds. Not a test: nothing is asserted.
+
+With --batch S,...: for each robot count and each S, S simulations that differ in a
+parameter (the object's mass, 1 % apart: each its own compiled model), timed in turn:
+  rollout   `mujoco.rollout` of the S simulations (their models, their own recorded
+            controls): MuJoCo stepping with no Python;
+  batch     `runner.batch.EpisodeBatch.run`: the closed loop of all S, no log, one
+            compiled call of the laws and one `Batch.step` a physics step;
+  alone     the same S runs one after another (`simulate`, no log);
+per simulation step, best of --repeats rounds, with the ratios to rollout."""
 
 from __future__ import annotations
 
@@ -78,6 +88,66 @@ def loop_step_seconds(scenario, scene, steps: int, out: Path | None) -> float:
     return result.wall_time / steps
 
 
+def batch_rows(args: argparse.Namespace) -> None:
+    """The --batch table: per simulation step, the batch and the runs alone against rollout."""
+    import mujoco.rollout
+
+    from coop_manip.runner.batch import EpisodeBatch
+
+    print(
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}; {args.scenario}, "
+        f"{args.duration:g} s simulated, 2 ms step, best of {args.repeats}; us per simulation "
+        "step."
+    )
+    print()
+    print("| N | S | rollout (us) | batch (us) | batch / rollout | alone / rollout |")
+    print("|---|---|---|---|---|---|", flush=True)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    for count in (int(c) for c in args.counts.split(",")):
+        overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
+        if count > 16:
+            overrides += piano_for(count, 0.02)
+        base = load_scenario(args.scenario, overrides + args.set)
+        for size in (int(s) for s in args.batch.split(",")):
+            scenarios = [
+                base.with_overrides({"object.mass": base.object.mass * (1.0 + 0.01 * k)})
+                for k in range(size)
+            ]
+            scenes = [build_scene(scenario) for scenario in scenarios]
+            pairs = list(zip(scenarios, scenes, strict=True))
+            controls = np.stack([recorded_controls(s, c) for s, c in pairs])
+            steps = controls.shape[1]
+            models = [scene.model for scene in scenes]
+            data = mujoco.MjData(models[0])
+            states = np.empty((size, mujoco.mj_stateSize(models[0], spec)))
+            for k, scene in enumerate(scenes):
+                scene.reset(data)
+                mujoco.mj_getState(models[k], data, states[k], spec)
+            best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
+            for _ in range(args.repeats):
+                started = time.perf_counter()
+                mujoco.rollout.rollout(models, data, states, controls)
+                rollout = time.perf_counter() - started
+                batch = EpisodeBatch(scenarios, scenes)
+                started = time.perf_counter()
+                batch.run([None] * size)
+                looped = time.perf_counter() - started
+                alone = (
+                    sum(loop_step_seconds(s, c, steps, None) * steps for s, c in pairs[:4])
+                    * size
+                    / min(size, 4)
+                )
+                timings = {"rollout": rollout, "batch": looped, "alone": alone}
+                best = {k: min(best[k], v / (size * steps)) for k, v in timings.items()}
+            base_step = best["rollout"]
+            print(
+                f"| {count} | {size} | {base_step * 1e6:.2f} | {best['batch'] * 1e6:.2f} | "
+                f"{best['batch'] / base_step:.2f}x | {best['alone'] / base_step:.2f}x |",
+                flush=True,
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--counts", default="4,16,64", help="robot counts, comma-separated")
@@ -85,10 +155,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--scenario", default="cb-ants")
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    parser.add_argument("--batch", default="", help="batch sizes S, comma-separated")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override"
     )
     args = parser.parse_args()
+    if args.batch:
+        batch_rows(args)
+        return
 
     if args.markdown:
         print(

@@ -29,7 +29,6 @@ import platform
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from coop_manip.config.scenario import load_scenario
@@ -49,6 +48,7 @@ from coop_manip.evaluation.loads import (
 )
 from coop_manip.record.log import read_log
 from coop_manip.runner.episode import bound_warnings
+from coop_manip.runner.pool import in_order
 from coop_manip.runner.simulation import Diverged, simulate
 from coop_manip.world.scene import build_scene
 
@@ -204,13 +204,13 @@ def main() -> None:
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     rows = []
-    with ProcessPoolExecutor(args.workers) as pool:
-        for row in pool.map(functools.partial(run_cell, com_offset=args.com_offset), cells):
-            rows.append(row)
-            scheme, count, shape, path, _ = row["cell"]
-            values = [shown(key, row[key]) if key in row else "" for key in COLUMNS]
-            cells_text = [scheme, str(count), shape, path, *values, f"{row['wall']:.1f}"]
-            print("| " + " | ".join([*cells_text, row["status"]]) + " |", flush=True)
+    work = functools.partial(run_cell, com_offset=args.com_offset)
+    for row in in_order(work, cells, workers=args.workers):  # the one engine, runner.pool
+        rows.append(row)
+        scheme, count, shape, path, _ = row["cell"]
+        values = [shown(key, row[key]) if key in row else "" for key in COLUMNS]
+        cells_text = [scheme, str(count), shape, path, *values, f"{row['wall']:.1f}"]
+        print("| " + " | ".join([*cells_text, row["status"]]) + " |", flush=True)
     print()
     for key, (_, label, unit, _, _) in COLUMNS.items():
         known = [r for r in rows if key in r and not math.isnan(r[key])]
@@ -250,13 +250,12 @@ def main_loads(args: argparse.Namespace) -> None:
     cells = load_cells(counts=counts, platform_counts=tuple(n for n in counts if n < 1000))
     rows = []
     run = functools.partial(run_load_cell, limit_factor=args.limit_factor, extra=tuple(args.set))
-    with ProcessPoolExecutor(args.workers) as pool:
-        for row in pool.map(run, cells):
-            row["verdict"] = verdict(row)
-            rows.append(row)
-            print(f"{load_label(row['cell'])}: {row['verdict']}", file=sys.stderr, flush=True)
-            if args.json:  # every row as it comes: nothing computed is lost to a later crash
-                args.json.write_text(json.dumps(rows, indent=1, default=str) + "\n")
+    for row in in_order(run, cells, workers=args.workers):  # the one engine, runner.pool
+        row["verdict"] = verdict(row)
+        rows.append(row)
+        print(f"{load_label(row['cell'])}: {row['verdict']}", file=sys.stderr, flush=True)
+        if args.json:  # every row as it comes: nothing computed is lost to a later crash
+            args.json.write_text(json.dumps(rows, indent=1, default=str) + "\n")
     report_loads(rows, args)
 
 

@@ -49,7 +49,6 @@ import itertools
 import json
 import math
 import os
-import signal
 import socket
 import sys
 import time
@@ -59,12 +58,9 @@ from pathlib import Path
 from typing import IO, Any
 
 from coop_manip.common import (
-    DEFERRED,
     ProgressLine,
     clock,
     describe,
-    signals_deferred,
-    signals_held,
 )
 from coop_manip.config.scenario import (
     DEFAULT_SCENARIO,
@@ -688,104 +684,16 @@ def _sample_bytes(scenario: Scenario) -> float:
     return ticks * (10 * scenario.robots.count + 10) * 8.0
 
 
-def _process_pool(workers: int):
-    """Worker processes: forked when this process has no other thread (cheap, and a script
-    without a `__main__` guard works), else started by a fork server that has MuJoCo loaded."""
-    import multiprocessing
-    import threading
-    from concurrent.futures import ProcessPoolExecutor
-
-    import coop_manip.runner.lockstep  # noqa: F401 - loaded once, before the workers fork
-
-    methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1:
-        method = "fork"
-    else:
-        method = "forkserver" if "forkserver" in methods else "spawn"
-    context = multiprocessing.get_context(method)
-    if method == "forkserver":
-        context.set_forkserver_preload(["coop_manip.runner.lockstep"])
-    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_signals)
-
-
-def _worker_signals() -> None:
-    """A worker ends only as its sweep ends it: Ctrl-C (which a terminal sends to the whole
-    process group) is the sweep's to handle, and SIGTERM (the sweep's `terminate`) ends it
-    at once, without the handler a forked worker inherits from its parent (a traceback).
-    On Linux it is also killed when its parent dies, however (kill -9 included): an orphan
-    would run on, and hold the sweep's output pipes open."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if hasattr(signal, "pthread_sigmask"):  # forked while its parent held them back
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, DEFERRED)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        parent = os.getppid()
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-        if os.getppid() != parent:  # the parent died before the request took hold
-            os._exit(1)
-
-
-PR_SET_PDEATHSIG = 1  # prctl(2): the signal a process gets when its parent dies
-
-
-# How long a stopped worker gets to exit before it is killed (`_stop_workers`).
-WORKER_EXIT_TIMEOUT = 5.0  # s
-
-
-def _stop_workers(pool) -> None:
-    """End every worker of `pool` (terminate, then kill what outlives WORKER_EXIT_TIMEOUT)
-    and the pool itself, with Ctrl-C and SIGTERM held off meanwhile: a second signal must
-    not leave this half done (the interpreter's exit would then wait on the workers for
-    ever)."""
-    with signals_held():
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        for process in processes:
-            process.terminate()
-        for process in processes:
-            process.join(WORKER_EXIT_TIMEOUT)
-            if process.is_alive():
-                process.kill()
-                process.join(WORKER_EXIT_TIMEOUT)
-        pool.shutdown(wait=False, cancel_futures=True)
-
-
 def _run_local(tasks: list[_Task], workers: int, done: Callable[[dict], None]) -> None:
-    if workers <= 1 or len(tasks) <= 1:
-        for task in tasks:
-            for row in _run_task(task):
-                done(row)
-        return
-    from concurrent.futures import FIRST_COMPLETED, wait
+    """Every task on up to `workers` processes (`runner.pool`), each row to `done` as its
+    task finishes; a task whose worker failed gives its runs failed rows."""
+    from coop_manip.runner.pool import WorkerFailed, each
 
-    pool = _process_pool(min(workers, len(tasks)))
-    try:
-        # the first submit forks the workers: a Ctrl-C's KeyboardInterrupt raised inside the
-        # fork's own hooks (logging's lock) would be "ignored" with a traceback on stderr, so
-        # the signals wait until the workers are forked (they unblock them: `_worker_signals`)
-        with signals_deferred():
-            pending = {pool.submit(_run_task, task): task for task in tasks}
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in finished:
-                task = pending.pop(future)
-                try:
-                    rows = future.result()
-                except Exception as error:  # the worker process died
-                    reason = describe(error)
-                    rows = [
-                        _row(run, _failed(f"error: worker failed: {reason}")) for run, _ in task
-                    ]
-                for row in rows:
-                    done(row)
-    except BaseException:
-        # the runs in flight end with the sweep: no worker outlives it (their finished runs'
-        # rows are saved already)
-        _stop_workers(pool)
-        raise
-    pool.shutdown()
+    for index, rows in each(_run_task, tasks, workers=workers):
+        if isinstance(rows, WorkerFailed):
+            rows = [_row(run, _failed(f"error: worker failed: {rows}")) for run, _ in tasks[index]]
+        for row in rows:
+            done(row)
 
 
 def _failed(status: str):
