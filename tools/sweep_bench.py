@@ -94,6 +94,28 @@ def time_serial(runs: list[sw.RunSpec], with_metrics: bool):
     return time.perf_counter() - wall, cpu_seconds() - cpu, metrics
 
 
+def rollout_seconds(runs: list[sw.RunSpec]) -> float:
+    """Bare physics per run: `mujoco.rollout` of each run's own closed-loop controls on its
+    own model (recorded in an untimed run), the mean over `runs`."""
+    import mujoco.rollout
+    import numpy as np
+    from bench import recorded_controls
+
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    total = 0.0
+    for run in runs:
+        scene = build_scene(run.scenario)
+        controls = recorded_controls(run.scenario, scene)
+        data = mujoco.MjData(scene.model)
+        scene.reset(data)
+        state = np.empty(mujoco.mj_stateSize(scene.model, spec))
+        mujoco.mj_getState(scene.model, data, state, spec)
+        started = time.perf_counter()
+        mujoco.rollout.rollout(scene.model, data, state[None], controls[None])
+        total += time.perf_counter() - started
+    return total / len(runs)
+
+
 def breakdown(runs: list[sw.RunSpec]) -> None:
     """Physics vs Python per simulation step, lockstep in one process (1 thread) and serial."""
     scenarios = [run.scenario for run in runs]
@@ -151,6 +173,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1, help="best of this many rounds")
     parser.add_argument("--breakdown", action="store_true", help="physics vs Python per step")
     parser.add_argument("--profile", action="store_true", help="cProfile a lockstep chunk")
+    parser.add_argument(
+        "--rollout",
+        action="store_true",
+        help="the sweep per run, less its start-up (a sweep of one 1-step run), against "
+        "mujoco.rollout of each run's own controls",
+    )
     args = parser.parse_args()
 
     spec = spec_for(args.runs, args.duration, args.robots)
@@ -200,6 +228,20 @@ def main() -> None:
         f"  metrics identical to simulate's: {same}/{len(metrics)} runs; load average after each "
         f"phase: {', '.join(f'{x:.2f}' for x in loads)} (the sweep itself adds ~{args.workers})"
     )
+    if args.rollout:
+        one = spec_for(1, 0.002, args.robots)
+        with tempfile.TemporaryDirectory() as scratch:
+            startup = min(
+                time_sweep(one, args.workers, Path(scratch) / "one")[0]
+                for _ in range(max(args.repeats, 3))
+            )
+        bare = rollout_seconds(serial_runs)
+        per_run = (sweep_wall * len(runs) - startup) / len(runs)
+        print(
+            f"  the sweep less its start-up ({startup:.3f} s): {per_run * 1e3:.1f} ms a run; "
+            f"mujoco.rollout of a run's own controls {bare * 1e3:.1f} ms: "
+            f"x{per_run / bare:.2f} (x{per_run * args.workers / bare:.2f} per worker)"
+        )
     if args.breakdown:
         breakdown(runs[: sw.CHUNK])
     if args.profile:
