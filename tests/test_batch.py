@@ -1,0 +1,94 @@
+"""Batch-first stepping (`coop_manip.runner.batch`): a run in a batch of any size gives
+exactly what it gives alone, with mixed parameters and events, and the batch's steps are
+the compiled kernel's, not each simulation's Python."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from sessions import same_metrics
+
+from coop_manip.config.scenario import load_scenario
+from coop_manip.runner import episode as episode_module
+from coop_manip.runner.simulation import RunResult, simulate, simulate_batch
+
+DURATION = 0.6
+# one structure (N = 4 on the floor), every other parameter mixed: the object's mass, the
+# seed, the path (its kind, its legs), the yaw mode, the leader's law and tuning, the control
+# rate, the followers' law's settings, sensor noise (the Python path), hand-overs and faults
+VARIANTS = [
+    {},
+    {"object.mass": 2.5},
+    {"seed": 7},
+    {"leader.trajectory": "circle", "leader.radius": 0.8},
+    {"leader.trajectory": "waypoints", "leader.waypoints": [[0.05, 0.0], [0.05, 0.05]]},
+    {"leader.yaw_mode": "path", "leader.trajectory": "circle"},
+    {"leader.law": "paper", "leader.tuning": "fixed"},
+    {"control.rate": 100.0},
+    {"followers.motion": "grip"},
+    {"followers.rotation_hold": 0.0},
+    {"sensing.force_noise": 0.05},
+    {"leader.handover": [{"t": 0.2, "to": 3}]},
+    {"faults.events": [{"t": 0.15, "robot": 2, "kind": "detach"}]},
+    {"faults.events": [{"t": 0.1, "robot": 4, "kind": "limp"}]},
+    {"faults.events": [{"t": 0.25, "robot": 3, "kind": "sensor-stuck"}]},
+    {"sim.runaway_distance": 0.0, "sim.runaway_angle": 0.0},
+]
+
+
+def scenarios(count: int) -> list:
+    base = load_scenario("cb-ants", [f"sim.duration={DURATION}"])
+    out = []
+    for k in range(count):
+        variant = dict(VARIANTS[k % len(VARIANTS)])
+        variant["object.mass"] = variant.get("object.mass", 2.0) * (1.0 + 0.001 * k)
+        out.append(base.with_overrides(variant))
+    return out
+
+
+@pytest.mark.parametrize("size", [1, 3, 64])
+def test_a_run_in_a_batch_of_any_size_is_the_run_alone(size: int) -> None:
+    batch = scenarios(size)
+    results = simulate_batch(batch)
+    for scenario, result in zip(batch, results, strict=True):
+        assert isinstance(result, RunResult), result
+        alone = simulate(scenario)
+        assert same_metrics(result.metrics, alone.metrics), scenario.flat()
+        assert (result.steps, result.sim_time, result.verdict) == (
+            alone.steps,
+            alone.sim_time,
+            alone.verdict,
+        )
+
+
+def test_mixed_runs_in_a_batch_write_the_bytes_they_write_alone(tmp_path: Path) -> None:
+    batch = scenarios(len(VARIANTS))
+    outs = [tmp_path / f"batch-{k}.mcap" for k in range(len(batch))]
+    simulate_batch(batch, outs=outs)
+    for k, scenario in enumerate(batch):
+        simulate(scenario, out=tmp_path / "alone.mcap")
+        assert outs[k].read_bytes() == (tmp_path / "alone.mcap").read_bytes(), VARIANTS[k]
+
+
+def test_the_batch_steps_in_the_kernel_not_in_each_simulations_python(monkeypatch) -> None:
+    """A plain run's Episode.tick runs at its first step (the first update takes the
+    headings) and its last; every step between is the kernel's. A noisy run's sensor pipeline
+    is Python: every one of its steps is its tick."""
+    calls: dict[int, int] = {}
+    tick = episode_module.Episode.tick
+
+    def counted(self, sink=None):
+        calls[id(self)] = calls.get(id(self), 0) + 1
+        return tick(self, sink)
+
+    monkeypatch.setattr(episode_module.Episode, "tick", counted)
+    plain, noisy = scenarios(1)[0], scenarios(11)[10]
+    assert noisy.sensing.force_noise > 0
+    from coop_manip.runner.batch import EpisodeBatch
+
+    batch = EpisodeBatch([plain, noisy])
+    batch.run([None, None])
+    steps = batch.episodes[0].steps
+    assert calls[id(batch.episodes[0])] == 2
+    assert calls[id(batch.episodes[1])] == steps + 1
