@@ -92,3 +92,17 @@ def test_the_batch_steps_in_the_kernel_not_in_each_simulations_python(monkeypatc
     steps = batch.episodes[0].steps
     assert calls[id(batch.episodes[0])] == 2
     assert calls[id(batch.episodes[1])] == steps + 1
+
+
+@pytest.mark.parametrize("name", ["cb-ants", "p-ants", "handover", "human-push", "noisy", "comm"])
+def test_a_batch_of_one_is_the_episodes_own_loop(name: str, tmp_path: Path) -> None:
+    """`simulate` runs a batch of one; the Episode's own loop on its own MjData (the one
+    for static friction, obstacles and live runs) writes the same bytes."""
+    from coop_manip.runner.episode import Episode
+    from coop_manip.runner.simulation import RunLog
+
+    scenario = load_scenario(name, [f"sim.duration={DURATION}"])
+    simulate(scenario, out=tmp_path / "batch.mcap")
+    episode = Episode(scenario)
+    episode.run(RunLog(tmp_path / "own.mcap", episode))
+    assert (tmp_path / "batch.mcap").read_bytes() == (tmp_path / "own.mcap").read_bytes()

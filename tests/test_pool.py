@@ -56,29 +56,21 @@ def test_a_dead_worker_fails_what_was_left_and_is_named() -> None:
 
 
 def test_no_worker_outlives_a_loop_that_stops() -> None:
-    before = _children()
     jobs = pool.each(slower_first, list(range(16)), workers=2)
-    first = next(jobs)  # the workers run; the loop stops here
-    assert first[0] in range(16)
-    children = _children() - before  # this loop's workers
-    assert len(children) == 2
+    workers = {next(jobs)[1][1], next(jobs)[1][1]}  # the loop stops here, its workers busy
+    assert workers and os.getpid() not in workers
+    assert all(_alive(pid) for pid in workers)
     jobs.close()  # GeneratorExit at the yield: the engine ends its workers
     deadline = time.monotonic() + 10
-    while _children() & children and time.monotonic() < deadline:
+    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not _children() & children
+    assert not any(_alive(pid) for pid in workers)
 
 
-def _children() -> set[int]:
-    """This process's live child processes (Linux /proc)."""
-    me, found = os.getpid(), set()
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as stat:
-                    fields = stat.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == me and fields[0] != "Z":
-                found.add(int(entry))
-    return found
+def _alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie, ended and not yet reaped, does not): Linux."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False

@@ -168,10 +168,11 @@ class LeaderVectorEnv(VectorEnv):
     action for it is ignored: reward 0, neither terminated nor truncated).
 
     The episodes are stepped in turn, each on its own MjData: the batch engine
-    (`runner.episode.EpisodeBatch`, on one `mujoco.batch.Batch`) resets all of its
+    (`runner.batch.EpisodeBatch`, on one `mujoco.batch.Batch`) resets all of its
     simulations at once, while an autoreset resets one, and its loop is `simulate`'s
-    (the team's laws for every robot), not the agent's step of `LeaderEnv`. The episodes are
-    LeaderGymEnv's, bit for bit. `reset(seed=s)` gives episode i the seed s + i (or
+    (the team's laws for every robot), not the agent's step of `LeaderEnv` (a batched
+    LeaderEnv is the batch-first issue's part 5). The episodes are LeaderGymEnv's, bit for
+    bit. `reset(seed=s)` gives episode i the seed s + i (or
     `seed[i]` for a list)."""
 
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP}

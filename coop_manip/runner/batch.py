@@ -22,7 +22,7 @@ a log). Those steps are `Episode.tick`'s own, as alone.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mujoco
 import mujoco.batch
@@ -38,7 +38,15 @@ from coop_manip.agents.trajectory import (
     path_reference,
 )
 from coop_manip.config.scenario import Scenario
-from coop_manip.runner.episode import BatchRows, Diverged, Episode, StepSink, ending
+from coop_manip.runner.episode import (
+    BatchRows,
+    Diverged,
+    Episode,
+    Interrupted,
+    StepSink,
+    StopRequest,
+    ending,
+)
 from coop_manip.world.physics import Stiction, actuate
 from coop_manip.world.scene import Scene, build_scene, obstacle_geoms
 
@@ -113,12 +121,20 @@ class EpisodeBatch:
         for episode in self.episodes:
             episode.reset()
 
-    def run(self, sinks: Sequence[StepSink | None]) -> list[Diverged | None]:
+    def run(
+        self,
+        sinks: Sequence[StepSink | None],
+        *,
+        progress: Callable[[float, float], None] | None = None,
+        stop: StopRequest | None = None,
+    ) -> list[Diverged | None]:
         """Every simulation to its end, each with its own sink (finished once, with its
         status), the same steps as `Episode.run`. A simulation that blows up, or that MuJoCo
         refuses mid-step (a Diverged naming MuJoCo's message), leaves the batch and the
         others go on: its entry is its Diverged, the others' None. Anything else ends them
-        all (each sink says so) and is raised."""
+        all (each sink says so) and is raised. `progress(t, duration)` about once per
+        simulated second of the first simulation, and `stop` checked every step (raises
+        Interrupted), as `Episode.run` does them."""
         episodes = self.episodes
         failures: list[Diverged | None] = [None] * len(episodes)
         ended: set[int] = set()
@@ -130,7 +146,10 @@ class EpisodeBatch:
                 ended.add(k)
                 sinks[k].finish(status, summary)
 
-        messages: list[str] = []
+        # MuJoCo's warnings, for the causes: a batch of one keeps them as its Episode does
+        messages = episodes[0].mujoco_warnings if len(episodes) == 1 else []
+        every = max(round(1.0 / episodes[0].timestep), 1)
+        duration = episodes[0].scenario.sim.duration
         previous = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
         rows = _Rows(self, sinks)
@@ -162,6 +181,10 @@ class EpisodeBatch:
                 for k in logged.tolist():
                     episodes[k].step = step
                     sinks[k].add(float(rows.times[k]))
+                if progress is not None and step % every == 0:
+                    progress(float(rows.times[0]), duration)
+                if stop is not None and stop.signal_number:
+                    raise Interrupted(stop.signal_number)
                 if ids is not None and not len(ids):
                     break
                 try:

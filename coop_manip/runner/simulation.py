@@ -36,7 +36,7 @@ from coop_manip.config.scenario import Scenario
 from coop_manip.evaluation import analysis
 from coop_manip.record.log import LOG_FIELDS, Log, LogWriter, MemoryLog, SceneGeometry, read_log
 from coop_manip.record.writer import Sink as LogSink
-from coop_manip.runner.batch import EpisodeBatch
+from coop_manip.runner.batch import EpisodeBatch, unbatchable
 from coop_manip.runner.episode import (  # noqa: F401 - re-exported: the loop's public names
     EXPLODED_FORCE_FACTOR,
     Diverged,
@@ -47,7 +47,7 @@ from coop_manip.runner.episode import (  # noqa: F401 - re-exported: the loop's 
     bound_warnings,
 )
 from coop_manip.world.physics import actuate  # noqa: F401 - re-exported: the loop's step
-from coop_manip.world.scene import Scene
+from coop_manip.world.scene import Scene, build_scene
 
 
 @dataclass
@@ -193,14 +193,25 @@ def simulate(
     (and, without `out`, the log). A prebuilt `scene` (from `build_scene(scenario)`) saves
     the build. `live(episode, log)` makes the sink that takes the log's place and hands it
     every tick (`coop_manip.runner.live.LiveServer.sink`: the run served while it runs).
+
+    The run is a batch of one (`runner.batch.EpisodeBatch`: the loop every batch of runs
+    takes), or, where a batch cannot hold it (static friction, obstacles) or it is served
+    live, its Episode's own loop on its own MjData (`Episode.run`): the same steps and bits.
     """
-    episode = Episode(scenario, scene)
+    scene = scene or build_scene(scenario)
+    batch = EpisodeBatch([scenario], [scene]) if own_loop(scenario, scene, live) is None else None
+    episode = Episode(scenario, scene) if batch is None else batch.episodes[0]
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)  # as the command line does
     log = RunLog(out, episode) if out is not None or analyse else None
     sink = log if live is None else live(episode, log)
     started = time.perf_counter()
-    episode.run(sink, progress=progress, stop=stop)
+    if batch is None:
+        episode.run(sink, progress=progress, stop=stop)
+    else:
+        (failure,) = batch.run([sink], progress=progress, stop=stop)
+        if failure is not None:
+            raise failure
     result = RunResult(
         path=Path(out) if out is not None else None,
         steps=episode.step,
@@ -210,6 +221,14 @@ def simulate(
     if analyse and log is not None:
         _analysed(result, out, log.writer, analysed_fields(scenario))
     return result
+
+
+def own_loop(scenario: Scenario, scene: Scene, live: object = None) -> str | None:
+    """Why `simulate` runs `scenario` on its Episode's own loop rather than as a batch of
+    one (`batch.unbatchable`, or served live), or None."""
+    if live is not None:
+        return "served live: the live sink paces each step"
+    return unbatchable(scenario, scene)
 
 
 def _analysed(
