@@ -106,3 +106,21 @@ def test_a_batch_of_one_is_the_episodes_own_loop(name: str, tmp_path: Path) -> N
     episode = Episode(scenario)
     episode.run(RunLog(tmp_path / "own.mcap", episode))
     assert (tmp_path / "batch.mcap").read_bytes() == (tmp_path / "own.mcap").read_bytes()
+
+
+def test_a_batch_on_two_threads_gives_the_same_runs() -> None:
+    """MuJoCo's batch steps its simulations on threads (`nthread`): each is the same run."""
+    batch = scenarios(8)
+    one = simulate_batch(batch, nthread=1)
+    two = simulate_batch(batch, nthread=2)
+    for a, b in zip(one, two, strict=True):
+        assert same_metrics(a.metrics, b.metrics) and a.steps == b.steps
+
+
+def test_lockstep_holds_at_most_a_batch_size_together() -> None:
+    from coop_manip.runner.lockstep import BATCH_SIZE, run_lockstep
+
+    batch = scenarios(BATCH_SIZE + 3)
+    modes = [outcome.mode for outcome in run_lockstep(batch)]
+    assert modes.count(f"lockstep:{BATCH_SIZE}") == BATCH_SIZE
+    assert modes.count("lockstep:3") == 3

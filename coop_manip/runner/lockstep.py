@@ -30,6 +30,11 @@ from coop_manip.world.scene import Scene, build_scene
 
 __all__ = ["Outcome", "run_lockstep", "run_one", "structure_key", "unsupported"]
 
+# At most this many simulations in one batch: at N = 4 a batch of 16 or 32 steps at 1.15x
+# `mujoco.rollout` per simulation step, one of 64 at 1.27x, its simulations' data no longer
+# in the caches (docs/performance.md, tools/bench.py --batch)
+BATCH_SIZE = 32
+
 
 @dataclass
 class Outcome:
@@ -139,7 +144,8 @@ def run_lockstep(
     for i, reason in alone.items():
         outcomes[i] = run_one(scenarios[i], scene=built[i], mcap=paths[i])
         outcomes[i].mode = f"single: {reason}"
-    for members in groups.values():
+    chunks = [m[i : i + BATCH_SIZE] for m in groups.values() for i in range(0, len(m), BATCH_SIZE)]
+    for members in chunks:
         try:
             results = simulate_batch(
                 [scenarios[i] for i in members],
