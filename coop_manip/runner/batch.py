@@ -5,18 +5,18 @@ Python once per batch step.
     failures = batch.run(sinks)              # each to its end, one sink each
 
 Each simulation is an `episode.Episode` on its rows of the batch, taking the same steps on the
-same values, so a run gives the same bits in a batch of any size as alone (`simulate`, on its
-own MjData: mujoco.batch is bit-identical to mj_step).
+same values, so a run gives the same bits in a batch of any size as on its Episode's own loop
+(`Episode.run`, its own MjData: mujoco.batch is bit-identical to mj_step). `simulate` runs a
+batch of one.
 
 A step of the batch is one compiled call for every simulation whose step is the laws' alone
 (`_batch_tick`: its path's references, its leader's law and every robot's,
 `compiled.team_step`, its motor commands written to the batch's controls) and one
 `Batch.step`. The Python of a simulation runs only on the steps where it has work: its first
-update (which
-takes the headings), an event's time, a runaway check near its limit, a blow-up, its last step,
-and its log's ticks; and at every step for what the kernels do not hold (a person leading,
-the radio baseline and the oracle, a sensor pipeline with noise or latency, a sink that is not
-a log). Those steps are `Episode.tick`'s own, as alone.
+update (which takes the headings), an event's time, a runaway check near its limit, a
+blow-up, its last step, and its log's ticks; and at every step for what the kernels do not
+hold (a person leading, the radio baseline and the oracle, a sensor pipeline with noise or
+latency, a sink that is not a log). Those steps are `Episode.tick`'s own, as alone.
 """
 
 from __future__ import annotations
