@@ -34,7 +34,6 @@ The task is LeaderEnv's, in Gymnasium's terms:
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
@@ -46,9 +45,16 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
-from coop_manip.learning.support import FINITE, episode_frame, flat_width, flatten, reseeded
-from coop_manip.runner.env import AGENT_PERIOD, LeaderEnv
+from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario
+from coop_manip.learning.support import (
+    FINITE,
+    checked_render_mode,
+    episode_frame,
+    flat_width,
+    flatten,
+    reseeded,
+)
+from coop_manip.runner.env import AGENT_PERIOD, LeaderEnv, env_scenario
 from coop_manip.view.render import DEFAULT_SIZE
 
 ENV_ID = "coop_manip/Leader-v0"
@@ -63,17 +69,6 @@ OBSERVATION_KEYS = (
     "reference_velocity",
     "time",
 )
-
-
-def _scenario(scenario: Scenario | str | os.PathLike[str], overrides: Sequence[str]) -> Scenario:
-    """A Scenario from a Scenario, or a built-in name or TOML path and its overrides."""
-    if isinstance(scenario, str | os.PathLike):
-        if isinstance(overrides, str):
-            overrides = [overrides]
-        return load_scenario(os.fspath(scenario), list(overrides))
-    if overrides:
-        raise ValueError("overrides go with a scenario name or path, not a Scenario")
-    return scenario
 
 
 class LeaderGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
@@ -98,10 +93,9 @@ class LeaderGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         width: int = DEFAULT_SIZE[0],
         height: int = DEFAULT_SIZE[1],
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        checked_render_mode(render_mode, self.metadata["render_modes"])
         self._options = {"action_repeat": action_repeat, "log": log, "agent": agent}
-        self.leader_env = LeaderEnv(_scenario(scenario, overrides), **self._options)
+        self.leader_env = LeaderEnv(env_scenario(scenario, overrides), **self._options)
         self.render_mode = render_mode
         self.width, self.height = width, height
         period = self.leader_env.action_repeat * self.leader_env.scenario.sim.timestep
@@ -187,7 +181,7 @@ class LeaderVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
-        resolved = _scenario(scenario, overrides)
+        resolved = env_scenario(scenario, overrides)
         self.envs = [LeaderGymEnv(resolved, action_repeat=action_repeat) for _ in range(num_envs)]
         self.num_envs = num_envs
         self.single_observation_space = self.envs[0].observation_space

@@ -33,7 +33,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
@@ -43,9 +42,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
-from coop_manip.learning.support import FINITE, episode_frame, reseeded
-from coop_manip.runner.env import TeamEnv
+from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario
+from coop_manip.learning.support import FINITE, checked_render_mode, episode_frame, reseeded
+from coop_manip.runner.env import TeamEnv, env_scenario
 from coop_manip.view.render import DEFAULT_SIZE
 
 ROBOT_KEYS = (
@@ -89,13 +88,8 @@ class TeamParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         width: int = DEFAULT_SIZE[0],
         height: int = DEFAULT_SIZE[1],
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if isinstance(scenario, str | os.PathLike):
-            overrides = [overrides] if isinstance(overrides, str) else list(overrides)
-            scenario = load_scenario(os.fspath(scenario), overrides)
-        elif overrides:
-            raise ValueError("overrides go with a scenario name or path, not a Scenario")
+        checked_render_mode(render_mode, self.metadata["render_modes"])
+        scenario = env_scenario(scenario, overrides)
         self._options = {"action_repeat": action_repeat, "log": log, "agent": agent}
         self.team_env = TeamEnv(scenario, **self._options)
         self.render_mode = render_mode

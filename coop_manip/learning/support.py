@@ -5,7 +5,7 @@ episode drawn by the project's renderer."""
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from dm_env import specs
@@ -53,3 +53,9 @@ def episode_frame(
     log = snapshot.writer.log()
     with LogRenderer(log, width=width, height=height) as renderer:
         return renderer.render(t)
+
+
+def checked_render_mode(render_mode: str | None, modes: Sequence[str]) -> None:
+    """Raise ValueError unless `render_mode` is None or one of `modes`."""
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")

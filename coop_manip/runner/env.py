@@ -71,6 +71,29 @@ _OBSERVATIONS = {  # name: width
 }
 
 
+def env_scenario(
+    scenario: Scenario | str | os.PathLike[str], overrides: Sequence[str] = ()
+) -> Scenario:
+    """The Scenario an environment runs: a Scenario as given, or a built-in name or TOML path
+    with its overrides (KEY=VALUE strings, a list of them or one). Raises TypeError for
+    overrides that are not strings, ValueError for overrides given with a Scenario."""
+    if isinstance(overrides, str):
+        overrides = [overrides]  # one override, not its characters
+    elif (
+        isinstance(overrides, bytes)
+        or not hasattr(overrides, "__iter__")
+        or not all(isinstance(o, str) for o in overrides)
+    ):
+        raise TypeError(
+            f"overrides must be KEY=VALUE strings (a list of them, or one), got {overrides!r}"
+        )
+    if isinstance(scenario, str | os.PathLike):
+        return load_scenario(os.fspath(scenario), list(overrides))
+    if overrides:
+        raise ValueError("overrides go with a scenario name or path, not a Scenario")
+    return scenario
+
+
 class _AgentEnv(dm_env.Environment):
     """What LeaderEnv and TeamEnv share: the scenario, the episode and its log, the step loop
     (the agents' action held for `action_repeat` physics steps), the reward, the discount
@@ -86,20 +109,7 @@ class _AgentEnv(dm_env.Environment):
         log: str | Path | None = None,
         agent: str = "",
     ) -> None:
-        if isinstance(overrides, str):
-            overrides = [overrides]  # one override, not its characters
-        elif (
-            isinstance(overrides, bytes)
-            or not hasattr(overrides, "__iter__")
-            or not all(isinstance(o, str) for o in overrides)
-        ):
-            raise TypeError(
-                f"overrides must be KEY=VALUE strings (a list of them, or one), got {overrides!r}"
-            )
-        if isinstance(scenario, str | os.PathLike):
-            scenario = load_scenario(os.fspath(scenario), list(overrides))
-        elif overrides:
-            raise ValueError("overrides go with a scenario name or path, not a Scenario")
+        scenario = env_scenario(scenario, overrides)
         if scenario.leader.kind == "human":
             raise ValueError("leader.kind = 'human': the agent is the leader; use a robot leader")
         self._refuse(scenario)
