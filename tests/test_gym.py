@@ -31,14 +31,7 @@ BACKEND = os.environ.get("MUJOCO_GL", "").strip() or next(
 )
 
 
-@pytest.fixture(autouse=True)
-def _restore_gl_environment(monkeypatch):
-    """Rendering sets MUJOCO_GL (choose_gl_backend): undo it after a test."""
-    for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):
-        if name in os.environ:
-            monkeypatch.setenv(name, os.environ[name])
-        else:
-            monkeypatch.delenv(name, raising=False)
+pytestmark = pytest.mark.usefixtures("gl_environment_restored")
 
 
 @pytest.mark.filterwarnings("error")

@@ -47,14 +47,7 @@ needs_encoder = pytest.mark.skipif(
 )
 
 
-@pytest.fixture(autouse=True)
-def _restore_gl_environment(monkeypatch):
-    """choose_gl_backend sets MUJOCO_GL (and MuJoCo PYOPENGL_PLATFORM): undo it after a test."""
-    for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):
-        if name in os.environ:
-            monkeypatch.setenv(name, os.environ[name])
-        else:
-            monkeypatch.delenv(name, raising=False)
+pytestmark = pytest.mark.usefixtures("gl_environment_restored")
 
 
 def read_png(path: Path) -> np.ndarray:

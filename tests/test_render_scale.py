@@ -25,13 +25,7 @@ def _backend() -> str | None:
 needs_gl = pytest.mark.skipif(_backend() is None, reason="no offscreen OpenGL")
 
 
-@pytest.fixture(autouse=True)
-def _restore_gl_environment(monkeypatch):
-    for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):
-        if name in os.environ:
-            monkeypatch.setenv(name, os.environ[name])
-        else:
-            monkeypatch.delenv(name, raising=False)
+pytestmark = pytest.mark.usefixtures("gl_environment_restored")
 
 
 @pytest.fixture(scope="module")
