@@ -4,6 +4,7 @@ compared to the last bit; Foxglove message paths resolved in a log's messages.""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -11,6 +12,8 @@ import signal
 import subprocess
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def start(command: list[str], **options) -> subprocess.Popen:
@@ -111,3 +114,20 @@ def layout_leaves(node) -> list[str]:
     if isinstance(node, str):
         return [node]
     return layout_leaves(node["first"]) + layout_leaves(node["second"])
+
+
+def robot_moved(measured, j: int, by: float = 1.0):
+    """A copy of `Measurements` with every reading of robot j (row j) moved by `by`, the
+    others as they were (for the environments' locality tests)."""
+    changed = dataclasses.replace(
+        measured,
+        **{
+            f.name: np.array(getattr(measured, f.name), dtype=float)
+            for f in dataclasses.fields(measured)
+            if f.name != "load"
+        },
+    )
+    for f in dataclasses.fields(changed):
+        if f.name != "load":
+            getattr(changed, f.name)[j] += by
+    return changed

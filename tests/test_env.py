@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dm_env import test_utils
+from sessions import robot_moved
 
 from coop_manip.record.log import read_log
 from coop_manip.runner.env import _ROBOT_OBSERVATIONS, LeaderEnv, TeamEnv
@@ -121,17 +122,7 @@ def test_each_robot_sees_only_its_own_sensors() -> None:
     base = env._observe(dataclasses.replace(measured))
     rows = len(measured.yaw)
     for j in range(rows):
-        changed = dataclasses.replace(
-            measured,
-            **{
-                f.name: np.array(getattr(measured, f.name), dtype=float)
-                for f in dataclasses.fields(measured)
-                if f.name != "load"
-            },
-        )
-        for f in dataclasses.fields(changed):
-            if f.name != "load":
-                getattr(changed, f.name)[j] += 1.0
+        changed = robot_moved(measured, j)
         seen = env._observe(changed)
         for name in _ROBOT_OBSERVATIONS:
             others = [i for i in range(rows) if i != j]

@@ -13,6 +13,7 @@ import os
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
+from sessions import robot_moved
 
 from coop_manip.config.scenario import load_scenario
 from coop_manip.learning.parallel_env import LEADER_KEYS, ROBOT_KEYS, TeamParallelEnv
@@ -85,17 +86,7 @@ def test_each_agent_sees_only_its_own_robots_sensors() -> None:
     base = env.agent_observations(team_env._observe(dataclasses.replace(measured)))
     rows = len(measured.yaw)
     for j in range(rows):
-        changed = dataclasses.replace(
-            measured,
-            **{
-                f.name: np.array(getattr(measured, f.name), dtype=float)
-                for f in dataclasses.fields(measured)
-                if f.name != "load"
-            },
-        )
-        for f in dataclasses.fields(changed):
-            if f.name != "load":
-                getattr(changed, f.name)[j] += 1.0
+        changed = robot_moved(measured, j)
         seen = env.agent_observations(team_env._observe(changed))
         for i, name in enumerate(env.possible_agents):
             if i == j:
