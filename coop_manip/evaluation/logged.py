@@ -67,7 +67,13 @@ def team_setup(log: Log, *, scenario: Any = None, scene: Any = None) -> TeamSetu
 
     flat = log.metadata.get("setup")
     if flat:
-        return TeamSetup.from_flat(flat)
+        # parsed once per record: the analysis asks for it at every figure
+        kept = log.__dict__.get("_team_setup")
+        if kept is not None and kept[0] is flat:
+            return kept[1]
+        setup = TeamSetup.from_flat(flat)
+        log.__dict__["_team_setup"] = (flat, setup)
+        return setup
     from coop_manip.world.scene import build_scene
 
     missing = [key for key in TEAM_KEYS if key not in log.scenario]
