@@ -68,19 +68,22 @@ def bare_step_seconds(model: mujoco.MjModel, reset, controls: np.ndarray) -> flo
     return (time.perf_counter() - start) / len(controls)
 
 
-def rollout_step_seconds(model: mujoco.MjModel, reset, controls: np.ndarray) -> float:
-    """MuJoCo stepping with no Python: `mujoco.rollout` from the loop's initial state with
-    the loop's own per-step controls."""
+def rollout_step_seconds(scenes: list, controls: np.ndarray) -> float:
+    """MuJoCo stepping with no Python, per simulation step: `mujoco.rollout` of the S
+    simulations of `scenes` (each on its own model, from its initial state) with their own
+    per-step controls, `controls` (S, T, nu)."""
     import mujoco.rollout
 
-    data = mujoco.MjData(model)
-    reset(data)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, state, spec)
+    models = [scene.model for scene in scenes]
+    data = mujoco.MjData(models[0])
+    states = np.empty((len(scenes), mujoco.mj_stateSize(models[0], spec)))
+    for k, scene in enumerate(scenes):
+        scene.reset(data)
+        mujoco.mj_getState(models[k], data, states[k], spec)
     start = time.perf_counter()
-    mujoco.rollout.rollout(model, data, state[None], controls[None])
-    return (time.perf_counter() - start) / len(controls)
+    mujoco.rollout.rollout(models, data, states, controls)
+    return (time.perf_counter() - start) / (controls.shape[0] * controls.shape[1])
 
 
 def loop_step_seconds(scenario, scene, steps: int, out: Path | None) -> float:
@@ -90,8 +93,6 @@ def loop_step_seconds(scenario, scene, steps: int, out: Path | None) -> float:
 
 def batch_rows(args: argparse.Namespace) -> None:
     """The --batch table: per simulation step, the batch and the runs alone against rollout."""
-    import mujoco.rollout
-
     from coop_manip.runner.batch import EpisodeBatch
 
     print(
@@ -103,7 +104,6 @@ def batch_rows(args: argparse.Namespace) -> None:
     print()
     print("| N | S | rollout (us) | batch (us) | batch / rollout | alone / rollout |")
     print("|---|---|---|---|---|---|", flush=True)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     for count in (int(c) for c in args.counts.split(",")):
         overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
         if count > 16:
@@ -118,17 +118,9 @@ def batch_rows(args: argparse.Namespace) -> None:
             pairs = list(zip(scenarios, scenes, strict=True))
             controls = np.stack([recorded_controls(s, c) for s, c in pairs])
             steps = controls.shape[1]
-            models = [scene.model for scene in scenes]
-            data = mujoco.MjData(models[0])
-            states = np.empty((size, mujoco.mj_stateSize(models[0], spec)))
-            for k, scene in enumerate(scenes):
-                scene.reset(data)
-                mujoco.mj_getState(models[k], data, states[k], spec)
             best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
             for _ in range(args.repeats):
-                started = time.perf_counter()
-                mujoco.rollout.rollout(models, data, states, controls)
-                rollout = time.perf_counter() - started
+                rollout = rollout_step_seconds(scenes, controls) * size * steps
                 batch = EpisodeBatch(scenarios, scenes)
                 started = time.perf_counter()
                 batch.run([None] * size)
@@ -193,7 +185,7 @@ def main() -> None:
             best = dict.fromkeys(("rollout", "bare", "loop", "log50", "log100"), float("inf"))
             for _ in range(args.repeats):
                 timings = {
-                    "rollout": rollout_step_seconds(scene.model, scene.reset, controls),
+                    "rollout": rollout_step_seconds([scene], controls[None]),
                     "bare": bare_step_seconds(scene.model, scene.reset, controls),
                     "loop": loop_step_seconds(scenario, scene, steps, None),
                     "log50": loop_step_seconds(scenario, scene, steps, out),

@@ -97,22 +97,13 @@ def time_serial(runs: list[sw.RunSpec], with_metrics: bool):
 def rollout_seconds(runs: list[sw.RunSpec]) -> float:
     """Bare physics per run: `mujoco.rollout` of each run's own closed-loop controls on its
     own model (recorded in an untimed run), the mean over `runs`."""
-    import mujoco.rollout
-    import numpy as np
-    from bench import recorded_controls
+    from bench import recorded_controls, rollout_step_seconds
 
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     total = 0.0
     for run in runs:
         scene = build_scene(run.scenario)
         controls = recorded_controls(run.scenario, scene)
-        data = mujoco.MjData(scene.model)
-        scene.reset(data)
-        state = np.empty(mujoco.mj_stateSize(scene.model, spec))
-        mujoco.mj_getState(scene.model, data, state, spec)
-        started = time.perf_counter()
-        mujoco.rollout.rollout(scene.model, data, state[None], controls[None])
-        total += time.perf_counter() - started
+        total += rollout_step_seconds([scene], controls[None]) * len(controls)
     return total / len(runs)
 
 
