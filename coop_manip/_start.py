@@ -52,7 +52,10 @@ def _import_mujoco(*, rendering: bool) -> None:
 def main() -> int:
     """Import the command line under a start-up SIGINT and SIGTERM handler, then run it."""
     previous = _signal.signal(_signal.SIGINT, _interrupted)
-    previous_term = _signal.signal(_signal.SIGTERM, _interrupted)
+    # SIGTERM keeps the start-up handler until the command installs its own (a command that
+    # has none ends on it with 143): restored to the default here, a SIGTERM while the
+    # parser was built and the command set up ended the process by signal (-15)
+    _signal.signal(_signal.SIGTERM, _interrupted)
     try:
         from coop_manip.cli import main as cli
         from coop_manip.evaluation import plots  # noqa: F401 - the parser's imports
@@ -67,8 +70,7 @@ def main() -> int:
             import coop_manip.world.scene  # noqa: F401
 
     finally:
-        _signal.signal(_signal.SIGINT, previous)
-        _signal.signal(_signal.SIGTERM, previous_term)
+        _signal.signal(_signal.SIGINT, previous)  # Ctrl-C: KeyboardInterrupt, as below
     status = None
     try:
         status = cli.main()

@@ -489,6 +489,30 @@ def test_a_signal_during_start_up_is_one_line_and_its_status(
     assert len(lines) == 1 and what in lines[0] and "Traceback" not in err, err
 
 
+def test_sigterm_keeps_the_start_up_handler_until_the_command_takes_it(monkeypatch) -> None:
+    # Between the start-up imports and the command's own handling (the parser built, the
+    # sweep's spec read) a SIGTERM must end the command with 143, not the process by
+    # signal (-15, which a sweep stopped at 0.8 s once gave): when the command begins, SIGTERM
+    # is still the start-up handler's.
+    from coop_manip import _start
+
+    seen = {}
+
+    def command() -> int:
+        seen["term"] = signal.getsignal(signal.SIGTERM)
+        return 0
+
+    monkeypatch.setattr(cli, "main", command)
+    monkeypatch.setattr(sys, "argv", ["coop-manip", "scenarios"])
+    before = {n: signal.getsignal(n) for n in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        assert _start.main() == 0
+    finally:
+        for number, handler in before.items():
+            signal.signal(number, handler)
+    assert seen["term"] is _start._interrupted
+
+
 def test_a_run_starts_without_a_gl_backend(tmp_path) -> None:
     # MuJoCo's import loads GLFW unless MUJOCO_GL says otherwise, and GLFW's library search
     # runs Python subprocesses, whose tracebacks an interrupt at start-up let out on the
