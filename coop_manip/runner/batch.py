@@ -109,17 +109,23 @@ class EpisodeBatch:
             for k, (scenario, scene) in enumerate(zip(scenarios, built, strict=True))
         ]
 
-    def _reset_physics(self) -> None:
-        """Every simulation at its scene's initial state (`Scene.reset`, batched)."""
-        self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-        self._bound["qpos"][:] = np.stack([scene.initial_qpos for scene in self.scenes])
-        self.batch.forward()
+    def _reset_physics(self, ids: Sequence[int] | None = None) -> None:
+        """The simulations `ids` (None: every one) at their scenes' initial state
+        (`Scene.reset`, batched)."""
+        ids = range(len(self.scenes)) if ids is None else ids
+        self.batch.reset(ids=list(ids), stage=mujoco.mjtStage.mjSTAGE_NONE)
+        qpos = self._bound["qpos"]
+        for k in ids:
+            qpos[k] = self.scenes[k].initial_qpos
+        self.batch.forward(ids=list(ids))
 
-    def reset(self) -> None:
-        """Every simulation back to its initial state, with fresh teams and sensors."""
-        self._reset_physics()
-        for episode in self.episodes:
-            episode.reset()
+    def reset(self, ids: Sequence[int] | None = None) -> None:
+        """The simulations `ids` (None: every one) back to their initial state, with fresh
+        teams and sensors; the others are left as they are."""
+        ids = range(len(self.episodes)) if ids is None else ids
+        self._reset_physics(ids)
+        for k in ids:
+            self.episodes[k].reset()
 
     def run(
         self,
@@ -157,11 +163,11 @@ class EpisodeBatch:
         ids: np.ndarray | None = None  # theirs, where not all (None: every one)
         try:
             while True:
-                slow, logged = rows.tick(active, step)
+                slow, logged = rows.tick(active)
                 going, commands = [], []
                 for k in slow.tolist():
                     episode = episodes[k]
-                    rows.before_tick(k, step)
+                    rows.before_tick(k)
                     try:
                         command = episode.tick(sinks[k])
                     except Diverged as error:
@@ -198,6 +204,7 @@ class EpisodeBatch:
                         active[k] = False
                     ids = np.flatnonzero(active)
                 step += 1
+                rows.taken += 1
         except BaseException as error:
             for k in range(len(episodes)):
                 if k not in ended:
@@ -260,8 +267,10 @@ def structure_key(scene: Scene) -> tuple:
 # no log), its law's code, its leader's row and that row if its role is `leader` (else -1)
 I_STEPS, I_RUNAWAY, I_CONTROL, I_LOG, I_LAW, I_LEAD, I_LEADER_ROW = range(7)
 # flags: its step may be the kernel's (`_Rows.after_tick`), the yaw hold, the wrist loop, its
-# leader's command applies, its feedforward, its path's yaw, its servos' damping
-B_READY, B_HOLDING, B_LOOPING, B_LEADING, B_FEEDFORWARD, B_PATH_YAW, B_SERVO = range(7)
+# leader's command applies, its feedforward, its path's yaw, its servos' damping, and agents
+# command every robot (`env_batch.TeamEnvBatch`: no law runs, the kernel writes no control)
+(B_READY, B_HOLDING, B_LOOPING, B_LEADING, B_FEEDFORWARD, B_PATH_YAW, B_SERVO,
+ B_AGENTS) = range(8)  # fmt: skip
 # A runaway check the kernel passes on is done by the tick (which words it) from this share
 # of its limit on: the kernel's distance may differ from the tick's in its last bit
 RUNAWAY_MARGIN = 0.999
@@ -272,18 +281,24 @@ class _Rows:
     outputs and constants (`Team.adopt`) and its leader's (`Leader.adopt`), its path, and
     what decides which simulations take a step in the kernel."""
 
-    def __init__(self, batch: EpisodeBatch, sinks: Sequence[StepSink | None]) -> None:
+    def __init__(
+        self,
+        batch: EpisodeBatch,
+        sinks: Sequence[StepSink | None],
+        *,
+        agents: bool = False,
+    ) -> None:
         episodes = batch.episodes
         s = len(episodes)
         n = len(episodes[0].team.roles)
         scene = batch.scenes[0]
-        self.episodes, self.sinks = episodes, sinks
+        self.episodes, self.sinks, self.agents = episodes, list(sinks), agents
         bound = batch._bound
         self.times, self.ctrl, self.qpos = bound["time"], bound["ctrl"], bound["qpos"]
         start = int(scene.indices.sensors[0, 0])
         self.sensors = bound["sensordata"][:, start : start + n * SENSOR_WIDTH]  # all readings
         self.blocks = self.sensors.reshape(s, n, SENSOR_WIDTH)  # a view: each one's block
-        contiguous = scene.indices.sensor_view(episodes[0].data) is not None
+        self.contiguous = scene.indices.sensor_view(episodes[0].data) is not None
         self.object_qpos = np.asarray(scene.indices.object_qpos, dtype=np.int64)[[0, 1, 3]]
         self.states = np.zeros((s, n, compiled.STATE_WIDTH))
         self.mades = np.zeros((s, n, 9))
@@ -297,36 +312,52 @@ class _Rows:
         self.legs = np.zeros((s, most, LEG_WIDTH))
         self.floats = np.zeros((s, 9))
         self.ints = np.zeros((s, 7), dtype=np.int64)
-        self.flags = np.zeros((s, 7), dtype=bool)
+        self.flags = np.zeros((s, 8), dtype=bool)
+        self.taken = np.zeros(s, dtype=np.int64)  # each simulation's physics steps taken
         self.slow = np.zeros(s, dtype=np.int64)  # `tick`'s outputs
         self.logged = np.zeros(s, dtype=np.int64)
-        # a sink takes the kernel's steps if it records only the steps its `every` divides
-        self.sink_ok = [sink is None or isinstance(getattr(sink, "every", None), int)
-                        for sink in sinks]  # fmt: skip
-        self.contiguous = contiguous
+        self.sink_ok = [True] * s
         self._leaders: list[object] = [None] * s
-        for k, episode in enumerate(episodes):
-            team, sim = episode.team, episode.scenario.sim
-            team.adopt(self.states[k], self.mades[k], self.constants[k])
-            episode.command = None if episode.command is None else team.command
-            path = team.trajectory
-            self.paths[k] = path.path
-            self.legs[k, : len(path.legs)] = path.legs
-            f, i, b = self.floats[k], self.ints[k], self.flags[k]
-            f[F_LIMIT], f[F_PERIOD] = episode._force_limit_squared, team.period
-            f[F_DISTANCE] = sim.runaway_distance if team.leader is not None else 0.0
-            f[F_ANGLE] = sim.runaway_angle if episode.scenario.leader.yaw_mode == "hold" else 0.0
-            f[F_INITIAL_YAW] = episode._initial_yaw
-            i[I_STEPS], i[I_RUNAWAY] = episode.steps, episode._runaway_every
-            i[I_CONTROL], i[I_LAW] = episode.control_every, team._law_code
-            i[I_LOG] = getattr(sinks[k], "every", 0) or 0
-            b[B_HOLDING], b[B_LOOPING] = team.levers is not None, team.wrist_loop
-            self.after_tick(k)
+        for k in range(s):
+            self.adopt(k, self.sinks[k])
 
-    def before_tick(self, k: int, step: int) -> None:
+    def adopt(self, k: int, sink: StepSink | None) -> None:
+        """Simulation k's Episode (as it is now: new, or just reset) on its rows, with its
+        sink: its team's arrays, its path and its scalars; its steps taken are its Episode's."""
+        episode = self.episodes[k]
+        team, sim = episode.team, episode.scenario.sim
+        team.adopt(self.states[k], self.mades[k], self.constants[k])
+        episode.command = None if episode.command is None else team.command
+        path = team.trajectory
+        if len(path.legs) > self.legs.shape[1]:
+            raise ValueError("a simulation's path has more legs than the batch's rows hold")
+        self.paths[k] = path.path
+        self.legs[k] = 0.0
+        self.legs[k, : len(path.legs)] = path.legs
+        self.sinks[k] = sink
+        # a sink takes the kernel's steps if it records only the steps its `every` divides
+        self.sink_ok[k] = sink is None or isinstance(getattr(sink, "every", None), int)
+        self.taken[k] = episode.step
+        self._leaders[k] = None
+        f, i, b = self.floats[k], self.ints[k], self.flags[k]
+        f[F_LIMIT], f[F_PERIOD] = episode._force_limit_squared, team.period
+        f[F_DISTANCE] = sim.runaway_distance if team.leader is not None else 0.0
+        f[F_ANGLE] = sim.runaway_angle if episode.scenario.leader.yaw_mode == "hold" else 0.0
+        f[F_INITIAL_YAW] = episode._initial_yaw
+        i[I_STEPS], i[I_RUNAWAY] = episode.steps, episode._runaway_every
+        i[I_CONTROL], i[I_LAW] = episode.control_every, team._law_code
+        i[I_LOG] = getattr(sink, "every", 0) or 0
+        b[B_HOLDING], b[B_LOOPING], b[B_AGENTS] = (
+            team.levers is not None,
+            team.wrist_loop,
+            self.agents,
+        )
+        self.after_tick(k)
+
+    def before_tick(self, k: int) -> None:
         """Simulation k's Episode as the kernel left it: its step count and last time."""
         episode = self.episodes[k]
-        episode.step = step
+        episode.step = int(self.taken[k])
         episode._previous_t = float(self.floats[k, F_PREVIOUS])
 
     def after_tick(self, k: int) -> None:
@@ -349,12 +380,12 @@ class _Rows:
         f[F_EVENT] = team.events[0][0] if team.events else math.inf
         f[F_PREVIOUS] = episode._previous_t
 
-    def tick(self, active: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    def tick(self, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The kernel's work for every `active` (a mask) simulation whose step is the laws'
         alone (`_batch_tick`); returns the others (for their `Episode.tick`) and those whose
         log ticks now (for their sinks)."""
         n_slow, n_logged = _batch_tick(
-            step, active, self.floats, self.ints, self.flags, self.times, self.qpos,
+            self.taken, active, self.floats, self.ints, self.flags, self.times, self.qpos,
             self.object_qpos, self.sensors, self.blocks, self.states, self.mades,
             self.constants, self.leader_states, self.leader_constants, self.leader_outs,
             self.paths, self.legs, self.references, self.ctrl, self.slow, self.logged,
@@ -364,7 +395,7 @@ class _Rows:
 
 @_compiled
 def _batch_tick(
-    step, active, floats, ints, flags, times, qpos, object_qpos, sensors, blocks, states,
+    taken, active, floats, ints, flags, times, qpos, object_qpos, sensors, blocks, states,
     mades, constants, leader_states, leader_constants, leader_outs, paths, legs, references,
     ctrl, slow, logged,
 ):  # fmt: skip
@@ -376,12 +407,13 @@ def _batch_tick(
     robot's (`compiled.team_step`, the arithmetic of `Team.control`) and the commands written
     to k's row of `ctrl` (robot i's six at 6 i, as `physics.actuate`). The others go to
     `slow` (their `Episode.tick`), those whose log ticks now to `logged`; returns how many of
-    each. Each simulation's scalars: `floats` (F_*), `ints` (I_*), `flags` (B_*)."""
+    each. Each simulation's steps taken: `taken`; its scalars: `floats` (F_*), `ints` (I_*),
+    `flags` (B_*)."""
     n_slow = n_logged = 0
     for k in range(active.shape[0]):
         if not active[k]:
             continue
-        t, f, i, b = times[k], floats[k], ints[k], flags[k]
+        t, f, i, b, step = times[k], floats[k], ints[k], flags[k], taken[k]
         quick = (
             b[B_READY]
             and step < i[I_STEPS]
@@ -400,7 +432,7 @@ def _batch_tick(
             slow[n_slow] = k
             n_slow += 1
             continue
-        if step % i[I_CONTROL] == 0:
+        if step % i[I_CONTROL] == 0 and not b[B_AGENTS]:
             r = references[k]
             leader_references(
                 paths[k], legs[k], t, f[F_TIMESTEP], b[B_FEEDFORWARD], b[B_PATH_YAW],
