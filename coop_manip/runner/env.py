@@ -53,6 +53,7 @@ import numpy as np
 from dm_env import specs
 
 from coop_manip.agents.sensing import Measurements, world_force
+from coop_manip.agents.team import Team
 from coop_manip.config.laws import LAWS
 from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from coop_manip.runner.episode import Diverged, Episode
@@ -94,11 +95,49 @@ def env_scenario(
     return scenario
 
 
+def agent_steps(action_repeat: int | None, timestep: float) -> int:
+    """The physics steps an agent's action is held for: `action_repeat`, or None for
+    AGENT_PERIOD's worth of `timestep`. Raises ValueError unless a whole number >= 1."""
+    if action_repeat is None:
+        return max(1, round(AGENT_PERIOD / timestep))
+    if isinstance(action_repeat, bool) or not isinstance(action_repeat, int | np.integer):
+        raise ValueError(f"action_repeat must be a whole number >= 1, got {action_repeat!r}")
+    if action_repeat < 1:
+        raise ValueError(f"action_repeat must be a whole number >= 1, got {action_repeat!r}")
+    return int(action_repeat)  # numpy's integers too (np.int64(2))
+
+
+def motor_bounds(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """An agent's action bounds [fx, fy, torque]: robots.max_force and robots.max_torque."""
+    force, torque = scenario.robots.max_force, scenario.robots.max_torque
+    low = np.array([-force, -force, -torque])
+    return low, -low
+
+
+def reward(episode: Episode) -> float:
+    """Minus the distance (m) from the object's centre to the path's reference, now."""
+    t = float(episode.data.time)
+    reference = np.array(episode.team.trajectory.reference_xy(t)[:2])
+    offset = episode.state.object().position - reference
+    return -math.hypot(offset[0], offset[1])
+
+
+def reference(episode: Episode) -> tuple[float, np.ndarray, np.ndarray]:
+    """The time and the path's reference for the object's centre (position, velocity)."""
+    t = float(episode.data.time)
+    px, py, vx, vy = episode.team.trajectory.reference_xy(t)
+    return t, np.array([px, py]), np.array([vx, vy])
+
+
 class _AgentEnv(dm_env.Environment):
     """What LeaderEnv and TeamEnv share: the scenario, the episode and its log, the step loop
     (the agents' action held for `action_repeat` physics steps), the reward, the discount
-    and the episode's end. A subclass says what its agents see (`_observe`), what they
-    command (`action_spec`) and how that reaches the motors (`_apply`)."""
+    and the episode's end. A subclass says what its agents see (`observation`), which robots
+    they command (`agent_rows`) and in what shape (`action_rows`), and whether the laws run
+    for the others (`laws_run`); `env_batch` steps S of them on one batch with the same
+    functions."""
+
+    laws_run: bool = True  # the laws run for the robots the agents do not command
 
     def __init__(
         self,
@@ -110,30 +149,26 @@ class _AgentEnv(dm_env.Environment):
         agent: str = "",
     ) -> None:
         scenario = env_scenario(scenario, overrides)
-        if scenario.leader.kind == "human":
-            raise ValueError("leader.kind = 'human': the agent is the leader; use a robot leader")
-        self._refuse(scenario)
-        timestep = scenario.sim.timestep
-        if action_repeat is None:
-            action_repeat = max(1, round(AGENT_PERIOD / timestep))
-        if isinstance(action_repeat, bool) or not isinstance(action_repeat, int | np.integer):
-            raise ValueError(f"action_repeat must be a whole number >= 1, got {action_repeat!r}")
-        action_repeat = int(action_repeat)  # numpy's integers too (np.int64(2))
-        if action_repeat < 1:
-            raise ValueError(f"action_repeat must be a whole number >= 1, got {action_repeat!r}")
+        self.checked_scenario(scenario)
         self.scenario = scenario
-        self.action_repeat = action_repeat
+        self.action_repeat = agent_steps(action_repeat, scenario.sim.timestep)
         self.log_path = Path(log) if log is not None else None
         self.agent = str(agent)  # the log's summary names it (and this environment)
         self.episode = Episode(scenario)
-        self.robot_count = n = self.episode.scene.robot_count
-        self._command = np.zeros((n, 6))
-        force, torque = scenario.robots.max_force, scenario.robots.max_torque
-        self._low = np.array([-force, -force, -torque])
-        self._high = -self._low
+        self.robot_count = self.episode.scene.robot_count
+        self._command = np.zeros((self.robot_count, 6))
+        self._low, self._high = motor_bounds(scenario)
         self._log = None
         self._last: dm_env.TimeStep | None = None  # None: step() starts the first episode
         self._measured: Measurements | None = None  # the sensors at the episode's time
+
+    @classmethod
+    def checked_scenario(cls, scenario: Scenario) -> None:
+        """Raise ValueError for a scenario the agents cannot drive: a person leading (the
+        agent is the leader) and the subclass's own refusals (`_refuse`)."""
+        if scenario.leader.kind == "human":
+            raise ValueError("leader.kind = 'human': the agent is the leader; use a robot leader")
+        cls._refuse(scenario)
 
     # dm_env.Environment -------------------------------------------------------------------
 
@@ -154,13 +189,17 @@ class _AgentEnv(dm_env.Environment):
         """Hold `action` on the agents' motors for `action_repeat` physics steps."""
         if self._last is None or self._last.last():
             return self.reset()
-        action = np.clip(self._checked(np.asarray(action, dtype=float)), self._low, self._high)
+        n = self.robot_count
+        action = self.action_rows(self.checked_action(np.asarray(action, dtype=float), n))
+        action = np.clip(action, self._low, self._high)
         episode, command = self.episode, self._command
         measured = self._measured  # read at this time by the last step (or the reset)
         try:
             with episode.capturing_warnings():
                 for _ in range(self.action_repeat):
-                    self._apply(command, action, measured)
+                    if self.laws_run:
+                        np.copyto(command, episode.control(measured))
+                    overwrite(episode.team, command, self.agent_rows(episode.team), action)
                     self._record()
                     episode.advance(command)
                     measured = episode.sense()
@@ -172,17 +211,12 @@ class _AgentEnv(dm_env.Environment):
             return self._last
         self._measured = measured
         observation = self._observe(measured)
-        # minus the centre's distance to the reference (at this time)
-        t = float(episode.data.time)
-        reference = np.array(episode.team.trajectory.reference_xy(t)[:2])
-        offset = episode.state.object().position - reference
-        reward = -math.hypot(offset[0], offset[1])
         if episode.done:
             self._record()
             self._close_log("completed")
-            self._last = dm_env.truncation(reward, observation)
+            self._last = dm_env.truncation(reward(episode), observation)
         else:
-            self._last = dm_env.transition(reward, observation)
+            self._last = dm_env.transition(reward(episode), observation)
         return self._last
 
     def reward_spec(self) -> specs.Array:
@@ -195,28 +229,50 @@ class _AgentEnv(dm_env.Environment):
         """Finish the log of an episode still running (its status says so)."""
         self._close_log("interrupted")
 
+    def observation_spec(self) -> dict[str, specs.Array]:
+        return self.observation_specs(self.robot_count)
+
+    def action_spec(self) -> specs.BoundedArray:
+        return self.action_specs(self.robot_count, self._low, self._high)
+
     # what a subclass says ------------------------------------------------------------------
 
-    def _refuse(self, scenario: Scenario) -> None:
+    @classmethod
+    def _refuse(cls, scenario: Scenario) -> None:
         """Raise ValueError for a scenario the agents cannot drive (none by default)."""
 
-    def _checked(self, action: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def observation_specs(robot_count: int) -> dict[str, specs.Array]:
         raise NotImplementedError
 
-    def _apply(self, command: np.ndarray, action: np.ndarray, measured: Measurements) -> None:
-        """Fill `command` (N, 6), this physics step's motor commands, from `action`."""
+    @staticmethod
+    def action_specs(robot_count: int, low: np.ndarray, high: np.ndarray) -> specs.BoundedArray:
         raise NotImplementedError
 
-    def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
+    @staticmethod
+    def checked_action(action: np.ndarray, robot_count: int) -> np.ndarray:
+        """`action` as given, or ValueError for a wrong shape or a number that is not finite."""
+        raise NotImplementedError
+
+    @staticmethod
+    def action_rows(action: np.ndarray) -> np.ndarray:
+        """`action` as one row [fx, fy, torque] per robot of `agent_rows`."""
+        raise NotImplementedError
+
+    @staticmethod
+    def agent_rows(team: Team) -> np.ndarray:
+        """The rows of the robots the agents command."""
+        raise NotImplementedError
+
+    @staticmethod
+    def observation(episode: Episode, measured: Measurements) -> dict[str, np.ndarray]:
+        """What the agents see of `episode` now, its sensors `measured`."""
         raise NotImplementedError
 
     # helpers -------------------------------------------------------------------------------
 
-    def _reference(self) -> tuple[float, np.ndarray, np.ndarray]:
-        """The time and the path's reference for the object's centre (position, velocity)."""
-        t = float(self.episode.data.time)
-        px, py, vx, vy = self.episode.team.trajectory.reference_xy(t)
-        return t, np.array([px, py]), np.array([vx, vy])
+    def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
+        return self.observation(self.episode, measured)
 
     def _last_reward(self) -> float:
         reward = self._last.reward if self._last is not None else None
@@ -233,47 +289,59 @@ class _AgentEnv(dm_env.Environment):
             log.finish(status, {**led, **(summary or {})})
 
 
+def overwrite(team: Team, command: np.ndarray, rows: np.ndarray, actions: np.ndarray) -> None:
+    """The agents' `actions` (one [fx, fy, torque] each) on the motors of robots `rows` of
+    `command` (N, 6), their velocity servos off, and as the team's force and torque (what
+    the log records as their commands). `env_batch` does the same for S at once."""
+    command[rows, :3] = actions
+    command[rows, 3:] = 0.0
+    team.force[rows] = actions[:, :2]
+    team.torque[rows] = actions[:, 2]
+
+
 class LeaderEnv(_AgentEnv):
     """The agent leads the team (see the module). `scenario` is a Scenario, or a built-in
     name or TOML path given with `overrides` (KEY=VALUE, as `--set`)."""
 
-    def _refuse(self, scenario: Scenario) -> None:
+    @classmethod
+    def _refuse(cls, scenario: Scenario) -> None:
         if LAWS[scenario.followers.law].radio:
             raise ValueError(
                 f"followers.law = {scenario.followers.law!r} relays the scripted leader's force: "
                 "use a local law"
             )
 
-    def observation_spec(self) -> dict[str, specs.Array]:
+    @staticmethod
+    def observation_specs(robot_count: int) -> dict[str, specs.Array]:
         return {
             name: specs.Array((width,), np.float64, name=name)
             for name, width in _OBSERVATIONS.items()
         }
 
-    def action_spec(self) -> specs.BoundedArray:
-        return specs.BoundedArray(
-            (3,), np.float64, minimum=self._low, maximum=self._high, name="force_torque"
-        )
+    @staticmethod
+    def action_specs(robot_count: int, low: np.ndarray, high: np.ndarray) -> specs.BoundedArray:
+        return specs.BoundedArray((3,), np.float64, minimum=low, maximum=high, name="force_torque")
 
-    def _checked(self, action: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def checked_action(action: np.ndarray, robot_count: int) -> np.ndarray:
         if action.shape != (3,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be 3 finite numbers [fx, fy, torque], got {action!r}")
         return action
 
-    def _apply(self, command: np.ndarray, action: np.ndarray, measured: Measurements) -> None:
+    @staticmethod
+    def action_rows(action: np.ndarray) -> np.ndarray:
+        return action.reshape(1, 3)
+
+    @staticmethod
+    def agent_rows(team: Team) -> np.ndarray:
         """The leader's row: the agent's command, not a velocity servo's; the followers' rows
         keep their laws' commands."""
-        np.copyto(command, self.episode.control(measured))
-        team = self.episode.team
-        lead = team.leader_index
-        command[lead, :3] = action
-        command[lead, 3:] = 0.0
-        team.force[lead] = action[:2]  # what the log records as its command
-        team.torque[lead] = action[2]
+        return np.array([team.leader_index])
 
-    def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
-        lead = self.episode.team.leader_index
-        t, position, velocity = self._reference()
+    @staticmethod
+    def observation(episode: Episode, measured: Measurements) -> dict[str, np.ndarray]:
+        lead = episode.team.leader_index
+        t, position, velocity = reference(episode)
         force = world_force(measured.force_site[lead], measured.yaw[lead])
         return {
             "force": np.array(force, dtype=float),
@@ -307,8 +375,11 @@ class TeamEnv(_AgentEnv):
     alone; the action's row i is robot i's motor force x, y and torque. The agents replace
     every law, the leader's included (their commands are not computed)."""
 
-    def observation_spec(self) -> dict[str, specs.Array]:
-        n = self.robot_count
+    laws_run = False
+
+    @staticmethod
+    def observation_specs(robot_count: int) -> dict[str, specs.Array]:
+        n = robot_count
         robots = {
             name: specs.Array((n, width), np.float64, name=name)
             for name, width in _ROBOT_OBSERVATIONS.items()
@@ -319,18 +390,20 @@ class TeamEnv(_AgentEnv):
             "time": specs.Array((1,), np.float64, name="time"),
         }
 
-    def action_spec(self) -> specs.BoundedArray:
-        n = self.robot_count
+    @staticmethod
+    def action_specs(robot_count: int, low: np.ndarray, high: np.ndarray) -> specs.BoundedArray:
+        n = robot_count
         return specs.BoundedArray(
             (n, 3),
             np.float64,
-            minimum=np.broadcast_to(self._low, (n, 3)),
-            maximum=np.broadcast_to(self._high, (n, 3)),
+            minimum=np.broadcast_to(low, (n, 3)),
+            maximum=np.broadcast_to(high, (n, 3)),
             name="force_torque",
         )
 
-    def _checked(self, action: np.ndarray) -> np.ndarray:
-        n = self.robot_count
+    @staticmethod
+    def checked_action(action: np.ndarray, robot_count: int) -> np.ndarray:
+        n = robot_count
         if action.shape != (n, 3) or not np.all(np.isfinite(action)):
             raise ValueError(
                 f"action must be ({n}, 3) finite numbers, a row [fx, fy, torque] per robot, "
@@ -338,16 +411,18 @@ class TeamEnv(_AgentEnv):
             )
         return action
 
-    def _apply(self, command: np.ndarray, action: np.ndarray, measured: Measurements) -> None:
-        """Every robot's motors: its agent's command, no velocity servo."""
-        team = self.episode.team
-        command[:, :3] = action
-        command[:, 3:] = 0.0
-        team.force[:] = action[:, :2]  # what the log records as the commands
-        team.torque[:] = action[:, 2]
+    @staticmethod
+    def action_rows(action: np.ndarray) -> np.ndarray:
+        return action
 
-    def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
-        t, position, velocity = self._reference()
+    @staticmethod
+    def agent_rows(team: Team) -> np.ndarray:
+        """Every robot's motors: its agent's command, no velocity servo."""
+        return np.arange(len(team.roles))
+
+    @staticmethod
+    def observation(episode: Episode, measured: Measurements) -> dict[str, np.ndarray]:
+        t, position, velocity = reference(episode)
         column = lambda a: np.array(a, dtype=float).reshape(-1, 1)  # noqa: E731
         return {
             "force": np.array(measured.force, dtype=float),
