@@ -1,6 +1,7 @@
 """Helpers of the tests: a command started in a session of its own and signalled (start it,
 wait for it to end, and find (then kill) whatever of its session outlives it); metrics
-compared to the last bit; Foxglove message paths resolved in a log's messages."""
+compared to the last bit; Foxglove message paths resolved in a log's messages; a batch's
+mixed scenarios."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from coop_manip.config.scenario import load_scenario
 
 
 def start(command: list[str], **options) -> subprocess.Popen:
@@ -131,3 +134,39 @@ def robot_moved(measured, j: int, by: float = 1.0):
         if f.name != "load":
             getattr(changed, f.name)[j] += by
     return changed
+
+
+# A batch's mixed runs: one structure (N = 4 on the floor), every other parameter mixed: the
+# object's mass, the seed, the path (its kind, its legs), the yaw mode, the leader's law and
+# tuning, the control rate, the followers' law's settings, sensor noise (the Python path),
+# hand-overs and faults
+VARIANTS = [
+    {},
+    {"object.mass": 2.5},
+    {"seed": 7},
+    {"leader.trajectory": "circle", "leader.radius": 0.8},
+    {"leader.trajectory": "waypoints", "leader.waypoints": [[0.05, 0.0], [0.05, 0.05]]},
+    {"leader.yaw_mode": "path", "leader.trajectory": "circle"},
+    {"leader.law": "paper", "leader.tuning": "fixed"},
+    {"control.rate": 100.0},
+    {"followers.motion": "grip"},
+    {"followers.rotation_hold": 0.0},
+    {"sensing.force_noise": 0.05},
+    {"leader.handover": [{"t": 0.2, "to": 3}]},
+    {"faults.events": [{"t": 0.15, "robot": 2, "kind": "detach"}]},
+    {"faults.events": [{"t": 0.1, "robot": 4, "kind": "limp"}]},
+    {"faults.events": [{"t": 0.25, "robot": 3, "kind": "sensor-stuck"}]},
+    {"sim.runaway_distance": 0.0, "sim.runaway_angle": 0.0},
+]
+
+
+def mixed_scenarios(count: int, duration: float) -> list:
+    """`count` scenarios of one structure (N = 4, cb-ants, `duration` s), each a VARIANT in
+    turn with its mass a little apart from the others'."""
+    base = load_scenario("cb-ants", [f"sim.duration={duration}"])
+    out = []
+    for k in range(count):
+        variant = dict(VARIANTS[k % len(VARIANTS)])
+        variant["object.mass"] = variant.get("object.mass", 2.0) * (1.0 + 0.001 * k)
+        out.append(base.with_overrides(variant))
+    return out

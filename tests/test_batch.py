@@ -7,44 +7,17 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from sessions import same_metrics
+from sessions import VARIANTS, mixed_scenarios, same_metrics
 
 from coop_manip.config.scenario import load_scenario
 from coop_manip.runner import episode as episode_module
 from coop_manip.runner.simulation import RunResult, simulate, simulate_batch
 
 DURATION = 0.6
-# one structure (N = 4 on the floor), every other parameter mixed: the object's mass, the
-# seed, the path (its kind, its legs), the yaw mode, the leader's law and tuning, the control
-# rate, the followers' law's settings, sensor noise (the Python path), hand-overs and faults
-VARIANTS = [
-    {},
-    {"object.mass": 2.5},
-    {"seed": 7},
-    {"leader.trajectory": "circle", "leader.radius": 0.8},
-    {"leader.trajectory": "waypoints", "leader.waypoints": [[0.05, 0.0], [0.05, 0.05]]},
-    {"leader.yaw_mode": "path", "leader.trajectory": "circle"},
-    {"leader.law": "paper", "leader.tuning": "fixed"},
-    {"control.rate": 100.0},
-    {"followers.motion": "grip"},
-    {"followers.rotation_hold": 0.0},
-    {"sensing.force_noise": 0.05},
-    {"leader.handover": [{"t": 0.2, "to": 3}]},
-    {"faults.events": [{"t": 0.15, "robot": 2, "kind": "detach"}]},
-    {"faults.events": [{"t": 0.1, "robot": 4, "kind": "limp"}]},
-    {"faults.events": [{"t": 0.25, "robot": 3, "kind": "sensor-stuck"}]},
-    {"sim.runaway_distance": 0.0, "sim.runaway_angle": 0.0},
-]
 
 
 def scenarios(count: int) -> list:
-    base = load_scenario("cb-ants", [f"sim.duration={DURATION}"])
-    out = []
-    for k in range(count):
-        variant = dict(VARIANTS[k % len(VARIANTS)])
-        variant["object.mass"] = variant.get("object.mass", 2.0) * (1.0 + 0.001 * k)
-        out.append(base.with_overrides(variant))
-    return out
+    return mixed_scenarios(count, DURATION)
 
 
 @pytest.mark.parametrize("size", [1, 3, 64])

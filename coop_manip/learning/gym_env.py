@@ -1,5 +1,6 @@
 """The leader as a Gymnasium environment: `LeaderGymEnv` (one episode at a time) and
-`LeaderVectorEnv` (`num_envs` of them), both over `coop_manip.runner.env.LeaderEnv`.
+`LeaderVectorEnv` (`num_envs` of them on one batch, `coop_manip.runner.env_batch`), both
+LeaderEnv's task (`coop_manip.runner.env`).
 
     import gymnasium
     import coop_manip.learning.gym_env  # registers coop_manip/Leader-v0
@@ -55,6 +56,7 @@ from coop_manip.learning.support import (
     reseeded,
 )
 from coop_manip.runner.env import AGENT_PERIOD, LeaderEnv, env_scenario
+from coop_manip.runner.env_batch import LeaderEnvBatch
 from coop_manip.view.render import DEFAULT_SIZE
 
 ENV_ID = "coop_manip/Leader-v0"
@@ -161,13 +163,10 @@ class LeaderVectorEnv(VectorEnv):
     and the next-step autoreset (an episode that ended is reset by the following step, whose
     action for it is ignored: reward 0, neither terminated nor truncated).
 
-    The episodes are stepped in turn, each on its own MjData: the batch engine
-    (`runner.batch.EpisodeBatch`, on one `mujoco.batch.Batch`) resets all of its
-    simulations at once, while an autoreset resets one, and its loop is `simulate`'s
-    (the team's laws for every robot), not the agent's step of `LeaderEnv` (a batched
-    LeaderEnv is the batch-first issue's part 5). The episodes are LeaderGymEnv's, bit for
-    bit. `reset(seed=s)` gives episode i the seed s + i (or
-    `seed[i]` for a list)."""
+    The episodes are the environments of one `runner.env_batch.LeaderEnvBatch`, stepped
+    together on one batch (a compiled step of every simulation's laws, one `Batch.step`),
+    and each is LeaderGymEnv's, bit for bit. `reset(seed=s)` gives episode i the seed s + i
+    (or `seed[i]` for a list); a seed changed rebuilds the batch on the new scenarios."""
 
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
 
@@ -181,57 +180,58 @@ class LeaderVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
-        resolved = env_scenario(scenario, overrides)
-        self.envs = [LeaderGymEnv(resolved, action_repeat=action_repeat) for _ in range(num_envs)]
+        single = LeaderGymEnv(env_scenario(scenario, overrides), action_repeat=action_repeat)
+        self._action_repeat = action_repeat
+        self.batch = LeaderEnvBatch(single.scenario, count=num_envs, action_repeat=action_repeat)
         self.num_envs = num_envs
-        self.single_observation_space = self.envs[0].observation_space
-        self.single_action_space = self.envs[0].action_space
+        self.single_observation_space = single.observation_space
+        self.single_action_space = single.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.render_mode = None
-        self._ended = np.zeros(num_envs, dtype=bool)
+        self._scale = single._scale
+        self._begun = False
 
     def reset(
         self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Every episode anew (episode i under seed + i, or seed[i])."""
         super().reset(seed=seed if isinstance(seed, int | None) else None)
-        if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, int):
-            seeds = [seed + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
+        if seed is not None:
+            seeds = (
+                [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
+            )
             if len(seeds) != self.num_envs:
                 raise ValueError(f"{self.num_envs} seeds expected, got {len(seeds)}")
-        observations = [env.reset(seed=s)[0] for env, s in zip(self.envs, seeds, strict=True)]
-        self._ended[:] = False
-        return np.stack(observations), {}
+            scenarios = self.batch.scenarios
+            given = [reseeded(sc, s) for sc, s in zip(scenarios, seeds, strict=True)]
+            if given != scenarios:
+                self.batch.close()
+                self.batch = LeaderEnvBatch(given, action_repeat=self._action_repeat)
+        timesteps = self.batch.reset()
+        self._begun = True
+        return np.stack([flatten(t.observation) for t in timesteps]), {}
 
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One agent period of every episode (autoreset: the ones that ended start anew)."""
+        if not self._begun:
+            raise gymnasium.error.ResetNeeded("reset() the environments before stepping them")
         actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_envs, 3):
             raise ValueError(f"actions must be ({self.num_envs}, 3), got shape {actions.shape}")
-        observations = np.zeros((self.num_envs, *self.single_observation_space.shape))
-        rewards = np.zeros(self.num_envs)
-        terminations = np.zeros(self.num_envs, dtype=bool)
-        truncations = np.zeros(self.num_envs, dtype=bool)
-        for i, env in enumerate(self.envs):
-            if self._ended[i]:
-                observations[i] = env.reset()[0]
-                self._ended[i] = False
-                continue
-            observations[i], rewards[i], terminations[i], truncations[i], _ = env.step(actions[i])
-            self._ended[i] = terminations[i] or truncations[i]
-        return observations, rewards, terminations, truncations, {}
+        physical = np.clip(actions, -1.0, 1.0) * self._scale
+        timesteps = self.batch.step(physical)
+        observations = np.stack([flatten(t.observation) for t in timesteps])
+        rewards = np.array([0.0 if t.first() else float(t.reward) for t in timesteps])
+        ended = np.array([t.last() for t in timesteps])
+        terminations = ended & np.array([t.discount == 0.0 for t in timesteps])
+        return observations, rewards, terminations, ended & ~terminations, {}
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Close every episode's environment."""
-        for env in self.envs:
-            env.close()
+        """Finish the episodes' logs (LeaderEnvBatch.close)."""
+        self.batch.close()
 
 
 def register() -> None:

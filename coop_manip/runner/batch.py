@@ -113,6 +113,8 @@ class EpisodeBatch:
         """The simulations `ids` (None: every one) at their scenes' initial state
         (`Scene.reset`, batched)."""
         ids = range(len(self.scenes)) if ids is None else ids
+        if not len(ids):
+            return
         self.batch.reset(ids=list(ids), stage=mujoco.mjtStage.mjSTAGE_NONE)
         qpos = self._bound["qpos"]
         for k in ids:
@@ -374,9 +376,9 @@ class _Rows:
             b[B_FEEDFORWARD], b[B_SERVO] = leader.feedforward, leader.servo_damping
             b[B_PATH_YAW] = leader.yaw_mode == "path"
         i[I_LEAD], b[B_LEADING], i[I_LEADER_ROW] = team.leading_rows()
-        b[B_READY] = (
-            team.compiled_step and self.contiguous and not episode._filtering and self.sink_ok[k]
-        )
+        # the agents' commands alone (B_AGENTS): no law, so no first update or sensor pipeline
+        laws_ready = b[B_AGENTS] or (team.compiled_step and not episode._filtering)
+        b[B_READY] = laws_ready and self.contiguous and self.sink_ok[k]
         f[F_EVENT] = team.events[0][0] if team.events else math.inf
         f[F_PREVIOUS] = episode._previous_t
 

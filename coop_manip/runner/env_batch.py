@@ -1,0 +1,384 @@
+"""S agent environments stepped together on one batch: `LeaderEnvBatch` (LeaderEnv's task)
+and `TeamEnvBatch` (TeamEnv's), batch-first.
+
+    envs = LeaderEnvBatch("cb-ants", ["robots.count=4"], count=64)
+    timesteps = envs.reset()                              # 64 dm_env.TimeSteps, FIRST
+    while True:
+        timesteps = envs.step(policy(timesteps))          # actions (64, 3): one call
+    envs.envs[k]                                          # environment k, a dm_env.Environment
+
+Each environment is its single environment's episode, bit for bit: the same observations,
+rewards, discounts and step types as a `LeaderEnv` (`TeamEnv`) of its scenario given the
+same actions, and the same log. A physics step of the batch is one compiled call for every
+environment whose step is the laws' alone (`batch._batch_tick`: the followers' laws; the
+leader's law runs and its command is replaced, as in LeaderEnv), one compiled call writing
+the agents' actions over their robots' motors (`_overwritten`), and one `Batch.step`. An
+environment's Python runs where it has work, as in `batch.EpisodeBatch.run`: its first
+update, an event, a runaway check near its limit, a blow-up, its sensor noise, and at each
+agent step's end its sensors, observation and reward.
+
+- `step(actions)`: actions (S, ...) of the single environment's action shape, one row each.
+  An environment whose last step was LAST (or that has not begun) starts anew and its
+  action is ignored (dm_env's rule, per environment): the next-step autoreset. Every
+  stepped environment's action is checked before any is taken (ValueError naming it).
+- `reset(ids=None)`: the environments `ids` (None: all) anew; returns their timesteps.
+- `envs[k]`: environment k alone, a `dm_env.Environment` (`reset` and `step` move k only),
+  with its `episode`, `scenario` and specs as a LeaderEnv's.
+- `count=S` copies of one scenario (built once), or a list of Scenarios of one model
+  structure (masses, paths, laws and seeds may differ; `batch.structure_key`).
+- `logs`: one MCAP path (or None) per environment, each episode written as its single
+  environment writes it (a new episode overwrites its file).
+
+Static friction (object.mu_s > mu_k) and obstacles cannot be batched (`batch.unbatchable`):
+use LeaderEnv or TeamEnv for those.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import ClassVar
+
+import dm_env
+import mujoco
+import mujoco.batch
+import numpy as np
+from dm_env import specs
+
+from coop_manip.agents.jit import compiled as _compiled
+from coop_manip.agents.sensing import Measurements
+from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario
+from coop_manip.runner.batch import EpisodeBatch, _Rows
+from coop_manip.runner.env import (
+    LeaderEnv,
+    TeamEnv,
+    _AgentEnv,
+    agent_steps,
+    env_scenario,
+    motor_bounds,
+    reward,
+)
+from coop_manip.runner.episode import Diverged, Episode
+from coop_manip.world.physics import actuate
+from coop_manip.world.scene import Scene, build_scene
+
+
+class _AgentEnvBatch:
+    """S environments of one task (`single`: LeaderEnv or TeamEnv) on one `EpisodeBatch`
+    (see the module)."""
+
+    single: ClassVar[type[_AgentEnv]]
+
+    def __init__(
+        self,
+        scenario: Scenario | str | os.PathLike[str] | Sequence[Scenario] = DEFAULT_SCENARIO,
+        overrides: Sequence[str] = (),
+        *,
+        count: int | None = None,
+        action_repeat: int | None = None,
+        logs: Sequence[str | Path | None] | None = None,
+        agent: str = "",
+        nthread: int = 1,
+    ) -> None:
+        scenarios = _scenarios(scenario, overrides, count)
+        for each in scenarios:
+            self.single.checked_scenario(each)
+        repeats = {agent_steps(action_repeat, each.sim.timestep) for each in scenarios}
+        if len(repeats) > 1:
+            raise ValueError(
+                "the scenarios' sim.timestep differ: give action_repeat (physics steps an "
+                "action is held)"
+            )
+        s = len(scenarios)
+        if logs is None:
+            logs = [None] * s
+        elif isinstance(logs, str | os.PathLike) or len(logs) != s:
+            raise ValueError(f"logs must be {s} paths (or None), one per environment")
+        self.scenarios = scenarios
+        self.action_repeat = repeats.pop()
+        self.log_paths = [Path(log) if log is not None else None for log in logs]
+        self.agent = str(agent)
+        self.engine = EpisodeBatch(scenarios, _scenes(scenarios), nthread=nthread)
+        self.episodes: list[Episode] = self.engine.episodes
+        self.robot_count = n = self.episodes[0].scene.robot_count
+        self._bounds = [motor_bounds(each) for each in scenarios]
+        self._rows = _Rows(self.engine, [None] * s, agents=not self.single.laws_run)
+        self._steps = np.array([episode.steps for episode in self.episodes], dtype=np.int64)
+        self._agents = np.zeros((s, n), dtype=bool)  # the robots each one's agents command
+        self._actions = np.zeros((s, n, 3))  # their actions, on those rows
+        self._given: list[np.ndarray] = [np.zeros((0, 3))] * s  # each one's action rows
+        self._logs: list[object | None] = [None] * s
+        self._last: list[dm_env.TimeStep | None] = [None] * s  # None: not begun
+        self.envs = tuple(BatchedEnv(self, k) for k in range(s))
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    # the batch's calls ----------------------------------------------------------------------
+
+    def observation_spec(self) -> dict[str, specs.Array]:
+        """Every environment's observation spec (one structure: the same for all)."""
+        return self.single.observation_specs(self.robot_count)
+
+    def action_spec(self) -> specs.BoundedArray:
+        """Every environment's action spec; ValueError where their limits differ
+        (`envs[k].action_spec()`)."""
+        low, high = self._bounds[0]
+        if any(not np.array_equal(b[0], low) for b in self._bounds[1:]):
+            raise ValueError("the environments' motor limits differ: see envs[k].action_spec()")
+        return self.single.action_specs(self.robot_count, low, high)
+
+    def reset(self, ids: Sequence[int] | None = None) -> list[dm_env.TimeStep]:
+        """The environments `ids` (None: all) anew, from their scenarios' initial state;
+        returns their FIRST timesteps, in the order of `ids`."""
+        ids = list(range(len(self))) if ids is None else [self._checked_id(k) for k in ids]
+        if not ids:
+            return []
+        for k in ids:
+            self._close_log(k, "completed")
+        self.engine.reset(ids)
+        rows = self._rows
+        for k in ids:
+            episode, path = self.episodes[k], self.log_paths[k]
+            if path is not None:
+                from coop_manip.runner.simulation import RunLog
+
+                self._logs[k] = RunLog(path, episode)
+            rows.adopt(k, self._logs[k])
+            rows.before_tick(k)
+            measured = episode.sense()
+            rows.after_tick(k)
+            self._last[k] = dm_env.restart(self.single.observation(episode, measured))
+        return [self._last[k] for k in ids]
+
+    def step(self, actions: np.ndarray) -> list[dm_env.TimeStep]:
+        """One agent step of every environment: actions (S, ...) one each (see the module);
+        an environment that has ended, or not begun, starts anew (its action ignored)."""
+        actions = np.asarray(actions, dtype=float)
+        if actions.ndim < 1 or actions.shape[0] != len(self):
+            raise ValueError(f"actions must have one row per environment ({len(self)}), got "
+                             f"shape {actions.shape}")  # fmt: skip
+        anew = [k for k, last in enumerate(self._last) if last is None or last.last()]
+        going = [k for k, last in enumerate(self._last) if not (last is None or last.last())]
+        self._take(going, [actions[k] for k in going])
+        self.reset(anew)
+        return list(self._last)
+
+    def close(self) -> None:
+        """Finish the logs of episodes still running (their status says so)."""
+        for k in range(len(self)):
+            self._close_log(k, "interrupted")
+
+    # one or more environments' steps --------------------------------------------------------
+
+    def _take(self, ids: list[int], actions: list[np.ndarray]) -> None:
+        """One agent step of the environments `ids` (each begun and not ended), their
+        actions checked first: `action_repeat` physics steps of them together."""
+        n = self.robot_count
+        for k, action in zip(ids, actions, strict=True):
+            try:
+                rows = self.single.action_rows(self.single.checked_action(action, n))
+            except ValueError as error:
+                raise ValueError(f"environment {k}: {error}") from None
+            low, high = self._bounds[k]
+            self._given[k] = np.clip(rows, low, high)
+        for k in ids:
+            self._aim(k)
+        episodes, rows, engine = self.episodes, self._rows, self.engine
+        active = np.zeros(len(self), dtype=bool)
+        active[ids] = True
+        failures: dict[int, Diverged] = {}
+        logged = [k for k in ids if self._logs[k] is not None]
+        laws_run = self.single.laws_run
+        messages = episodes[0].mujoco_warnings if len(episodes) == 1 else []
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
+        try:
+            for _ in range(self.action_repeat):
+                active &= rows.taken < self._steps  # an episode at its end takes no more
+                if not active.any():
+                    break
+                slow, _ = rows.tick(active)
+                for k in slow.tolist():
+                    episode = episodes[k]
+                    rows.before_tick(k)
+                    try:
+                        measured = episode.sense()
+                        if laws_run:
+                            actuate(episode.scene, episode.data, episode.control(measured))
+                    except Diverged as error:
+                        failures[k] = error
+                        active[k] = False
+                        continue
+                    rows.after_tick(k)
+                    self._aim(k)  # an event may have handed the lead over
+                stepping = np.flatnonzero(active)
+                _overwritten(stepping, self._agents, self._actions, rows.ctrl, rows.mades)
+                for k in logged:
+                    if active[k]:
+                        episodes[k].step = int(rows.taken[k])
+                        self._logs[k].add(float(rows.times[k]))
+                try:
+                    engine.batch.step(ids=stepping)
+                except mujoco.batch.SimulationError as error:
+                    cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
+                    for k in sorted(set(np.asarray(error.ids).tolist()) & set(ids)):
+                        if active[k]:
+                            failures[k] = Diverged(int(rows.taken[k]) * episodes[k].timestep, cause)
+                            active[k] = False
+                rows.taken[stepping] += 1
+            for k in ids:  # each one's sensors at the agent step's end, as LeaderEnv's
+                if k in failures:
+                    continue
+                rows.before_tick(k)
+                try:
+                    measured = episodes[k].sense()
+                except Diverged as error:
+                    failures[k] = error
+                    continue
+                rows.after_tick(k)
+                self._ended(k, measured)
+        finally:
+            mujoco.set_mju_user_warning(previous)
+        for k, error in failures.items():
+            self._close_log(k, "diverged", {"diverged_at": repr(error.t), "cause": error.cause})
+            last = self._last[k]
+            reward_now = float(last.reward) if last.reward is not None else 0.0
+            self._last[k] = dm_env.termination(reward_now, last.observation)
+
+    def _ended(self, k: int, measured: Measurements) -> None:
+        """Environment k's timestep at the end of its agent step (a truncation at its
+        episode's end)."""
+        episode = self.episodes[k]
+        observation = self.single.observation(episode, measured)
+        if episode.done:
+            if self._logs[k] is not None:
+                self._logs[k].add(float(episode.data.time))
+            self._close_log(k, "completed")
+            self._last[k] = dm_env.truncation(reward(episode), observation)
+        else:
+            self._last[k] = dm_env.transition(reward(episode), observation)
+
+    def _aim(self, k: int) -> None:
+        """Environment k's action on the rows its agents command now."""
+        team = self.episodes[k].team
+        agent_rows = self.single.agent_rows(team)
+        self._agents[k] = False
+        self._agents[k, agent_rows] = True
+        self._actions[k, agent_rows] = self._given[k]
+
+    def _checked_id(self, k: int) -> int:
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k < len(self):
+            raise ValueError(f"an environment's index is 0 .. {len(self) - 1}, got {k!r}")
+        return int(k)
+
+    def _close_log(self, k: int, status: str, summary: dict[str, str] | None = None) -> None:
+        log = self._logs[k]
+        if log is not None:
+            self._logs[k] = None
+            self._rows.sinks[k] = None
+            led = {"agent_env": self.single.__name__, "agent": self.agent}
+            log.finish(status, {**led, **(summary or {})})
+
+
+class LeaderEnvBatch(_AgentEnvBatch):
+    """S LeaderEnv environments on one batch (see the module): actions (S, 3)."""
+
+    single = LeaderEnv
+
+
+class TeamEnvBatch(_AgentEnvBatch):
+    """S TeamEnv environments on one batch (see the module): actions (S, N, 3)."""
+
+    single = TeamEnv
+
+
+class BatchedEnv(dm_env.Environment):
+    """Environment k of a batch, alone: a `dm_env.Environment` whose `reset` and `step` move
+    k only (the others wait), with its single environment's specs."""
+
+    def __init__(self, batch: _AgentEnvBatch, k: int) -> None:
+        self.batch, self.k = batch, k
+
+    @property
+    def episode(self) -> Episode:
+        return self.batch.episodes[self.k]
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.batch.scenarios[self.k]
+
+    def reset(self) -> dm_env.TimeStep:
+        return self.batch.reset([self.k])[0]
+
+    def step(self, action: np.ndarray) -> dm_env.TimeStep:
+        batch, k = self.batch, self.k
+        last = batch._last[k]
+        if last is None or last.last():
+            return self.reset()
+        batch._take([k], [np.asarray(action, dtype=float)])
+        return batch._last[k]
+
+    def observation_spec(self) -> dict[str, specs.Array]:
+        return self.batch.observation_spec()
+
+    def action_spec(self) -> specs.BoundedArray:
+        low, high = self.batch._bounds[self.k]
+        return self.batch.single.action_specs(self.batch.robot_count, low, high)
+
+    def reward_spec(self) -> specs.Array:
+        return specs.Array((), np.float64, name="reward")
+
+    def discount_spec(self) -> specs.BoundedArray:
+        return specs.BoundedArray((), np.float64, minimum=0.0, maximum=1.0, name="discount")
+
+
+def _scenarios(
+    scenario: Scenario | str | os.PathLike[str] | Sequence[Scenario],
+    overrides: Sequence[str],
+    count: int | None,
+) -> list[Scenario]:
+    """The batch's scenarios: `count` copies of one (a Scenario, or a name or path with its
+    overrides), or a list of Scenarios (`count` None or their number)."""
+    if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
+        raise ValueError(f"count must be a whole number >= 1, got {count!r}")
+    if isinstance(scenario, Scenario | str | os.PathLike):
+        return [env_scenario(scenario, overrides)] * (1 if count is None else count)
+    scenarios = list(scenario)
+    if not scenarios or not all(isinstance(each, Scenario) for each in scenarios):
+        raise ValueError("give a scenario (a Scenario, a name or a path) or a list of Scenarios")
+    if overrides:
+        raise ValueError("overrides go with a scenario name or path, not Scenarios")
+    if count is not None and count != len(scenarios):
+        raise ValueError(f"count {count} for {len(scenarios)} scenarios")
+    return scenarios
+
+
+def _scenes(scenarios: list[Scenario]) -> list[Scene]:
+    """A scene for each scenario, built once for scenarios that are equal."""
+    built: list[tuple[Scenario, Scene]] = []
+    scenes = []
+    for scenario in scenarios:
+        scene = next((s for sc, s in built if sc is scenario or sc == scenario), None)
+        if scene is None:
+            scene = build_scene(scenario)
+            built.append((scenario, scene))
+        scenes.append(scene)
+    return scenes
+
+
+@_compiled
+def _overwritten(ids, agents, actions, ctrl, mades):  # pragma: no cover (compiled)
+    """The agents' actions on their robots' motors (`env.overwrite`, for the simulations
+    `ids` at once): robot j of simulation k where agents[k, j], its force x, y and torque
+    actions[k, j] in ctrl[k, 6 j : 6 j + 3], its velocity servos (the next 3) off, and the
+    same as the team's force and torque (mades[k, j, 6:9], what the log records)."""
+    for k in ids:
+        row, made = ctrl[k], mades[k]
+        for j in range(agents.shape[1]):
+            if agents[k, j]:
+                for c in range(3):
+                    row[6 * j + c] = actions[k, j, c]
+                    row[6 * j + 3 + c] = 0.0
+                    made[j, 6 + c] = actions[k, j, c]
