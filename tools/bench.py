@@ -4,6 +4,7 @@
     python tools/bench.py --counts 4,1000 --duration 4 --markdown    # docs/performance.md's table
     python tools/bench.py --counts 1000 --set object.skid_spacing=1.0  # any scenario override
     python tools/bench.py --batch 1,16,64 --counts 4,64                # S simulations at once
+    python tools/bench.py --env 1,16,64 --counts 4 --duration 4        # S agent environments
 
 For each robot count it builds the CB-ANTS scene once (a piano large enough for the team
 beyond 16 robots), records the closed loop's motor commands in an untimed run, then in this
@@ -27,7 +28,16 @@ parameter (the object's mass, 1 % apart: each its own compiled model), timed in 
   batch     `runner.batch.EpisodeBatch.run`: the closed loop of all S, no log, one
             compiled call of the laws and one `Batch.step` a physics step;
   alone     the same S runs one after another (`simulate`, no log);
-per simulation step, best of --repeats rounds, with the ratios to rollout."""
+per simulation step, best of --repeats rounds, with the ratios to rollout.
+
+With --env S,...: the same S simulations as agent environments (LeaderEnv's task: the agent
+leads, the followers keep their laws), the agent a velocity servo on its observation
+(`agent_actions`), each action held 10 physics steps, for the whole episode, timed in turn:
+  rollout   `mujoco.rollout` of the S simulations with the controls the environments gave
+            (recorded in an untimed run): MuJoCo stepping with no Python;
+  batch     `runner.env_batch.LeaderEnvBatch.step`, all S in one call an agent step;
+  alone     S `LeaderEnv`s stepped one after another;
+per simulation step (the policy's own arithmetic not timed), with the ratios to rollout."""
 
 from __future__ import annotations
 
@@ -140,6 +150,104 @@ def batch_rows(args: argparse.Namespace) -> None:
             )
 
 
+def agent_actions(timesteps: list) -> np.ndarray:
+    """A plain agent for the --env rows: each leader's push matches its attachment point's
+    velocity to the path's reference velocity (60 N per m/s), (S, 3)."""
+    return np.stack(
+        [
+            np.r_[
+                60.0 * (t.observation["reference_velocity"] - t.observation["contact_velocity"]),
+                0.0,
+            ]
+            for t in timesteps
+        ]
+    )
+
+
+def env_seconds(envs, alone: bool) -> float:
+    """The wall time of stepping `envs` (a LeaderEnvBatch, or a list of LeaderEnvs stepped
+    in turn) through one whole episode with `agent_actions`, the policy not timed."""
+    timesteps = [env.reset() for env in envs] if alone else envs.reset()
+    spent = 0.0
+    while not all(t.last() for t in timesteps):
+        actions = agent_actions(timesteps)
+        started = time.perf_counter()
+        if alone:
+            timesteps = [env.step(a) for env, a in zip(envs, actions, strict=True)]
+        else:
+            timesteps = envs.step(actions)
+        spent += time.perf_counter() - started
+    return spent
+
+
+def env_controls(batch) -> np.ndarray:
+    """The controls the environments of `batch` (a LeaderEnvBatch) give their physics over
+    one episode, (S, T, nu): recorded at each `Batch.step` in an untimed run."""
+    engine = batch.engine
+    physics, ctrl, recorded = engine.batch, engine._bound["ctrl"], []
+
+    class Recording:
+        def step(self, ids=None):
+            if ids is not None and len(ids) != len(ctrl):
+                raise AssertionError("an environment ended early: the replay needs them all")
+            recorded.append(ctrl.copy())
+            physics.step(ids=ids)
+
+        def __getattr__(self, name):
+            return getattr(physics, name)
+
+    engine.batch = Recording()
+    try:
+        env_seconds(batch, alone=False)
+    finally:
+        engine.batch = physics
+    return np.stack(recorded, axis=1)
+
+
+def env_rows(args: argparse.Namespace) -> None:
+    """The --env table: per simulation step, the batched environments and the environments
+    alone against rollout."""
+    from coop_manip.runner.env import LeaderEnv
+    from coop_manip.runner.env_batch import LeaderEnvBatch
+
+    print(
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}; {args.scenario}, "
+        f"{args.duration:g} s episodes, 2 ms step, best of {args.repeats}; us per simulation "
+        "step."
+    )
+    print()
+    print("| N | S | rollout (us) | batch (us) | batch / rollout | alone / rollout |")
+    print("|---|---|---|---|---|---|", flush=True)
+    for count in (int(c) for c in args.counts.split(",")):
+        overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
+        if count > 16:
+            overrides += piano_for(count, 0.02)
+        base = load_scenario(args.scenario, [*overrides, "log.foxglove=false", *args.set])
+        for size in (int(s) for s in args.env.split(",")):
+            scenarios = [
+                base.with_overrides({"object.mass": base.object.mass * (1.0 + 0.01 * k)})
+                for k in range(size)
+            ]
+            batch = LeaderEnvBatch(scenarios)
+            controls = env_controls(batch)
+            steps = controls.shape[1]
+            best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
+            for _ in range(args.repeats):
+                rollout = rollout_step_seconds(batch.engine.scenes, controls) * size * steps
+                batched = env_seconds(batch, alone=False)
+                some = [LeaderEnv(scenario) for scenario in scenarios[:4]]
+                alone = env_seconds(some, alone=True) * size / len(some)
+                timings = {"rollout": rollout, "batch": batched, "alone": alone}
+                best = {k: min(best[k], v / (size * steps)) for k, v in timings.items()}
+            base_step = best["rollout"]
+            print(
+                f"| {count} | {size} | {base_step * 1e6:.2f} | {best['batch'] * 1e6:.2f} | "
+                f"{best['batch'] / base_step:.2f}x | {best['alone'] / base_step:.2f}x |",
+                flush=True,
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--counts", default="4,16,64", help="robot counts, comma-separated")
@@ -148,12 +256,16 @@ def main() -> None:
     parser.add_argument("--scenario", default="cb-ants")
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
     parser.add_argument("--batch", default="", help="batch sizes S, comma-separated")
+    parser.add_argument("--env", default="", help="batched environments' sizes S, comma-separated")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override"
     )
     args = parser.parse_args()
     if args.batch:
         batch_rows(args)
+        return
+    if args.env:
+        env_rows(args)
         return
 
     if args.markdown:

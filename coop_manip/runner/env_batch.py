@@ -102,12 +102,14 @@ class _AgentEnvBatch:
         self.engine = EpisodeBatch(scenarios, _scenes(scenarios), nthread=nthread)
         self.episodes: list[Episode] = self.engine.episodes
         self.robot_count = n = self.episodes[0].scene.robot_count
-        self._bounds = [motor_bounds(each) for each in scenarios]
+        self._low, self._high = (
+            np.stack(b) for b in zip(*map(motor_bounds, scenarios), strict=True)
+        )
         self._rows = _Rows(self.engine, [None] * s, agents=not self.single.laws_run)
         self._steps = np.array([episode.steps for episode in self.episodes], dtype=np.int64)
         self._agents = np.zeros((s, n), dtype=bool)  # the robots each one's agents command
         self._actions = np.zeros((s, n, 3))  # their actions, on those rows
-        self._given: list[np.ndarray] = [np.zeros((0, 3))] * s  # each one's action rows
+        self._events = [0] * s  # each one's events still to come, when its agents were found
         self._logs: list[object | None] = [None] * s
         self._last: list[dm_env.TimeStep | None] = [None] * s  # None: not begun
         self.envs = tuple(BatchedEnv(self, k) for k in range(s))
@@ -124,10 +126,9 @@ class _AgentEnvBatch:
     def action_spec(self) -> specs.BoundedArray:
         """Every environment's action spec; ValueError where their limits differ
         (`envs[k].action_spec()`)."""
-        low, high = self._bounds[0]
-        if any(not np.array_equal(b[0], low) for b in self._bounds[1:]):
+        if not (self._low == self._low[0]).all():
             raise ValueError("the environments' motor limits differ: see envs[k].action_spec()")
-        return self.single.action_specs(self.robot_count, low, high)
+        return self.single.action_specs(self.robot_count, self._low[0], self._high[0])
 
     def reset(self, ids: Sequence[int] | None = None) -> list[dm_env.TimeStep]:
         """The environments `ids` (None: all) anew, from their scenarios' initial state;
@@ -149,6 +150,8 @@ class _AgentEnvBatch:
             rows.before_tick(k)
             measured = episode.sense()
             rows.after_tick(k)
+            self._agents[k] = False
+            self._aim(k)
             self._last[k] = dm_env.restart(self.single.observation(episode, measured))
         return [self._last[k] for k in ids]
 
@@ -161,7 +164,7 @@ class _AgentEnvBatch:
                              f"shape {actions.shape}")  # fmt: skip
         anew = [k for k, last in enumerate(self._last) if last is None or last.last()]
         going = [k for k, last in enumerate(self._last) if not (last is None or last.last())]
-        self._take(going, [actions[k] for k in going])
+        self._take(going, actions[going])
         self.reset(anew)
         return list(self._last)
 
@@ -172,19 +175,23 @@ class _AgentEnvBatch:
 
     # one or more environments' steps --------------------------------------------------------
 
-    def _take(self, ids: list[int], actions: list[np.ndarray]) -> None:
+    def _take(self, ids: list[int], actions: np.ndarray) -> None:
         """One agent step of the environments `ids` (each begun and not ended), their
-        actions checked first: `action_repeat` physics steps of them together."""
-        n = self.robot_count
-        for k, action in zip(ids, actions, strict=True):
-            try:
-                rows = self.single.action_rows(self.single.checked_action(action, n))
-            except ValueError as error:
-                raise ValueError(f"environment {k}: {error}") from None
-            low, high = self._bounds[k]
-            self._given[k] = np.clip(rows, low, high)
-        for k in ids:
-            self._aim(k)
+        `actions` (one each, in the order of `ids`) checked first: `action_repeat` physics
+        steps of them together."""
+        if not ids:
+            return
+        n, single = self.robot_count, self.single
+        shape = single.action_specs(n, self._low[0], self._high[0]).shape
+        if actions.shape != (len(ids), *shape) or not np.all(np.isfinite(actions)):
+            for k, action in zip(ids, actions, strict=True):
+                try:
+                    single.checked_action(action, n)
+                except ValueError as error:
+                    raise ValueError(f"environment {k}: {error}") from None
+        # one row per robot commanded (LeaderEnv: one, on every row; `_agents` picks)
+        given = actions.reshape(len(ids), -1, 3)
+        self._actions[ids] = np.clip(given, self._low[ids, None], self._high[ids, None])
         episodes, rows, engine = self.episodes, self._rows, self.engine
         active = np.zeros(len(self), dtype=bool)
         active[ids] = True
@@ -195,10 +202,20 @@ class _AgentEnvBatch:
         previous = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
         try:
-            for _ in range(self.action_repeat):
-                active &= rows.taken < self._steps  # an episode at its end takes no more
-                if not active.any():
-                    break
+            # an episode at its end takes no more steps: the steps at which some one ends
+            left = self._steps - rows.taken
+            ends = {int(left[k]) for k in ids if left[k] < self.action_repeat}
+            changed = True
+            for r in range(self.action_repeat):
+                if r in ends:
+                    active &= rows.taken < self._steps
+                    changed = True
+                if changed:
+                    stepping = np.flatnonzero(active)
+                    if not len(stepping):
+                        break
+                    whole = len(stepping) == len(active)  # Batch.step of all: ids None
+                    changed = False
                 slow, _ = rows.tick(active)
                 for k in slow.tolist():
                     episode = episodes[k]
@@ -210,24 +227,32 @@ class _AgentEnvBatch:
                     except Diverged as error:
                         failures[k] = error
                         active[k] = False
+                        changed = True
                         continue
                     rows.after_tick(k)
                     self._aim(k)  # an event may have handed the lead over
-                stepping = np.flatnonzero(active)
+                if changed:
+                    stepping = np.flatnonzero(active)
+                    whole = False
+                    if not len(stepping):
+                        break
                 _overwritten(stepping, self._agents, self._actions, rows.ctrl, rows.mades)
                 for k in logged:
                     if active[k]:
                         episodes[k].step = int(rows.taken[k])
                         self._logs[k].add(float(rows.times[k]))
                 try:
-                    engine.batch.step(ids=stepping)
+                    engine.batch.step(ids=None if whole else stepping)
                 except mujoco.batch.SimulationError as error:
                     cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
-                    for k in sorted(set(np.asarray(error.ids).tolist()) & set(ids)):
-                        if active[k]:
-                            failures[k] = Diverged(int(rows.taken[k]) * episodes[k].timestep, cause)
-                            active[k] = False
-                rows.taken[stepping] += 1
+                    for k in sorted(set(np.asarray(error.ids).tolist()) & set(stepping.tolist())):
+                        failures[k] = Diverged(int(rows.taken[k]) * episodes[k].timestep, cause)
+                        active[k] = False
+                        changed = True
+                if whole:
+                    rows.taken += 1
+                else:
+                    rows.taken[stepping] += 1
             for k in ids:  # each one's sensors at the agent step's end, as LeaderEnv's
                 if k in failures:
                     continue
@@ -238,6 +263,7 @@ class _AgentEnvBatch:
                     failures[k] = error
                     continue
                 rows.after_tick(k)
+                self._aim(k)
                 self._ended(k, measured)
         finally:
             mujoco.set_mju_user_warning(previous)
@@ -261,12 +287,13 @@ class _AgentEnvBatch:
             self._last[k] = dm_env.transition(reward(episode), observation)
 
     def _aim(self, k: int) -> None:
-        """Environment k's action on the rows its agents command now."""
+        """The robots environment k's agents command, found again where an event has come
+        since they were last found (a hand-over moves the lead)."""
         team = self.episodes[k].team
-        agent_rows = self.single.agent_rows(team)
-        self._agents[k] = False
-        self._agents[k, agent_rows] = True
-        self._actions[k, agent_rows] = self._given[k]
+        if len(team.events) != self._events[k] or not self._agents[k].any():
+            self._events[k] = len(team.events)
+            self._agents[k] = False
+            self._agents[k, self.single.agent_rows(team)] = True
 
     def _checked_id(self, k: int) -> int:
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k < len(self):
@@ -317,15 +344,15 @@ class BatchedEnv(dm_env.Environment):
         last = batch._last[k]
         if last is None or last.last():
             return self.reset()
-        batch._take([k], [np.asarray(action, dtype=float)])
+        batch._take([k], np.asarray(action, dtype=float)[None])
         return batch._last[k]
 
     def observation_spec(self) -> dict[str, specs.Array]:
         return self.batch.observation_spec()
 
     def action_spec(self) -> specs.BoundedArray:
-        low, high = self.batch._bounds[self.k]
-        return self.batch.single.action_specs(self.batch.robot_count, low, high)
+        batch, k = self.batch, self.k
+        return batch.single.action_specs(batch.robot_count, batch._low[k], batch._high[k])
 
     def reward_spec(self) -> specs.Array:
         return specs.Array((), np.float64, name="reward")
