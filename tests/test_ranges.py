@@ -251,13 +251,15 @@ def test_the_settling_costs_at_most_3000_steps_whatever_the_timestep(monkeypatch
 
     calls = []
     step = mujoco.mj_step
-    monkeypatch.setattr(mujoco, "mj_step", lambda m, d: (calls.append(1), step(m, d)))
+    monkeypatch.setattr(
+        mujoco, "mj_step", lambda m, d, nstep=1: (calls.append(nstep), step(m, d, nstep=nstep))
+    )
     for timestep, expected in ((1e-6, 3000), (0.002, 150)):
         calls.clear()
         built = scene_module.build_scene(
             load_scenario("cb-ants", [f"sim.timestep={timestep}", f"sim.duration={10 * timestep}"])
         )
-        assert len(calls) == expected
+        assert sum(calls) == expected
         assert built.model.opt.timestep == timestep  # restored after the settling
 
 

@@ -694,29 +694,49 @@ def _resting(model, qpos: np.ndarray) -> np.ndarray:
 
     MuJoCo's warnings are caught (none is written to MUJOCO_LOG.TXT); a blow-up (MuJoCo
     reset the state, or it is not finite) raises SettlingDiverged, a ValueError naming it."""
+    settled, taken, step, messages = _settle(model, qpos, one_by_one=False)
+    if settled is not None:
+        return settled
+    # it blew up: settle again a step at a time, to say in which step
+    _, taken, step, messages = _settle(model, qpos, one_by_one=True)
+    cause = f"MuJoCo: {messages[0].strip().rstrip('.')}" if messages else "a non-finite state"
+    raise SettlingDiverged(
+        f"the scene diverged while building, in step {taken} of the object's settling "
+        f"into its supports ({taken * step:.4g} s of {SETTLE_TIME:g} s), before the run "
+        f"({cause})"
+    )
+
+
+def _settle(
+    model, qpos: np.ndarray, *, one_by_one: bool
+) -> tuple[np.ndarray | None, int, float, list[str]]:
+    """`_resting`'s steps from `qpos`: (the settled qpos, or None where it blew up; the steps
+    taken; the step's length; MuJoCo's warnings). All of them in one mj_step call, or
+    `one_by_one`, stopping at the first blow-up (the same steps: mj_step's `nstep` is its
+    loop)."""
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     timestep = model.opt.timestep
     messages: list[str] = []
+    steps = _scenario.settle_steps(timestep)
     taken = 0
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(messages.append)
     try:
         model.opt.timestep = step = max(timestep, SETTLE_STEP)
-        for _ in range(_scenario.settle_steps(timestep)):
-            mujoco.mj_step(model, data)
-            taken += 1
-            if any(data.warning[int(w)].number for w in _BAD_STATE):
-                break
+        if not one_by_one:
+            mujoco.mj_step(model, data, nstep=steps)
+            taken = steps
+        else:
+            for _ in range(steps):
+                mujoco.mj_step(model, data)
+                taken += 1
+                if any(data.warning[int(w)].number for w in _BAD_STATE):
+                    break
     finally:
         model.opt.timestep = timestep
         mujoco.set_mju_user_warning(previous)
     blew_up = any(data.warning[int(w)].number for w in _BAD_STATE)
     if blew_up or not np.all(np.isfinite(data.qpos)):
-        cause = f"MuJoCo: {messages[0].strip().rstrip('.')}" if messages else "a non-finite state"
-        raise SettlingDiverged(
-            f"the scene diverged while building, in step {taken} of the object's settling "
-            f"into its supports ({taken * step:.4g} s of {SETTLE_TIME:g} s), before the run "
-            f"({cause})"
-        )
-    return data.qpos.copy()
+        return None, taken, step, messages
+    return data.qpos.copy(), taken, step, messages
