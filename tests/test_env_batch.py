@@ -106,8 +106,9 @@ def test_a_batch_of_one_scenario_steps_its_copies_alike() -> None:
 
 
 def test_the_kernel_takes_the_physics_steps(monkeypatch) -> None:
-    """A plain environment's Python senses at its reset, its first update and at each agent
-    step's end, not at each of the 10 physics steps of an agent step."""
+    """A plain environment's Python senses at its reset, its first update and its episode's
+    end: the kernel takes the other checks, at each of the 10 physics steps of an agent step
+    and at its end."""
     calls = []
     real = episode_module.Episode.sense
     monkeypatch.setattr(
@@ -119,7 +120,7 @@ def test_the_kernel_takes_the_physics_steps(monkeypatch) -> None:
         stepped = batch.step(np.zeros((3, 3)))
     assert all(t.last() for t in stepped)
     for episode in batch.episodes:
-        assert calls.count(id(episode)) == 1 + 1 + 10, calls.count(id(episode))
+        assert calls.count(id(episode)) == 3, calls.count(id(episode))
 
 
 def test_environment_k_alone_moves_only_k() -> None:

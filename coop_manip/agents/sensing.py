@@ -113,8 +113,9 @@ COLUMNS = {
 
 
 def measurements_from(block: np.ndarray) -> Measurements:
-    """Measurements from a fresh (N, SENSOR_WIDTH) sensor block (see `SceneIndices.sensors`)."""
-    views = {name: block[:, columns] for name, columns in COLUMNS.items()}
+    """Measurements from a fresh (..., N, SENSOR_WIDTH) sensor block (see
+    `SceneIndices.sensors`; the leading axes: several simulations' blocks at once)."""
+    views = {name: block[..., columns] for name, columns in COLUMNS.items()}
     return Measurements(**views, load=sensor_load(block.ravel()), block=block)
 
 

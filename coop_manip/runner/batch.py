@@ -394,6 +394,15 @@ class _Rows:
         )  # fmt: skip
         return self.slow[:n_slow], self.logged[:n_logged]
 
+    def check(self, ids: np.ndarray) -> np.ndarray:
+        """`Episode.sense`'s checks for the simulations `ids` (an int64 array) where the
+        kernel can make them (`_batch_check`); returns the others, for their `sense`."""
+        n_slow = _batch_check(
+            self.taken, ids, self.floats, self.ints, self.flags, self.times, self.qpos,
+            self.object_qpos, self.sensors, self.paths, self.legs, self.slow,
+        )  # fmt: skip
+        return self.slow[:n_slow]
+
 
 @_compiled
 def _batch_tick(
@@ -416,21 +425,7 @@ def _batch_tick(
         if not active[k]:
             continue
         t, f, i, b, step = times[k], floats[k], ints[k], flags[k], taken[k]
-        quick = (
-            b[B_READY]
-            and step < i[I_STEPS]
-            and f[F_EVENT] > t + 1e-12
-            and t >= f[F_PREVIOUS]
-        )  # fmt: skip
-        if quick:
-            readings = sensors[k]
-            load = 0.0
-            for j in range(readings.shape[0]):
-                load += readings[j] * readings[j]
-            quick = load < f[F_LIMIT]
-        if quick and step % i[I_RUNAWAY] == 0:
-            quick = _kept(qpos[k], object_qpos, f, paths[k], legs[k], t)
-        if not quick:
+        if not _clear(step, t, f, i, b, sensors[k], qpos[k], object_qpos, paths[k], legs[k]):
             slow[n_slow] = k
             n_slow += 1
             continue
@@ -456,6 +451,40 @@ def _batch_tick(
             logged[n_logged] = k
             n_logged += 1
     return n_slow, n_logged
+
+
+@_compiled
+def _batch_check(taken, ids, floats, ints, flags, times, qpos, object_qpos, sensors, paths,
+                 legs, slow):  # fmt: skip
+    """`Episode.sense`'s checks for the simulations `ids` where the kernel can make them
+    (`_clear`), their last time then theirs now; the others (an event due, a check near its
+    limit, a blow-up, the end, a team not ready) go to `slow`, for their `Episode.sense`.
+    Returns how many went."""
+    n_slow = 0
+    for k in ids:
+        t, f = times[k], floats[k]
+        if _clear(taken[k], t, f, ints[k], flags[k], sensors[k], qpos[k], object_qpos, paths[k],
+                  legs[k]):  # fmt: skip
+            f[F_PREVIOUS] = t
+        else:
+            slow[n_slow] = k
+            n_slow += 1
+    return n_slow
+
+
+@_compiled
+def _clear(step, t, f, i, b, readings, qpos, object_qpos, path, legs):
+    """Whether a simulation's step `step` at time t is the kernel's: its team ready, its run
+    not at its end, no event due, time not run back, its readings' sum of squares within its
+    limit and, on a runaway check's step, its object clearly within its limits (`_kept`)."""
+    if not (b[B_READY] and step < i[I_STEPS] and f[F_EVENT] > t + 1e-12 and t >= f[F_PREVIOUS]):
+        return False
+    load = 0.0
+    for j in range(readings.shape[0]):
+        load += readings[j] * readings[j]
+    if not load < f[F_LIMIT]:
+        return False
+    return step % i[I_RUNAWAY] != 0 or _kept(qpos, object_qpos, f, path, legs, t)
 
 
 @_compiled

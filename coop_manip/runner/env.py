@@ -46,13 +46,14 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
+from dataclasses import fields
 from pathlib import Path
 
 import dm_env
 import numpy as np
 from dm_env import specs
 
-from coop_manip.agents.sensing import Measurements, world_force
+from coop_manip.agents.sensing import COLUMNS, Measurements, world_force
 from coop_manip.agents.team import Team
 from coop_manip.config.laws import LAWS
 from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
@@ -114,19 +115,28 @@ def motor_bounds(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return low, -low
 
 
+def rewards(centre: np.ndarray, reference: np.ndarray) -> list[float]:
+    """Minus the distance (m) from each object's centre, `centre` (m, 2), to its path's
+    reference, `reference` (m, >= 2: x, y first)."""
+    offsets = centre - reference[:, :2]
+    return [-math.hypot(x, y) for x, y in offsets.tolist()]
+
+
+def reference(episode: Episode) -> np.ndarray:
+    """The path's reference for the object's centre now: (1, 4) x, y, vx, vy."""
+    return np.array([episode.team.trajectory.reference_xy(float(episode.data.time))])
+
+
 def reward(episode: Episode) -> float:
     """Minus the distance (m) from the object's centre to the path's reference, now."""
-    t = float(episode.data.time)
-    reference = np.array(episode.team.trajectory.reference_xy(t)[:2])
-    offset = episode.state.object().position - reference
-    return -math.hypot(offset[0], offset[1])
+    return rewards(episode.state.object().position[None], reference(episode))[0]
 
 
-def reference(episode: Episode) -> tuple[float, np.ndarray, np.ndarray]:
-    """The time and the path's reference for the object's centre (position, velocity)."""
-    t = float(episode.data.time)
-    px, py, vx, vy = episode.team.trajectory.reference_xy(t)
-    return t, np.array([px, py]), np.array([vx, vy])
+def one(measured: Measurements) -> Measurements:
+    """`measured` as the measurements of one simulation of several (a leading axis of 1)."""
+    return Measurements(
+        **{f.name: getattr(measured, f.name)[None] for f in fields(measured) if f.name in COLUMNS}
+    )
 
 
 class _AgentEnv(dm_env.Environment):
@@ -264,9 +274,26 @@ class _AgentEnv(dm_env.Environment):
         """The rows of the robots the agents command."""
         raise NotImplementedError
 
+    @classmethod
+    def observation(cls, episode: Episode, measured: Measurements) -> dict[str, np.ndarray]:
+        """What the agents see of `episode` now, its sensors `measured` (`observations` of
+        one)."""
+        seen = cls.observations(
+            one(measured),
+            np.array([episode.team.leader_index]),
+            np.array([float(episode.data.time)]),
+            reference(episode),
+        )
+        return {name: value[0] for name, value in seen.items()}
+
     @staticmethod
-    def observation(episode: Episode, measured: Measurements) -> dict[str, np.ndarray]:
-        """What the agents see of `episode` now, its sensors `measured`."""
+    def observations(
+        measured: Measurements, lead: np.ndarray, t: np.ndarray, reference: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """What the agents of m simulations see: `measured` their robots' sensors (arrays
+        with a leading axis of m), `lead` (m,) their leaders' rows, `t` (m,) their times and
+        `reference` (m, 4) their paths' references for the object's centre (x, y, vx, vy)
+        at t; each array with a leading axis of m, copies."""
         raise NotImplementedError
 
     # helpers -------------------------------------------------------------------------------
@@ -339,20 +366,21 @@ class LeaderEnv(_AgentEnv):
         return np.array([team.leader_index])
 
     @staticmethod
-    def observation(episode: Episode, measured: Measurements) -> dict[str, np.ndarray]:
-        lead = episode.team.leader_index
-        t, position, velocity = reference(episode)
-        force = world_force(measured.force_site[lead], measured.yaw[lead])
+    def observations(
+        measured: Measurements, lead: np.ndarray, t: np.ndarray, reference: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        each = np.arange(len(lead))
+        leader = (each, lead)  # each simulation's leader's row (fancy indexing: copies)
         return {
-            "force": np.array(force, dtype=float),
-            "torque": np.array([measured.torque[lead]]),
-            "contact_velocity": np.array(measured.contact_velocity[lead], dtype=float),
-            "angular_velocity": np.array([measured.angular_velocity[lead]]),
-            "position": np.array(measured.position[lead], dtype=float),
-            "heading": np.array([measured.yaw[lead]]),
-            "reference_position": position,
-            "reference_velocity": velocity,
-            "time": np.array([t]),
+            "force": world_force(measured.force_site[leader], measured.yaw[leader]),
+            "torque": measured.torque[leader][:, None],
+            "contact_velocity": measured.contact_velocity[leader],
+            "angular_velocity": measured.angular_velocity[leader][:, None],
+            "position": measured.position[leader],
+            "heading": measured.yaw[leader][:, None],
+            "reference_position": reference[:, :2].copy(),
+            "reference_velocity": reference[:, 2:].copy(),
+            "time": t[:, None].copy(),
         }
 
 
@@ -421,19 +449,19 @@ class TeamEnv(_AgentEnv):
         return np.arange(len(team.roles))
 
     @staticmethod
-    def observation(episode: Episode, measured: Measurements) -> dict[str, np.ndarray]:
-        t, position, velocity = reference(episode)
-        column = lambda a: np.array(a, dtype=float).reshape(-1, 1)  # noqa: E731
+    def observations(
+        measured: Measurements, lead: np.ndarray, t: np.ndarray, reference: np.ndarray
+    ) -> dict[str, np.ndarray]:
         return {
-            "force": np.array(measured.force, dtype=float),
-            "torque": column(measured.torque),
-            "contact_velocity": np.array(measured.contact_velocity, dtype=float),
-            "angular_velocity": column(measured.angular_velocity),
-            "position": np.array(measured.position, dtype=float),
-            "heading": column(measured.yaw),
-            "attachment_velocity": np.array(measured.attachment_velocity, dtype=float),
-            "attachment_omega": column(measured.attachment_omega),
-            "leader_reference_position": position,
-            "leader_reference_velocity": velocity,
-            "time": np.array([t]),
+            "force": world_force(measured.force_site, measured.yaw),
+            "torque": measured.torque[..., None].copy(),
+            "contact_velocity": measured.contact_velocity.copy(),
+            "angular_velocity": measured.angular_velocity[..., None].copy(),
+            "position": measured.position.copy(),
+            "heading": measured.yaw[..., None].copy(),
+            "attachment_velocity": measured.attachment_velocity.copy(),
+            "attachment_omega": measured.attachment_omega[..., None].copy(),
+            "leader_reference_position": reference[:, :2].copy(),
+            "leader_reference_velocity": reference[:, 2:].copy(),
+            "time": t[:, None].copy(),
         }

@@ -47,7 +47,8 @@ import numpy as np
 from dm_env import specs
 
 from coop_manip.agents.jit import compiled as _compiled
-from coop_manip.agents.sensing import Measurements
+from coop_manip.agents.sensing import Measurements, measurements_from
+from coop_manip.agents.trajectory import path_reference
 from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario
 from coop_manip.runner.batch import EpisodeBatch, _Rows
 from coop_manip.runner.env import (
@@ -57,7 +58,7 @@ from coop_manip.runner.env import (
     agent_steps,
     env_scenario,
     motor_bounds,
-    reward,
+    rewards,
 )
 from coop_manip.runner.episode import Diverged, Episode
 from coop_manip.world.physics import actuate
@@ -105,6 +106,7 @@ class _AgentEnvBatch:
         self._low, self._high = (
             np.stack(b) for b in zip(*map(motor_bounds, scenarios), strict=True)
         )
+        self._shape = self.single.action_specs(n, self._low[0], self._high[0]).shape
         self._rows = _Rows(self.engine, [None] * s, agents=not self.single.laws_run)
         self._steps = np.array([episode.steps for episode in self.episodes], dtype=np.int64)
         self._agents = np.zeros((s, n), dtype=bool)  # the robots each one's agents command
@@ -182,8 +184,7 @@ class _AgentEnvBatch:
         if not ids:
             return
         n, single = self.robot_count, self.single
-        shape = single.action_specs(n, self._low[0], self._high[0]).shape
-        if actions.shape != (len(ids), *shape) or not np.all(np.isfinite(actions)):
+        if actions.shape != (len(ids), *self._shape) or not np.all(np.isfinite(actions)):
             for k, action in zip(ids, actions, strict=True):
                 try:
                     single.checked_action(action, n)
@@ -253,18 +254,20 @@ class _AgentEnvBatch:
                     rows.taken += 1
                 else:
                     rows.taken[stepping] += 1
-            for k in ids:  # each one's sensors at the agent step's end, as LeaderEnv's
-                if k in failures:
-                    continue
+            # each one's sensors at the agent step's end, as LeaderEnv's: the kernel's checks
+            # where it can make them, the others' Episode.sense
+            survivors = np.array([k for k in ids if k not in failures], dtype=np.int64)
+            measured: dict[int, Measurements] = {}
+            for k in rows.check(survivors).tolist():
                 rows.before_tick(k)
                 try:
-                    measured = episodes[k].sense()
+                    measured[k] = episodes[k].sense()
                 except Diverged as error:
                     failures[k] = error
                     continue
                 rows.after_tick(k)
                 self._aim(k)
-                self._ended(k, measured)
+            self._ended([k for k in survivors.tolist() if k not in failures], measured)
         finally:
             mujoco.set_mju_user_warning(previous)
         for k, error in failures.items():
@@ -273,18 +276,37 @@ class _AgentEnvBatch:
             reward_now = float(last.reward) if last.reward is not None else 0.0
             self._last[k] = dm_env.termination(reward_now, last.observation)
 
-    def _ended(self, k: int, measured: Measurements) -> None:
-        """Environment k's timestep at the end of its agent step (a truncation at its
-        episode's end)."""
-        episode = self.episodes[k]
-        observation = self.single.observation(episode, measured)
-        if episode.done:
-            if self._logs[k] is not None:
-                self._logs[k].add(float(episode.data.time))
-            self._close_log(k, "completed")
-            self._last[k] = dm_env.truncation(reward(episode), observation)
+    def _ended(self, ended: list[int], measured: dict[int, Measurements]) -> None:
+        """The timesteps of the environments `ended` at the end of their agent step (a
+        truncation at an episode's end): their observations and rewards at once, from the
+        batch's rows (`measured`: the sensors of those that were sensed one by one)."""
+        if not ended:
+            return
+        rows, episodes, single = self._rows, self.episodes, self.single
+        ids = np.array(ended, dtype=np.int64)
+        reference = np.empty((len(ids), 4))
+        _references(ids, rows.times, rows.paths, rows.legs, reference)
+        if rows.contiguous:  # every one's sensors from the batch's block
+            lead = np.array([episodes[k].team.leader_index for k in ended])
+            seen = single.observations(
+                measurements_from(rows.blocks[ids]), lead, rows.times[ids], reference
+            )
+            observations = [{name: value[j] for name, value in seen.items()}
+                            for j in range(len(ids))]  # fmt: skip
         else:
-            self._last[k] = dm_env.transition(reward(episode), observation)
+            observations = [single.observation(episodes[k], measured[k]) for k in ended]
+        centres = rows.qpos[ids][:, rows.object_qpos[:2]]
+        for k, observation, gain in zip(ended, observations, rewards(centres, reference),
+                                        strict=True):  # fmt: skip
+            episode = episodes[k]
+            episode.step = int(rows.taken[k])
+            if episode.done:
+                if self._logs[k] is not None:
+                    self._logs[k].add(float(rows.times[k]))
+                self._close_log(k, "completed")
+                self._last[k] = dm_env.truncation(gain, observation)
+            else:
+                self._last[k] = dm_env.transition(gain, observation)
 
     def _aim(self, k: int) -> None:
         """The robots environment k's agents command, found again where an event has come
@@ -393,6 +415,17 @@ def _scenes(scenarios: list[Scenario]) -> list[Scene]:
             built.append((scenario, scene))
         scenes.append(scene)
     return scenes
+
+
+@_compiled
+def _references(ids, times, paths, legs, out):  # pragma: no cover (compiled)
+    """The path's reference (x, y, vx, vy) for the object's centre of each simulation of
+    `ids` at its time (`trajectory.path_reference`, as `Trajectory.reference_xy`), in `out`'s
+    rows in the order of `ids`."""
+    for j in range(ids.shape[0]):
+        k = ids[j]
+        x, y, vx, vy = path_reference(paths[k], legs[k], times[k])
+        out[j, 0], out[j, 1], out[j, 2], out[j, 3] = x, y, vx, vy
 
 
 @_compiled
