@@ -101,53 +101,73 @@ def loop_step_seconds(scenario, scene, steps: int, out: Path | None) -> float:
     return result.wall_time / steps
 
 
-def batch_rows(args: argparse.Namespace) -> None:
-    """The --batch table: per simulation step, the batch and the runs alone against rollout."""
-    from coop_manip.runner.batch import EpisodeBatch
-
+def table_heading(args: argparse.Namespace, simulated: str) -> None:
+    """The machine, the setup and the head of a --batch or --env table."""
     print(
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}; {args.scenario}, "
-        f"{args.duration:g} s simulated, 2 ms step, best of {args.repeats}; us per simulation "
-        "step."
+        f"{args.duration:g} s {simulated}, 2 ms step, best of {args.repeats}; us per "
+        "simulation step."
     )
     print()
     print("| N | S | rollout (us) | batch (us) | batch / rollout | alone / rollout |")
     print("|---|---|---|---|---|---|", flush=True)
+
+
+def mass_apart(args: argparse.Namespace, sizes: str, extra: tuple[str, ...] = ()):
+    """(N, S, S scenarios) for each robot count and each of `sizes`: the scenario with its
+    objects' masses 1 % apart (each its own compiled model)."""
     for count in (int(c) for c in args.counts.split(",")):
         overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
         if count > 16:
             overrides += piano_for(count, 0.02)
-        base = load_scenario(args.scenario, overrides + args.set)
-        for size in (int(s) for s in args.batch.split(",")):
-            scenarios = [
-                base.with_overrides({"object.mass": base.object.mass * (1.0 + 0.01 * k)})
-                for k in range(size)
-            ]
-            scenes = [build_scene(scenario) for scenario in scenarios]
-            pairs = list(zip(scenarios, scenes, strict=True))
-            controls = np.stack([recorded_controls(s, c) for s, c in pairs])
-            steps = controls.shape[1]
-            best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
-            for _ in range(args.repeats):
-                rollout = rollout_step_seconds(scenes, controls) * size * steps
-                batch = EpisodeBatch(scenarios, scenes)
-                started = time.perf_counter()
-                batch.run([None] * size)
-                looped = time.perf_counter() - started
-                alone = (
-                    sum(loop_step_seconds(s, c, steps, None) * steps for s, c in pairs[:4])
-                    * size
-                    / min(size, 4)
-                )
-                timings = {"rollout": rollout, "batch": looped, "alone": alone}
-                best = {k: min(best[k], v / (size * steps)) for k, v in timings.items()}
-            base_step = best["rollout"]
-            print(
-                f"| {count} | {size} | {base_step * 1e6:.2f} | {best['batch'] * 1e6:.2f} | "
-                f"{best['batch'] / base_step:.2f}x | {best['alone'] / base_step:.2f}x |",
-                flush=True,
+        base = load_scenario(args.scenario, [*overrides, *extra, *args.set])
+        for size in (int(s) for s in sizes.split(",")):
+            yield (
+                count,
+                size,
+                [
+                    base.with_overrides({"object.mass": base.object.mass * (1.0 + 0.01 * k)})
+                    for k in range(size)
+                ],
             )
+
+
+def table_row(count: int, size: int, best: dict[str, float]) -> None:
+    """A row of the --batch or --env table: the best times and their ratios to rollout."""
+    base_step = best["rollout"]
+    print(
+        f"| {count} | {size} | {base_step * 1e6:.2f} | {best['batch'] * 1e6:.2f} | "
+        f"{best['batch'] / base_step:.2f}x | {best['alone'] / base_step:.2f}x |",
+        flush=True,
+    )
+
+
+def batch_rows(args: argparse.Namespace) -> None:
+    """The --batch table: per simulation step, the batch and the runs alone against rollout."""
+    from coop_manip.runner.batch import EpisodeBatch
+
+    table_heading(args, "simulated")
+    for count, size, scenarios in mass_apart(args, args.batch):
+        scenes = [build_scene(scenario) for scenario in scenarios]
+        pairs = list(zip(scenarios, scenes, strict=True))
+        controls = np.stack([recorded_controls(s, c) for s, c in pairs])
+        steps = controls.shape[1]
+        best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
+        for _ in range(args.repeats):
+            rollout = rollout_step_seconds(scenes, controls) * size * steps
+            batch = EpisodeBatch(scenarios, scenes)
+            started = time.perf_counter()
+            batch.run([None] * size)
+            looped = time.perf_counter() - started
+            alone = (
+                sum(loop_step_seconds(s, c, steps, None) * steps for s, c in pairs[:4])
+                * size
+                / min(size, 4)
+            )
+            timings = {"rollout": rollout, "batch": looped, "alone": alone}
+            best = {k: min(best[k], v / (size * steps)) for k, v in timings.items()}
+        table_row(count, size, best)
 
 
 def agent_actions(timesteps: list) -> np.ndarray:
@@ -210,42 +230,20 @@ def env_rows(args: argparse.Namespace) -> None:
     from coop_manip.runner.env import LeaderEnv
     from coop_manip.runner.env_batch import LeaderEnvBatch
 
-    print(
-        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}; {args.scenario}, "
-        f"{args.duration:g} s episodes, 2 ms step, best of {args.repeats}; us per simulation "
-        "step."
-    )
-    print()
-    print("| N | S | rollout (us) | batch (us) | batch / rollout | alone / rollout |")
-    print("|---|---|---|---|---|---|", flush=True)
-    for count in (int(c) for c in args.counts.split(",")):
-        overrides = [f"robots.count={count}", f"sim.duration={args.duration}"]
-        if count > 16:
-            overrides += piano_for(count, 0.02)
-        base = load_scenario(args.scenario, [*overrides, "log.foxglove=false", *args.set])
-        for size in (int(s) for s in args.env.split(",")):
-            scenarios = [
-                base.with_overrides({"object.mass": base.object.mass * (1.0 + 0.01 * k)})
-                for k in range(size)
-            ]
-            batch = LeaderEnvBatch(scenarios)
-            controls = env_controls(batch)
-            steps = controls.shape[1]
-            best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
-            for _ in range(args.repeats):
-                rollout = rollout_step_seconds(batch.engine.scenes, controls) * size * steps
-                batched = env_seconds(batch, alone=False)
-                some = [LeaderEnv(scenario) for scenario in scenarios[:4]]
-                alone = env_seconds(some, alone=True) * size / len(some)
-                timings = {"rollout": rollout, "batch": batched, "alone": alone}
-                best = {k: min(best[k], v / (size * steps)) for k, v in timings.items()}
-            base_step = best["rollout"]
-            print(
-                f"| {count} | {size} | {base_step * 1e6:.2f} | {best['batch'] * 1e6:.2f} | "
-                f"{best['batch'] / base_step:.2f}x | {best['alone'] / base_step:.2f}x |",
-                flush=True,
-            )
+    table_heading(args, "episodes")
+    for count, size, scenarios in mass_apart(args, args.env, ("log.foxglove=false",)):
+        batch = LeaderEnvBatch(scenarios)
+        controls = env_controls(batch)
+        steps = controls.shape[1]
+        best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
+        for _ in range(args.repeats):
+            rollout = rollout_step_seconds(batch.engine.scenes, controls) * size * steps
+            batched = env_seconds(batch, alone=False)
+            some = [LeaderEnv(scenario) for scenario in scenarios[:4]]
+            alone = env_seconds(some, alone=True) * size / len(some)
+            timings = {"rollout": rollout, "batch": batched, "alone": alone}
+            best = {k: min(best[k], v / (size * steps)) for k, v in timings.items()}
+        table_row(count, size, best)
 
 
 def main() -> None:

@@ -135,7 +135,10 @@ class _AgentEnvBatch:
     def reset(self, ids: Sequence[int] | None = None) -> list[dm_env.TimeStep]:
         """The environments `ids` (None: all) anew, from their scenarios' initial state;
         returns their FIRST timesteps, in the order of `ids`."""
-        ids = list(range(len(self))) if ids is None else [self._checked_id(k) for k in ids]
+        if ids is None:
+            ids = list(range(len(self)))
+        else:  # each named once, in the order given
+            ids = list(dict.fromkeys(self._checked_id(k) for k in ids))
         if not ids:
             return []
         for k in ids:
@@ -371,6 +374,10 @@ class BatchedEnv(dm_env.Environment):
 
     def observation_spec(self) -> dict[str, specs.Array]:
         return self.batch.observation_spec()
+
+    def close(self) -> None:
+        """Finish this environment's log, if its episode is still running."""
+        self.batch._close_log(self.k, "interrupted")
 
     def action_spec(self) -> specs.BoundedArray:
         batch, k = self.batch, self.k
