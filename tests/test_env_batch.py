@@ -51,22 +51,24 @@ def same(a: dm_env.TimeStep, b: dm_env.TimeStep) -> bool:
 
 
 @pytest.mark.parametrize(
-    ("single", "batched", "size"),
+    ("single", "batched", "size", "nthread"),
     [
-        (LeaderEnv, LeaderEnvBatch, 1),
-        (LeaderEnv, LeaderEnvBatch, 3),
-        (LeaderEnv, LeaderEnvBatch, 64),
-        (TeamEnv, TeamEnvBatch, len(VARIANTS)),
+        (LeaderEnv, LeaderEnvBatch, 1, 1),
+        (LeaderEnv, LeaderEnvBatch, 3, 1),
+        (LeaderEnv, LeaderEnvBatch, 3, 2),
+        (LeaderEnv, LeaderEnvBatch, 64, 1),
+        (TeamEnv, TeamEnvBatch, len(VARIANTS), 1),
     ],
 )
 def test_each_environment_of_a_batch_is_its_environment_alone(
-    single, batched, size: int, tmp_path
+    single, batched, size: int, nthread: int, tmp_path
 ) -> None:
-    """64 at once is a whole episode of each of them (and more: they restart apart)."""
+    """64 at once is a whole episode of each of them (and more: they restart apart); a
+    batch stepped on two threads is the same."""
     scenarios = staggered(size)
     logged = range(0, size, max(size // 4, 1))  # a few logs: the MCAP bytes
     paths = [tmp_path / f"batch{k}.mcap" if k in logged else None for k in range(size)]
-    batch = batched(scenarios, logs=paths)
+    batch = batched(scenarios, logs=paths, nthread=nthread)
     alone = [
         single(sc, log=tmp_path / f"alone{k}.mcap" if k in logged else None)
         for k, sc in enumerate(scenarios)
