@@ -14,6 +14,7 @@ from dm_env import test_utils
 from sessions import VARIANTS, mixed_scenarios
 
 from coop_manip.config.scenario import load_scenario
+from coop_manip.record.log import read_log
 from coop_manip.runner import episode as episode_module
 from coop_manip.runner.env import LeaderEnv, TeamEnv
 from coop_manip.runner.env_batch import LeaderEnvBatch, TeamEnvBatch
@@ -176,8 +177,6 @@ def test_bad_input_is_refused_by_name() -> None:
         LeaderEnvBatch("cb-ants", ["leader.kind=human"])
     with pytest.raises(ValueError, match="relays"):
         LeaderEnvBatch("cb-ants", ["followers.law=comm"])
-    with pytest.raises(ValueError, match="cannot be batched: static friction"):
-        LeaderEnvBatch("cb-ants", ["object.mu_s=0.8"])
     four, eight = (load_scenario("cb-ants", [f"robots.count={n}"]) for n in (4, 8))
     with pytest.raises(ValueError, match="one model structure"):
         LeaderEnvBatch([four, eight])
@@ -185,3 +184,61 @@ def test_bad_input_is_refused_by_name() -> None:
         LeaderEnvBatch([four, four.with_overrides({"sim.timestep": 0.001})])
     with pytest.raises(ValueError, match="motor limits differ"):
         LeaderEnvBatch([four, four.with_overrides({"robots.max_force": 80.0})]).action_spec()
+
+
+def run_alike(batch, alone: list, steps: int, tmp_path=None) -> None:
+    """Step `batch` and its environments `alone` with the same seeded actions: the same
+    timesteps at every step."""
+    shape = alone[0].action_spec().shape
+    most = [np.asarray(env.action_spec().maximum) for env in alone]
+    assert all(same(a, env.reset()) for a, env in zip(batch.reset(), alone, strict=True))
+    for i in range(steps):
+        given = np.stack([actions(k, i, shape, most[k]) for k in range(len(alone))])
+        stepped = batch.step(given)
+        for k, env in enumerate(alone):
+            assert same(stepped[k], env.step(given[k])), (k, i)
+
+
+@pytest.mark.parametrize("overrides", [["object.mu_s=0.8"], []])
+def test_scenarios_a_batch_cannot_hold_step_one_after_another(overrides) -> None:
+    """Static friction and obstacles (the corridor) cannot be batched: the environments are
+    then single environments stepped in turn, through the same calls."""
+    name = "corridor" if not overrides else "cb-ants"
+    scenarios = [load_scenario(name, [*overrides, "sim.duration=0.3", f"seed={k}"]) for k in (0, 1)]
+    batch = LeaderEnvBatch(scenarios)
+    assert batch.unbatched is not None and batch.engine is None
+    run_alike(batch, [LeaderEnv(sc) for sc in scenarios], 20)
+
+
+def test_some_environments_reset_in_any_order_while_the_others_go_on() -> None:
+    scenarios = staggered(3)
+    batch = LeaderEnvBatch(scenarios)
+    alone = [LeaderEnv(sc) for sc in scenarios]
+    run_alike(batch, alone, 4)
+    again = batch.reset([2, 0])
+    assert all(same(a, b) for a, b in zip(again, [alone[2].reset(), alone[0].reset()], strict=True))
+    push = np.tile([5.0, 0.0, 0.0], (3, 1))
+    stepped = batch.step(push)
+    assert all(same(stepped[k], alone[k].step(push[k])) for k in range(3))
+    assert not stepped[1].first()  # environment 1 went on with its episode
+
+
+def test_a_blow_up_in_a_batch_is_logged_with_its_own_cause(tmp_path) -> None:
+    """MuJoCo resets a blown-up state and warns; the warning names no simulation, and goes
+    to the one whose time ran back: its log's cause is the one it has alone."""
+    wild = ["sim.duration=0.5", "robots.max_force=1e6", "robots.max_torque=1e6",
+            "sim.runaway_distance=0", "sim.runaway_angle=0", "object.mass=0.2"]  # fmt: skip
+    blown, calm = load_scenario("cb-ants", wild), load_scenario("cb-ants", SHORT)
+    batch = LeaderEnvBatch([calm, blown, calm], logs=[None, tmp_path / "batch.mcap", None])
+    alone = LeaderEnv(blown, log=tmp_path / "alone.mcap")
+    batch.reset(), alone.reset()
+    for i in range(5):
+        push = np.random.default_rng(i).uniform(-1, 1, 3) * 1e6
+        quiet = np.zeros(3)
+        stepped = batch.step(np.stack([quiet, push, quiet]))
+        assert same(stepped[1], alone.step(push))
+    assert stepped[1].last() and stepped[1].discount == 0.0
+    batch.close(), alone.close()
+    cause = read_log(tmp_path / "alone.mcap").metadata["summary"]["cause"]
+    assert cause.startswith("MuJoCo: Nan, Inf or huge value in QACC")
+    assert read_log(tmp_path / "batch.mcap").metadata["summary"]["cause"] == cause

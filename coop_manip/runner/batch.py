@@ -112,7 +112,7 @@ class EpisodeBatch:
     def _reset_physics(self, ids: Sequence[int] | None = None) -> None:
         """The simulations `ids` (None: every one) at their scenes' initial state
         (`Scene.reset`, batched)."""
-        ids = range(len(self.scenes)) if ids is None else ids
+        ids = range(len(self.scenes)) if ids is None else sorted(set(ids))  # as Batch asks
         if not len(ids):
             return
         self.batch.reset(ids=list(ids), stage=mujoco.mjtStage.mjSTAGE_NONE)
@@ -154,8 +154,7 @@ class EpisodeBatch:
                 ended.add(k)
                 sinks[k].finish(status, summary)
 
-        # MuJoCo's warnings, for the causes: a batch of one keeps them as its Episode does
-        messages = episodes[0].mujoco_warnings if len(episodes) == 1 else []
+        messages: list[str] = []  # MuJoCo's warnings of a step, for the causes (`warned`)
         every = max(round(1.0 / episodes[0].timestep), 1)
         duration = episodes[0].scenario.sim.duration
         previous = mujoco.get_mju_user_warning()
@@ -199,12 +198,13 @@ class EpisodeBatch:
                     self.advance(going, commands, ids)
                 except mujoco.batch.SimulationError as error:
                     refused = set(np.asarray(error.ids).tolist()) & set(np.flatnonzero(active))
-                    cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
                     for k in sorted(refused):
+                        cause = self.refusal(k, messages)
                         failures[k] = Diverged(step * episodes[k].timestep, cause)
                         end(k, *ending(failures[k]))
                         active[k] = False
                     ids = np.flatnonzero(active)
+                rows.warned(messages, ids)
                 step += 1
                 rows.taken += 1
         except BaseException as error:
@@ -215,6 +215,12 @@ class EpisodeBatch:
         finally:
             mujoco.set_mju_user_warning(previous)
         return failures
+
+    def refusal(self, k: int, messages: list[str]) -> str:
+        """The cause of simulation k's `SimulationError`: MuJoCo's message for it, else the
+        step's last warning."""
+        message = self.batch.error(k).strip() or (messages[-1].strip() if messages else "")
+        return f"MuJoCo: {message}" if message else "MuJoCo refused it"
 
     def advance(self, slow: list[int], commands: list[np.ndarray], ids: np.ndarray | None) -> None:
         """The motors of the `slow` simulations (the others' controls are written by the
@@ -393,6 +399,20 @@ class _Rows:
             self.paths, self.legs, self.references, self.ctrl, self.slow, self.logged,
         )  # fmt: skip
         return self.slow[:n_slow], self.logged[:n_logged]
+
+    def warned(self, messages: list[str], stepped: np.ndarray | None) -> None:
+        """MuJoCo's warnings during the last `Batch.step` of the simulations `stepped` (None:
+        all), `messages` (then emptied), given to the Episodes they came from, for a
+        blow-up's cause (`Episode.mujoco_warnings`, as alone): MuJoCo's warnings do not name
+        a simulation, so they go to those whose time ran back (MuJoCo reset their state), or
+        else to every one stepped (a batch of one: its own)."""
+        if not messages:
+            return
+        ids = np.arange(len(self.times)) if stepped is None else np.asarray(stepped)
+        back = ids[self.times[ids] < self.floats[ids, F_PREVIOUS]]
+        for k in (back if len(back) else ids).tolist():
+            self.episodes[k].mujoco_warnings.extend(messages)
+        messages.clear()
 
     def check(self, ids: np.ndarray) -> np.ndarray:
         """`Episode.sense`'s checks for the simulations `ids` (an int64 array) where the

@@ -30,7 +30,8 @@ agent step's end its sensors, observation and reward.
   environment writes it (a new episode overwrites its file).
 
 Static friction (object.mu_s > mu_k) and obstacles cannot be batched (`batch.unbatchable`):
-use LeaderEnv or TeamEnv for those.
+where a scenario has them, the environments are single environments on their own loops,
+stepped one after another through the same calls (`unbatched` says why).
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ from coop_manip.agents.jit import compiled as _compiled
 from coop_manip.agents.sensing import Measurements, measurements_from
 from coop_manip.agents.trajectory import path_reference
 from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario
-from coop_manip.runner.batch import EpisodeBatch, _Rows
+from coop_manip.runner.batch import EpisodeBatch, _Rows, unbatchable
 from coop_manip.runner.env import (
     LeaderEnv,
     TeamEnv,
@@ -100,14 +101,32 @@ class _AgentEnvBatch:
         self.action_repeat = repeats.pop()
         self.log_paths = [Path(log) if log is not None else None for log in logs]
         self.agent = str(agent)
-        self.engine = EpisodeBatch(scenarios, _scenes(scenarios), nthread=nthread)
-        self.episodes: list[Episode] = self.engine.episodes
+        scenes = _scenes(scenarios)
+        self.unbatched = next(
+            filter(None, (unbatchable(sc, sn) for sc, sn in zip(scenarios, scenes, strict=True))),
+            None,
+        )  # why the environments step one after another, or None
+        self.alone: list[_AgentEnv] | None = None
+        if self.unbatched is not None:  # each its single environment, on its own loop
+            self.engine = None
+            self.alone = [
+                self.single(sc, action_repeat=self.action_repeat, log=path, agent=self.agent)
+                for sc, path in zip(scenarios, self.log_paths, strict=True)
+            ]
+            self.episodes: list[Episode] = [env.episode for env in self.alone]
+        else:
+            self.engine = EpisodeBatch(scenarios, scenes, nthread=nthread)
+            self.episodes = self.engine.episodes
         self.robot_count = n = self.episodes[0].scene.robot_count
         self._low, self._high = (
             np.stack(b) for b in zip(*map(motor_bounds, scenarios), strict=True)
         )
         self._shape = self.single.action_specs(n, self._low[0], self._high[0]).shape
-        self._rows = _Rows(self.engine, [None] * s, agents=not self.single.laws_run)
+        self._rows = (
+            _Rows(self.engine, [None] * s, agents=not self.single.laws_run)
+            if self.engine is not None
+            else None
+        )
         self._steps = np.array([episode.steps for episode in self.episodes], dtype=np.int64)
         self._agents = np.zeros((s, n), dtype=bool)  # the robots each one's agents command
         self._actions = np.zeros((s, n, 3))  # their actions, on those rows
@@ -141,6 +160,10 @@ class _AgentEnvBatch:
             ids = list(dict.fromkeys(self._checked_id(k) for k in ids))
         if not ids:
             return []
+        if self.alone is not None:
+            for k in ids:
+                self._last[k] = self.alone[k].reset()
+            return [self._last[k] for k in ids]
         for k in ids:
             self._close_log(k, "completed")
         self.engine.reset(ids)
@@ -177,6 +200,8 @@ class _AgentEnvBatch:
         """Finish the logs of episodes still running (their status says so)."""
         for k in range(len(self)):
             self._close_log(k, "interrupted")
+            if self.alone is not None:
+                self.alone[k].close()
 
     # one or more environments' steps --------------------------------------------------------
 
@@ -193,6 +218,10 @@ class _AgentEnvBatch:
                     single.checked_action(action, n)
                 except ValueError as error:
                     raise ValueError(f"environment {k}: {error}") from None
+        if self.alone is not None:
+            for k, action in zip(ids, actions, strict=True):
+                self._last[k] = self.alone[k].step(action)
+            return
         # one row per robot commanded (LeaderEnv: one, on every row; `_agents` picks)
         given = actions.reshape(len(ids), -1, 3)
         self._actions[ids] = np.clip(given, self._low[ids, None], self._high[ids, None])
@@ -202,7 +231,7 @@ class _AgentEnvBatch:
         failures: dict[int, Diverged] = {}
         logged = [k for k in ids if self._logs[k] is not None]
         laws_run = self.single.laws_run
-        messages = episodes[0].mujoco_warnings if len(episodes) == 1 else []
+        messages: list[str] = []  # MuJoCo's warnings of a step, for the causes (`warned`)
         previous = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
         try:
@@ -248,11 +277,12 @@ class _AgentEnvBatch:
                 try:
                     engine.batch.step(ids=None if whole else stepping)
                 except mujoco.batch.SimulationError as error:
-                    cause = f"MuJoCo: {messages[-1].strip()}" if messages else "MuJoCo refused it"
                     for k in sorted(set(np.asarray(error.ids).tolist()) & set(stepping.tolist())):
+                        cause = engine.refusal(k, messages)
                         failures[k] = Diverged(int(rows.taken[k]) * episodes[k].timestep, cause)
                         active[k] = False
                         changed = True
+                rows.warned(messages, stepping)
                 if whole:
                     rows.taken += 1
                 else:
@@ -377,7 +407,10 @@ class BatchedEnv(dm_env.Environment):
 
     def close(self) -> None:
         """Finish this environment's log, if its episode is still running."""
-        self.batch._close_log(self.k, "interrupted")
+        batch, k = self.batch, self.k
+        batch._close_log(k, "interrupted")
+        if batch.alone is not None:
+            batch.alone[k].close()
 
     def action_spec(self) -> specs.BoundedArray:
         batch, k = self.batch, self.k
