@@ -169,8 +169,13 @@ def test_bad_input_is_refused_by_name() -> None:
     assert all(t.first() for t in batch._last)  # a refused step takes no step of any
     with pytest.raises(ValueError, match=r"index is 0 \.\. 1"):
         batch.reset([2])
+    with pytest.raises(ValueError, match="ids must be a list"):
+        batch.reset(1)
     with pytest.raises(ValueError, match="count must be"):
         LeaderEnvBatch("cb-ants", SHORT, count=0)
+    assert len(LeaderEnvBatch("cb-ants", SHORT, count=np.int64(2))) == 2
+    with pytest.raises(ValueError, match="name a file twice"):
+        LeaderEnvBatch("cb-ants", SHORT, count=2, logs=["same.mcap", "./same.mcap"])
     with pytest.raises(ValueError, match="logs must be 2 paths"):
         LeaderEnvBatch("cb-ants", SHORT, count=2, logs=["one.mcap"])
     with pytest.raises(ValueError, match="agent is the leader"):

@@ -204,7 +204,9 @@ class LeaderVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"{self.num_envs} seeds expected, got {len(seeds)}")
             scenarios = self.batch.scenarios
-            given = [reseeded(sc, s) for sc, s in zip(scenarios, seeds, strict=True)]
+            given = [  # None: that episode's seed as it was
+                sc if s is None else reseeded(sc, s) for sc, s in zip(scenarios, seeds, strict=True)
+            ]
             if given != scenarios:
                 self.batch.close()
                 self.batch = LeaderEnvBatch(given, action_repeat=self._action_repeat)

@@ -97,6 +97,9 @@ class _AgentEnvBatch:
             logs = [None] * s
         elif isinstance(logs, str | os.PathLike) or len(logs) != s:
             raise ValueError(f"logs must be {s} paths (or None), one per environment")
+        named = [os.path.abspath(log) for log in logs if log is not None]
+        if len(set(named)) != len(named):
+            raise ValueError("logs name a file twice: each environment needs its own")
         self.scenarios = scenarios
         self.action_repeat = repeats.pop()
         self.log_paths = [Path(log) if log is not None else None for log in logs]
@@ -156,6 +159,8 @@ class _AgentEnvBatch:
         returns their FIRST timesteps, in the order of `ids`."""
         if ids is None:
             ids = list(range(len(self)))
+        elif isinstance(ids, int | np.integer | str | bytes) or not hasattr(ids, "__iter__"):
+            raise ValueError(f"ids must be a list of environments' indices, got {ids!r}")
         else:  # each named once, in the order given
             ids = list(dict.fromkeys(self._checked_id(k) for k in ids))
         if not ids:
@@ -430,8 +435,11 @@ def _scenarios(
 ) -> list[Scenario]:
     """The batch's scenarios: `count` copies of one (a Scenario, or a name or path with its
     overrides), or a list of Scenarios (`count` None or their number)."""
-    if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
+    if count is not None and (
+        isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 1
+    ):
         raise ValueError(f"count must be a whole number >= 1, got {count!r}")
+    count = None if count is None else int(count)
     if isinstance(scenario, Scenario | str | os.PathLike):
         return [env_scenario(scenario, overrides)] * (1 if count is None else count)
     scenarios = list(scenario)
