@@ -28,7 +28,8 @@ parameter (the object's mass, 1 % apart: each its own compiled model), timed in 
   batch     `runner.batch.EpisodeBatch.run`: the closed loop of all S, no log, one
             compiled call of the laws and one `Batch.step` a physics step;
   alone     the same S runs one after another (`simulate`, no log);
-per simulation step, best of --repeats rounds, with the ratios to rollout.
+per simulation step, best of --repeats rounds, with the ratios to rollout taken round by
+round (the three timed side by side in each), their median.
 
 With --env S,...: the same S simulations as agent environments (LeaderEnv's task: the agent
 leads, the followers keep their laws), the agent a velocity servo on its observation
@@ -106,8 +107,8 @@ def table_heading(args: argparse.Namespace, simulated: str) -> None:
     print(
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}; {args.scenario}, "
-        f"{args.duration:g} s {simulated}, 2 ms step, best of {args.repeats}; us per "
-        "simulation step."
+        f"{args.duration:g} s {simulated}, 2 ms step, {args.repeats} rounds; us per "
+        "simulation step, the best round's; ratios: the median of the rounds' own."
     )
     print()
     print("| N | S | rollout (us) | batch (us) | batch / rollout | alone / rollout |")
@@ -133,12 +134,17 @@ def mass_apart(args: argparse.Namespace, sizes: str, extra: tuple[str, ...] = ()
             )
 
 
-def table_row(count: int, size: int, best: dict[str, float]) -> None:
-    """A row of the --batch or --env table: the best times and their ratios to rollout."""
-    base_step = best["rollout"]
+def table_row(count: int, size: int, rounds: list[dict[str, float]]) -> None:
+    """A row of the --batch or --env table from the rounds' times per simulation step: the
+    best of each, and the ratios to rollout taken round by round (each round times the three
+    side by side, so a machine that drifts between rounds moves them alike), their median."""
+    best = {key: min(r[key] for r in rounds) for key in rounds[0]}
+    batch, alone = (
+        float(np.median([r[key] / r["rollout"] for r in rounds])) for key in ("batch", "alone")
+    )
     print(
-        f"| {count} | {size} | {base_step * 1e6:.2f} | {best['batch'] * 1e6:.2f} | "
-        f"{best['batch'] / base_step:.2f}x | {best['alone'] / base_step:.2f}x |",
+        f"| {count} | {size} | {best['rollout'] * 1e6:.2f} | {best['batch'] * 1e6:.2f} | "
+        f"{batch:.2f}x | {alone:.2f}x |",
         flush=True,
     )
 
@@ -153,7 +159,7 @@ def batch_rows(args: argparse.Namespace) -> None:
         pairs = list(zip(scenarios, scenes, strict=True))
         controls = np.stack([recorded_controls(s, c) for s, c in pairs])
         steps = controls.shape[1]
-        best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
+        rounds = []
         for _ in range(args.repeats):
             rollout = rollout_step_seconds(scenes, controls) * size * steps
             batch = EpisodeBatch(scenarios, scenes)
@@ -166,8 +172,8 @@ def batch_rows(args: argparse.Namespace) -> None:
                 / min(size, 4)
             )
             timings = {"rollout": rollout, "batch": looped, "alone": alone}
-            best = {k: min(best[k], v / (size * steps)) for k, v in timings.items()}
-        table_row(count, size, best)
+            rounds.append({k: v / (size * steps) for k, v in timings.items()})
+        table_row(count, size, rounds)
 
 
 def agent_actions(timesteps: list) -> np.ndarray:
@@ -235,15 +241,15 @@ def env_rows(args: argparse.Namespace) -> None:
         batch = LeaderEnvBatch(scenarios)
         controls = env_controls(batch)
         steps = controls.shape[1]
-        best = dict.fromkeys(("rollout", "batch", "alone"), float("inf"))
+        rounds = []
         for _ in range(args.repeats):
             rollout = rollout_step_seconds(batch.engine.scenes, controls) * size * steps
             batched = env_seconds(batch, alone=False)
             some = [LeaderEnv(scenario) for scenario in scenarios[:4]]
             alone = env_seconds(some, alone=True) * size / len(some)
             timings = {"rollout": rollout, "batch": batched, "alone": alone}
-            best = {k: min(best[k], v / (size * steps)) for k, v in timings.items()}
-        table_row(count, size, best)
+            rounds.append({k: v / (size * steps) for k, v in timings.items()})
+        table_row(count, size, rounds)
 
 
 def main() -> None:
