@@ -41,6 +41,7 @@ from pathlib import Path
 
 import mujoco
 import mujoco.batch
+import numpy as np
 
 from coop_manip.runner import sweep as sw
 from coop_manip.runner.lockstep import run_lockstep
@@ -193,9 +194,19 @@ def main() -> None:
     sweep_label = f"sweep (local, lockstep, {args.workers} workers)"
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
+        startup = 0.0
+        if args.rollout:  # a one-run, one-step sweep: what the command costs before its runs
+            startup = min(
+                time_sweep(spec_for(1, 0.002, args.robots), args.workers, scratch / f"one{i}")[0]
+                for i in range(max(args.repeats, 3))
+            )
+        ratios = []  # the sweep's per run less its start-up over rollout's, round by round
         for _ in range(args.repeats):
             wall, cpu = time_sweep(spec, args.workers, scratch / "sweep")
             keep(sweep_label, wall, cpu, len(runs))
+            if args.rollout:
+                bare = rollout_seconds(serial_runs)
+                ratios.append(((wall - startup) / len(runs), bare))
             loads.append(os.getloadavg()[0])
             with open(scratch / "sweep" / sw.RESULTS_CSV, newline="") as f:
                 table = {row["run_id"]: row for row in csv.DictReader(f)}
@@ -219,19 +230,14 @@ def main() -> None:
         f"  metrics identical to simulate's: {same}/{len(metrics)} runs; load average after each "
         f"phase: {', '.join(f'{x:.2f}' for x in loads)} (the sweep itself adds ~{args.workers})"
     )
-    if args.rollout:
-        one = spec_for(1, 0.002, args.robots)
-        with tempfile.TemporaryDirectory() as scratch:
-            startup = min(
-                time_sweep(one, args.workers, Path(scratch) / "one")[0]
-                for _ in range(max(args.repeats, 3))
-            )
-        bare = rollout_seconds(serial_runs)
-        per_run = (sweep_wall * len(runs) - startup) / len(runs)
+    if args.rollout:  # each round's sweep against the rollout timed right after it
+        per_run = min(r for r, _ in ratios)
+        bare = min(b for _, b in ratios)
+        ratio = float(np.median([r / b for r, b in ratios]))
         print(
             f"  the sweep less its start-up ({startup:.3f} s): {per_run * 1e3:.1f} ms a run; "
-            f"mujoco.rollout of a run's own controls {bare * 1e3:.1f} ms: "
-            f"x{per_run / bare:.2f} (x{per_run * args.workers / bare:.2f} per worker)"
+            f"mujoco.rollout of a run's own controls {bare * 1e3:.1f} ms (best rounds); "
+            f"round by round x{ratio:.2f}, median (x{ratio * args.workers:.2f} per worker)"
         )
     if args.breakdown:
         breakdown(runs[: sw.CHUNK])
