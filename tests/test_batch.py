@@ -97,3 +97,17 @@ def test_lockstep_holds_at_most_a_batch_size_together() -> None:
     modes = [outcome.mode for outcome in run_lockstep(batch)]
     assert modes.count(f"lockstep:{BATCH_SIZE}") == BATCH_SIZE
     assert modes.count("lockstep:3") == 3
+
+
+def test_more_than_stepped_together_run_in_parts_with_one_progress() -> None:
+    """A batch larger than STEPPED_TOGETHER runs in parts, one after another: each run
+    the same as alone (the 64 above), and one progress counting through the parts."""
+    from coop_manip.runner.batch import STEPPED_TOGETHER, EpisodeBatch
+
+    batch = EpisodeBatch(scenarios(STEPPED_TOGETHER + 3))
+    seen: list[float] = []
+    batch.run([None] * len(batch.episodes), progress=lambda t, d: seen.append(t / d))
+    assert all(e.done for e in batch.episodes)
+    # a 0.6 s run reports at its start (once a simulated second): each part's start, counted
+    # through the two parts
+    assert seen == [0.0, 0.5]

@@ -142,71 +142,37 @@ class EpisodeBatch:
         others go on: its entry is its Diverged, the others' None. Anything else ends them
         all (each sink says so) and is raised. `progress(t, duration)` about once per
         simulated second of the first simulation, and `stop` checked every step (raises
-        Interrupted), as `Episode.run` does them."""
+        Interrupted), as `Episode.run` does them. More than STEPPED_TOGETHER simulations are
+        run that many at a time, each part to its end (the same bits), `progress` then
+        counting through the parts (t of the whole, as if one run)."""
         episodes = self.episodes
         failures: list[Diverged | None] = [None] * len(episodes)
         ended: set[int] = set()
-        step = 0  # every simulation still going has taken this many physics steps
+        rows = _Rows(self, sinks)
 
         def end(k: int, status: str, summary: dict[str, str] | None = None) -> None:
-            episodes[k].step = step
+            episodes[k].step = int(rows.taken[k])
             if sinks[k] is not None and k not in ended:
                 ended.add(k)
                 sinks[k].finish(status, summary)
 
         messages: list[str] = []  # MuJoCo's warnings of a step, for the causes (`warned`)
-        every = max(round(1.0 / episodes[0].timestep), 1)
-        duration = episodes[0].scenario.sim.duration
         previous = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(messages.append)  # MuJoCo's warnings: for the causes
-        rows = _Rows(self, sinks)
-        active = np.ones(len(episodes), dtype=bool)  # the simulations still going
-        ids: np.ndarray | None = None  # theirs, where not all (None: every one)
+        count, most = len(episodes), STEPPED_TOGETHER
+        parts = [np.arange(i, min(i + most, count)) for i in range(0, count, most)]
         try:
-            while True:
-                slow, logged = rows.tick(active)
-                going, commands = [], []
-                for k in slow.tolist():
-                    episode = episodes[k]
-                    rows.before_tick(k)
-                    try:
-                        command = episode.tick(sinks[k])
-                    except Diverged as error:
-                        failures[k] = error
-                        end(k, *ending(error))
-                        active[k] = False
-                        ids = np.flatnonzero(active)
-                        continue
-                    if episode.done:
-                        end(k, "completed")
-                        active[k] = False
-                        ids = np.flatnonzero(active)
-                        continue
-                    rows.after_tick(k)
-                    going.append(k)
-                    commands.append(command)
-                for k in logged.tolist():
-                    episodes[k].step = step
-                    sinks[k].add(float(rows.times[k]))
-                if progress is not None and step % every == 0:
-                    progress(float(rows.times[0]), duration)
-                if stop is not None and stop.signal_number:
-                    raise Interrupted(stop.signal_number)
-                if ids is not None and not len(ids):
-                    break
-                try:
-                    self.advance(going, commands, ids)
-                except mujoco.batch.SimulationError as error:
-                    refused = set(np.asarray(error.ids).tolist()) & set(np.flatnonzero(active))
-                    for k in sorted(refused):
-                        cause = self.refusal(k, messages)
-                        failures[k] = Diverged(step * episodes[k].timestep, cause)
-                        end(k, *ending(failures[k]))
-                        active[k] = False
-                    ids = np.flatnonzero(active)
-                rows.warned(messages, ids)
-                step += 1
-                rows.taken += 1
+            for part, members in enumerate(parts):
+                shown = None
+                if progress is not None:  # the parts one after another: one progress
+
+                    def shown(t: float, duration: float, part: int = part) -> None:
+                        progress((part * duration + t) / len(parts), duration)
+
+                self._run_part(
+                    members if len(parts) > 1 else None, rows, sinks, failures, end, messages,
+                    shown, stop,
+                )  # fmt: skip
         except BaseException as error:
             for k in range(len(episodes)):
                 if k not in ended:
@@ -215,6 +181,74 @@ class EpisodeBatch:
         finally:
             mujoco.set_mju_user_warning(previous)
         return failures
+
+    def _run_part(
+        self,
+        members: np.ndarray | None,
+        rows: _Rows,
+        sinks: Sequence[StepSink | None],
+        failures: list[Diverged | None],
+        end: Callable[..., None],
+        messages: list[str],
+        progress: Callable[[float, float], None] | None,
+        stop: StopRequest | None,
+    ) -> None:
+        """`run`'s loop for the simulations `members` (None: every one), each to its end."""
+        episodes = self.episodes
+        first = 0 if members is None else int(members[0])
+        every = max(round(1.0 / episodes[first].timestep), 1)
+        duration = episodes[first].scenario.sim.duration
+        active = np.zeros(len(episodes), dtype=bool)  # the simulations still going
+        active[slice(None) if members is None else members] = True
+        ids: np.ndarray | None = members  # theirs, where not all (None: every one)
+        step = 0  # every simulation of the part still going has taken this many steps
+        while True:
+            slow, logged = rows.tick(active)
+            going, commands = [], []
+            for k in slow.tolist():
+                episode = episodes[k]
+                rows.before_tick(k)
+                try:
+                    command = episode.tick(sinks[k])
+                except Diverged as error:
+                    failures[k] = error
+                    end(k, *ending(error))
+                    active[k] = False
+                    ids = np.flatnonzero(active)
+                    continue
+                if episode.done:
+                    end(k, "completed")
+                    active[k] = False
+                    ids = np.flatnonzero(active)
+                    continue
+                rows.after_tick(k)
+                going.append(k)
+                commands.append(command)
+            for k in logged.tolist():
+                episodes[k].step = int(rows.taken[k])
+                sinks[k].add(float(rows.times[k]))
+            if progress is not None and step % every == 0:
+                progress(float(rows.times[first]), duration)
+            if stop is not None and stop.signal_number:
+                raise Interrupted(stop.signal_number)
+            if ids is not None and not len(ids):
+                break
+            try:
+                self.advance(going, commands, ids)
+            except mujoco.batch.SimulationError as error:
+                refused = set(np.asarray(error.ids).tolist()) & set(np.flatnonzero(active))
+                for k in sorted(refused):
+                    failures[k] = Diverged(int(rows.taken[k]) * episodes[k].timestep,
+                                           self.refusal(k, messages))  # fmt: skip
+                    end(k, *ending(failures[k]))
+                    active[k] = False
+                ids = np.flatnonzero(active)
+            rows.warned(messages, ids)
+            step += 1
+            if ids is None:
+                rows.taken += 1
+            else:
+                rows.taken[ids] += 1
 
     def refusal(self, k: int, messages: list[str]) -> str:
         """The cause of simulation k's `SimulationError`: MuJoCo's message for it, else the
@@ -279,6 +313,10 @@ I_STEPS, I_RUNAWAY, I_CONTROL, I_LOG, I_LAW, I_LEAD, I_LEADER_ROW = range(7)
 # command every robot (`env_batch.TeamEnvBatch`: no law runs, the kernel writes no control)
 (B_READY, B_HOLDING, B_LOOPING, B_LEADING, B_FEEDFORWARD, B_PATH_YAW, B_SERVO,
  B_AGENTS) = range(8)  # fmt: skip
+# The most simulations a batch steps together: more are taken this many at a time, each part
+# to its end, one after another (64 simulations' data no longer stay in the caches at N = 4:
+# docs/performance.md); the runs are the same bits either way
+STEPPED_TOGETHER = 32
 # A runaway check the kernel passes on is done by the tick (which words it) from this share
 # of its limit on: the kernel's distance may differ from the tick's in its last bit
 RUNAWAY_MARGIN = 0.999

@@ -51,7 +51,7 @@ from coop_manip.agents.jit import compiled as _compiled
 from coop_manip.agents.sensing import Measurements, measurements_from
 from coop_manip.agents.trajectory import path_reference
 from coop_manip.config.scenario import DEFAULT_SCENARIO, Scenario
-from coop_manip.runner.batch import EpisodeBatch, _Rows, unbatchable
+from coop_manip.runner.batch import STEPPED_TOGETHER, EpisodeBatch, _Rows, unbatchable
 from coop_manip.runner.env import (
     LeaderEnv,
     TeamEnv,
@@ -230,6 +230,12 @@ class _AgentEnvBatch:
         # one row per robot commanded (LeaderEnv: one, on every row; `_agents` picks)
         given = actions.reshape(len(ids), -1, 3)
         self._actions[ids] = np.clip(given, self._low[ids, None], self._high[ids, None])
+        for i in range(0, len(ids), STEPPED_TOGETHER):  # the parts one after another
+            self._advance(ids[i : i + STEPPED_TOGETHER])
+
+    def _advance(self, ids: list[int]) -> None:
+        """`action_repeat` physics steps of the environments `ids` together, their actions
+        placed, and their timesteps at the end (`_take`)."""
         episodes, rows, engine = self.episodes, self._rows, self.engine
         active = np.zeros(len(self), dtype=bool)
         active[ids] = True
