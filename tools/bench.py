@@ -208,15 +208,16 @@ def env_seconds(envs, alone: bool) -> float:
 
 def env_controls(batch) -> np.ndarray:
     """The controls the environments of `batch` (a LeaderEnvBatch) give their physics over
-    one episode, (S, T, nu): recorded at each `Batch.step` in an untimed run."""
+    one episode, (S, T, nu): recorded at each `Batch.step` (of all, or of a part of them) in
+    an untimed run."""
     engine = batch.engine
-    physics, ctrl, recorded = engine.batch, engine._bound["ctrl"], []
+    physics, ctrl = engine.batch, engine._bound["ctrl"]
+    recorded: list[list[np.ndarray]] = [[] for _ in range(len(ctrl))]
 
     class Recording:
         def step(self, ids=None):
-            if ids is not None and len(ids) != len(ctrl):
-                raise AssertionError("an environment ended early: the replay needs them all")
-            recorded.append(ctrl.copy())
+            for k in range(len(ctrl)) if ids is None else ids:
+                recorded[k].append(ctrl[k].copy())
             physics.step(ids=ids)
 
         def __getattr__(self, name):
@@ -227,7 +228,9 @@ def env_controls(batch) -> np.ndarray:
         env_seconds(batch, alone=False)
     finally:
         engine.batch = physics
-    return np.stack(recorded, axis=1)
+    if len({len(steps) for steps in recorded}) != 1:
+        raise AssertionError("an environment ended early: the replay needs them all")
+    return np.array(recorded)
 
 
 def env_rows(args: argparse.Namespace) -> None:
