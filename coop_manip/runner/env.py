@@ -127,9 +127,10 @@ def reference(episode: Episode) -> np.ndarray:
     return np.array([episode.team.trajectory.reference_xy(float(episode.data.time))])
 
 
-def reward(episode: Episode) -> float:
-    """Minus the distance (m) from the object's centre to the path's reference, now."""
-    return rewards(episode.state.object().position[None], reference(episode))[0]
+def last_reward(timestep: dm_env.TimeStep | None) -> float:
+    """The reward a termination repeats: `timestep`'s (0 at a restart, or before any)."""
+    reward = timestep.reward if timestep is not None else None
+    return float(reward) if reward is not None else 0.0
 
 
 def one(measured: Measurements) -> Measurements:
@@ -217,16 +218,18 @@ class _AgentEnv(dm_env.Environment):
                         break
         except Diverged as error:
             self._close_log("diverged", {"diverged_at": repr(error.t), "cause": error.cause})
-            self._last = dm_env.termination(self._last_reward(), self._last.observation)
+            self._last = dm_env.termination(last_reward(self._last), self._last.observation)
             return self._last
         self._measured = measured
-        observation = self._observe(measured)
+        at = reference(episode)  # one reference for the observation and the reward
+        observation = self.observation(episode, measured, at)
+        gain = rewards(episode.state.object().position[None], at)[0]
         if episode.done:
             self._record()
             self._close_log("completed")
-            self._last = dm_env.truncation(reward(episode), observation)
+            self._last = dm_env.truncation(gain, observation)
         else:
-            self._last = dm_env.transition(reward(episode), observation)
+            self._last = dm_env.transition(gain, observation)
         return self._last
 
     def reward_spec(self) -> specs.Array:
@@ -275,14 +278,16 @@ class _AgentEnv(dm_env.Environment):
         raise NotImplementedError
 
     @classmethod
-    def observation(cls, episode: Episode, measured: Measurements) -> dict[str, np.ndarray]:
+    def observation(
+        cls, episode: Episode, measured: Measurements, at: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
         """What the agents see of `episode` now, its sensors `measured` (`observations` of
-        one)."""
+        one; `at` the path's reference now, `reference(episode)` when not given)."""
         seen = cls.observations(
             one(measured),
             np.array([episode.team.leader_index]),
             np.array([float(episode.data.time)]),
-            reference(episode),
+            reference(episode) if at is None else at,
         )
         return {name: value[0] for name, value in seen.items()}
 
@@ -300,10 +305,6 @@ class _AgentEnv(dm_env.Environment):
 
     def _observe(self, measured: Measurements) -> dict[str, np.ndarray]:
         return self.observation(self.episode, measured)
-
-    def _last_reward(self) -> float:
-        reward = self._last.reward if self._last is not None else None
-        return float(reward) if reward is not None else 0.0
 
     def _record(self) -> None:
         if self._log is not None:

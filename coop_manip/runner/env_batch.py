@@ -58,6 +58,7 @@ from coop_manip.runner.env import (
     _AgentEnv,
     agent_steps,
     env_scenario,
+    last_reward,
     motor_bounds,
     rewards,
 )
@@ -317,8 +318,7 @@ class _AgentEnvBatch:
         for k, error in failures.items():
             self._close_log(k, "diverged", {"diverged_at": repr(error.t), "cause": error.cause})
             last = self._last[k]
-            reward_now = float(last.reward) if last.reward is not None else 0.0
-            self._last[k] = dm_env.termination(reward_now, last.observation)
+            self._last[k] = dm_env.termination(last_reward(last), last.observation)
 
     def _ended(self, ended: list[int], measured: dict[int, Measurements]) -> None:
         """The timesteps of the environments `ended` at the end of their agent step (a
