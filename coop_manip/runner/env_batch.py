@@ -134,7 +134,6 @@ class _AgentEnvBatch:
         self._steps = np.array([episode.steps for episode in self.episodes], dtype=np.int64)
         self._agents = np.zeros((s, n), dtype=bool)  # the robots each one's agents command
         self._actions = np.zeros((s, n, 3))  # their actions, on those rows
-        self._events = [0] * s  # each one's events still to come, when its agents were found
         self._logs: list[object | None] = [None] * s
         self._last: list[dm_env.TimeStep | None] = [None] * s  # None: not begun
         self.envs = tuple(BatchedEnv(self, k) for k in range(s))
@@ -184,7 +183,6 @@ class _AgentEnvBatch:
             rows.before_tick(k)
             measured = episode.sense()
             rows.after_tick(k)
-            self._agents[k] = False
             self._aim(k)
             self._last[k] = dm_env.restart(self.single.observation(episode, measured))
         return [self._last[k] for k in ids]
@@ -250,17 +248,11 @@ class _AgentEnvBatch:
             # an episode at its end takes no more steps: the steps at which some one ends
             left = self._steps - rows.taken
             ends = {int(left[k]) for k in ids if left[k] < self.action_repeat}
-            changed = True
+            stale = True  # `stepping` (the active ones) to find again
             for r in range(self.action_repeat):
                 if r in ends:
                     active &= rows.taken < self._steps
-                    changed = True
-                if changed:
-                    stepping = np.flatnonzero(active)
-                    if not len(stepping):
-                        break
-                    whole = len(stepping) == len(active)  # Batch.step of all: ids None
-                    changed = False
+                    stale = True
                 slow, _ = rows.tick(active)
                 for k in slow.tolist():
                     episode = episodes[k]
@@ -272,13 +264,14 @@ class _AgentEnvBatch:
                     except Diverged as error:
                         failures[k] = error
                         active[k] = False
-                        changed = True
+                        stale = True
                         continue
                     rows.after_tick(k)
                     self._aim(k)  # an event may have handed the lead over
-                if changed:
+                if stale:
                     stepping = np.flatnonzero(active)
-                    whole = False
+                    whole = len(stepping) == len(active)  # Batch.step of all: ids None
+                    stale = False
                     if not len(stepping):
                         break
                 _overwritten(stepping, self._agents, self._actions, rows.ctrl, rows.mades)
@@ -293,7 +286,7 @@ class _AgentEnvBatch:
                         cause = engine.refusal(k, messages)
                         failures[k] = Diverged(int(rows.taken[k]) * episodes[k].timestep, cause)
                         active[k] = False
-                        changed = True
+                        stale = True
                 rows.warned(messages, stepping)
                 if whole:
                     rows.taken += 1
@@ -353,13 +346,9 @@ class _AgentEnvBatch:
                 self._last[k] = dm_env.transition(gain, observation)
 
     def _aim(self, k: int) -> None:
-        """The robots environment k's agents command, found again where an event has come
-        since they were last found (a hand-over moves the lead)."""
-        team = self.episodes[k].team
-        if len(team.events) != self._events[k] or not self._agents[k].any():
-            self._events[k] = len(team.events)
-            self._agents[k] = False
-            self._agents[k, self.single.agent_rows(team)] = True
+        """The robots environment k's agents command now (a hand-over moves the lead)."""
+        self._agents[k] = False
+        self._agents[k, self.single.agent_rows(self.episodes[k].team)] = True
 
     def _checked_id(self, k: int) -> int:
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k < len(self):
