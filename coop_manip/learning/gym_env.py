@@ -73,6 +73,16 @@ OBSERVATION_KEYS = (
 )
 
 
+def leader_spaces() -> tuple[spaces.Box, spaces.Box]:
+    """LeaderEnv's task in Gymnasium's spaces: the observation (its keys' arrays one after
+    the other, `OBSERVATION_KEYS`) and the normalised action."""
+    spec = LeaderEnv.observation_specs(1)  # the leader's own: the same whatever N
+    if tuple(spec) != OBSERVATION_KEYS:
+        raise AssertionError(f"LeaderEnv's observation keys changed: {tuple(spec)}")
+    observation = spaces.Box(-FINITE, FINITE, (flat_width(spec),), np.float64)
+    return observation, spaces.Box(-1.0, 1.0, (3,), np.float64)
+
+
 class LeaderGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     """The agent leads the team, as in LeaderEnv (see the module). `scenario` is a Scenario,
     or a built-in name or TOML path given with `overrides` (KEY=VALUE, as `--set`);
@@ -102,12 +112,7 @@ class LeaderGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.width, self.height = width, height
         period = self.leader_env.action_repeat * self.leader_env.scenario.sim.timestep
         self.metadata = {**self.metadata, "render_fps": 1 / period}
-        spec = self.leader_env.observation_spec()
-        if tuple(spec) != OBSERVATION_KEYS:
-            raise AssertionError(f"LeaderEnv's observation keys changed: {tuple(spec)}")
-        width_of = flat_width(spec)
-        self.observation_space = spaces.Box(-FINITE, FINITE, (width_of,), np.float64)
-        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float64)
+        self.observation_space, self.action_space = leader_spaces()
         self._scale = np.asarray(self.leader_env.action_spec().maximum, dtype=np.float64)
         self._timestep: dm_env.TimeStep | None = None
 
@@ -180,16 +185,15 @@ class LeaderVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
-        single = LeaderGymEnv(env_scenario(scenario, overrides), action_repeat=action_repeat)
+        scenario = env_scenario(scenario, overrides)
         self._action_repeat = action_repeat
-        self.batch = LeaderEnvBatch(single.scenario, count=num_envs, action_repeat=action_repeat)
+        self.batch = LeaderEnvBatch(scenario, count=num_envs, action_repeat=action_repeat)
         self.num_envs = num_envs
-        self.single_observation_space = single.observation_space
-        self.single_action_space = single.action_space
+        self.single_observation_space, self.single_action_space = leader_spaces()
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.render_mode = None
-        self._scale = single._scale
+        self._scale = np.asarray(self.batch.action_spec().maximum, dtype=np.float64)
         self._begun = False
 
     def reset(
