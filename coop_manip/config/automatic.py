@@ -6,6 +6,7 @@ floor's static friction. The scene builder, the physics hooks and the resolver
     leader_mass(scenario)            # robot 1's base, kg (leader.mass)
     team_robot_mass(scenario)        # all N bases, kg
     static_friction(scenario)        # object.mu_s
+    sticks(scenario)                 # static friction above kinetic
 """
 
 from __future__ import annotations
@@ -45,6 +46,13 @@ def static_friction(scenario: Scenario) -> float:
     """object.mu_s, or for "auto" object.mu_k (MuJoCo's Coulomb friction has one)."""
     mu_s = scenario.object.mu_s
     return scenario.object.mu_k if mu_s == AUTO else float(mu_s)
+
+
+def sticks(scenario: Scenario) -> bool:
+    """Whether the object has static friction above kinetic (on the floor, mu_s > mu_k): the
+    physics then holds it with a brake that switches the model's joint damping while it runs
+    (`world.physics.Stiction`), so its model is its run's own."""
+    return scenario.object.support == "floor" and static_friction(scenario) > scenario.object.mu_k
 
 
 def is_auto(value: object) -> bool:

@@ -8,7 +8,7 @@ import json
 import os
 import struct
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -80,6 +80,23 @@ class Log:
 
     def _groups(self) -> dict[str, dict[str, np.ndarray]]:
         return {c.group: getattr(self, c.group) for c in STATE_CHANNELS}
+
+
+def _model_xml(log: Log) -> str | None:
+    """The log's model.xml attachment: given as the function that writes it (a MemoryLog's
+    of a scene whose MJCF is written only when read), it is written here, once."""
+    text = log.__dict__["_model_xml"]
+    if callable(text):
+        text = log.__dict__["_model_xml"] = text()
+    return text
+
+
+def _set_model_xml(log: Log, text: str | Callable[[], str] | None) -> None:
+    log.__dict__["_model_xml"] = text
+
+
+# `Log.model_xml` (a dataclass field, set by its __init__) read through `_model_xml`
+Log.model_xml = property(_model_xml, _set_model_xml)  # type: ignore[assignment]
 
 
 class _Collector:

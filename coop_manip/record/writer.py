@@ -9,7 +9,7 @@ import functools
 import os
 import struct
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import IO, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -410,8 +410,15 @@ class MemoryLog:
     keeps float64 as they are), so the metrics come from it with no file written."""
 
     def __init__(
-        self, *, scenario: Mapping[str, str], model_xml: str, robots: int, foxglove: bool = True
+        self,
+        *,
+        scenario: Mapping[str, str],
+        model_xml: str | Callable[[], str],
+        robots: int,
+        foxglove: bool = True,
     ) -> None:
+        """`model_xml` may be the function that writes it: it is called when the log's
+        `model_xml` is first read."""
         self.scenario = dict(sorted(_string_map("scenario", scenario).items()))
         self.model_xml = model_xml
         self._n = robots

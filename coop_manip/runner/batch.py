@@ -48,7 +48,7 @@ from coop_manip.runner.episode import (
     ending,
 )
 from coop_manip.world.physics import Stiction, actuate
-from coop_manip.world.scene import Scene, build_scene, obstacle_geoms
+from coop_manip.world.scene import Scene, Scenes, obstacle_geoms
 
 
 def unbatchable(scenario: Scenario, scene: Scene) -> str | None:
@@ -83,8 +83,10 @@ class EpisodeBatch:
         if not scenarios:
             raise ValueError("an EpisodeBatch needs at least one scenario")
         given = list(scenes) if scenes is not None else [None] * len(scenarios)
+        shared = Scenes()
         built = [
-            scene or build_scene(scenario) for scenario, scene in zip(scenarios, given, strict=True)
+            scene or shared.build(scenario)
+            for scenario, scene in zip(scenarios, given, strict=True)
         ]
         for scenario, scene in zip(scenarios, built, strict=True):
             reason = unbatchable(scenario, scene)
@@ -96,7 +98,7 @@ class EpisodeBatch:
         self.scenes = built
         first = built[0]
         self.batch = mujoco.batch.Batch(first.model, len(built), nthread=nthread)
-        if any(scene.xml != first.xml for scene in built[1:]):
+        if not all(scene.same_model(first) for scene in built[1:]):
             self.batch.set_models([scene.model for scene in built])
         # outputs are refreshed in place by the calls after they are bound: bind them first
         names = ("sensordata", "xpos", "qpos", "qvel", "time", "ctrl", "eq_active")

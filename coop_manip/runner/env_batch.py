@@ -64,7 +64,7 @@ from coop_manip.runner.env import (
 )
 from coop_manip.runner.episode import Diverged, Episode
 from coop_manip.world.physics import actuate
-from coop_manip.world.scene import Scene, build_scene
+from coop_manip.world.scene import Scenes
 
 
 class _AgentEnvBatch:
@@ -105,7 +105,8 @@ class _AgentEnvBatch:
         self.action_repeat = repeats.pop()
         self.log_paths = [Path(log) if log is not None else None for log in logs]
         self.agent = str(agent)
-        scenes = _scenes(scenarios)
+        shared = Scenes()
+        scenes = [shared.build(scenario) for scenario in scenarios]
         self.unbatched = next(
             filter(None, (unbatchable(sc, sn) for sc, sn in zip(scenarios, scenes, strict=True))),
             None,
@@ -445,19 +446,6 @@ def _scenarios(
     if count is not None and count != len(scenarios):
         raise ValueError(f"count {count} for {len(scenarios)} scenarios")
     return scenarios
-
-
-def _scenes(scenarios: list[Scenario]) -> list[Scene]:
-    """A scene for each scenario, built once for scenarios that are equal."""
-    built: list[tuple[Scenario, Scene]] = []
-    scenes = []
-    for scenario in scenarios:
-        scene = next((s for sc, s in built if sc is scenario or sc == scenario), None)
-        if scene is None:
-            scene = build_scene(scenario)
-            built.append((scenario, scene))
-        scenes.append(scene)
-    return scenes
 
 
 @_compiled

@@ -26,7 +26,7 @@ from coop_manip.common import one_line as _one_line
 from coop_manip.config.scenario import Scenario
 from coop_manip.runner.batch import structure_key, unbatchable
 from coop_manip.runner.simulation import Diverged, RunResult, simulate, simulate_batch
-from coop_manip.world.scene import Scene, build_scene
+from coop_manip.world.scene import Scene, Scenes, build_scene
 
 __all__ = ["Outcome", "run_lockstep", "run_one", "structure_key", "unsupported"]
 
@@ -59,10 +59,11 @@ class Outcome:
         return self.status == "ok"
 
 
-def build(scenario: Scenario) -> Scene | Outcome:
-    """The scenario's scene, or an error Outcome when `build_scene` refuses it."""
+def build(scenario: Scenario, scenes: Scenes | None = None) -> Scene | Outcome:
+    """The scenario's scene (from `scenes`, what runs share built once), or an error Outcome
+    when `build_scene` refuses it."""
     try:
-        return build_scene(scenario)
+        return scenes.build(scenario) if scenes is not None else build_scene(scenario)
     except ValueError as error:
         return Outcome(status=f"error: scenario cannot be built: {_one_line(error)}")
     except Exception as error:
@@ -127,9 +128,10 @@ def run_lockstep(
     outcomes: list[Outcome | None] = [None] * count
     started = time.perf_counter()
     built: list[Scene | Outcome] = []
+    shared = Scenes()
     for i, scenario in enumerate(scenarios):
         given = scenes[i] if scenes is not None else None
-        built.append(given if given is not None else build(scenario))
+        built.append(given if given is not None else build(scenario, shared))
     groups: dict[tuple, list[int]] = {}
     alone: dict[int, str] = {}  # run -> why it cannot be batched
     for i, scene in enumerate(built):

@@ -121,7 +121,7 @@ class RunLog:
         if out is None:
             self.writer = MemoryLog(
                 scenario=scenario.flat(),
-                model_xml=scene.xml,
+                model_xml=scene.xml_source,  # written only if the log's model.xml is read
                 robots=scene.robot_count,
                 foxglove=scenario.log.foxglove,
             )

@@ -19,7 +19,7 @@ import math
 import mujoco
 import numpy as np
 
-from coop_manip.config.automatic import static_friction
+from coop_manip.config.automatic import static_friction, sticks
 from coop_manip.config.scenario import Scenario
 from coop_manip.world.scene import Scene
 
@@ -76,7 +76,7 @@ class Stiction:
     @classmethod
     def of(cls, scenario: Scenario, scene: Scene) -> Stiction | None:
         """The scene's static friction, or None where mu_s = mu_k (nothing to add)."""
-        if scenario.object.support != "floor" or static_friction(scenario) <= scenario.object.mu_k:
+        if not sticks(scenario):
             return None
         return cls(scenario, scene)
 

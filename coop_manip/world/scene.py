@@ -14,15 +14,17 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from copy import deepcopy
-from dataclasses import dataclass
+from collections.abc import Callable
+from copy import copy, deepcopy
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from coop_manip.config import scenario as _scenario
-from coop_manip.config.automatic import CHASSIS_HALF_HEIGHT, leader_mass, robot_mass
+from coop_manip.config.automatic import CHASSIS_HALF_HEIGHT, leader_mass, robot_mass, sticks
 from coop_manip.config.scenario import Scenario
 from coop_manip.geometry import shapes
 
@@ -129,7 +131,9 @@ class Scene:
     """A compiled scene and everything the loop needs to know about it."""
 
     model: mujoco.MjModel  # `xml` compiled without its textures (only rendering reads them)
-    xml: str  # the MJCF, textures included (the log's model.xml)
+    # the MJCF, textures included (the log's model.xml), or the function that writes it the
+    # first time `xml` is read (a scene `Scenes` made from another's model)
+    xml_source: str | Callable[[], str]
     indices: SceneIndices
     outline: np.ndarray  # (K, 2) object outline, object frame (origin at the centre of mass)
     contact_points: np.ndarray  # (N, 2) r_i, object frame
@@ -143,8 +147,25 @@ class Scene:
     notes: tuple[str, ...] = ()  # what the builder changed of the scenario, one line each
 
     @property
+    def xml(self) -> str:
+        """The scene's MJCF, textures included (the log's model.xml attachment)."""
+        text = self.__dict__.get("_xml")
+        if text is None:
+            source = self.xml_source
+            text = source if isinstance(source, str) else source()
+            object.__setattr__(self, "_xml", text)
+        return text
+
+    @property
     def robot_count(self) -> int:
         return len(self.contact_points)
+
+    def same_model(self, other: Scene) -> bool:
+        """Whether the two scenes' models are one model (one object, or one MJCF)."""
+        if self.model is other.model:
+            return True
+        mine, theirs = self.xml_source, other.xml_source
+        return isinstance(mine, str) and isinstance(theirs, str) and mine == theirs
 
     def reset(self, data: mujoco.MjData) -> None:
         """Put `data` in the initial state and compute the derived quantities."""
@@ -153,8 +174,53 @@ class Scene:
         mujoco.mj_forward(self.model, data)
 
 
+@dataclass
+class _Composed:
+    """The scene's MJCF tree and what the builder worked out on the way (`_compose`)."""
+
+    root: ET.Element
+    outline: np.ndarray
+    props: shapes.MassProperties
+    contact_points: np.ndarray
+    bases: np.ndarray
+    height: float
+    notes: list[str]
+
+
 def build_scene(scenario: Scenario) -> Scene:
     """Compose the scene described by `scenario`."""
+    composed = _compose(scenario)
+    root, obj = composed.root, scenario.object
+    xml = ET.tostring(root, encoding="unicode")
+    model = mujoco.MjModel.from_xml_string(_untextured(root))
+    indices = _indices(model, scenario.robots.count)
+    if not np.array_equal(indices.actuator.ravel(), np.arange(model.nu)):
+        raise AssertionError("the robots' motors must be the model's actuators, in order")
+    qpos = _initial_qpos(model, indices, composed.bases, math.radians(obj.yaw))
+    return Scene(
+        model=model,
+        xml_source=xml,
+        indices=indices,
+        outline=composed.outline,
+        contact_points=composed.contact_points,
+        base_points=composed.bases,
+        robot_radius=scenario.robots.radius,
+        thickness=obj.thickness,
+        height=composed.height,
+        mass=obj.mass,
+        inertia=composed.props.inertia,
+        initial_qpos=_resting(model, qpos),
+        notes=tuple(composed.notes),
+    )
+
+
+def scene_xml(scenario: Scenario) -> str:
+    """The scene's MJCF, textures included: `build_scene(scenario).xml`, without compiling."""
+    return ET.tostring(_compose(scenario).root, encoding="unicode")
+
+
+def _compose(scenario: Scenario) -> _Composed:
+    """The scenario's scene as an MJCF tree (`build_scene` compiles it)."""
     obj, robots = scenario.object, scenario.robots
     outline = shapes.shape_outline(
         obj.shape, tuple(obj.size), sides=obj.sides, vertices=np.array(obj.vertices)
@@ -178,11 +244,7 @@ def build_scene(scenario: Scenario) -> Scene:
     height = _add_supports(spec, body, obj, outline, props)
     body.pos = [0.0, 0.0, height]
     body.mass = obj.mass
-    body.inertia = [
-        obj.mass * (props.second_moment[1] + obj.thickness**2 / 12.0),
-        obj.mass * (props.second_moment[0] + obj.thickness**2 / 12.0),
-        props.inertia,
-    ]
+    body.inertia = _diagonal_inertia(obj, props)
     body.ipos = [obj.com_offset[0], obj.com_offset[1], 0.0]
     body.explicitinertial = True
 
@@ -204,27 +266,117 @@ def build_scene(scenario: Scenario) -> Scene:
     )
     if robots.count > ARENA_ROBOTS:
         _size(root).set("memory", arena_memory(robots.count, obj))
-    xml = ET.tostring(root, encoding="unicode")
-    model = mujoco.MjModel.from_xml_string(_untextured(root))
-    indices = _indices(model, robots.count)
-    if not np.array_equal(indices.actuator.ravel(), np.arange(model.nu)):
-        raise AssertionError("the robots' motors must be the model's actuators, in order")
-    initial_qpos = _resting(model, _initial_qpos(model, indices, bases, math.radians(obj.yaw)))
-    return Scene(
+    return _Composed(root, outline, props, contact_points, bases, height, notes)
+
+
+def _diagonal_inertia(obj, props: shapes.MassProperties) -> list[float]:
+    """The slab's principal moments about its centre of mass (x, y, z)."""
+    return [
+        obj.mass * (props.second_moment[1] + obj.thickness**2 / 12.0),
+        obj.mass * (props.second_moment[0] + obj.thickness**2 / 12.0),
+        props.inertia,
+    ]
+
+
+def scene_key(scenario: Scenario) -> tuple:
+    """Everything of `scenario` that `build_scene` reads: scenarios of one key have one scene,
+    bit for bit (tests/test_scene_sharing.py holds the builder to it)."""
+    random = scenario.robots.placement == "random"
+    return (
+        scenario.object,
+        scenario.robots,
+        scenario.scene,
+        scenario.sim.timestep,
+        scenario.sim.integrator,
+        scenario.sim.gravity,
+        scenario.leader.mass,
+        scenario.seed if random else None,  # the layout's draw
+    )
+
+
+# What `Scenes` sets in a built model of the floor's object for another object.mass and
+# object.mu_k (`_varied`): MuJoCo writes an MJCF number with 6 significant digits (MjSpec's
+# to_xml, which the builder's text goes through), so the model holds them so written.
+_WRITTEN = "{:.6g}"
+
+
+def _written(value: float) -> float:
+    return float(_WRITTEN.format(value))
+
+
+def _sequential_sum(values: np.ndarray) -> float:
+    """The sum in index order, as MuJoCo's compiler adds (numpy's sum pairs its terms)."""
+    total = 0.0
+    for value in values.tolist():
+        total += value
+    return total
+
+
+def _varied(base: Scene, scenario: Scenario) -> Scene:
+    """`build_scene(scenario)` from `base`, the scene of a scenario that differs from it in
+    the floor object's mass and mu_k alone (`Scenes`): `base`'s model with the object's
+    mass and inertia and the skids' friction set where the compiler puts them, and what
+    follows from them computed again (`mj_setConst`, and the two statistics it leaves), field
+    for field the model `build_scene` compiles; then settled as `build_scene` settles it.
+    Its `xml` is written when first read."""
+    obj = scenario.object
+    props = shapes.mass_properties(base.outline, obj.mass, com_offset=np.array(obj.com_offset))
+    model = copy(base.model)
+    body = model.body("object").id
+    model.body_mass[body] = _written(obj.mass)
+    model.body_inertia[body] = [_written(value) for value in _diagonal_inertia(obj, props)]
+    skids = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and
+             model.geom(g).name.startswith("skid")]  # fmt: skip
+    model.geom_friction[skids, 0] = _written(obj.mu_k)
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    model.stat.meanmass = _sequential_sum(model.body_mass[1:]) / (model.nbody - 1)
+    model.stat.meaninertia = _sequential_sum(model.dof_M0) / model.nv
+    qpos = _initial_qpos(model, base.indices, base.base_points, math.radians(obj.yaw))
+    return replace(
+        base,
         model=model,
-        xml=xml,
-        indices=indices,
-        outline=outline,
-        contact_points=contact_points,
-        base_points=bases,
-        robot_radius=robots.radius,
-        thickness=obj.thickness,
-        height=height,
+        xml_source=partial(scene_xml, scenario),
         mass=obj.mass,
         inertia=props.inertia,
-        initial_qpos=initial_qpos,
-        notes=tuple(notes),
+        initial_qpos=_resting(model, qpos),
     )
+
+
+class Scenes:
+    """`build_scene` for many scenarios, building what they share once:
+
+        scenes = Scenes()
+        scene = scenes.build(scenario)     # == build_scene(scenario), field for field
+
+    Scenarios of one `scene_key` (they differ in what the scene does not hold: the laws, the
+    path, the run's length, the log) get one Scene. On the floor, scenarios that differ in
+    the object's mass and mu_k alone share one compiled build: each gets the first one's
+    model with its own values set (`_varied`), its settling its own. An object with static
+    friction above kinetic (`sticks`) gets a build of its own: its run switches its model's
+    damping."""
+
+    def __init__(self) -> None:
+        self._scenes: dict[tuple, Scene] = {}
+        self._families: dict[tuple, Scene] = {}  # the first scene of each family
+
+    def build(self, scenario: Scenario) -> Scene:
+        """The scenario's scene (raises as `build_scene` raises)."""
+        if sticks(scenario):
+            return build_scene(scenario)
+        key = scene_key(scenario)
+        scene = self._scenes.get(key)
+        if scene is not None:
+            return scene
+        obj = scenario.object
+        family = None
+        if obj.support == "floor":
+            family = (replace(obj, mass=0.0, mu_k=0.0), *key[1:])
+        base = self._families.get(family) if family is not None else None
+        scene = build_scene(scenario) if base is None else _varied(base, scenario)
+        self._scenes[key] = scene
+        if family is not None:
+            self._families.setdefault(family, scene)
+        return scene
 
 
 def _shape_object(spec: mujoco.MjSpec, body, shape: str, outline: np.ndarray, thickness: float):
