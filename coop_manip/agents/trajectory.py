@@ -63,6 +63,12 @@ class Trajectory:
         """The same as plain floats (x, y, vx, vy): the leader calls this every step."""
         return path_reference(self.path, self.legs, t)
 
+    def references(self, times: np.ndarray) -> np.ndarray:
+        """`reference_xy` at each of `times` (K,), as a (K, 4) array (one compiled call)."""
+        out = np.empty((len(times), 4))
+        path_references(self.path, self.legs, np.ascontiguousarray(times, dtype=np.float64), out)
+        return out
+
     def heading_at(self, t: float) -> float:
         """Direction of the path (rad) at time t: the tangent of a line or circle, the
         current leg of waypoints (the last leg once they end)."""
@@ -185,6 +191,14 @@ def path_reference(
         v * (cos * ux + sin * nx),
         v * (cos * uy + sin * ny),
     )
+
+
+@_compiled
+def path_references(path: np.ndarray, legs: np.ndarray, times: np.ndarray, out: np.ndarray) -> None:
+    """`path_reference` at each of `times`, into the rows of `out` (K, 4)."""
+    for j in range(times.shape[0]):
+        x, y, vx, vy = path_reference(path, legs, times[j])
+        out[j, 0], out[j, 1], out[j, 2], out[j, 3] = x, y, vx, vy
 
 
 @_compiled

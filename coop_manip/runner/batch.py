@@ -226,9 +226,7 @@ class EpisodeBatch:
                 rows.after_tick(k)
                 going.append(k)
                 commands.append(command)
-            for k in logged.tolist():
-                episodes[k].step = int(rows.taken[k])
-                sinks[k].add(float(rows.times[k]))
+            rows.log(logged)
             if progress is not None and step % every == 0:
                 progress(float(rows.times[first]), duration)
             if stop is not None and stop.signal_number:
@@ -319,6 +317,8 @@ I_STEPS, I_RUNAWAY, I_CONTROL, I_LOG, I_LAW, I_LEAD, I_LEADER_ROW = range(7)
 # to its end, one after another (64 simulations' data no longer stay in the caches at N = 4:
 # docs/performance.md); the runs are the same bits either way
 STEPPED_TOGETHER = 32
+# The batch's arrays a log tick gathers from (`_LogRecorder`'s sources, in its order)
+LOG_SOURCES = ("qpos", "qvel", "xpos", "sensordata")
 # A runaway check the kernel passes on is done by the tick (which words it) from this share
 # of its limit on: the kernel's distance may differ from the tick's in its last bit
 RUNAWAY_MARGIN = 0.999
@@ -366,8 +366,83 @@ class _Rows:
         self.logged = np.zeros(s, dtype=np.int64)
         self.sink_ok = [True] * s
         self._leaders: list[object] = [None] * s
+        self._recording(bound, [getattr(sink, "recorder", None) for sink in self.sinks])
         for k in range(s):
             self.adopt(k, self.sinks[k])
+
+    def _recording(self, bound: dict[str, np.ndarray], recorders: list) -> None:
+        """The arrays the sinks' log recorders (`simulation._LogRecorder`) keep their ticks
+        in, one row a simulation, so that `log` records the ticks of many in one compiled
+        call: sized by the largest of `recorders` (None where a sink has none)."""
+        s = len(recorders)
+        found = [r for r in recorders if r is not None]
+        first = found[0] if found else None
+        capacity = max((len(r.t) for r in found), default=0)
+        width = first.rows.shape[1] if first is not None else 0
+        n = self.blocks.shape[1]
+        self.log_rows = np.zeros((s, capacity, width))
+        self.log_t = np.zeros((s, capacity))
+        self.log_force = np.zeros((s, capacity, n, 2))
+        self.log_torque = np.zeros((s, capacity, n))
+        self.log_counts = np.zeros(s, dtype=np.int64)
+        self.log_capacity = np.zeros(s, dtype=np.int64)
+        self.log_flushes = np.zeros(s, dtype=bool)
+        self.recorders: list = [None] * s  # those whose ticks `log` records
+        self.log_held = np.zeros(s, dtype=bool)  # where `recorders` holds one
+        # the batch's arrays the recorders gather from, one row a simulation (xpos flat)
+        self.log_sources = tuple(bound[name].reshape(s, -1) for name in LOG_SOURCES)
+        self.log_indices = first.indices if first is not None else ()
+        # simulations ticked in Python since their last log tick: their sink's own `add`
+        # records the next (it sees a change of roles)
+        self.ticked = np.ones(s, dtype=bool)
+
+    def _adopt_recorder(self, k: int, recorder) -> bool:
+        """Simulation k's recorder on the batch's arrays, where they can hold its ticks and
+        its gathers are the batch's (else its sink records its ticks itself)."""
+        self.recorders[k], self.log_held[k] = None, False
+        if recorder is None or len(recorder.t) > self.log_t.shape[1]:
+            return False
+        if recorder.rows.shape[1] != self.log_rows.shape[2] or len(recorder.indices) != len(
+            self.log_indices
+        ):
+            return False
+        for (source, _, _), index, mine, rows in zip(
+            recorder.gathers, recorder.indices, self.log_indices, self.log_sources, strict=True
+        ):
+            if not (np.array_equal(index, mine) and np.shares_memory(source, rows[k])):
+                return False
+        team = recorder.team
+        if not (np.shares_memory(team.force, self.mades[k]) and
+                np.shares_memory(team.torque, self.mades[k])):  # fmt: skip
+            return False
+        recorder.adopt(self.log_rows[k], self.log_t[k], self.log_force[k], self.log_torque[k],
+                       self.log_counts, k)  # fmt: skip
+        self.log_capacity[k] = len(recorder.t)
+        self.log_flushes[k] = recorder.flushes
+        self.recorders[k], self.log_held[k] = recorder, True
+        return True
+
+    def log(self, logged: np.ndarray) -> None:
+        """The log ticks of the simulations `logged` (`tick`'s): of those whose recorder the
+        batch holds and that were not ticked in Python since their last log tick, in one
+        compiled call (`_log_ticks`, the gathers `_LogRecorder.add` makes), then handed over
+        where `add` would; the others' by their sinks' `add`."""
+        if not len(logged):
+            return
+        fast = self.log_held[logged] & ~self.ticked[logged]
+        for k in logged[~fast].tolist():
+            self.episodes[k].step = int(self.taken[k])
+            self.sinks[k].add(float(self.times[k]))
+            self.ticked[k] = False
+        ids = logged[fast]
+        if not len(ids):
+            return
+        _log_ticks(ids, self.times, *self.log_sources, *self.log_indices, self.mades,
+                   self.log_rows, self.log_t, self.log_force, self.log_torque,
+                   self.log_counts)  # fmt: skip
+        due = (self.log_counts[ids] == self.log_capacity[ids]) | self.log_flushes[ids]
+        for k in ids[due].tolist():
+            self.recorders[k].taken(float(self.times[k]))
 
     def adopt(self, k: int, sink: StepSink | None) -> None:
         """Simulation k's Episode (as it is now: new, or just reset) on its rows, with its
@@ -383,6 +458,7 @@ class _Rows:
         self.legs[k] = 0.0
         self.legs[k, : len(path.legs)] = path.legs
         self.sinks[k] = sink
+        self._adopt_recorder(k, getattr(sink, "recorder", None))
         # a sink takes the kernel's steps if it records only the steps its `every` divides
         self.sink_ok[k] = sink is None or isinstance(getattr(sink, "every", None), int)
         self.taken[k] = episode.step
@@ -413,6 +489,7 @@ class _Rows:
         update, a hand-over's new leader), read back."""
         episode = self.episodes[k]
         team = episode.team
+        self.ticked[k] = True  # its roles may have changed: its sink records its next tick
         f, i, b = self.floats[k], self.ints[k], self.flags[k]
         leader = team.leader
         if leader is not None and leader is not self._leaders[k]:
@@ -511,6 +588,38 @@ def _batch_tick(
             logged[n_logged] = k
             n_logged += 1
     return n_slow, n_logged
+
+
+@_compiled
+def _log_ticks(ids, times, qpos, qvel, xpos, sensordata, index_qpos, index_qvel, index_xpos,
+               index_sensors, mades, rows, ts, forces, torques, counts):  # fmt: skip
+    """A log tick of each simulation k of `ids` (`_Rows.log`): its time, its row of the
+    gathers from qpos, qvel, xpos (flat) and sensordata, one after the other (as
+    `_LogRecorder.add` makes them), and its team's force and torque commands (`mades`'
+    columns 6:9), at its count's place in its arrays; then its count one more."""
+    for k in ids:
+        i = counts[k]
+        ts[k, i] = times[k]
+        row = rows[k, i]
+        c = 0
+        for j in index_qpos:
+            row[c] = qpos[k, j]
+            c += 1
+        for j in index_qvel:
+            row[c] = qvel[k, j]
+            c += 1
+        for j in index_xpos:
+            row[c] = xpos[k, j]
+            c += 1
+        for j in index_sensors:
+            row[c] = sensordata[k, j]
+            c += 1
+        made = mades[k]
+        for r in range(made.shape[0]):
+            forces[k, i, r, 0] = made[r, 6]
+            forces[k, i, r, 1] = made[r, 7]
+            torques[k, i, r] = made[r, 8]
+        counts[k] = i + 1
 
 
 @_compiled

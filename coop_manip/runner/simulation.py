@@ -340,7 +340,6 @@ class _LogRecorder:
         ix = sensors.scene.indices
         self.writer, self.team = writer, team
         self.roles = list(team.roles)
-        self.count = 0
         # a row: what a tick gathers, by name: (source array, its indices); one gather per
         # source array, its columns of the row the names' columns one after the other
         qpos, qvel = np.asarray(state.object_qpos), np.asarray(state.object_qvel)
@@ -367,10 +366,47 @@ class _LogRecorder:
             for name, part in named.items():
                 self.columns[name] = slice(start, start + len(part))
                 start += len(part)
+        # the gathers' indices, each into its source (qpos, qvel, xpos flat, sensordata)
+        self.indices = tuple(np.asarray(index, dtype=np.int64) for _, index, _ in self.gathers)
         self.rows = np.empty((capacity, start))
         self.t = np.empty(capacity)
         self.force_command = np.empty((capacity, n, 2))
         self.torque_command = np.empty((capacity, n))
+        self.counts, self.slot = np.zeros(1, dtype=np.int64), 0  # the ticks held: counts[slot]
+        # whether the writer ever takes the ticks before they fill the arrays (a file)
+        self.flushes = not isinstance(writer, MemoryLog)
+
+    @property
+    def count(self) -> int:
+        """The ticks recorded and not yet handed over."""
+        return int(self.counts[self.slot])
+
+    def adopt(
+        self,
+        rows: np.ndarray,
+        t: np.ndarray,
+        force_command: np.ndarray,
+        torque_command: np.ndarray,
+        counts: np.ndarray,
+        slot: int,
+    ) -> None:
+        """Keep the ticks in the given arrays (a batch's, `runner.batch`, which records the
+        ticks of many runs at once), the ticks held so far copied there, and their count at
+        `counts[slot]`."""
+        k = self.count
+        for mine, theirs in ((self.rows, rows), (self.t, t), (self.force_command, force_command),
+                             (self.torque_command, torque_command)):  # fmt: skip
+            if theirs.shape[1:] != mine.shape[1:] or len(theirs) < len(mine):
+                raise ValueError("a recorder's arrays must hold its ticks' rows")
+            theirs[:k] = mine[:k]
+        capacity = len(self.t)
+        self.rows, self.t = rows[:capacity], t[:capacity]
+        self.force_command, self.torque_command = (
+            force_command[:capacity],
+            torque_command[:capacity],
+        )
+        counts[slot] = k
+        self.counts, self.slot = counts, slot
 
     def add(self, t: float) -> None:
         """Record the tick at time t (the state and the sensors' readings before this step)."""
@@ -378,25 +414,32 @@ class _LogRecorder:
         if team.roles != self.roles:
             self.hand_over()
             self.roles = list(team.roles)
-        i = self.count
+        i = int(self.counts[self.slot])
         self.t[i] = t
         row = self.rows[i]
         for source, index, columns in self.gathers:
             row[columns] = source[index]
         self.force_command[i] = team.force
         self.torque_command[i] = team.torque
-        self.count = i + 1
-        if self.count == len(self.t) or self.writer.flush_due(t):
+        self.counts[self.slot] = i + 1
+        if i + 1 == len(self.t) or self.writer.flush_due(t):
+            self.hand_over()
+
+    def taken(self, t: float) -> None:
+        """After a tick at time t recorded by a batch into the adopted arrays (its roles
+        those of the ticks held): hand them over where `add` would."""
+        if self.count == len(self.t) or (self.flushes and self.writer.flush_due(t)):
             self.hand_over()
 
     def hand_over(self) -> None:
         """Give the recorded ticks to the writer."""
-        k, self.count = self.count, 0
+        k = int(self.counts[self.slot])
+        self.counts[self.slot] = 0
         if not k:
             return
         n = len(self.roles)
         t, rows = self.t[:k], self.rows[:k]
-        reference = np.array([self.team.trajectory.reference_xy(x) for x in t.tolist()])
+        reference = self.team.trajectory.references(t)
         c = {name: rows[:, columns] for name, columns in self.columns.items()}
         q, v = c["object"], c["object_velocity"]  # x, y, z, yaw | vx, vy, vz, omega
         self.writer.write_block(
