@@ -67,14 +67,56 @@ def test_the_batch_steps_in_the_kernel_not_in_each_simulations_python(monkeypatc
     assert calls[id(batch.episodes[1])] == steps + 1
 
 
-@pytest.mark.parametrize("name", ["cb-ants", "p-ants", "handover", "human-push", "noisy", "comm"])
-def test_a_batch_of_one_is_the_episodes_own_loop(name: str, tmp_path: Path) -> None:
+def test_the_batch_records_the_log_ticks_of_plain_runs_in_the_kernel(monkeypatch) -> None:
+    """A plain run's log ticks are the kernel's (`_Rows.log`): its recorder's own `add`
+    takes only those at and after its Python ticks; a noisy run, ticked in
+    Python every step, records every tick through its own `add`. Both logs hold every tick
+    (the same ticks alone: test_a_batch_of_one_is_the_episodes_own_loop)."""
+    from coop_manip.runner import simulation as simulation_module
+    from coop_manip.runner.batch import EpisodeBatch
+
+    calls: dict[int, int] = {}
+    add = simulation_module._LogRecorder.add
+
+    def counted(self, t):
+        calls[id(self)] = calls.get(id(self), 0) + 1
+        return add(self, t)
+
+    monkeypatch.setattr(simulation_module._LogRecorder, "add", counted)
+    plain, noisy = scenarios(1)[0], scenarios(11)[10]
+    batch = EpisodeBatch([plain, noisy])
+    logs = [simulation_module.RunLog(None, episode) for episode in batch.episodes]
+    batch.run(logs)
+    ticks = [len(log.writer.log().robots["t"]) for log in logs]
+    every = logs[0].every
+    assert ticks == [batch.episodes[0].steps // every + 1] * 2  # from step 0, and the end
+    # step 0's (its first update, in Python), the next one (the first after a Python tick
+    # goes through its sink, which sees a change of roles) and the end's (Python)
+    assert calls[id(logs[0].recorder)] == 3
+    assert calls[id(logs[1].recorder)] == ticks[1]
+
+
+# Roles that change between two log ticks (steps 103 and 77 of 10-step ticks): the next
+# tick's block has the new roles
+BETWEEN_TICKS = [
+    "leader.handover=[{t = 0.206, to = 3}]",
+    'faults.events=[{t = 0.154, robot = 2, kind = "detach"}]',
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [(name, []) for name in ("cb-ants", "p-ants", "handover", "human-push", "noisy", "comm")]
+    + [("cb-ants", [change]) for change in BETWEEN_TICKS],
+)
+def test_a_batch_of_one_is_the_episodes_own_loop(name: str, overrides, tmp_path: Path) -> None:
     """`simulate` runs a batch of one; the Episode's own loop on its own MjData (the one
-    for static friction, obstacles and live runs) writes the same bytes."""
+    for static friction, obstacles and live runs) writes the same bytes, roles changed
+    between log ticks included."""
     from coop_manip.runner.episode import Episode
     from coop_manip.runner.simulation import RunLog
 
-    scenario = load_scenario(name, [f"sim.duration={DURATION}"])
+    scenario = load_scenario(name, [f"sim.duration={DURATION}", *overrides])
     simulate(scenario, out=tmp_path / "batch.mcap")
     episode = Episode(scenario)
     episode.run(RunLog(tmp_path / "own.mcap", episode))
