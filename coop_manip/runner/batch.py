@@ -601,25 +601,24 @@ def _log_ticks(ids, times, qpos, qvel, xpos, sensordata, index_qpos, index_qvel,
         i = counts[k]
         ts[k, i] = times[k]
         row = rows[k, i]
-        c = 0
-        for j in index_qpos:
-            row[c] = qpos[k, j]
-            c += 1
-        for j in index_qvel:
-            row[c] = qvel[k, j]
-            c += 1
-        for j in index_xpos:
-            row[c] = xpos[k, j]
-            c += 1
-        for j in index_sensors:
-            row[c] = sensordata[k, j]
-            c += 1
+        c = _gather(row, 0, qpos[k], index_qpos)
+        c = _gather(row, c, qvel[k], index_qvel)
+        c = _gather(row, c, xpos[k], index_xpos)
+        _gather(row, c, sensordata[k], index_sensors)
         made = mades[k]
         for r in range(made.shape[0]):
             forces[k, i, r, 0] = made[r, 6]
             forces[k, i, r, 1] = made[r, 7]
             torques[k, i, r] = made[r, 8]
         counts[k] = i + 1
+
+
+@_compiled
+def _gather(row, start, source, index):
+    """`source[index]` into `row` from `start` on; returns where it ended."""
+    for j in range(index.shape[0]):
+        row[start + j] = source[index[j]]
+    return start + index.shape[0]
 
 
 @_compiled
