@@ -15,6 +15,7 @@ interpreter exits.
 from __future__ import annotations
 
 import _signal  # the C module: `signal` imports enum first, a window of its own
+import gc
 import os
 import sys
 
@@ -49,6 +50,73 @@ def _import_mujoco(*, rendering: bool) -> None:
             del os.environ["MUJOCO_GL"]
 
 
+def _load_cython_blas() -> None:
+    """Load scipy.linalg.cython_blas alone, without the rest of scipy.linalg.
+
+    numba's CPU target, set up at the first call of any kernel (a cached one too), imports
+    numba.np.arraymath, which imports scipy.linalg.cython_blas only to learn that a BLAS is
+    there (for np.dot and its kin, which no kernel here uses); that import first runs
+    scipy/linalg/__init__.py, 0.14-0.19 s of modules a command does not use (SciPy is
+    installed for dm-control). The extension module alone takes about 3 ms, and it is the
+    module numba's BLAS calls look up at run time, by that name in sys.modules; a later
+    `import scipy.linalg` imports the rest as ever. Where anything is unusual (scipy.linalg
+    or numba's target already imported, no SciPy, no such file, its load failing) this does
+    nothing, and numba imports it as it always did. The command line's process only."""
+    import importlib.machinery
+    import importlib.util
+
+    name = "scipy.linalg.cython_blas"
+    if any(m in sys.modules for m in (name, "scipy.linalg", "numba.np.arraymath")):
+        return
+    try:
+        scipy = importlib.util.find_spec("scipy")  # finds it without importing it
+        folders = scipy.submodule_search_locations if scipy is not None else None
+        paths = [
+            os.path.join(folder, "linalg", "cython_blas" + suffix)
+            for folder in folders or ()
+            for suffix in importlib.machinery.EXTENSION_SUFFIXES
+        ]
+        path = next((p for p in paths if os.path.isfile(p)), None)
+        if path is None:
+            return
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
+    except Exception:  # numba imports it itself
+        return
+    sys.meta_path.insert(0, _LinalgFinder())
+
+
+class _LinalgFinder:
+    """Gives scipy.linalg, once imported after `_load_cython_blas`, its `cython_blas`
+    attribute (which importing the submodule through the package sets), then leaves."""
+
+    def find_spec(self, name: str, path: object = None, target: object = None) -> object:
+        if name != "scipy.linalg":
+            return None
+        import importlib.machinery
+
+        sys.meta_path.remove(self)
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is None or spec.loader is None:
+            return spec
+        execute = spec.loader.exec_module
+
+        def exec_module(module: object) -> None:
+            execute(module)
+            blas = sys.modules.get("scipy.linalg.cython_blas")
+            if blas is not None:
+                module.cython_blas = blas
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
 def main() -> int:
     """Import the command line under a start-up SIGINT and SIGTERM handler, then run it."""
     previous = _signal.signal(_signal.SIGINT, _interrupted)
@@ -56,7 +124,15 @@ def main() -> int:
     # has none ends on it with 143): restored to the default here, a SIGTERM while the
     # parser was built and the command set up ended the process by signal (-15)
     _signal.signal(_signal.SIGTERM, _interrupted)
+    # The imports make some 115 000 objects that live as long as the process, and the
+    # collector would go through them again and again: about 160 collections while they are
+    # made, then every older generation's, the interpreter's own at exit included (about
+    # 0.2 s of a short command). Collection waits for the imports, whose objects are then
+    # frozen (gc.freeze: never gone through again; the few hundred of import-time cycles
+    # among them stay); a forked worker inherits them frozen.
+    gc.disable()
     try:
+        _load_cython_blas()
         from coop_manip.cli import main as cli
         from coop_manip.evaluation import plots  # noqa: F401 - the parser's imports
         from coop_manip.runner import sweep  # noqa: F401
@@ -71,6 +147,8 @@ def main() -> int:
 
     finally:
         _signal.signal(_signal.SIGINT, previous)  # Ctrl-C: KeyboardInterrupt, as below
+        gc.freeze()
+        gc.enable()
     status = None
     try:
         status = cli.main()

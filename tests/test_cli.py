@@ -636,3 +636,36 @@ def test_a_signal_racing_the_switch_to_ignore_prints_no_traceback(monkeypatch, c
     for error in (race, other):
         sys.unraisablehook(types.SimpleNamespace(exc_value=error, exc_type=type(error)))
     assert [u.exc_value for u in reported] == [other]
+
+
+_BLAS_CHECK = """
+import sys
+from coop_manip import _start
+_start._load_cython_blas()
+import numpy as np
+from coop_manip.agents.trajectory import path_reference, make_trajectory
+import numba
+
+@numba.njit
+def dot(a, b):
+    return np.dot(a, b)
+
+assert "scipy.linalg" not in sys.modules, "the package scipy.linalg was imported"
+assert dot(np.arange(3.0), np.arange(3.0)) == 5.0
+assert "scipy.linalg" not in sys.modules
+import scipy.linalg
+assert scipy.linalg.solve(np.eye(2), np.ones(2)).tolist() == [1.0, 1.0]
+assert scipy.linalg.cython_blas is sys.modules["scipy.linalg.cython_blas"]
+print("ok")
+"""
+
+
+def test_the_command_line_loads_scipys_blas_alone_and_numba_still_has_it() -> None:
+    """The command line's process loads scipy.linalg.cython_blas without the rest of
+    scipy.linalg (numba's target would import the whole package only to find a BLAS): a
+    kernel's np.dot still runs on it, and a later `import scipy.linalg` is the whole
+    package, its cython_blas that module."""
+    done = subprocess.run(
+        [sys.executable, "-c", _BLAS_CHECK], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]
