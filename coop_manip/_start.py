@@ -101,14 +101,17 @@ class _LinalgFinder:
             return None
         import importlib.machinery
 
-        sys.meta_path.remove(self)
         spec = importlib.machinery.PathFinder.find_spec(name, path)
         if spec is None or spec.loader is None:
             return spec
         execute = spec.loader.exec_module
 
-        def exec_module(module: object) -> None:
-            execute(module)
+        def exec_module(module: object) -> None:  # the import itself (not a probe's spec)
+            try:
+                execute(module)
+            finally:
+                if self in sys.meta_path:
+                    sys.meta_path.remove(self)
             blas = sys.modules.get("scipy.linalg.cython_blas")
             if blas is not None:
                 module.cython_blas = blas
@@ -129,10 +132,15 @@ def main() -> int:
     # made, then every older generation's, the interpreter's own at exit included (about
     # 0.2 s of a short command). Collection waits for the imports, whose objects are then
     # frozen (gc.freeze: never gone through again; the few hundred of import-time cycles
-    # among them stay); a forked worker inherits them frozen.
-    gc.disable()
+    # among them stay); a forked worker inherits them frozen. Only at the process's start:
+    # a caller that runs `main` in its own process keeps its collector as it is.
+    fresh = "coop_manip.cli.main" not in sys.modules  # the process's start (not a caller's)
+    collecting = gc.isenabled()
+    if fresh:
+        gc.disable()
     try:
-        _load_cython_blas()
+        if fresh:
+            _load_cython_blas()
         from coop_manip.cli import main as cli
         from coop_manip.evaluation import plots  # noqa: F401 - the parser's imports
         from coop_manip.runner import sweep  # noqa: F401
@@ -147,8 +155,10 @@ def main() -> int:
 
     finally:
         _signal.signal(_signal.SIGINT, previous)  # Ctrl-C: KeyboardInterrupt, as below
-        gc.freeze()
-        gc.enable()
+        if fresh:
+            gc.freeze()
+            if collecting:
+                gc.enable()
     status = None
     try:
         status = cli.main()

@@ -96,6 +96,33 @@ def test_the_batch_records_the_log_ticks_of_plain_runs_in_the_kernel(monkeypatch
     assert calls[id(logs[1].recorder)] == ticks[1]
 
 
+def test_a_sink_that_does_more_than_record_gets_every_tick() -> None:
+    """Only a RunLog lets the batch record its ticks (`batch_recorder`): a sink that wraps
+    one and does more with each tick (a live view, with a `recorder` of its own) is handed
+    every tick through its own `add`, as alone."""
+    from coop_manip.runner.batch import EpisodeBatch
+    from coop_manip.runner.simulation import RunLog
+
+    class Wrapping:
+        def __init__(self, log: RunLog) -> None:
+            self.log, self.recorder, self.every, self.seen = log, log.recorder, log.every, 0
+
+        def add(self, t: float) -> None:
+            self.seen += 1
+            self.log.add(t)
+
+        def finish(self, status: str, summary=None) -> None:
+            self.log.finish(status, summary)
+
+    scenario = scenarios(1)[0]
+    batch = EpisodeBatch([scenario])
+    sink = Wrapping(RunLog(None, batch.episodes[0]))
+    batch.run([sink])
+    ticks = len(sink.log.writer.log().robots["t"])
+    assert ticks == batch.episodes[0].steps // sink.every + 1
+    assert sink.seen == ticks
+
+
 # Roles that change between two log ticks (steps 103 and 77 of 10-step ticks): the next
 # tick's block has the new roles
 BETWEEN_TICKS = [

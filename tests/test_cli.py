@@ -653,6 +653,8 @@ def dot(a, b):
 assert "scipy.linalg" not in sys.modules, "the package scipy.linalg was imported"
 assert dot(np.arange(3.0), np.arange(3.0)) == 5.0
 assert "scipy.linalg" not in sys.modules
+import importlib.util
+assert importlib.util.find_spec("scipy.linalg") is not None  # a probe, not the import
 import scipy.linalg
 assert scipy.linalg.solve(np.eye(2), np.ones(2)).tolist() == [1.0, 1.0]
 assert scipy.linalg.cython_blas is sys.modules["scipy.linalg.cython_blas"]
@@ -669,3 +671,26 @@ def test_the_command_line_loads_scipys_blas_alone_and_numba_still_has_it() -> No
         [sys.executable, "-c", _BLAS_CHECK], capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]
+
+
+_IN_PROCESS = """
+import gc, sys
+import coop_manip.cli.main
+from coop_manip import _start
+sys.argv = ["coop-manip", "scenarios"]
+status = _start.main()
+assert status == 0, status
+assert gc.isenabled() and gc.get_freeze_count() == 0, gc.get_freeze_count()
+assert not any(type(f).__name__ == "_LinalgFinder" for f in sys.meta_path)
+print("ok")
+"""
+
+
+def test_main_in_a_callers_process_leaves_its_collector_alone() -> None:
+    """The start-up's collector hold and freeze, and the BLAS loader, are the process's
+    start's: `main` called where the command line is already imported leaves the caller's
+    garbage collector enabled and unfrozen, and its import system as it was."""
+    done = subprocess.run(
+        [sys.executable, "-c", _IN_PROCESS], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]

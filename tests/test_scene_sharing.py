@@ -13,6 +13,7 @@ import pytest
 from coop_manip.config.scenario import load_scenario
 from coop_manip.record.writer import MemoryLog
 from coop_manip.runner.batch import EpisodeBatch
+from coop_manip.runner.simulation import RunLog, simulate, simulate_batch
 from coop_manip.world import scene as scene_module
 from coop_manip.world.scene import Scenes, build_scene, scene_key
 
@@ -194,3 +195,55 @@ def test_a_batch_of_varied_scenes_runs_each_on_its_own_model() -> None:
     assert not second.same_model(first) and third.same_model(first)
     body = first.model.body("object").id
     assert second.model.body_mass[body] == 3.0 and first.model.body_mass[body] == 2.0
+
+
+def test_a_mass_whose_written_inertia_breaks_the_compilers_rule_is_refused_as_alone() -> None:
+    """A thin slab's Ixx + Iyy exceeds its Izz by 2 M t^2 / 12 only, and written to 6
+    digits some masses break MuJoCo's triangle rule: `build_scene` refuses them, and so does
+    `Scenes` (it builds those itself rather than set the values in a model)."""
+    thin = ["object.thickness=0.001", "object.size=[1.0, 0.6]"]
+    scenes = Scenes()
+    scenes.build(load_scenario("cb-ants", thin))
+    refused = load_scenario("cb-ants", [*thin, "object.mass=16.53747025217381"])
+    with pytest.raises(ValueError, match="A \\+ B >= C") as alone:
+        build_scene(refused)
+    with pytest.raises(ValueError, match="A \\+ B >= C") as shared:
+        scenes.build(refused)
+    assert str(shared.value) == str(alone.value)
+
+
+def test_a_run_log_writes_a_varied_scenes_mjcf_once_and_only_when_read(monkeypatch) -> None:
+    """Through `RunLog`'s MemoryLog, a varied scene's MJCF is composed only when its log's
+    model.xml is read, once for every reader, and it is build_scene's."""
+    composed = []
+    compose = scene_module._compose
+
+    def counted(scenario):
+        composed.append(1)
+        return compose(scenario)
+
+    monkeypatch.setattr(scene_module, "_compose", counted)
+    base = load_scenario("cb-ants", ["sim.duration=0.02"])
+    varied = base.with_overrides({"object.mass": 2.5, "object.mu_k": 0.4})
+    batch = EpisodeBatch([base, varied])
+    assert len(composed) == 1  # the base's build
+    logs = [RunLog(None, episode) for episode in batch.episodes]
+    batch.run(logs)
+    first = logs[1].writer.log()
+    assert len(composed) == 1 and "model_xml=True" in repr(first)
+    assert first.model_xml == build_scene(varied).xml  # the build: one compose more
+    assert len(composed) == 3
+    assert logs[1].writer.log().model_xml == first.model_xml and len(composed) == 3
+
+
+def test_runs_of_other_masses_and_friction_write_the_bytes_they_write_alone(tmp_path) -> None:
+    """On the floor, runs of other masses and mu_k in one batch (their models set from one
+    build) write the MCAP bytes that each writes alone, on its own build."""
+    base = load_scenario("cb-ants", ["sim.duration=0.3"])
+    runs = [base, base.with_overrides({"object.mass": 2.7, "object.mu_k": 0.35}),
+            base.with_overrides({"object.mu_k": 0.8})]  # fmt: skip
+    outs = [tmp_path / f"batch-{k}.mcap" for k in range(len(runs))]
+    simulate_batch(runs, outs=outs)
+    for k, scenario in enumerate(runs):
+        simulate(scenario, out=tmp_path / "alone.mcap")
+        assert outs[k].read_bytes() == (tmp_path / "alone.mcap").read_bytes(), k

@@ -75,7 +75,8 @@ class Log:
         ticks = {k: len(v["t"]) for k, v in self._groups().items()}
         return (
             f"Log(complete={self.complete}, robots={len(self.robots['id'])}, ticks={ticks}, "
-            f"metadata={sorted(self.metadata)}, model_xml={self.model_xml is not None})"
+            f"metadata={sorted(self.metadata)}, "
+            f"model_xml={self.__dict__['_model_xml'] is not None})"  # without writing it
         )
 
     def _groups(self) -> dict[str, dict[str, np.ndarray]]:

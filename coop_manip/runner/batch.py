@@ -275,6 +275,16 @@ class EpisodeBatch:
                     episodes[k].stepped()
 
 
+def _same_view(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two arrays view the same elements (the same start, shape and strides)."""
+    return (
+        a.__array_interface__["data"][0] == b.__array_interface__["data"][0]
+        and a.shape == b.shape
+        and a.strides == b.strides
+        and a.dtype == b.dtype
+    )
+
+
 def structure_key(scene: Scene) -> tuple:
     """What must be equal for two scenes to share a batch: every size of the model (the
     layout of MjData) and the sensor, motor and joint addresses the loop reads."""
@@ -366,7 +376,7 @@ class _Rows:
         self.logged = np.zeros(s, dtype=np.int64)
         self.sink_ok = [True] * s
         self._leaders: list[object] = [None] * s
-        self._recording(bound, [getattr(sink, "recorder", None) for sink in self.sinks])
+        self._recording(bound, [getattr(sink, "batch_recorder", None) for sink in self.sinks])
         for k in range(s):
             self.adopt(k, self.sinks[k])
 
@@ -409,11 +419,11 @@ class _Rows:
         for (source, _, _), index, mine, rows in zip(
             recorder.gathers, recorder.indices, self.log_indices, self.log_sources, strict=True
         ):
-            if not (np.array_equal(index, mine) and np.shares_memory(source, rows[k])):
+            if not (np.array_equal(index, mine) and _same_view(source, rows[k])):
                 return False
         team = recorder.team
-        if not (np.shares_memory(team.force, self.mades[k]) and
-                np.shares_memory(team.torque, self.mades[k])):  # fmt: skip
+        made = self.mades[k]
+        if not (_same_view(team.force, made[:, 6:8]) and _same_view(team.torque, made[:, 8])):
             return False
         recorder.adopt(self.log_rows[k], self.log_t[k], self.log_force[k], self.log_torque[k],
                        self.log_counts, k)  # fmt: skip
@@ -458,7 +468,7 @@ class _Rows:
         self.legs[k] = 0.0
         self.legs[k, : len(path.legs)] = path.legs
         self.sinks[k] = sink
-        self._adopt_recorder(k, getattr(sink, "recorder", None))
+        self._adopt_recorder(k, getattr(sink, "batch_recorder", None))
         # a sink takes the kernel's steps if it records only the steps its `every` divides
         self.sink_ok[k] = sink is None or isinstance(getattr(sink, "every", None), int)
         self.taken[k] = episode.step

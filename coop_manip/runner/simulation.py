@@ -121,7 +121,7 @@ class RunLog:
         if out is None:
             self.writer = MemoryLog(
                 scenario=scenario.flat(),
-                model_xml=scene.xml_source,  # written only if the log's model.xml is read
+                model_xml=scene.xml_or_writer(),  # written only if the log's model.xml is read
                 robots=scene.robot_count,
                 foxglove=scenario.log.foxglove,
             )
@@ -151,6 +151,12 @@ class RunLog:
         self.recorder = _LogRecorder(
             self.writer, episode.state, episode.sensors, episode.team, capacity
         )
+
+    @property
+    def batch_recorder(self) -> _LogRecorder:
+        """The recorder a batch may record this log's ticks with (`batch._Rows.log`): the
+        ticks `add` would record, and nothing else this log does is skipped."""
+        return self.recorder
 
     def add(self, t: float) -> None:
         """Record the tick at time t when the episode's step is a log tick."""

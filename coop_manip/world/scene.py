@@ -160,6 +160,12 @@ class Scene:
     def robot_count(self) -> int:
         return len(self.contact_points)
 
+    def xml_or_writer(self) -> str | Callable[[], str]:
+        """The MJCF where it is written, else the function that writes it once for every
+        reader (`xml`): for a log that may never read it."""
+        source = self.xml_source
+        return source if isinstance(source, str) else (lambda: self.xml)
+
     def same_model(self, other: Scene) -> bool:
         """Whether the two scenes' models are one model (one object, or one MJCF)."""
         if self.model is other.model:
@@ -215,7 +221,8 @@ def build_scene(scenario: Scenario) -> Scene:
 
 
 def scene_xml(scenario: Scenario) -> str:
-    """The scene's MJCF, textures included: `build_scene(scenario).xml`, without compiling."""
+    """The scene's MJCF, textures included: `build_scene(scenario).xml`, without compiling
+    its model or settling it (MjSpec's to_xml still compiles the spec, textures at 1x1)."""
     return ET.tostring(_compose(scenario).root, encoding="unicode")
 
 
@@ -312,19 +319,31 @@ def _sequential_sum(values: np.ndarray) -> float:
     return total
 
 
+def _clearly_triangular(inertia: list[float]) -> bool:
+    """Whether principal moments satisfy the triangle inequalities that MuJoCo's compiler
+    checks (A + B >= C, each way) with room to spare: a thin slab's Ixx + Iyy exceeds its Izz
+    by only 2 M t^2 / 12, and at 6 written digits some masses break or graze the rule."""
+    a, b, c = inertia
+    return min(a + b - c, a + c - b, b + c - a) > 1e-6 * max(a, b, c)
+
+
 def _varied(base: Scene, scenario: Scenario) -> Scene:
     """`build_scene(scenario)` from `base`, the scene of a scenario that differs from it in
     the floor object's mass and mu_k alone (`Scenes`): `base`'s model with the object's
     mass and inertia and the skids' friction set where the compiler puts them, and what
     follows from them computed again (`mj_setConst`, and the two statistics it leaves), field
     for field the model `build_scene` compiles; then settled as `build_scene` settles it.
-    Its `xml` is written when first read."""
+    Its `xml` is written when first read. Where the rounded inertia grazes the compiler's
+    triangle rule, `build_scene` itself builds it (and raises as it raises)."""
     obj = scenario.object
     props = shapes.mass_properties(base.outline, obj.mass, com_offset=np.array(obj.com_offset))
+    inertia = [_written(value) for value in _diagonal_inertia(obj, props)]
+    if not _clearly_triangular(inertia):  # the compiler decides (it may refuse it)
+        return build_scene(scenario)
     model = copy(base.model)
     body = model.body("object").id
     model.body_mass[body] = _written(obj.mass)
-    model.body_inertia[body] = [_written(value) for value in _diagonal_inertia(obj, props)]
+    model.body_inertia[body] = inertia
     skids = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and
              model.geom(g).name.startswith("skid")]  # fmt: skip
     model.geom_friction[skids, 0] = _written(obj.mu_k)
