@@ -149,8 +149,12 @@ def _scenario_reads(source: str) -> set[str]:
 
 def test_the_builder_reads_only_its_key() -> None:
     """world/scene.py reads of a scenario only what `scene_key` holds (so runs of one key
-    have one scene), beside `leader_mass(scenario)` (leader.mass and robots) and `sticks`;
-    and the check finds a planted read of the path."""
+    have one scene), and the check finds a planted read of the path. What it does not scan,
+    the helpers of other modules that the builder hands the scenario or its parts to, read
+    within the key too: `automatic.leader_mass` (leader.mass and the robots),
+    `shapes.attachment_points` (the seed, for a random placement alone: the key holds it
+    then), `config.scenario.settle_steps` (sim.timestep); `automatic.sticks` decides only
+    whether a scene is shared."""
     source = inspect.getsource(scene_module)
     reads = _scenario_reads(source)
     assert reads and reads <= _KEY_READS, reads - _KEY_READS
