@@ -201,19 +201,53 @@ def test_a_batch_of_varied_scenes_runs_each_on_its_own_model() -> None:
     assert second.model.body_mass[body] == 3.0 and first.model.body_mass[body] == 2.0
 
 
-def test_a_mass_whose_written_inertia_breaks_the_compilers_rule_is_refused_as_alone() -> None:
+def test_a_mass_whose_written_inertia_would_break_the_compilers_rule_builds() -> None:
     """A thin slab's Ixx + Iyy exceeds its Izz by 2 M t^2 / 12 only, and written to 6
-    digits some masses break MuJoCo's triangle rule: `build_scene` refuses them, and so does
-    `Scenes` (it builds those itself rather than set the values in a model)."""
+    digits some masses broke MuJoCo's rule (A + B >= C): the compiler refused them. Their
+    Izz is now written within the others' sum, a unit of the sixth digit from its value at
+    most (the others are within half a unit, as every written number), and `Scenes` gives the scene `build_scene` gives (it builds such a mass itself)."""
     thin = ["object.thickness=0.001", "object.size=[1.0, 0.6]"]
     scenes = Scenes()
     scenes.build(load_scenario("cb-ants", thin))
-    refused = load_scenario("cb-ants", [*thin, "object.mass=16.53747025217381"])
-    with pytest.raises(ValueError, match="A \\+ B >= C") as alone:
-        build_scene(refused)
-    with pytest.raises(ValueError, match="A \\+ B >= C") as shared:
-        scenes.build(refused)
-    assert str(shared.value) == str(alone.value)
+    grazing = load_scenario("cb-ants", [*thin, "object.mass=16.53747025217381"])
+    obj = grazing.object
+    outline = scene_module.shapes.shape_outline(obj.shape, tuple(obj.size), sides=obj.sides)
+    props = scene_module.shapes.mass_properties(outline, obj.mass)
+    true = scene_module._diagonal_inertia(obj, props)
+    written = [scene_module._written(v) for v in true]
+    assert written[0] + written[1] < written[2]  # what the compiler refused
+    built = build_scene(grazing)
+    moments = built.model.body_inertia[built.model.body("object").id]
+    assert moments[0] + moments[1] >= moments[2]
+    assert np.allclose(moments, true, rtol=1e-5, atol=0.0)  # a unit of the sixth digit
+    _assert_same_scene(scenes.build(grazing), built)
+
+
+@pytest.mark.parametrize(
+    ("base", "overrides", "masses"),
+    [
+        ("piano", scene_module.piano_for(1000, 0.1), (1.0, 20000.0)),
+        ("cb-ants", ["object.thickness=0.005", "object.size=[5.0, 3.0]"], (0.01, 1000.0)),
+    ],
+)
+def test_written_moments_always_satisfy_the_compilers_rule(base, overrides, masses) -> None:
+    """Over 2000 masses (fixed seed) of a 1000-robot piano (about one in five broke the rule
+    written to 6 digits) and of a thin 5 m slab, every moment as written satisfies A + B >= C
+    each way, and only those that broke it moved."""
+    obj = load_scenario(base, overrides).object
+    outline = scene_module.shapes.shape_outline(obj.shape, tuple(obj.size), sides=obj.sides)
+    broke = 0
+    for mass in np.random.default_rng(5).uniform(*masses, 2000):
+        props = scene_module.shapes.mass_properties(outline, float(mass))
+        moment = scene_module._diagonal_inertia(obj.__class__(**{**obj.__dict__, "mass": mass}),
+                                                props)  # fmt: skip
+        before = [scene_module._written(v) for v in moment]
+        after = [scene_module._written(v) for v in scene_module._compilable(moment)]
+        for i in range(3):
+            assert after[i] <= after[(i + 1) % 3] + after[(i + 2) % 3]
+        broke += before != after
+        assert before == after or before[0] + before[1] < before[2]
+    assert broke > 0  # the check met the case it is for
 
 
 def test_a_run_log_writes_a_varied_scenes_mjcf_once_and_only_when_read(monkeypatch) -> None:

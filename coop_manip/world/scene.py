@@ -17,6 +17,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from copy import copy, deepcopy
 from dataclasses import dataclass, replace
+from decimal import ROUND_FLOOR, Decimal
 from functools import partial
 from pathlib import Path
 
@@ -251,7 +252,7 @@ def _compose(scenario: Scenario) -> _Composed:
     height = _add_supports(spec, body, obj, outline, props)
     body.pos = [0.0, 0.0, height]
     body.mass = obj.mass
-    body.inertia = _diagonal_inertia(obj, props)
+    body.inertia = _compilable(_diagonal_inertia(obj, props))
     body.ipos = [obj.com_offset[0], obj.com_offset[1], 0.0]
     body.explicitinertial = True
 
@@ -274,6 +275,30 @@ def _compose(scenario: Scenario) -> _Composed:
     if robots.count > ARENA_ROBOTS:
         _size(root).set("memory", arena_memory(robots.count, obj))
     return _Composed(root, outline, props, contact_points, bases, height, notes)
+
+
+def _compilable(inertia: list[float]) -> list[float]:
+    """`inertia` as MuJoCo's compiler takes it: a slab's principal moments satisfy A + B >= C
+    (a thin one's Ixx + Iyy exceeds its Izz by 2 M t^2 / 12 only), but the MJCF holds them to
+    6 digits (`_written`), and for some masses the written Izz exceeds the written Ixx + Iyy:
+    the compiler refuses that. A moment so written is set to the largest 6-digit value within
+    the others' sum (a unit of its sixth digit from its value at most, where the writing
+    moves every number by half a unit); any other is left as it is, so every scene the
+    compiler took is the scene it was."""
+    written = [_written(value) for value in inertia]
+    out = list(inertia)
+    for i in range(3):
+        others = written[(i + 1) % 3] + written[(i + 2) % 3]
+        if written[i] > others:  # the compiler's rule: A + B >= C
+            out[i] = _floor_written(others)
+    return out
+
+
+def _floor_written(value: float) -> float:
+    """The largest number of 6 significant digits at most `value` (> 0)."""
+    exact = Decimal(value)
+    unit = Decimal(1).scaleb(exact.adjusted() - 5)
+    return float((exact / unit).to_integral_value(rounding=ROUND_FLOOR) * unit)
 
 
 def _diagonal_inertia(obj, props: shapes.MassProperties) -> list[float]:
