@@ -51,6 +51,7 @@ def _assert_same_scene(shared, built) -> None:
     for name in ("robot_radius", "thickness", "height", "mass", "inertia", "notes"):
         assert getattr(shared, name) == getattr(built, name), name
     assert shared.xml == built.xml
+    assert shared.structure == built.structure
 
 
 @pytest.mark.parametrize("base", FLOOR_BASES)
@@ -205,7 +206,8 @@ def test_a_mass_whose_written_inertia_would_break_the_compilers_rule_builds() ->
     """A thin slab's Ixx + Iyy exceeds its Izz by 2 M t^2 / 12 only, and written to 6
     digits some masses broke MuJoCo's rule (A + B >= C): the compiler refused them. Their
     Izz is now written within the others' sum, a unit of the sixth digit from its value at
-    most (the others are within half a unit, as every written number), and `Scenes` gives the scene `build_scene` gives (it builds such a mass itself)."""
+    most (the others are within half a unit, as every written number), and `Scenes` gives
+    the scene `build_scene` gives (it builds such a mass itself)."""
     thin = ["object.thickness=0.001", "object.size=[1.0, 0.6]"]
     scenes = Scenes()
     scenes.build(load_scenario("cb-ants", thin))

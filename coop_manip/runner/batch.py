@@ -287,26 +287,9 @@ def _same_view(a: np.ndarray, b: np.ndarray) -> bool:
 
 def structure_key(scene: Scene) -> tuple:
     """What must be equal for two scenes to share a batch: every size of the model (the
-    layout of MjData) and the sensor, motor and joint addresses the loop reads."""
-    model = scene.model
-    sizes = tuple(
-        (name, getattr(model, name))
-        for name in sorted(dir(model))
-        if name.startswith("n") and isinstance(getattr(model, name, None), int)
-    )
-    ix = scene.indices
-    layout = tuple(
-        np.ascontiguousarray(a).tobytes()
-        for a in (
-            ix.sensors,
-            ix.actuator,
-            ix.object_qpos,
-            ix.object_qvel,
-            ix.robot_qpos,
-            ix.robot_body,
-        )
-    )
-    return (sizes, layout)
+    layout of MjData) and the sensor, motor and joint addresses the loop reads
+    (`Scene.structure`, worked out once a scene)."""
+    return scene.structure
 
 
 # Each simulation's scalars for `_batch_tick`, in three arrays by type (one argument each):

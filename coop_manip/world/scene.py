@@ -161,6 +161,28 @@ class Scene:
     def robot_count(self) -> int:
         return len(self.contact_points)
 
+    @property
+    def structure(self) -> tuple:
+        """Every size of the model (the layout of MjData) and the sensor, motor and joint
+        addresses a batch's loop reads: scenes of one structure can share a batch
+        (`runner.batch.structure_key`). Worked out once a scene."""
+        cached = self.__dict__.get("_structure")
+        if cached is None:
+            model, ix = self.model, self.indices
+            sizes = tuple(
+                (name, getattr(model, name))
+                for name in sorted(dir(model))
+                if name.startswith("n") and isinstance(getattr(model, name, None), int)
+            )
+            layout = tuple(
+                np.ascontiguousarray(a).tobytes()
+                for a in (ix.sensors, ix.actuator, ix.object_qpos, ix.object_qvel,
+                          ix.robot_qpos, ix.robot_body)
+            )  # fmt: skip
+            cached = (sizes, layout)
+            object.__setattr__(self, "_structure", cached)
+        return cached
+
     def xml_or_writer(self) -> str | Callable[[], str]:
         """The MJCF where it is written, else the function that writes it once for every
         reader (`xml`): for a log that may never read it."""
@@ -376,7 +398,7 @@ def _varied(base: Scene, scenario: Scenario) -> Scene:
     model.stat.meanmass = _sequential_sum(model.body_mass[1:]) / (model.nbody - 1)
     model.stat.meaninertia = _sequential_sum(model.dof_M0) / model.nv
     qpos = _initial_qpos(model, base.indices, base.base_points, math.radians(obj.yaw))
-    return replace(
+    scene = replace(
         base,
         model=model,
         xml_source=partial(scene_xml, scenario),
@@ -384,6 +406,8 @@ def _varied(base: Scene, scenario: Scenario) -> Scene:
         inertia=props.inertia,
         initial_qpos=_resting(model, qpos),
     )
+    object.__setattr__(scene, "_structure", base.structure)  # sizes and indices: base's
+    return scene
 
 
 class Scenes:
