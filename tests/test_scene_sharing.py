@@ -207,7 +207,7 @@ def test_a_mass_whose_written_inertia_would_break_the_compilers_rule_builds() ->
     digits some masses broke MuJoCo's rule (A + B >= C): the compiler refused them. Their
     Izz is now written within the others' sum, a unit of the sixth digit from its value at
     most (the others are within half a unit, as every written number), and `Scenes` gives
-    the scene `build_scene` gives (it builds such a mass itself)."""
+    the scene `build_scene` gives (its model given the same written moments)."""
     thin = ["object.thickness=0.001", "object.size=[1.0, 0.6]"]
     scenes = Scenes()
     scenes.build(load_scenario("cb-ants", thin))

@@ -348,9 +348,9 @@ def scene_key(scenario: Scenario) -> tuple:
     )
 
 
-# What `Scenes` sets in a built model of the floor's object for another object.mass and
-# object.mu_k (`_varied`): MuJoCo writes an MJCF number with 6 significant digits (MjSpec's
-# to_xml, which the builder's text goes through), so the model holds them so written.
+# MuJoCo writes an MJCF number with 6 significant digits (MjSpec's to_xml, which the
+# builder's text goes through), so the model holds them so written: what `_compilable`
+# checks, and what `_varied` sets in a built model for another object.mass and mu_k.
 _WRITTEN = "{:.6g}"
 
 
@@ -366,27 +366,16 @@ def _sequential_sum(values: np.ndarray) -> float:
     return total
 
 
-def _clearly_triangular(inertia: list[float]) -> bool:
-    """Whether principal moments satisfy the triangle inequalities that MuJoCo's compiler
-    checks (A + B >= C, each way) with room to spare: a thin slab's Ixx + Iyy exceeds its Izz
-    by only 2 M t^2 / 12, and at 6 written digits some masses break or graze the rule."""
-    a, b, c = inertia
-    return min(a + b - c, a + c - b, b + c - a) > 1e-6 * max(a, b, c)
-
-
 def _varied(base: Scene, scenario: Scenario) -> Scene:
     """`build_scene(scenario)` from `base`, the scene of a scenario that differs from it in
     the floor object's mass and mu_k alone (`Scenes`): `base`'s model with the object's
     mass and inertia and the skids' friction set where the compiler puts them, and what
     follows from them computed again (`mj_setConst`, and the two statistics it leaves), field
     for field the model `build_scene` compiles; then settled as `build_scene` settles it.
-    Its `xml` is written when first read. Where the rounded inertia grazes the compiler's
-    triangle rule, `build_scene` itself builds it (and raises as it raises)."""
+    Its `xml` is written when first read."""
     obj = scenario.object
     props = shapes.mass_properties(base.outline, obj.mass, com_offset=np.array(obj.com_offset))
-    inertia = [_written(value) for value in _diagonal_inertia(obj, props)]
-    if not _clearly_triangular(inertia):  # the compiler decides (it may refuse it)
-        return build_scene(scenario)
+    inertia = [_written(value) for value in _compilable(_diagonal_inertia(obj, props))]
     model = copy(base.model)
     body = model.body("object").id
     model.body_mass[body] = _written(obj.mass)
