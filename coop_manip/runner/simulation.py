@@ -420,7 +420,7 @@ class _LogRecorder:
         if team.roles != self.roles:
             self.hand_over()
             self.roles = list(team.roles)
-        i = int(self.counts[self.slot])
+        i = self.count
         self.t[i] = t
         row = self.rows[i]
         for source, index, columns in self.gathers:
@@ -439,7 +439,7 @@ class _LogRecorder:
 
     def hand_over(self) -> None:
         """Give the recorded ticks to the writer."""
-        k = int(self.counts[self.slot])
+        k = self.count
         self.counts[self.slot] = 0
         if not k:
             return
