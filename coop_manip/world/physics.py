@@ -21,7 +21,7 @@ import numpy as np
 
 from coop_manip.config.automatic import static_friction, sticks
 from coop_manip.config.scenario import Scenario
-from coop_manip.world.scene import Scene
+from coop_manip.world.scene import Scene, skid_geoms
 
 
 def actuate(scene: Scene, data: mujoco.MjData, command: np.ndarray) -> None:
@@ -54,7 +54,7 @@ class Stiction:
 
     def __init__(self, scenario: Scenario, scene: Scene) -> None:
         model = scene.model
-        skids = [i for i in range(model.ngeom) if model.geom(i).name.startswith("skid")]
+        skids = skid_geoms(model)
         com = np.asarray(scenario.object.com_offset, dtype=float)
         distance = np.linalg.norm(model.geom_pos[skids, :2] - com, axis=1)
         weight = scenario.object.mass * scenario.sim.gravity

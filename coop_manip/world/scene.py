@@ -380,9 +380,7 @@ def _varied(base: Scene, scenario: Scenario) -> Scene:
     body = model.body("object").id
     model.body_mass[body] = _written(obj.mass)
     model.body_inertia[body] = inertia
-    skids = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and
-             model.geom(g).name.startswith("skid")]  # fmt: skip
-    model.geom_friction[skids, 0] = _written(obj.mu_k)
+    model.geom_friction[skid_geoms(model), 0] = _written(obj.mu_k)
     mujoco.mj_setConst(model, mujoco.MjData(model))
     model.stat.meanmass = _sequential_sum(model.body_mass[1:]) / (model.nbody - 1)
     model.stat.meaninertia = _sequential_sum(model.dof_M0) / model.nv
@@ -529,10 +527,19 @@ def _add_obstacles(spec: mujoco.MjSpec, obstacles) -> None:
     spec.geom("slab").contype = OBSTACLE_BIT
 
 
+def skid_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Geom ids of the floor object's skids."""
+    return _geoms_named(model, "skid")
+
+
 def obstacle_geoms(model: mujoco.MjModel) -> np.ndarray:
     """Geom ids of the obstacles."""
+    return _geoms_named(model, "obstacle")
+
+
+def _geoms_named(model: mujoco.MjModel, prefix: str) -> np.ndarray:
     return np.array(
-        [i for i in range(model.ngeom) if model.geom(i).name.startswith("obstacle")], dtype=int
+        [i for i in range(model.ngeom) if model.geom(i).name.startswith(prefix)], dtype=int
     )
 
 
